@@ -1,0 +1,46 @@
+// Dense voxel grids: layout and trilinear interpolation, without touching any buffer
+// (WGSL functions cannot take storage pointers), so every kernel reads its own bindings.
+// CPU twin: src/field/grid.rs. Keep in sync.
+
+// Keep in sync with field::grid::GridParams (32 bytes).
+struct GridParams {
+    origin: vec3<f32>,   // world position of voxel (0, 0, 0), metres
+    voxel_size: f32,     // metres
+    dims: vec3<u32>,     // voxels along x, y, z (each >= 2)
+    _pad: u32,
+}
+
+// The 8 corner indices and weights of a trilinear lookup at world position p.
+struct Corners {
+    index: array<u32, 8>,
+    weight: array<f32, 8>,
+}
+
+fn voxel_index(g: GridParams, x: u32, y: u32, z: u32) -> u32 {
+    return x + g.dims.x * (y + g.dims.y * z);
+}
+
+// Points outside the grid clamp to its border.
+fn trilinear_corners(g: GridParams, p: vec3<f32>) -> Corners {
+    let top = vec3<f32>(g.dims - vec3<u32>(1u));
+    let q = clamp((p - g.origin) / g.voxel_size, vec3<f32>(0.0), top);
+    let i0 = min(vec3<u32>(floor(q)), g.dims - vec3<u32>(2u));
+    let f = q - vec3<f32>(i0);
+    var c: Corners;
+    for (var k = 0u; k < 8u; k++) {
+        let bit = vec3<u32>(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
+        let w3 = select(vec3<f32>(1.0) - f, f, bit == vec3<u32>(1u));
+        c.index[k] = voxel_index(g, i0.x + bit.x, i0.y + bit.y, i0.z + bit.z);
+        c.weight[k] = w3.x * w3.y * w3.z;
+    }
+    return c;
+}
+
+// World-space box covered by the grid's voxel centres.
+fn grid_min(g: GridParams) -> vec3<f32> {
+    return g.origin;
+}
+
+fn grid_max(g: GridParams) -> vec3<f32> {
+    return g.origin + vec3<f32>(g.dims - vec3<u32>(1u)) * g.voxel_size;
+}

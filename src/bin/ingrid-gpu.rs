@@ -1,0 +1,227 @@
+//! `ingrid-gpu`: the headless command line of the engine.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use ingrid::data::{self, Dataset};
+use ingrid::gpu::GpuContext;
+use ingrid::world::Scene;
+use ingrid::world::masks::MaskNoise;
+use ingrid::world::synth::{SynthSettings, render_dataset};
+
+#[derive(Parser)]
+#[command(
+    name = "ingrid-gpu",
+    version,
+    about = "INGRID on wgpu: find what is hidden on a cluttered table"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the GPU adapter, backend, limits and features.
+    Info {
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render a scene file into a dataset folder (train and eval rigs, masks, normals, depth).
+    Render {
+        #[arg(long)]
+        scene: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Image width and height in pixels.
+        #[arg(long, default_value_t = 256)]
+        size: u32,
+        /// Training views on the 45-degree circle.
+        #[arg(long, default_value_t = 50)]
+        views: u32,
+        /// Evaluation views at 30, 45 and 60 degrees elevation.
+        #[arg(long, default_value_t = 33)]
+        eval_views: u32,
+        /// Mask noise level: 0 exact, 1 strong SAM-like noise.
+        #[arg(long, default_value_t = 0.5)]
+        mask_noise: f32,
+        /// Angular noise on normals, degrees (standard deviation).
+        #[arg(long, default_value_t = 0.0)]
+        normal_noise_deg: f32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Horizontal field of view, degrees [default: 50].
+        #[arg(long)]
+        fov_deg: Option<f32>,
+        /// Camera distance from the workspace centre, metres [default: 0.6].
+        #[arg(long)]
+        radius: Option<f32>,
+        /// Replace an existing, non-empty output folder.
+        #[arg(long)]
+        overwrite: bool,
+    },
+    /// Validate a dataset folder and summarise it.
+    CheckData {
+        dir: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a contact sheet of one frame: RGB, normals, coarse, mid and fine masks.
+    Preview {
+        dir: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Info { json } => info(json),
+        Command::Render {
+            scene,
+            out,
+            size,
+            views,
+            eval_views,
+            mask_noise,
+            normal_noise_deg,
+            seed,
+            fov_deg,
+            radius,
+            overwrite,
+        } => {
+            if size < 8 || size > 4096 {
+                bail!("--size must be between 8 and 4096, got {size}");
+            }
+            if views == 0 {
+                bail!("--views must be at least 1");
+            }
+            if !(mask_noise.is_finite() && mask_noise >= 0.0)
+                || !(normal_noise_deg.is_finite() && normal_noise_deg >= 0.0)
+            {
+                bail!("--mask-noise and --normal-noise-deg must be finite and >= 0");
+            }
+            let scene = Scene::load(&scene)?;
+            let mut settings = SynthSettings::for_scene(&scene);
+            settings.rig.size = size;
+            settings.rig.train_views = views;
+            settings.rig.eval_views = eval_views;
+            settings.rig.fov_deg = fov_deg.unwrap_or(settings.rig.fov_deg);
+            settings.rig.radius = radius.unwrap_or(settings.rig.radius);
+            if !(settings.rig.fov_deg > 1.0 && settings.rig.fov_deg < 170.0)
+                || !(settings.rig.radius.is_finite() && settings.rig.radius > 0.0)
+            {
+                bail!("--fov-deg must lie in (1, 170) and --radius must be positive");
+            }
+            settings.mask_noise = MaskNoise { level: mask_noise };
+            settings.normal_noise_deg = normal_noise_deg;
+            settings.seed = seed;
+            let start = std::time::Instant::now();
+            let progress = |done: usize, total: usize| {
+                if done % 10 == 0 || done == total {
+                    eprintln!("rendered {done}/{total} views");
+                }
+            };
+            let report = render_dataset(&scene, &settings, &out, overwrite, &progress)?;
+            let secs = start.elapsed().as_secs_f64();
+            println!(
+                "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
+                report.dir.display(),
+                report.train,
+                report.eval,
+                report.rays as f64 / secs / 1e6
+            );
+            Ok(())
+        }
+        Command::CheckData { dir, json } => {
+            let summary = data::check::check(&dir)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+                return Ok(());
+            }
+            println!("{}: ok", dir.display());
+            println!(
+                "  frames: {} train, {} eval, {} x {} px",
+                summary.frames_train, summary.frames_eval, summary.width, summary.height
+            );
+            println!(
+                "  workspace: {:?} .. {:?} m",
+                summary.workspace_min, summary.workspace_max
+            );
+            for l in &summary.levels {
+                println!(
+                    "  {:<6} labels per view {}..{} (mean {:.1}), {:.1}% of pixels labelled",
+                    l.level,
+                    l.labels_min,
+                    l.labels_max,
+                    l.labels_mean,
+                    100.0 * l.labelled_fraction
+                );
+            }
+            println!(
+                "  depth in {} frames, instances in {} frames, {} ground-truth objects",
+                summary.frames_with_depth, summary.frames_with_instances, summary.gt_objects
+            );
+            Ok(())
+        }
+        Command::Preview { dir, frame, out } => {
+            let data = Dataset::open(&dir)?;
+            let f = data.frames.get(frame).with_context(|| {
+                format!(
+                    "--frame {frame}: the dataset has {} frames",
+                    data.frames.len()
+                )
+            })?;
+            data::preview::write_contact_sheet(&data, f, &out)?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+    }
+}
+
+fn info(json: bool) -> Result<()> {
+    let ctx = GpuContext::new()?;
+    let s = &ctx.summary;
+    if json {
+        println!("{}", serde_json::to_string_pretty(s)?);
+        return Ok(());
+    }
+    println!("adapter:      {}", s.name);
+    println!("backend:      {}", s.backend);
+    println!("device type:  {}", s.device_type);
+    println!("driver:       {} {}", s.driver, s.driver_info);
+    println!("float atomics: {:?}", s.float_atomics);
+    println!("timestamps:   {}", s.timestamp_queries);
+    println!(
+        "max storage binding: {} MiB",
+        s.max_storage_buffer_binding_size >> 20
+    );
+    println!("max buffer:   {} MiB", s.max_buffer_size >> 20);
+    println!(
+        "storage buffers per stage: {}",
+        s.max_storage_buffers_per_shader_stage
+    );
+    println!(
+        "workgroup: {} invocations, {} KiB shared, {} groups per dimension",
+        s.max_compute_invocations_per_workgroup,
+        s.max_compute_workgroup_storage_size >> 10,
+        s.max_compute_workgroups_per_dimension
+    );
+    println!(
+        "subgroup size: {}..{}",
+        s.min_subgroup_size, s.max_subgroup_size
+    );
+    println!("features:     {}", s.features.join(", "));
+    Ok(())
+}

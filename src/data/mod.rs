@@ -1,0 +1,37 @@
+//! The dataset format (docs/dataset-format.md): nerfstudio's transforms.json plus normals, three
+//! mask levels and, for evaluation, depth and instance images. Read, validated and written here.
+
+pub mod check;
+pub mod format;
+pub mod preview;
+pub mod read;
+pub mod write;
+
+pub use format::{FrameJson, GtObject, IngridMeta, MaskPaths, Split, TransformsJson};
+pub use read::{Dataset, Frame, FrameImages};
+pub use write::DatasetWriter;
+
+use std::path::PathBuf;
+
+/// A bad dataset: names the file and the field.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {field}: {message}", file.display())]
+pub struct DataError {
+    pub file: PathBuf,
+    pub field: String,
+    pub message: String,
+}
+
+impl DataError {
+    pub fn new(
+        file: impl Into<PathBuf>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            file: file.into(),
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,291 @@
+//! Opening and validating a dataset. `Dataset::open` checks the JSON (intrinsics, rigid finite
+//! poses, paths that stay inside the folder, files that exist); `load_images` checks each image
+//! (size against w/h, bit depth).
+
+use std::path::{Component, Path, PathBuf};
+
+use glam::{Mat3, Mat4, Vec3};
+use image::{ColorType, DynamicImage};
+
+use super::{DataError, GtObject, Split, TransformsJson};
+use crate::world::camera::{Camera, Intrinsics};
+
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub index: usize,
+    pub split: Split,
+    pub camera: Camera,
+    pub rgb: PathBuf,
+    pub normal: PathBuf,
+    /// coarse, mid, fine.
+    pub masks: [PathBuf; 3],
+    pub depth: Option<PathBuf>,
+    pub instance: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub root: PathBuf,
+    pub workspace_min: Vec3,
+    pub workspace_max: Vec3,
+    pub gt_objects: Vec<GtObject>,
+    pub frames: Vec<Frame>,
+    pub meta: TransformsJson,
+}
+
+/// One frame's pixels, row-major from the top-left.
+#[derive(Debug, Clone)]
+pub struct FrameImages {
+    pub rgb: Vec<[u8; 3]>,
+    /// Camera-frame normals; zero where unknown.
+    pub normal: Vec<Vec3>,
+    /// coarse, mid, fine labels, 0 = unlabelled.
+    pub masks: [Vec<u16>; 3],
+    /// Planar depth in metres, 0 = no surface.
+    pub depth: Option<Vec<f32>>,
+    pub instance: Option<Vec<u16>>,
+}
+
+impl Dataset {
+    pub fn open(dir: &Path) -> Result<Self, DataError> {
+        let json_path = dir.join("transforms.json");
+        let text = std::fs::read_to_string(&json_path)
+            .map_err(|e| DataError::new(&json_path, "(file)", format!("cannot read: {e}")))?;
+        let meta: TransformsJson = serde_json::from_str(&text).map_err(|e| {
+            DataError::new(
+                &json_path,
+                format!("line {} column {}", e.line(), e.column()),
+                e.to_string(),
+            )
+        })?;
+        let root = dir
+            .canonicalize()
+            .map_err(|e| DataError::new(dir, "(folder)", e.to_string()))?;
+        let bad = |field: String, message: String| DataError::new(&json_path, field, message);
+
+        let ws_min = Vec3::from(meta.ingrid.workspace_min);
+        let ws_max = Vec3::from(meta.ingrid.workspace_max);
+        if !(ws_min.is_finite() && ws_max.is_finite() && ws_min.cmplt(ws_max).all()) {
+            return Err(bad(
+                "ingrid.workspace_min/workspace_max".into(),
+                "need finite min < max on every axis".into(),
+            ));
+        }
+        if meta.frames.is_empty() {
+            return Err(bad("frames".into(), "no frames".into()));
+        }
+        let mut frames = Vec::with_capacity(meta.frames.len());
+        for (i, f) in meta.frames.iter().enumerate() {
+            let field = |name: &str| format!("frames[{i}].{name}");
+            let pick = |own: Option<f32>, top: Option<f32>, name: &str| {
+                own.or(top)
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .ok_or_else(|| {
+                        bad(
+                            field(name),
+                            "missing or not a positive number (here or at the top level)".into(),
+                        )
+                    })
+            };
+            let pick_u = |own: Option<u32>, top: Option<u32>, name: &str| {
+                own.or(top).filter(|v| *v > 0).ok_or_else(|| {
+                    bad(
+                        field(name),
+                        "missing or zero (here or at the top level)".into(),
+                    )
+                })
+            };
+            let fl_x = pick(f.fl_x, meta.fl_x, "fl_x")?;
+            let intrinsics = Intrinsics {
+                fl_x,
+                fl_y: pick(f.fl_y.or(f.fl_x), meta.fl_y.or(meta.fl_x), "fl_y")?,
+                cx: pick(f.cx, meta.cx, "cx")?,
+                cy: pick(f.cy, meta.cy, "cy")?,
+                w: pick_u(f.w, meta.w, "w")?,
+                h: pick_u(f.h, meta.h, "h")?,
+            };
+            let world_from_camera =
+                rigid_pose(&f.transform_matrix).map_err(|m| bad(field("transform_matrix"), m))?;
+            let resolve =
+                |name: &str, rel: &str| resolve_inside(&root, rel).map_err(|m| bad(field(name), m));
+            let [coarse, mid, fine] = f
+                .mask_paths
+                .levels()
+                .map(|(level, rel)| (level, rel.to_string()));
+            frames.push(Frame {
+                index: i,
+                split: f.split,
+                camera: Camera {
+                    intrinsics,
+                    world_from_camera,
+                },
+                rgb: resolve("file_path", &f.file_path)?,
+                normal: resolve("normal_path", &f.normal_path)?,
+                masks: [
+                    resolve(&format!("mask_paths.{}", coarse.0), &coarse.1)?,
+                    resolve(&format!("mask_paths.{}", mid.0), &mid.1)?,
+                    resolve(&format!("mask_paths.{}", fine.0), &fine.1)?,
+                ],
+                depth: f
+                    .depth_file_path
+                    .as_deref()
+                    .map(|p| resolve("depth_file_path", p))
+                    .transpose()?,
+                instance: f
+                    .instance_path
+                    .as_deref()
+                    .map(|p| resolve("instance_path", p))
+                    .transpose()?,
+            });
+        }
+        Ok(Self {
+            root,
+            workspace_min: ws_min,
+            workspace_max: ws_max,
+            gt_objects: meta.ingrid.gt_objects.clone(),
+            frames,
+            meta,
+        })
+    }
+
+    pub fn frames_in(&self, split: Split) -> impl Iterator<Item = &Frame> {
+        self.frames.iter().filter(move |f| f.split == split)
+    }
+
+    /// Loads and checks every image of `frame`.
+    pub fn load_images(&self, frame: &Frame) -> Result<FrameImages, DataError> {
+        let (w, h) = (frame.camera.intrinsics.w, frame.camera.intrinsics.h);
+        let rgb = open_image(&frame.rgb, w, h)?
+            .to_rgb8()
+            .pixels()
+            .map(|p| p.0)
+            .collect();
+        let normal_img = open_image(&frame.normal, w, h)?;
+        let normal = match normal_img.color() {
+            ColorType::Rgb8 | ColorType::Rgba8 | ColorType::Rgb16 | ColorType::Rgba16 => normal_img
+                .to_rgb16()
+                .pixels()
+                .map(|p| {
+                    if p.0 == [0; 3] {
+                        Vec3::ZERO
+                    } else {
+                        (Vec3::new(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32) / 65535.0 * 2.0
+                            - 1.0)
+                            .normalize_or_zero()
+                    }
+                })
+                .collect(),
+            other => {
+                return Err(wrong_depth(
+                    &frame.normal,
+                    "normal_path",
+                    "8- or 16-bit RGB",
+                    other,
+                ));
+            }
+        };
+        let gray16 = |path: &Path, field: &str| -> Result<Vec<u16>, DataError> {
+            match open_image(path, w, h)? {
+                DynamicImage::ImageLuma16(img) => Ok(img.into_raw()),
+                other => Err(wrong_depth(path, field, "16-bit grayscale", other.color())),
+            }
+        };
+        let masks = [
+            gray16(&frame.masks[0], "mask_paths.coarse")?,
+            gray16(&frame.masks[1], "mask_paths.mid")?,
+            gray16(&frame.masks[2], "mask_paths.fine")?,
+        ];
+        let depth = frame
+            .depth
+            .as_deref()
+            .map(|p| {
+                gray16(p, "depth_file_path").map(|mm| mm.iter().map(|&d| d as f32 * 1e-3).collect())
+            })
+            .transpose()?;
+        let instance = frame
+            .instance
+            .as_deref()
+            .map(|p| gray16(p, "instance_path"))
+            .transpose()?;
+        Ok(FrameImages {
+            rgb,
+            normal,
+            masks,
+            depth,
+            instance,
+        })
+    }
+}
+
+fn wrong_depth(path: &Path, field: &str, expected: &str, found: ColorType) -> DataError {
+    DataError::new(
+        path,
+        field,
+        format!("wrong pixel format: expected {expected}, found {found:?}"),
+    )
+}
+
+fn open_image(path: &Path, w: u32, h: u32) -> Result<DynamicImage, DataError> {
+    let img = image::open(path)
+        .map_err(|e| DataError::new(path, "(image)", format!("cannot decode: {e}")))?;
+    if (img.width(), img.height()) != (w, h) {
+        return Err(DataError::new(
+            path,
+            "w/h",
+            format!(
+                "image is {} x {}, transforms.json says {w} x {h}",
+                img.width(),
+                img.height()
+            ),
+        ));
+    }
+    Ok(img)
+}
+
+/// A relative path inside `root` that exists; `..` that leaves the folder, absolute paths and
+/// symlinks that point outside are refused.
+fn resolve_inside(root: &Path, rel: &str) -> Result<PathBuf, String> {
+    let p = Path::new(rel);
+    if p.is_absolute()
+        || p.components()
+            .any(|c| matches!(c, Component::Prefix(_) | Component::RootDir))
+    {
+        return Err(format!(
+            "`{rel}` is absolute; paths are relative to the dataset folder"
+        ));
+    }
+    let full = root.join(p);
+    let real = full.canonicalize().map_err(|e| format!("`{rel}`: {e}"))?;
+    if !real.starts_with(root) {
+        return Err(format!("`{rel}` leaves the dataset folder"));
+    }
+    Ok(real)
+}
+
+/// A finite rigid camera-to-world matrix (rows as in nerfstudio) as a glam matrix.
+pub fn rigid_pose(rows: &[[f32; 4]; 4]) -> Result<Mat4, String> {
+    if rows.iter().flatten().any(|v| !v.is_finite()) {
+        return Err("non-finite entry".into());
+    }
+    if rows[3] != [0.0, 0.0, 0.0, 1.0] {
+        return Err(format!("last row is {:?}, expected [0, 0, 0, 1]", rows[3]));
+    }
+    let m = Mat4::from_cols_array_2d(rows).transpose();
+    let r = Mat3::from_mat4(m);
+    let err = (r.transpose() * r - Mat3::IDENTITY)
+        .to_cols_array()
+        .iter()
+        .fold(0.0f32, |a, v| a.max(v.abs()));
+    if err > 1e-3 || r.determinant() < 0.0 {
+        return Err(format!(
+            "rotation is not orthonormal with det +1 (|R^T R - I| = {err:.2e}, det = {:.4})",
+            r.determinant()
+        ));
+    }
+    Ok(m)
+}
+
+/// The nerfstudio row layout of a camera-to-world matrix.
+pub fn pose_rows(m: &Mat4) -> [[f32; 4]; 4] {
+    m.transpose().to_cols_array_2d()
+}

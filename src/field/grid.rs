@@ -1,0 +1,124 @@
+//! Dense voxel grids over an axis-aligned box. CPU twin of shaders/shared/grid.wgsl.
+
+use bytemuck::{Pod, Zeroable};
+use glam::{UVec3, Vec3};
+
+/// Grid geometry as the GPU sees it. Keep in sync with `GridParams` in shaders/shared/grid.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GridParams {
+    /// World position of voxel (0, 0, 0), metres.
+    pub origin: [f32; 3],
+    pub voxel_size: f32,
+    /// Voxels along x, y, z; each at least 2.
+    pub dims: [u32; 3],
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<GridParams>() == 32);
+
+impl GridParams {
+    /// A grid whose voxel centres span `[min, max]` at `voxel_size` (the last voxel may overhang).
+    pub fn covering(min: Vec3, max: Vec3, voxel_size: f32) -> Self {
+        let n = ((max - min) / voxel_size).ceil().as_uvec3() + UVec3::ONE;
+        Self {
+            origin: min.to_array(),
+            voxel_size,
+            dims: n.max(UVec3::splat(2)).to_array(),
+            _pad: 0,
+        }
+    }
+
+    pub fn voxel_count(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    pub fn index(&self, x: u32, y: u32, z: u32) -> usize {
+        let [nx, ny, _] = self.dims;
+        x as usize + nx as usize * (y as usize + ny as usize * z as usize)
+    }
+
+    pub fn min(&self) -> Vec3 {
+        Vec3::from(self.origin)
+    }
+
+    pub fn max(&self) -> Vec3 {
+        self.min() + (UVec3::from(self.dims) - UVec3::ONE).as_vec3() * self.voxel_size
+    }
+
+    /// The 8 corner indices and weights of a trilinear lookup at `p`; points outside clamp to
+    /// the border. Same operations, in the same order, as `trilinear_corners` in WGSL.
+    pub fn trilinear_corners(&self, p: Vec3) -> ([usize; 8], [f32; 8]) {
+        let dims = UVec3::from(self.dims);
+        let top = (dims - UVec3::ONE).as_vec3();
+        let q = ((p - self.min()) / self.voxel_size).clamp(Vec3::ZERO, top);
+        let i0 = q.floor().as_uvec3().min(dims - UVec3::splat(2));
+        let f = q - i0.as_vec3();
+        let mut index = [0; 8];
+        let mut weight = [0.0; 8];
+        for k in 0..8u32 {
+            let bit = UVec3::new(k & 1, (k >> 1) & 1, (k >> 2) & 1);
+            let w = |b: u32, f: f32| if b == 1 { f } else { 1.0 - f };
+            index[k as usize] = self.index(i0.x + bit.x, i0.y + bit.y, i0.z + bit.z);
+            weight[k as usize] = w(bit.x, f.x) * w(bit.y, f.y) * w(bit.z, f.z);
+        }
+        (index, weight)
+    }
+}
+
+/// A grid of `channels` floats per voxel, voxel-major (channels interleaved).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseGrid {
+    pub params: GridParams,
+    pub channels: usize,
+    pub data: Vec<f32>,
+}
+
+impl DenseGrid {
+    pub fn filled(params: GridParams, channels: usize, value: f32) -> Self {
+        Self {
+            params,
+            channels,
+            data: vec![value; params.voxel_count() * channels],
+        }
+    }
+
+    /// Trilinear interpolation of channel `c` at `p`.
+    pub fn sample(&self, p: Vec3, c: usize) -> f32 {
+        let (index, weight) = self.params.trilinear_corners(p);
+        let mut v = 0.0;
+        for k in 0..8 {
+            v += weight[k] * self.data[index[k] * self.channels + c];
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trilinear_reproduces_a_linear_field() {
+        let params = GridParams::covering(Vec3::ZERO, Vec3::new(0.1, 0.2, 0.05), 0.01);
+        let mut grid = DenseGrid::filled(params, 1, 0.0);
+        let f = |p: Vec3| 2.0 * p.x - 3.0 * p.y + 5.0 * p.z + 0.5;
+        let [nx, ny, nz] = params.dims;
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let p = params.min() + Vec3::new(x as f32, y as f32, z as f32) * 0.01;
+                    grid.data[params.index(x, y, z)] = f(p);
+                }
+            }
+        }
+        for p in [
+            Vec3::new(0.013, 0.077, 0.031),
+            Vec3::new(0.1, 0.2, 0.05),
+            Vec3::splat(0.0),
+        ] {
+            assert!((grid.sample(p, 0) - f(p)).abs() < 1e-5, "at {p}");
+        }
+        let (_, w) = params.trilinear_corners(Vec3::new(0.0131, 0.0772, 0.0313));
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,28 @@
+//! Voxel fields and the kernels that render and train them.
+//! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
+
+pub mod grid;
+pub mod ray;
+pub mod raymarch;
+pub mod splat;
+
+pub use grid::{DenseGrid, GridParams};
+pub use ray::GpuRay;
+
+use crate::gpu::GpuError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FieldError {
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error("{what} has {got} channels; at most {max} are supported")]
+    Channels {
+        what: &'static str,
+        got: usize,
+        max: usize,
+    },
+    #[error("{0} do not share one grid geometry")]
+    GridMismatch(&'static str),
+    #[error("too many {0} for one dispatch (more than 2^32)")]
+    TooMany(&'static str),
+}

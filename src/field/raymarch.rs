@@ -1,0 +1,272 @@
+//! The ray marcher: owns shaders/raymarch.wgsl; `raymarch_cpu` is its CPU twin.
+//!
+//! Per ray, front to back at a fixed step inside the grid box: trilinear raw density, DVGO alpha
+//! `1 - exp(-softplus(raw + shift) * step / voxel_size)`, weight `w = T * alpha`, then
+//! opacity = sum w, depth = sum w t, values = sum w v, and `T *= 1 - alpha` until `T < t_stop`.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+use super::FieldError;
+use super::grid::{DenseGrid, GridParams};
+use super::ray::{GpuRay, clip_to_box, softplus};
+use crate::gpu::constants::MAX_RAY_CHANNELS;
+use crate::gpu::kernel::Kernel;
+use crate::gpu::{GpuContext, buffers};
+
+/// How rays are sampled and composited.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarchSettings {
+    /// Metres between samples (DVGO: 0.5 voxel).
+    pub step: f32,
+    /// Added to raw density before softplus: log(1 / (1 - alpha_init) - 1).
+    pub shift: f32,
+    /// Early termination once transmittance drops below this.
+    pub t_stop: f32,
+    pub max_samples: u32,
+}
+
+impl MarchSettings {
+    /// DVGO's defaults for a grid of `voxel_size`: half-voxel steps, alpha_init 1e-2.
+    pub fn for_voxel(voxel_size: f32) -> Self {
+        Self {
+            step: 0.5 * voxel_size,
+            shift: (1.0f32 / (1.0 - 1e-2) - 1.0).ln(),
+            t_stop: 1e-4,
+            max_samples: 4096,
+        }
+    }
+}
+
+/// Keep in sync with `MarchParams` in shaders/raymarch.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct MarchParams {
+    pub grid: GridParams,
+    pub n_rays: u32,
+    pub channels: u32,
+    pub step: f32,
+    pub shift: f32,
+    pub t_stop: f32,
+    pub max_samples: u32,
+    pub _pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<MarchParams>() == 64);
+
+/// Keep in sync with `RayResult` in shaders/raymarch.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RayResult {
+    /// Sum of weights.
+    pub opacity: f32,
+    /// Sum of weight * t, metres (divide by opacity for the depth of the surface).
+    pub depth: f32,
+    /// Transmittance left after the last sample.
+    pub transmittance: f32,
+    /// Samples taken before termination.
+    pub samples: u32,
+}
+const _: () = assert!(std::mem::size_of::<RayResult>() == 16);
+
+/// Results per ray and `channels` composited values per ray.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarchOutput {
+    pub results: Vec<RayResult>,
+    pub values: Vec<f32>,
+}
+
+fn check_inputs(density: &DenseGrid, values: Option<&DenseGrid>) -> Result<usize, FieldError> {
+    if density.channels != 1 {
+        return Err(FieldError::Channels {
+            what: "density grid",
+            got: density.channels,
+            max: 1,
+        });
+    }
+    let Some(v) = values else { return Ok(0) };
+    if v.params != density.params {
+        return Err(FieldError::GridMismatch("value grid and density grid"));
+    }
+    if v.channels > MAX_RAY_CHANNELS as usize {
+        let max = MAX_RAY_CHANNELS as usize;
+        return Err(FieldError::Channels {
+            what: "value grid",
+            got: v.channels,
+            max,
+        });
+    }
+    Ok(v.channels)
+}
+
+/// CPU twin of the kernel: same operations in the same order, one ray at a time (rayon).
+pub fn raymarch_cpu(
+    density: &DenseGrid,
+    values: Option<&DenseGrid>,
+    rays: &[GpuRay],
+    s: &MarchSettings,
+) -> Result<MarchOutput, FieldError> {
+    use rayon::prelude::*;
+    let channels = check_inputs(density, values)?;
+    let g = &density.params;
+    let per_ray: Vec<(RayResult, Vec<f32>)> = rays
+        .par_iter()
+        .map(|ray| {
+            let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
+            let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
+            let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
+            let interval = s.step / g.voxel_size;
+            let mut acc = vec![0.0f32; channels];
+            let mut r = RayResult {
+                opacity: 0.0,
+                depth: 0.0,
+                transmittance: 1.0,
+                samples: 0,
+            };
+            let mut t = t0 + 0.5 * s.step;
+            while t < t1 && r.samples < s.max_samples {
+                let (index, weight) = g.trilinear_corners(origin + t * dir);
+                let mut raw = 0.0;
+                for k in 0..8 {
+                    raw += weight[k] * density.data[index[k]];
+                }
+                let alpha = 1.0 - (-softplus(raw + s.shift) * interval).exp();
+                let w = r.transmittance * alpha;
+                r.opacity += w;
+                r.depth += w * t;
+                if let Some(v) = values {
+                    for (c, a) in acc.iter_mut().enumerate() {
+                        let mut x = 0.0;
+                        for k in 0..8 {
+                            x += weight[k] * v.data[index[k] * channels + c];
+                        }
+                        *a += w * x;
+                    }
+                }
+                r.transmittance *= 1.0 - alpha;
+                r.samples += 1;
+                t += s.step;
+                if r.transmittance < s.t_stop {
+                    break;
+                }
+            }
+            (r, acc)
+        })
+        .collect();
+    let mut out = MarchOutput {
+        results: Vec::with_capacity(rays.len()),
+        values: Vec::new(),
+    };
+    for (r, acc) in per_ray {
+        out.results.push(r);
+        out.values.extend(acc);
+    }
+    Ok(out)
+}
+
+/// The GPU ray marcher.
+pub struct RayMarcher {
+    kernel: Kernel,
+}
+
+/// Inputs uploaded once, outputs allocated: a job that can be dispatched repeatedly.
+pub struct MarchJob {
+    bind_group: wgpu::BindGroup,
+    results: wgpu::Buffer,
+    ray_values: wgpu::Buffer,
+    n_rays: u32,
+    channels: u32,
+}
+
+impl MarchJob {
+    pub fn n_rays(&self) -> u32 {
+        self.n_rays
+    }
+}
+
+impl RayMarcher {
+    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
+        Ok(Self {
+            kernel: Kernel::new(ctx, "raymarch")?,
+        })
+    }
+
+    pub fn prepare(
+        &self,
+        ctx: &GpuContext,
+        density: &DenseGrid,
+        values: Option<&DenseGrid>,
+        rays: &[GpuRay],
+        s: &MarchSettings,
+    ) -> Result<MarchJob, FieldError> {
+        let channels = check_inputs(density, values)?;
+        let n_rays = u32::try_from(rays.len()).map_err(|_| FieldError::TooMany("rays"))?;
+        let params = MarchParams {
+            grid: density.params,
+            n_rays,
+            channels: channels as u32,
+            step: s.step,
+            shift: s.shift,
+            t_stop: s.t_stop,
+            max_samples: s.max_samples,
+            _pad: [0; 2],
+        };
+        let params = buffers::uniform(ctx, "march params", &params);
+        let density_buf = buffers::upload(ctx, "density", &density.data)?;
+        let values_buf = buffers::upload(ctx, "values", values.map_or(&[][..], |v| &v.data))?;
+        let rays_buf = buffers::upload(ctx, "rays", rays)?;
+        let results = buffers::output(ctx, "ray results", rays.len() as u64 * 16)?;
+        let ray_values = buffers::output(ctx, "ray values", (rays.len() * channels) as u64 * 4)?;
+        let bind_group = self.kernel.bind(
+            ctx,
+            &[
+                &params,
+                &density_buf,
+                &values_buf,
+                &rays_buf,
+                &results,
+                &ray_values,
+            ],
+        );
+        Ok(MarchJob {
+            bind_group,
+            results,
+            ray_values,
+            n_rays,
+            channels: channels as u32,
+        })
+    }
+
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        job: &MarchJob,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        self.kernel
+            .dispatch_1d(encoder, &job.bind_group, job.n_rays, timestamps);
+    }
+
+    pub fn read(&self, ctx: &GpuContext, job: &MarchJob) -> Result<MarchOutput, FieldError> {
+        let n = job.n_rays as usize;
+        Ok(MarchOutput {
+            results: buffers::read_back(ctx, &job.results, n)?,
+            values: buffers::read_back(ctx, &job.ray_values, n * job.channels as usize)?,
+        })
+    }
+
+    /// Upload, dispatch and read back in one call.
+    pub fn march(
+        &self,
+        ctx: &GpuContext,
+        density: &DenseGrid,
+        values: Option<&DenseGrid>,
+        rays: &[GpuRay],
+        s: &MarchSettings,
+    ) -> Result<MarchOutput, FieldError> {
+        let job = self.prepare(ctx, density, values, rays, s)?;
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        self.encode(&mut encoder, &job, None);
+        ctx.queue.submit([encoder.finish()]);
+        self.read(ctx, &job)
+    }
+}

@@ -1,0 +1,21 @@
+//! Constants shared by Rust and WGSL, defined once here.
+//!
+//! `wgsl_prelude()` turns them into WGSL `const` declarations that the shader preprocessor puts in
+//! front of every kernel, so a shader never repeats a number that Rust also uses.
+//! This file is also compiled into `build.rs` (shader validation): keep it dependency-free.
+
+/// Invocations per workgroup of every 1D kernel (rays, points, voxels).
+pub const WORKGROUP_SIZE: u32 = 64;
+/// Workgroups per dispatch dimension guaranteed by WebGPU; larger 1D dispatches fold into 2D.
+pub const MAX_WORKGROUPS_PER_DIM: u32 = 65_535;
+/// Channels the ray marcher can composite from its value grid in one pass.
+pub const MAX_RAY_CHANNELS: u32 = 16;
+
+/// The WGSL declarations of the constants above.
+pub fn wgsl_prelude() -> String {
+    format!(
+        "const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
+         const MAX_WORKGROUPS_PER_DIM: u32 = {MAX_WORKGROUPS_PER_DIM}u;\n\
+         const MAX_RAY_CHANNELS: u32 = {MAX_RAY_CHANNELS}u;\n"
+    )
+}

@@ -1,0 +1,133 @@
+//! One compute pipeline per kernel, built from its WGSL file, and 1D dispatch folding.
+
+use super::constants::{MAX_WORKGROUPS_PER_DIM, WORKGROUP_SIZE};
+use super::shaders::{self, NATIVE_F32_ATOMIC};
+use super::{FloatAtomics, GpuContext, GpuError};
+
+/// A compiled kernel (entry point `main`, bind group 0 laid out from the shader).
+pub struct Kernel {
+    pub name: &'static str,
+    pub pipeline: wgpu::ComputePipeline,
+    pub float_atomics: FloatAtomics,
+}
+
+impl Kernel {
+    /// Builds `name` with the context's float-atomic mode.
+    pub fn new(ctx: &GpuContext, name: &'static str) -> Result<Self, GpuError> {
+        Self::with_atomics(ctx, name, ctx.float_atomics)
+    }
+
+    /// Builds `name` with a chosen float-atomic mode (tests exercise both).
+    pub fn with_atomics(
+        ctx: &GpuContext,
+        name: &'static str,
+        float_atomics: FloatAtomics,
+    ) -> Result<Self, GpuError> {
+        if float_atomics == FloatAtomics::Native
+            && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC)
+        {
+            return Err(GpuError::MissingFeature {
+                what: format!("kernel `{name}` with native float atomics"),
+                feature: "SHADER_FLOAT32_ATOMIC",
+                adapter: ctx.summary.name.clone(),
+            });
+        }
+        let defines: &[&str] = match float_atomics {
+            FloatAtomics::Native => &[NATIVE_F32_ATOMIC],
+            FloatAtomics::CompareExchange => &[],
+        };
+        let source = shaders::expand(name, defines)?;
+        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = ctx
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+        let pipeline = ctx
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(name),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Validation {
+                what: format!("kernel `{name}`"),
+                message: e.to_string(),
+            });
+        }
+        Ok(Self {
+            name,
+            pipeline,
+            float_atomics,
+        })
+    }
+
+    /// A bind group for group 0 from buffers in binding order.
+    pub fn bind(&self, ctx: &GpuContext, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+        let entries: Vec<_> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(self.name),
+            layout: &self.pipeline.get_bind_group_layout(0),
+            entries: &entries,
+        })
+    }
+
+    /// Records one dispatch over `n` invocations, optionally timed.
+    pub fn dispatch_1d(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        n: u32,
+        timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(self.name),
+            timestamp_writes,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, bind_group, &[]);
+        let (x, y) = workgroups_1d(n);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+}
+
+/// Workgroup counts (x, y) covering `n` invocations; shaders recover the flat index with
+/// `flat_index` (shaders/shared/ray.wgsl). Folds into 2D past 65,535 workgroups.
+pub fn workgroups_1d(n: u32) -> (u32, u32) {
+    let groups = n.div_ceil(WORKGROUP_SIZE).max(1);
+    if groups <= MAX_WORKGROUPS_PER_DIM {
+        (groups, 1)
+    } else {
+        let y = groups.div_ceil(MAX_WORKGROUPS_PER_DIM);
+        (groups.div_ceil(y), y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folded_dispatch_covers_every_invocation() {
+        for n in [1, 63, 64, 65, 4_194_240, 4_194_241, 100_000_000] {
+            let (x, y) = workgroups_1d(n);
+            assert!(x <= MAX_WORKGROUPS_PER_DIM && y <= MAX_WORKGROUPS_PER_DIM);
+            assert!(
+                x as u64 * y as u64 * WORKGROUP_SIZE as u64 >= n as u64,
+                "n = {n}"
+            );
+        }
+    }
+}

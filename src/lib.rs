@@ -1,0 +1,9 @@
+//! INGRID on wgpu: interactive geometry and instance identification for occluded tabletop scenes.
+//!
+//! The data flow, stage by stage, is in ARCHITECTURE.md.
+
+pub mod data;
+pub mod field;
+pub mod gpu;
+pub mod rng;
+pub mod world;

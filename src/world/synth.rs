@@ -1,0 +1,195 @@
+//! Renders a scene into a dataset folder: the training and evaluation rigs, each view with RGB,
+//! normals (optionally noisy), three simulated mask levels, depth and instance ids.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Quat, Vec3};
+use serde_json::json;
+
+use super::camera::RigSettings;
+use super::masks::{Groupings, MaskNoise, simulate_masks};
+use super::render::{Renderer, ViewRender};
+use super::scene::Scene;
+use crate::data::read::pose_rows;
+use crate::data::{
+    DataError, DatasetWriter, FrameJson, GtObject, IngridMeta, MaskPaths, Split, TransformsJson,
+};
+use crate::rng::Rng;
+
+#[derive(Debug, Clone, Copy)]
+pub struct SynthSettings {
+    pub rig: RigSettings,
+    pub mask_noise: MaskNoise,
+    /// Standard deviation of the angular noise added to each normal, degrees (DSINE stand-in).
+    pub normal_noise_deg: f32,
+    pub seed: u64,
+}
+
+impl SynthSettings {
+    pub fn for_scene(scene: &Scene) -> Self {
+        let (lo, hi) = scene.workspace();
+        Self {
+            rig: RigSettings::around(lo, hi),
+            mask_noise: MaskNoise { level: 0.5 },
+            normal_noise_deg: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct SynthReport {
+    pub dir: PathBuf,
+    pub train: usize,
+    pub eval: usize,
+    pub rays: u64,
+}
+
+/// Writes the dataset to `out` atomically; `progress(done, total)` after each view.
+pub fn render_dataset(
+    scene: &Scene,
+    settings: &SynthSettings,
+    out: &Path,
+    overwrite: bool,
+    progress: &dyn Fn(usize, usize),
+) -> Result<SynthReport, DataError> {
+    let writer = DatasetWriter::create(out, overwrite)?;
+    let renderer = Renderer::new(scene);
+    let groups = Groupings::of(scene);
+    let rig = &settings.rig;
+    let views: Vec<_> = rig
+        .train_cameras()
+        .into_iter()
+        .map(|c| (Split::Train, c))
+        .chain(rig.eval_cameras().into_iter().map(|c| (Split::Eval, c)))
+        .collect();
+    let mut frames = Vec::with_capacity(views.len());
+    let mut counts = [0usize; 2];
+    for (k, (split, camera)) in views.iter().enumerate() {
+        let slot = &mut counts[(*split == Split::Eval) as usize];
+        let name = format!(
+            "{}_{:03}",
+            if *split == Split::Train {
+                "train"
+            } else {
+                "eval"
+            },
+            *slot
+        );
+        *slot += 1;
+        let mut view = renderer.render(camera);
+        add_normal_noise(
+            &mut view,
+            settings.normal_noise_deg,
+            Rng::fork(settings.seed ^ 0x4E4F, k as u64),
+        );
+        let masks = simulate_masks(
+            &view,
+            &renderer,
+            &groups,
+            settings.mask_noise,
+            settings.seed,
+            k as u64,
+        );
+        let (w, h) = (view.width, view.height);
+        let rel = |dir: &str| format!("{dir}/{name}.png");
+        writer.write_rgb(&rel("images"), w, h, &view.rgb)?;
+        writer.write_normals(&rel("normals"), w, h, &view.normal)?;
+        for (level, labels) in ["coarse", "mid", "fine"].iter().zip(&masks) {
+            writer.write_u16(&rel(&format!("masks/{level}")), w, h, labels)?;
+        }
+        let depth_mm: Vec<u16> = view
+            .depth
+            .iter()
+            .map(|&d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+            .collect();
+        writer.write_u16(&rel("depth"), w, h, &depth_mm)?;
+        writer.write_u16(&rel("instances"), w, h, &view.object)?;
+        frames.push(FrameJson {
+            file_path: rel("images"),
+            transform_matrix: pose_rows(&camera.world_from_camera),
+            normal_path: rel("normals"),
+            mask_paths: MaskPaths {
+                coarse: rel("masks/coarse"),
+                mid: rel("masks/mid"),
+                fine: rel("masks/fine"),
+            },
+            depth_file_path: Some(rel("depth")),
+            instance_path: Some(rel("instances")),
+            split: *split,
+            fl_x: None,
+            fl_y: None,
+            cx: None,
+            cy: None,
+            w: None,
+            h: None,
+        });
+        progress(k + 1, views.len());
+    }
+    let k = views[0].1.intrinsics;
+    let transforms = TransformsJson {
+        camera_model: Some("PINHOLE".into()),
+        fl_x: Some(k.fl_x),
+        fl_y: Some(k.fl_y),
+        cx: Some(k.cx),
+        cy: Some(k.cy),
+        w: Some(k.w),
+        h: Some(k.h),
+        frames,
+        ingrid: IngridMeta {
+            workspace_min: scene.file.workspace_min,
+            workspace_max: scene.file.workspace_max,
+            gt_objects: gt_objects(scene),
+            source: Some(json!({
+                "generator": "ingrid-gpu render",
+                "scene": scene.file.name,
+                "scene_file": scene.source.display().to_string(),
+                "mask_noise": settings.mask_noise.level,
+                "normal_noise_deg": settings.normal_noise_deg,
+                "seed": settings.seed,
+                "fov_deg": rig.fov_deg,
+                "radius_m": rig.radius,
+            })),
+        },
+    };
+    writer.write_transforms(&transforms)?;
+    let dir = writer.finish()?;
+    let rays = views.len() as u64 * (k.w * k.h) as u64;
+    Ok(SynthReport {
+        dir,
+        train: counts[0],
+        eval: counts[1],
+        rays,
+    })
+}
+
+pub fn gt_objects(scene: &Scene) -> Vec<GtObject> {
+    scene
+        .objects
+        .iter()
+        .map(|o| {
+            let (_, rotation, position) = o.world_from_object.to_scale_rotation_translation();
+            GtObject {
+                id: o.spec.id,
+                name: o.spec.name.clone(),
+                bbox_min: o.bbox_min.to_array(),
+                bbox_max: o.bbox_max.to_array(),
+                position: position.to_array(),
+                orientation: rotation.to_array(),
+            }
+        })
+        .collect()
+}
+
+/// Tilts each known normal by a Gaussian angle (std `deg`) about a random perpendicular axis.
+fn add_normal_noise(view: &mut ViewRender, deg: f32, mut rng: Rng) {
+    if deg <= 0.0 {
+        return;
+    }
+    for n in view.normal.iter_mut().filter(|n| **n != Vec3::ZERO) {
+        let axis = n.any_orthonormal_vector();
+        let axis = Quat::from_axis_angle(*n, rng.range(0.0, std::f32::consts::TAU)) * axis;
+        let tilted = Quat::from_axis_angle(axis, (deg * rng.normal()).to_radians()) * *n;
+        *n = tilted.normalize();
+    }
+}

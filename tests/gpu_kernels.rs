@@ -1,0 +1,238 @@
+//! Every WGSL kernel against its CPU twin on random inputs, in both float-atomic modes.
+
+mod common;
+
+use glam::Vec3;
+use ingrid::field::raymarch::{MarchSettings, RayMarcher, raymarch_cpu};
+use ingrid::field::splat::{SplatPoint, Splatter, splat_cpu};
+use ingrid::field::{DenseGrid, GpuRay, GridParams};
+use ingrid::gpu::FloatAtomics;
+use ingrid::gpu::harness::{Tolerance, compare, compare_exact, random_vec};
+use ingrid::rng::Rng;
+
+/// A random grid of raw densities: a few dense blobs over a mostly empty background, so rays
+/// both pass through and terminate early.
+fn random_density(rng: &mut Rng, params: GridParams) -> DenseGrid {
+    let mut grid = DenseGrid::filled(params, 1, 0.0);
+    let blobs: Vec<(Vec3, f32)> = (0..6)
+        .map(|_| {
+            let c = params.min()
+                + (params.max() - params.min()) * Vec3::new(rng.f32(), rng.f32(), rng.f32());
+            (c, rng.range(0.01, 0.03))
+        })
+        .collect();
+    let [nx, ny, nz] = params.dims;
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let p = params.min() + Vec3::new(x as f32, y as f32, z as f32) * params.voxel_size;
+                let inside = blobs.iter().any(|(c, r)| p.distance(*c) < *r);
+                let base = if inside {
+                    rng.range(2.0, 8.0)
+                } else {
+                    rng.range(-12.0, -4.0)
+                };
+                grid.data[params.index(x, y, z)] = base;
+            }
+        }
+    }
+    grid
+}
+
+fn random_rays(rng: &mut Rng, params: GridParams, n: usize) -> Vec<GpuRay> {
+    let centre = 0.5 * (params.min() + params.max());
+    (0..n)
+        .map(|_| {
+            let dir = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+            let origin =
+                centre - 0.3 * dir + 0.04 * Vec3::new(rng.normal(), rng.normal(), rng.normal());
+            let mut ray = GpuRay::new(origin, dir);
+            ray.t_min = rng.range(0.0, 0.15);
+            ray
+        })
+        .collect()
+}
+
+#[test]
+fn raymarch_matches_cpu_twin_on_random_grids() {
+    let ctx = common::gpu();
+    let marcher = RayMarcher::new(&ctx).unwrap();
+    let mut rng = Rng::new(42);
+    for trial in 0..3 {
+        let params = GridParams::covering(
+            Vec3::new(-0.1, -0.08, 0.0),
+            Vec3::new(0.1, 0.08, 0.12),
+            0.005,
+        );
+        let density = random_density(&mut rng, params);
+        let channels = [0, 3, 8][trial];
+        let values = (channels > 0).then(|| DenseGrid {
+            params,
+            channels,
+            data: random_vec(&mut rng, params.voxel_count() * channels, -1.0, 1.0),
+        });
+        let rays = random_rays(&mut rng, params, 3000);
+        let settings = MarchSettings::for_voxel(params.voxel_size);
+        let gpu = marcher
+            .march(&ctx, &density, values.as_ref(), &rays, &settings)
+            .unwrap();
+        let cpu = raymarch_cpu(&density, values.as_ref(), &rays, &settings).unwrap();
+
+        let field = |out: &ingrid::field::raymarch::MarchOutput,
+                     f: fn(&ingrid::field::raymarch::RayResult) -> f32| {
+            out.results.iter().map(f).collect::<Vec<_>>()
+        };
+        let tol = Tolerance {
+            abs: 2e-4,
+            rel: 1e-3,
+        };
+        let opacity = compare(
+            "opacity",
+            &field(&gpu, |r| r.opacity),
+            &field(&cpu, |r| r.opacity),
+            tol,
+        )
+        .unwrap();
+        compare(
+            "depth",
+            &field(&gpu, |r| r.depth),
+            &field(&cpu, |r| r.depth),
+            tol,
+        )
+        .unwrap();
+        compare(
+            "transmittance",
+            &field(&gpu, |r| r.transmittance),
+            &field(&cpu, |r| r.transmittance),
+            tol,
+        )
+        .unwrap();
+        compare(
+            "values",
+            &gpu.values,
+            &cpu.values,
+            Tolerance {
+                abs: 1e-3,
+                rel: 1e-3,
+            },
+        )
+        .unwrap();
+        // Sample counts may differ by one only where transmittance sits on the stop threshold.
+        let off = gpu
+            .results
+            .iter()
+            .zip(&cpu.results)
+            .filter(|(g, c)| g.samples != c.samples)
+            .count();
+        assert!(
+            off <= rays.len() / 100,
+            "{off} rays took a different number of samples"
+        );
+        // The inputs exercise every path: misses, rays that pass through, early termination.
+        let stopped = cpu
+            .results
+            .iter()
+            .filter(|r| r.transmittance < settings.t_stop)
+            .count();
+        let passed = cpu
+            .results
+            .iter()
+            .filter(|r| r.samples > 0 && r.opacity < 0.5)
+            .count();
+        let missed = cpu.results.iter().filter(|r| r.samples == 0).count();
+        assert!(
+            stopped > 30 && passed > 30 && missed > 10,
+            "stopped {stopped}, passed {passed}, missed {missed}"
+        );
+        eprintln!(
+            "trial {trial}: {channels} channels, opacity max error {:.2e}",
+            opacity.max_abs_error
+        );
+    }
+}
+
+#[test]
+fn raymarch_of_a_uniform_slab_matches_the_closed_form() {
+    // Constant raw density d: alpha per step is 1 - exp(-softplus(d + shift) * step / voxel);
+    // a ray through length L of it keeps T = exp(-softplus(d + shift) * L / voxel).
+    let ctx = common::gpu();
+    let params = GridParams::covering(Vec3::ZERO, Vec3::splat(0.1), 0.01);
+    let density = DenseGrid::filled(params, 1, -3.0);
+    let settings = MarchSettings {
+        t_stop: 0.0,
+        ..MarchSettings::for_voxel(0.01)
+    };
+    let rays = [GpuRay::new(Vec3::new(0.05, 0.05, -1.0), Vec3::Z)];
+    let out = RayMarcher::new(&ctx)
+        .unwrap()
+        .march(&ctx, &density, None, &rays, &settings)
+        .unwrap();
+    let sigma = ingrid::field::ray::softplus(-3.0 + settings.shift);
+    let expected = (-sigma * 0.1 / 0.01).exp();
+    let r = out.results[0];
+    assert_eq!(r.samples, 20);
+    assert!(
+        (r.transmittance - expected).abs() < 1e-4,
+        "{} vs {expected}",
+        r.transmittance
+    );
+    assert!((r.opacity + r.transmittance - 1.0).abs() < 1e-5);
+}
+
+#[test]
+fn splat_matches_cpu_twin_with_native_and_compare_exchange_atomics() {
+    let ctx = common::gpu();
+    let mut rng = Rng::new(7);
+    let params = GridParams::covering(Vec3::ZERO, Vec3::new(0.04, 0.03, 0.02), 0.005);
+    // Many points on few voxels: heavy contention on every atomic.
+    let points: Vec<SplatPoint> = (0..20_000)
+        .map(|_| SplatPoint {
+            position: (Vec3::new(rng.f32(), rng.f32(), rng.f32()) * Vec3::new(0.045, 0.035, 0.025)
+                - 0.0025)
+                .to_array(),
+            value: rng.range(-1.0, 1.0),
+        })
+        .collect();
+    let cpu = splat_cpu(&params, &points);
+    let mut modes = vec![FloatAtomics::CompareExchange];
+    if ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
+        modes.push(FloatAtomics::Native);
+    } else {
+        eprintln!("adapter lacks SHADER_FLOAT32_ATOMIC: only the compare-exchange path runs here");
+    }
+    for mode in modes {
+        let splatter = Splatter::new(&ctx, mode).unwrap();
+        assert_eq!(splatter.float_atomics(), mode);
+        let gpu = splatter.splat(&ctx, &params, &points).unwrap();
+        // Summation order differs (atomics): a few ulps per add over ~300 adds per voxel.
+        compare(
+            &format!("splat {mode:?}"),
+            &gpu,
+            &cpu,
+            Tolerance {
+                abs: 1e-3,
+                rel: 1e-4,
+            },
+        )
+        .unwrap();
+        let total: f32 = gpu.iter().sum();
+        let expected: f32 = points.iter().map(|p| p.value).sum();
+        assert!(
+            (total - expected).abs() < 1e-2,
+            "mass {total} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn poisoned_outputs_are_caught() {
+    // A zero-ray job leaves its (poisoned) output untouched; reading it back must show poison.
+    let ctx = common::gpu();
+    let out = ingrid::gpu::buffers::output(&ctx, "probe", 64).unwrap();
+    let words: Vec<u32> = ingrid::gpu::buffers::read_back(&ctx, &out, 16).unwrap();
+    assert!(
+        compare_exact("probe", &words, &[0; 16])
+            .unwrap_err()
+            .contains("poison")
+    );
+}
