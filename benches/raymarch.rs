@@ -1,1 +1,23 @@
-fn main() {}
+//! `cargo bench --bench raymarch`: ray marcher samples/s on the GPU and its CPU twin, and the
+//! ground-truth renderer's rays/s. Rows print as Markdown for BENCHMARKS.md.
+
+use std::path::Path;
+
+fn main() {
+    let ctx = ingrid::gpu::GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
+    println!("| benchmark | device | work | median | throughput |\n|---|---|---|---|---|");
+    let rows = ingrid::bench::raymarch(&ctx, 256, 4, 5).unwrap_or_else(|e| panic!("{e}"));
+    for row in &rows {
+        println!("{}", row.markdown());
+    }
+    println!(
+        "GPU / CPU-twin speed ratio: {:.2}",
+        rows[0].per_second / rows[1].per_second
+    );
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes");
+    for scene in ["stacked_cups", "ycb_clutter"] {
+        let row = ingrid::bench::render(&scenes.join(format!("{scene}.json")), 256, 10, 3)
+            .unwrap_or_else(|e| panic!("{e}"));
+        println!("{}", row.markdown());
+    }
+}

@@ -2,6 +2,7 @@
 //!
 //! The data flow, stage by stage, is in ARCHITECTURE.md.
 
+pub mod bench;
 pub mod data;
 pub mod field;
 pub mod gpu;

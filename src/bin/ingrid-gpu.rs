@@ -30,37 +30,22 @@ enum Command {
         json: bool,
     },
     /// Render a scene file into a dataset folder (train and eval rigs, masks, normals, depth).
-    Render {
-        #[arg(long)]
-        scene: PathBuf,
-        #[arg(long)]
-        out: PathBuf,
-        /// Image width and height in pixels.
+    Render(RenderArgs),
+    /// Time the ray marcher (GPU and CPU twin) and the ground-truth renderer.
+    Bench {
+        /// Image size of the camera rays marched.
         #[arg(long, default_value_t = 256)]
         size: u32,
-        /// Training views on the 45-degree circle.
-        #[arg(long, default_value_t = 50)]
-        views: u32,
-        /// Evaluation views at 30, 45 and 60 degrees elevation.
-        #[arg(long, default_value_t = 33)]
-        eval_views: u32,
-        /// Mask noise level: 0 exact, 1 strong SAM-like noise.
-        #[arg(long, default_value_t = 0.5)]
-        mask_noise: f32,
-        /// Angular noise on normals, degrees (standard deviation).
-        #[arg(long, default_value_t = 0.0)]
-        normal_noise_deg: f32,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Horizontal field of view, degrees [default: 50].
+        /// Views of rays marched per dispatch.
+        #[arg(long, default_value_t = 4)]
+        views: usize,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Scene for the renderer benchmark.
+        #[arg(long, default_value = "assets/scenes/ycb_clutter.json")]
+        scene: PathBuf,
         #[arg(long)]
-        fov_deg: Option<f32>,
-        /// Camera distance from the workspace centre, metres [default: 0.6].
-        #[arg(long)]
-        radius: Option<f32>,
-        /// Replace an existing, non-empty output folder.
-        #[arg(long)]
-        overwrite: bool,
+        json: bool,
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
@@ -78,6 +63,40 @@ enum Command {
     },
 }
 
+#[derive(clap::Args)]
+struct RenderArgs {
+    #[arg(long)]
+    scene: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 256)]
+    size: u32,
+    /// Training views on the 45-degree circle.
+    #[arg(long, default_value_t = 50)]
+    views: u32,
+    /// Evaluation views at 30, 45 and 60 degrees elevation.
+    #[arg(long, default_value_t = 33)]
+    eval_views: u32,
+    /// Mask noise level: 0 exact, 1 strong SAM-like noise.
+    #[arg(long, default_value_t = 0.5)]
+    mask_noise: f32,
+    /// Angular noise on normals, degrees (standard deviation).
+    #[arg(long, default_value_t = 0.0)]
+    normal_noise_deg: f32,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Horizontal field of view, degrees [default: 50].
+    #[arg(long)]
+    fov_deg: Option<f32>,
+    /// Camera distance from the workspace centre, metres [default: 0.6].
+    #[arg(long)]
+    radius: Option<f32>,
+    /// Replace an existing, non-empty output folder.
+    #[arg(long)]
+    overwrite: bool,
+}
+
 fn main() {
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
@@ -88,60 +107,29 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { json } => info(json),
-        Command::Render {
-            scene,
-            out,
+        Command::Render(args) => render(args),
+        Command::Bench {
             size,
             views,
-            eval_views,
-            mask_noise,
-            normal_noise_deg,
-            seed,
-            fov_deg,
-            radius,
-            overwrite,
+            repeats,
+            scene,
+            json,
         } => {
-            if size < 8 || size > 4096 {
-                bail!("--size must be between 8 and 4096, got {size}");
+            let ctx = GpuContext::new()?;
+            let mut rows = ingrid::bench::raymarch(&ctx, size, views, repeats)?;
+            rows.push(ingrid::bench::render(&scene, size, 10, repeats.min(3))?);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                println!(
+                    "| benchmark | device | work | median | throughput |\n|---|---|---|---|---|"
+                );
+                rows.iter().for_each(|r| println!("{}", r.markdown()));
+                println!(
+                    "GPU / CPU-twin ratio (ray marcher): {:.2}",
+                    rows[0].per_second / rows[1].per_second
+                );
             }
-            if views == 0 {
-                bail!("--views must be at least 1");
-            }
-            if !(mask_noise.is_finite() && mask_noise >= 0.0)
-                || !(normal_noise_deg.is_finite() && normal_noise_deg >= 0.0)
-            {
-                bail!("--mask-noise and --normal-noise-deg must be finite and >= 0");
-            }
-            let scene = Scene::load(&scene)?;
-            let mut settings = SynthSettings::for_scene(&scene);
-            settings.rig.size = size;
-            settings.rig.train_views = views;
-            settings.rig.eval_views = eval_views;
-            settings.rig.fov_deg = fov_deg.unwrap_or(settings.rig.fov_deg);
-            settings.rig.radius = radius.unwrap_or(settings.rig.radius);
-            if !(settings.rig.fov_deg > 1.0 && settings.rig.fov_deg < 170.0)
-                || !(settings.rig.radius.is_finite() && settings.rig.radius > 0.0)
-            {
-                bail!("--fov-deg must lie in (1, 170) and --radius must be positive");
-            }
-            settings.mask_noise = MaskNoise { level: mask_noise };
-            settings.normal_noise_deg = normal_noise_deg;
-            settings.seed = seed;
-            let start = std::time::Instant::now();
-            let progress = |done: usize, total: usize| {
-                if done % 10 == 0 || done == total {
-                    eprintln!("rendered {done}/{total} views");
-                }
-            };
-            let report = render_dataset(&scene, &settings, &out, overwrite, &progress)?;
-            let secs = start.elapsed().as_secs_f64();
-            println!(
-                "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
-                report.dir.display(),
-                report.train,
-                report.eval,
-                report.rays as f64 / secs / 1e6
-            );
             Ok(())
         }
         Command::CheckData { dir, json } => {
@@ -188,6 +176,60 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn settings_for(scene: &Scene, args: &RenderArgs) -> Result<SynthSettings> {
+    let non_negative = |v: f32| v.is_finite() && v >= 0.0;
+    if !(8..=4096).contains(&args.size) {
+        bail!("--size must be between 8 and 4096, got {}", args.size);
+    }
+    if args.views == 0 {
+        bail!("--views must be at least 1");
+    }
+    if !non_negative(args.mask_noise) || !non_negative(args.normal_noise_deg) {
+        bail!("--mask-noise and --normal-noise-deg must be finite and >= 0");
+    }
+    let mut settings = SynthSettings::for_scene(scene);
+    let rig = &mut settings.rig;
+    rig.size = args.size;
+    rig.train_views = args.views;
+    rig.eval_views = args.eval_views;
+    rig.fov_deg = args.fov_deg.unwrap_or(rig.fov_deg);
+    rig.radius = args.radius.unwrap_or(rig.radius);
+    if !(rig.fov_deg > 1.0 && rig.fov_deg < 170.0) {
+        bail!("--fov-deg must lie in (1, 170), got {}", rig.fov_deg);
+    }
+    if !(rig.radius.is_finite() && rig.radius > 0.0) {
+        bail!("--radius must be positive, got {}", rig.radius);
+    }
+    settings.mask_noise = MaskNoise {
+        level: args.mask_noise,
+    };
+    settings.normal_noise_deg = args.normal_noise_deg;
+    settings.seed = args.seed;
+    Ok(settings)
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    let scene = Scene::load(&args.scene)?;
+    let settings = settings_for(&scene, &args)?;
+    let start = std::time::Instant::now();
+    let progress = |done: usize, total: usize| {
+        if done.is_multiple_of(10) || done == total {
+            eprintln!("rendered {done}/{total} views");
+        }
+    };
+    let report = render_dataset(&scene, &settings, &args.out, args.overwrite, &progress)?;
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
+        report.dir.display(),
+        report.train,
+        report.eval,
+        report.rays as f64 / secs / 1e6,
+        size = args.size
+    );
+    Ok(())
 }
 
 fn info(json: bool) -> Result<()> {

@@ -289,3 +289,38 @@ pub fn rigid_pose(rows: &[[f32; 4]; 4]) -> Result<Mat4, String> {
 pub fn pose_rows(m: &Mat4) -> [[f32; 4]; 4] {
     m.transpose().to_cols_array_2d()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const IDENTITY: [[f32; 4]; 4] = [
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ];
+
+    #[test]
+    fn rigid_pose_refuses_non_finite_scaled_and_mirrored_matrices() {
+        assert!(rigid_pose(&IDENTITY).is_ok());
+        let mut m = IDENTITY;
+        m[1][3] = f32::NAN;
+        assert!(rigid_pose(&m).unwrap_err().contains("non-finite"));
+        let mut m = IDENTITY;
+        m[2][2] = 1.01;
+        assert!(rigid_pose(&m).unwrap_err().contains("orthonormal"));
+        let mut m = IDENTITY;
+        m[0][0] = -1.0;
+        assert!(rigid_pose(&m).unwrap_err().contains("det"));
+    }
+
+    #[test]
+    fn pose_rows_round_trip_in_nerfstudio_layout() {
+        let mut rows = IDENTITY;
+        rows[0][3] = 0.25; // translation x sits in the last column of the first row
+        let m = rigid_pose(&rows).unwrap();
+        assert_eq!(m.w_axis.x, 0.25);
+        assert_eq!(pose_rows(&m), rows);
+    }
+}

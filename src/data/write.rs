@@ -8,6 +8,7 @@ use image::{ImageBuffer, Luma, Rgb};
 
 use super::{DataError, TransformsJson};
 
+#[derive(Debug)]
 pub struct DatasetWriter {
     target: PathBuf,
     staging: tempfile::TempDir,

@@ -17,9 +17,11 @@ pub struct GridParams {
 const _: () = assert!(std::mem::size_of::<GridParams>() == 32);
 
 impl GridParams {
-    /// A grid whose voxel centres span `[min, max]` at `voxel_size` (the last voxel may overhang).
+    /// A grid whose voxel centres span `[min, max]` at `voxel_size` (the last voxel may overhang):
+    /// the default workspace at 5 mm has 100 x 120 x 60 cells, 101 x 121 x 61 voxel centres.
     pub fn covering(min: Vec3, max: Vec3, voxel_size: f32) -> Self {
-        let n = ((max - min) / voxel_size).ceil().as_uvec3() + UVec3::ONE;
+        // Round-off must not add a cell: 0.6 / 0.005 is 120.00001 in f32.
+        let n = ((max - min) / voxel_size - 1e-3).ceil().as_uvec3() + UVec3::ONE;
         Self {
             origin: min.to_array(),
             voxel_size,
@@ -96,6 +98,13 @@ impl DenseGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn default_workspace_at_5mm_has_the_documented_size() {
+        let g = GridParams::covering(Vec3::new(-0.25, -0.3, 0.0), Vec3::new(0.25, 0.3, 0.3), 0.005);
+        assert_eq!(g.dims, [101, 121, 61]);
+        assert!((g.max() - Vec3::new(0.25, 0.3, 0.3)).abs().max_element() < 1e-5);
+    }
 
     #[test]
     fn trilinear_reproduces_a_linear_field() {

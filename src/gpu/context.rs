@@ -75,33 +75,7 @@ impl GpuContext {
     pub async fn new_async() -> Result<Self, GpuError> {
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
-        let adapter = match wgpu::util::initialize_adapter_from_env(&instance, None).await {
-            Ok(adapter) => adapter,
-            Err(_) => {
-                let requested = std::env::var("WGPU_ADAPTER_NAME").ok();
-                let adapter = instance
-                    .request_adapter(&wgpu::RequestAdapterOptions {
-                        power_preference: wgpu::PowerPreference::HighPerformance,
-                        force_fallback_adapter: false,
-                        compatible_surface: None,
-                        ..Default::default()
-                    })
-                    .await;
-                match (adapter, requested) {
-                    (Ok(adapter), None) => adapter,
-                    (Ok(_), Some(name)) => {
-                        return Err(GpuError::NoAdapter {
-                            detail: format!(" whose name contains WGPU_ADAPTER_NAME=`{name}`"),
-                        });
-                    }
-                    (Err(e), _) => {
-                        return Err(GpuError::NoAdapter {
-                            detail: format!(" ({e})"),
-                        });
-                    }
-                }
-            }
-        };
+        let adapter = pick_adapter(&instance).await?;
         let info = adapter.get_info();
         let features = adapter.features() & WANTED_FEATURES;
         let limits = adapter.limits();
@@ -170,4 +144,35 @@ impl GpuContext {
                 message: e.to_string(),
             })
     }
+}
+
+/// `WGPU_ADAPTER_NAME` (a case-insensitive substring) picks among all adapters of the enabled
+/// backends (`WGPU_BACKEND`); otherwise the high-performance adapter. Never panics.
+async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter, GpuError> {
+    let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
+    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
+        let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+        return adapters
+            .into_iter()
+            .find(|a| {
+                a.get_info()
+                    .name
+                    .to_lowercase()
+                    .contains(&wanted.to_lowercase())
+            })
+            .ok_or_else(|| GpuError::NoAdapter {
+                detail: format!(
+                    " whose name contains WGPU_ADAPTER_NAME=`{wanted}` (found: {names:?})"
+                ),
+            });
+    }
+    instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| GpuError::NoAdapter {
+            detail: format!(" ({e})"),
+        })
 }

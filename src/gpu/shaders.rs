@@ -56,11 +56,12 @@ mod tests {
         assert!(
             expand("splat", &[NATIVE_F32_ATOMIC])
                 .unwrap()
-                .contains("atomic<f32>")
+                .contains("array<atomic<f32>>")
         );
         let portable = expand("splat", &[]).unwrap();
         assert!(
-            portable.contains("atomicCompareExchangeWeak") && !portable.contains("atomic<f32>")
+            portable.contains("atomicCompareExchangeWeak")
+                && !portable.contains("array<atomic<f32>>")
         );
     }
 

@@ -107,3 +107,46 @@ fn expand<'s>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shared(name: &str) -> Option<&'static str> {
+        match name {
+            "a" => Some("fn a() {}\n#import b\n"),
+            "b" => Some("fn b() {}\n"),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn imports_expand_once_and_ifdefs_select() {
+        let src = "#import a\n#import b\n#ifdef X\nx\n#else\nnot_x\n#endif\n#ifndef X\nno_x\n#endif\nend\n";
+        let plain = preprocess("k", src, &shared, &[]).unwrap();
+        assert_eq!(plain, "fn a() {}\nfn b() {}\nnot_x\nno_x\nend\n");
+        let with_x = preprocess("k", src, &shared, &["X"]).unwrap();
+        assert_eq!(with_x, "fn a() {}\nfn b() {}\nx\nend\n");
+    }
+
+    #[test]
+    fn nested_inactive_branches_stay_inactive() {
+        let src = "#ifdef X\n#ifdef Y\nxy\n#else\nx_not_y\n#endif\n#endif\n";
+        assert_eq!(preprocess("k", src, &shared, &["Y"]).unwrap(), "");
+        assert_eq!(preprocess("k", src, &shared, &["X"]).unwrap(), "x_not_y\n");
+    }
+
+    #[test]
+    fn errors_name_the_shader_and_line() {
+        let err = preprocess("k", "ok\n#import nope\n", &shared, &[]).unwrap_err();
+        assert_eq!((err.shader.as_str(), err.line), ("k", 2));
+        assert!(preprocess("k", "#ifdef X\n", &shared, &[]).is_err());
+        assert!(preprocess("k", "#endif\n", &shared, &[]).is_err());
+        assert!(
+            preprocess("k", "#define X 1\n", &shared, &[])
+                .unwrap_err()
+                .message
+                .contains("unknown directive")
+        );
+    }
+}

@@ -139,7 +139,7 @@ fn noisy_labels(keys: &[u32], w: usize, h: usize, noise: MaskNoise, rng: &mut Rn
         merge_adjacent(&mut comp, w, h, rng);
     }
     if rng.chance(noise.split_chance()) {
-        split_one(&mut comp, w, h, &mut count, rng);
+        split_one(&mut comp, w, &mut count, rng);
     }
     renumber(&comp, count, rng)
 }
@@ -263,10 +263,10 @@ fn merge_adjacent(comp: &mut [u32], w: usize, h: usize, rng: &mut Rng) {
 }
 
 /// Splits one random large region along a random line through its centroid.
-fn split_one(comp: &mut [u32], w: usize, h: usize, count: &mut u32, rng: &mut Rng) {
+fn split_one(comp: &mut [u32], w: usize, count: &mut u32, rng: &mut Rng) {
     let area = areas(comp, *count);
     let big: Vec<u32> = (1..=*count)
-        .filter(|&c| area[c as usize] >= (w * h) / 100)
+        .filter(|&c| area[c as usize] >= comp.len() / 100)
         .collect();
     if big.is_empty() {
         return;
@@ -287,7 +287,6 @@ fn split_one(comp: &mut [u32], w: usize, h: usize, count: &mut u32, rng: &mut Rn
             *c = *count;
         }
     }
-    let _ = h;
 }
 
 /// Renumbers the surviving regions 1..=K in a random order, as SAM's mask order is arbitrary.

@@ -205,7 +205,7 @@ impl Scene {
                 source,
             })?;
             let mut part_names = vec!["body".to_string()];
-            if mesh.part.iter().any(|&p| p == 1) {
+            if mesh.part.contains(&1) {
                 part_names.push("handle".into());
             }
             for part in &spec.parts {

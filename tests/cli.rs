@@ -1,0 +1,150 @@
+//! The `ingrid-gpu` command line, as a user runs it.
+
+mod common;
+
+use std::process::{Command, Output};
+
+fn ingrid(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+        .args(args)
+        .output()
+        .expect("run ingrid-gpu")
+}
+
+fn text(out: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+#[test]
+fn info_json_names_the_adapter() {
+    let out = ingrid(&["info", "--json"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "name",
+        "backend",
+        "device_type",
+        "float_atomics",
+        "max_storage_buffer_binding_size",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key} in {v}");
+    }
+    let out = ingrid(&["info"]);
+    assert!(out.status.success() && text(&out).contains("adapter:"));
+}
+
+#[test]
+fn no_matching_adapter_says_how_to_install_one() {
+    let out = Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+        .args(["info"])
+        .env("WGPU_ADAPTER_NAME", "no-such-gpu-anywhere")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let msg = text(&out);
+    assert!(
+        msg.contains("no GPU adapter") && msg.contains("mesa-vulkan-drivers"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn render_then_check_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("cups");
+    let scene = common::scene_path("stacked_cups");
+    let args = [
+        "render",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--size",
+        "64",
+        "--mask-noise",
+        "0.8",
+        "--normal-noise-deg",
+        "3",
+        "--seed",
+        "9",
+    ];
+    let out = ingrid(&args);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("50 train + 33 eval"), "{}", text(&out));
+
+    let again = ingrid(&args);
+    assert!(
+        !again.status.success() && text(&again).contains("--overwrite"),
+        "refuses to clobber"
+    );
+
+    let out = ingrid(&["check-data", out_dir.to_str().unwrap()]);
+    let msg = text(&out);
+    assert!(out.status.success(), "{msg}");
+    assert!(
+        msg.contains("50 train, 33 eval, 64 x 64")
+            && msg.contains("coarse")
+            && msg.contains("fine"),
+        "{msg}"
+    );
+
+    let out = ingrid(&["check-data", out_dir.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames_eval"], 33);
+
+    let sheet = tmp.path().join("sheet.png");
+    let out = ingrid(&[
+        "preview",
+        out_dir.to_str().unwrap(),
+        "--frame",
+        "2",
+        "--out",
+        sheet.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert_eq!(image::image_dimensions(&sheet).unwrap(), (5 * 64, 64));
+}
+
+#[test]
+fn bad_input_exits_non_zero_with_file_and_field_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("bad.json");
+    std::fs::write(&scene, r#"{"name": "bad", "objects": [{"id": 1, "name": "far", "mesh": {"cylinder": {"radius": 0.03, "height": 0.1}}, "position": [0.9, 0, 0], "color": [1, 1, 1]}]}"#).unwrap();
+    let out_dir = tmp.path().join("out");
+    let out = ingrid(&[
+        "render",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--size",
+        "32",
+    ]);
+    let msg = text(&out);
+    assert!(!out.status.success());
+    assert!(
+        msg.contains("bad.json") && msg.contains("objects[0].position"),
+        "{msg}"
+    );
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        1,
+        "only the scene file is there"
+    );
+
+    let out = ingrid(&["check-data", tmp.path().to_str().unwrap()]);
+    assert!(!out.status.success() && text(&out).contains("transforms.json"));
+
+    let out = ingrid(&[
+        "render",
+        "--scene",
+        "missing.json",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success() && text(&out).contains("missing.json"));
+}
