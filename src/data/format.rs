@@ -7,18 +7,9 @@ use serde::{Deserialize, Serialize};
 pub struct TransformsJson {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_model: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fl_x: Option<f32>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fl_y: Option<f32>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cx: Option<f32>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cy: Option<f32>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub w: Option<u32>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub h: Option<u32>,
+    /// Intrinsics shared by all frames.
+    #[serde(flatten)]
+    pub intrinsics: IntrinsicsJson,
     pub frames: Vec<FrameJson>,
     pub ingrid: IngridMeta,
 }
@@ -37,6 +28,14 @@ pub struct FrameJson {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instance_path: Option<String>,
     pub split: Split,
+    /// This frame's own intrinsics; each given key overrides the top level's.
+    #[serde(flatten)]
+    pub intrinsics: IntrinsicsJson,
+}
+
+/// Pinhole intrinsics as written: any key may be missing here and given elsewhere.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct IntrinsicsJson {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_x: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

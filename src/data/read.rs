@@ -9,6 +9,7 @@ use image::{ColorType, DynamicImage};
 
 use super::{DataError, GtObject, Split, TransformsJson};
 use crate::world::camera::{Camera, Intrinsics};
+use crate::world::scene::is_box;
 
 #[derive(Debug, Clone)]
 pub struct Frame {
@@ -65,7 +66,7 @@ impl Dataset {
 
         let ws_min = Vec3::from(meta.ingrid.workspace_min);
         let ws_max = Vec3::from(meta.ingrid.workspace_max);
-        if !(ws_min.is_finite() && ws_max.is_finite() && ws_min.cmplt(ws_max).all()) {
+        if !is_box(ws_min, ws_max) {
             return Err(bad(
                 "ingrid.workspace_min/workspace_max".into(),
                 "need finite min < max on every axis".into(),
@@ -95,14 +96,14 @@ impl Dataset {
                     )
                 })
             };
-            let fl_x = pick(f.fl_x, meta.fl_x, "fl_x")?;
+            let (own, top) = (&f.intrinsics, &meta.intrinsics);
             let intrinsics = Intrinsics {
-                fl_x,
-                fl_y: pick(f.fl_y.or(f.fl_x), meta.fl_y.or(meta.fl_x), "fl_y")?,
-                cx: pick(f.cx, meta.cx, "cx")?,
-                cy: pick(f.cy, meta.cy, "cy")?,
-                w: pick_u(f.w, meta.w, "w")?,
-                h: pick_u(f.h, meta.h, "h")?,
+                fl_x: pick(own.fl_x, top.fl_x, "fl_x")?,
+                fl_y: pick(own.fl_y.or(own.fl_x), top.fl_y.or(top.fl_x), "fl_y")?,
+                cx: pick(own.cx, top.cx, "cx")?,
+                cy: pick(own.cy, top.cy, "cy")?,
+                w: pick_u(own.w, top.w, "w")?,
+                h: pick_u(own.h, top.h, "h")?,
             };
             let world_from_camera =
                 rigid_pose(&f.transform_matrix).map_err(|m| bad(field("transform_matrix"), m))?;

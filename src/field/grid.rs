@@ -101,7 +101,11 @@ mod tests {
 
     #[test]
     fn default_workspace_at_5mm_has_the_documented_size() {
-        let g = GridParams::covering(Vec3::new(-0.25, -0.3, 0.0), Vec3::new(0.25, 0.3, 0.3), 0.005);
+        let g = GridParams::covering(
+            Vec3::new(-0.25, -0.3, 0.0),
+            Vec3::new(0.25, 0.3, 0.3),
+            0.005,
+        );
         assert_eq!(g.dims, [101, 121, 61]);
         assert!((g.max() - Vec3::new(0.25, 0.3, 0.3)).abs().max_element() < 1e-5);
     }

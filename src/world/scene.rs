@@ -166,7 +166,7 @@ impl Scene {
             Vec3::from(file.workspace_min),
             Vec3::from(file.workspace_max),
         );
-        if !(ws_min.is_finite() && ws_max.is_finite() && ws_min.cmplt(ws_max).all()) {
+        if !is_box(ws_min, ws_max) {
             return Err(invalid(
                 "workspace_min/workspace_max".into(),
                 "need finite min < max on every axis".into(),
@@ -314,6 +314,11 @@ impl Scene {
         }
         pairs
     }
+}
+
+/// True for a box with finite corners and min < max on every axis.
+pub fn is_box(min: Vec3, max: Vec3) -> bool {
+    min.is_finite() && max.is_finite() && min.cmplt(max).all()
 }
 
 /// Deterministic surface samples about `spacing` apart: each triangle gets a grid of

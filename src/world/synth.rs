@@ -10,6 +10,7 @@ use super::camera::RigSettings;
 use super::masks::{Groupings, MaskNoise, simulate_masks};
 use super::render::{Renderer, ViewRender};
 use super::scene::Scene;
+use crate::data::format::IntrinsicsJson;
 use crate::data::read::pose_rows;
 use crate::data::{
     DataError, DatasetWriter, FrameJson, GtObject, IngridMeta, MaskPaths, Split, TransformsJson,
@@ -117,24 +118,21 @@ pub fn render_dataset(
             depth_file_path: Some(rel("depth")),
             instance_path: Some(rel("instances")),
             split: *split,
-            fl_x: None,
-            fl_y: None,
-            cx: None,
-            cy: None,
-            w: None,
-            h: None,
+            intrinsics: IntrinsicsJson::default(),
         });
         progress(k + 1, views.len());
     }
     let k = views[0].1.intrinsics;
     let transforms = TransformsJson {
         camera_model: Some("PINHOLE".into()),
-        fl_x: Some(k.fl_x),
-        fl_y: Some(k.fl_y),
-        cx: Some(k.cx),
-        cy: Some(k.cy),
-        w: Some(k.w),
-        h: Some(k.h),
+        intrinsics: IntrinsicsJson {
+            fl_x: Some(k.fl_x),
+            fl_y: Some(k.fl_y),
+            cx: Some(k.cx),
+            cy: Some(k.cy),
+            w: Some(k.w),
+            h: Some(k.h),
+        },
         frames,
         ingrid: IngridMeta {
             workspace_min: scene.file.workspace_min,
