@@ -1,6 +1,7 @@
 // Ray marcher over a dense density grid: trilinear density, DVGO alpha, front-to-back
 // compositing into opacity, expected depth, final transmittance and optional value channels,
 // with early termination. One invocation per ray. CPU twin: field::raymarch::raymarch_cpu.
+#import dispatch
 #import grid
 #import ray
 

@@ -18,11 +18,6 @@ fn clip_to_box(origin: vec3<f32>, dir: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) 
     return vec2<f32>(max(max(near.x, near.y), near.z), min(min(far.x, far.y), far.z));
 }
 
-// The flat invocation index of a 1D dispatch folded into 2D (see gpu::kernel::dispatch_1d).
-fn flat_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
-    return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
-}
-
 // DVGO's post-activation density: softplus(raw + shift). Same formula in Rust (no log1p).
 fn softplus(x: f32) -> f32 {
     if (x > 20.0) {

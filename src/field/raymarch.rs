@@ -218,6 +218,7 @@ impl RayMarcher {
         let ray_values = buffers::output(ctx, "ray values", (rays.len() * channels) as u64 * 4)?;
         let bind_group = self.kernel.bind(
             ctx,
+            0,
             &[
                 &params,
                 &density_buf,
@@ -243,7 +244,7 @@ impl RayMarcher {
         timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         self.kernel
-            .dispatch_1d(encoder, &job.bind_group, job.n_rays, timestamps);
+            .dispatch_1d(encoder, &[&job.bind_group], job.n_rays, timestamps);
     }
 
     pub fn read(&self, ctx: &GpuContext, job: &MarchJob) -> Result<MarchOutput, FieldError> {

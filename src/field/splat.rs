@@ -71,10 +71,11 @@ impl Splatter {
         let params = buffers::uniform(ctx, "splat params", &params);
         let points_buf = buffers::upload(ctx, "splat points", points)?;
         let out = buffers::zeroed(ctx, "splat grid", grid.voxel_count() as u64 * 4)?;
-        let bind_group = self.kernel.bind(ctx, &[&params, &points_buf, &out]);
+        let inputs = self.kernel.bind(ctx, 0, &[&params, &points_buf]);
+        let grads = self.kernel.bind(ctx, 1, &[&out]);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.kernel
-            .dispatch_1d(&mut encoder, &bind_group, n_points, None);
+            .dispatch_1d(&mut encoder, &[&inputs, &grads], n_points, None);
         ctx.queue.submit([encoder.finish()]);
         Ok(buffers::read_back(ctx, &out, grid.voxel_count())?)
     }

@@ -67,8 +67,9 @@ impl Kernel {
         })
     }
 
-    /// A bind group for group 0 from buffers in binding order.
-    pub fn bind(&self, ctx: &GpuContext, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+    /// A bind group for `group` from buffers in binding order (group 1 is the gradient buffer
+    /// of kernels that import shared/grad_atomics.wgsl).
+    pub fn bind(&self, ctx: &GpuContext, group: u32, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
         let entries: Vec<_> = buffers
             .iter()
             .enumerate()
@@ -79,16 +80,16 @@ impl Kernel {
             .collect();
         ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(self.name),
-            layout: &self.pipeline.get_bind_group_layout(0),
+            layout: &self.pipeline.get_bind_group_layout(group),
             entries: &entries,
         })
     }
 
-    /// Records one dispatch over `n` invocations, optionally timed.
+    /// Records one dispatch over `n` invocations with bind groups 0, 1, ... , optionally timed.
     pub fn dispatch_1d(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        bind_group: &wgpu::BindGroup,
+        bind_groups: &[&wgpu::BindGroup],
         n: u32,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
@@ -97,7 +98,9 @@ impl Kernel {
             timestamp_writes,
         });
         pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, bind_group, &[]);
+        for (i, group) in bind_groups.iter().enumerate() {
+            pass.set_bind_group(i as u32, *group, &[]);
+        }
         let (x, y) = workgroups_1d(n);
         pass.dispatch_workgroups(x, y, 1);
     }

@@ -1,0 +1,4 @@
+// The flat invocation index of a 1D dispatch folded into 2D (see gpu::kernel::workgroups_1d).
+fn flat_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+}
