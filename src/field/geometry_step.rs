@@ -1,0 +1,347 @@
+//! One geometry training step: owns shaders/geometry_step.wgsl; `geometry_step_cpu` is its twin.
+//! Forward march, per-ray losses (mask, normal, background) and the backward replay, fused per
+//! ray; see the shader's header for the exact losses.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+use super::FieldError;
+use super::grid::GridParams;
+use super::ray::{clip_to_box, softplus};
+use super::raymarch::MarchSettings;
+use crate::gpu::kernel::Kernel;
+use crate::gpu::{FloatAtomics, GpuContext, buffers};
+
+/// Density and normal grids in one buffer. Keep in sync with shaders/geometry_step.wgsl:
+/// `values[0..V)` raw density, `values[V + 3 v + j]` raw normal channel j of voxel v.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeometryField {
+    pub grid: GridParams,
+    pub values: Vec<f32>,
+}
+
+impl GeometryField {
+    pub const CHANNELS: usize = 4;
+
+    /// Uniform raw density `density`, normals at sigmoid(0) (i.e. the zero vector decoded).
+    pub fn new(grid: GridParams, density: f32) -> Self {
+        let v = grid.voxel_count();
+        let mut values = vec![0.0; v * Self::CHANNELS];
+        values[..v].fill(density);
+        Self { grid, values }
+    }
+
+    pub fn density(&self) -> &[f32] {
+        &self.values[..self.grid.voxel_count()]
+    }
+}
+
+/// Loss weights before normalisation by ray counts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeometryWeights {
+    pub mask: f32,
+    pub normal: f32,
+    pub background: f32,
+}
+
+impl Default for GeometryWeights {
+    fn default() -> Self {
+        Self {
+            mask: 1.0,
+            normal: 0.1,
+            background: 0.01,
+        }
+    }
+}
+
+/// Keep in sync with `TrainRay` in shaders/geometry_step.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct TrainRay {
+    pub origin: [f32; 3],
+    pub t_min: f32,
+    pub dir: [f32; 3],
+    pub t_max: f32,
+    /// Observed normal in the world frame, unit; zero where unknown.
+    pub normal: [f32; 3],
+    /// 1 where some mask level labels the pixel, 0 for background.
+    pub labelled: f32,
+}
+const _: () = assert!(std::mem::size_of::<TrainRay>() == 48);
+
+/// Keep in sync with `RayLoss` in shaders/geometry_step.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+pub struct RayLoss {
+    pub mask: f32,
+    pub normal: f32,
+    pub background: f32,
+    pub opacity: f32,
+}
+const _: () = assert!(std::mem::size_of::<RayLoss>() == 16);
+
+/// Keep in sync with `GeometryParams` in shaders/geometry_step.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GeometryParams {
+    pub grid: GridParams,
+    pub n_rays: u32,
+    pub step: f32,
+    pub shift: f32,
+    pub t_stop: f32,
+    pub max_samples: u32,
+    pub w_mask: f32,
+    pub w_normal: f32,
+    pub w_background: f32,
+}
+const _: () = assert!(std::mem::size_of::<GeometryParams>() == 64);
+
+impl GeometryParams {
+    /// Weights become means: mask over all rays, normal over labelled rays with a normal,
+    /// background over unlabelled rays.
+    pub fn new(
+        grid: GridParams,
+        s: &MarchSettings,
+        w: &GeometryWeights,
+        rays: &[TrainRay],
+    ) -> Self {
+        let labelled = |r: &&TrainRay| r.labelled > 0.5;
+        let with_normal = rays
+            .iter()
+            .filter(labelled)
+            .filter(|r| Vec3::from(r.normal).length_squared() > 0.5)
+            .count();
+        let background = rays.len() - rays.iter().filter(labelled).count();
+        let per = |weight: f32, n: usize| if n == 0 { 0.0 } else { weight / n as f32 };
+        Self {
+            grid,
+            n_rays: rays.len() as u32,
+            step: s.step,
+            shift: s.shift,
+            t_stop: s.t_stop,
+            max_samples: s.max_samples,
+            w_mask: per(w.mask, rays.len()),
+            w_normal: per(w.normal, with_normal),
+            w_background: per(w.background, background),
+        }
+    }
+}
+
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+struct Sample {
+    raw: f32,
+    k: Vec3,
+    index: [usize; 8],
+    weight: [f32; 8],
+}
+
+fn sample_at(field: &GeometryField, p: Vec3) -> Sample {
+    let nv = field.grid.voxel_count();
+    let (index, weight) = field.grid.trilinear_corners(p);
+    let f = &field.values;
+    let mut s = Sample {
+        raw: 0.0,
+        k: Vec3::ZERO,
+        index,
+        weight,
+    };
+    for c in 0..8 {
+        let v = index[c];
+        s.raw += weight[c] * f[v];
+        s.k += weight[c] * Vec3::new(f[nv + 3 * v], f[nv + 3 * v + 1], f[nv + 3 * v + 2]);
+    }
+    s
+}
+
+/// CPU twin of one ray of the kernel: returns its losses and adds its gradient into `grads`.
+pub fn geometry_ray_cpu(
+    field: &GeometryField,
+    p: &GeometryParams,
+    ray: &TrainRay,
+    grads: &mut [f32],
+) -> RayLoss {
+    let g = &p.grid;
+    let (origin, dir, observed) = (
+        Vec3::from(ray.origin),
+        Vec3::from(ray.dir),
+        Vec3::from(ray.normal),
+    );
+    let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
+    let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
+    let interval = p.step / g.voxel_size;
+    let sigmoid3 = |k: Vec3| Vec3::new(sigmoid(k.x), sigmoid(k.y), sigmoid(k.z));
+
+    let (mut transmittance, mut opacity, mut normal, mut sigma_sum, mut n) =
+        (1.0f32, 0.0f32, Vec3::ZERO, 0.0f32, 0u32);
+    let mut t = t0 + 0.5 * p.step;
+    while t < t1 && n < p.max_samples {
+        let s = sample_at(field, origin + t * dir);
+        let sigma = softplus(s.raw + p.shift);
+        let alpha = 1.0 - (-sigma * interval).exp();
+        let w = transmittance * alpha;
+        opacity += w;
+        normal += w * (2.0 * sigmoid3(s.k) - 1.0);
+        sigma_sum += sigma;
+        transmittance *= 1.0 - alpha;
+        n += 1;
+        t += p.step;
+        if transmittance < p.t_stop {
+            break;
+        }
+    }
+
+    let labelled = ray.labelled > 0.5;
+    let err = opacity - ray.labelled;
+    let v_opacity = 2.0 * p.w_mask * err;
+    let (mut v_normal, mut normal_loss) = (Vec3::ZERO, 0.0);
+    if labelled && observed.dot(observed) > 0.5 {
+        let len = normal.length().max(1e-8);
+        let cos_n = normal.dot(observed) / len;
+        normal_loss = p.w_normal * (1.0 - cos_n);
+        v_normal = -p.w_normal * (observed / len - cos_n * normal / (len * len));
+    }
+    let v_sigma_background = if labelled { 0.0 } else { p.w_background };
+    let loss = RayLoss {
+        mask: p.w_mask * err * err,
+        normal: normal_loss,
+        background: v_sigma_background * sigma_sum,
+        opacity,
+    };
+
+    let nv = g.voxel_count();
+    let (mut transmittance, mut opacity_before, mut normal_before) = (1.0f32, 0.0f32, Vec3::ZERO);
+    let mut t = t0 + 0.5 * p.step;
+    for _ in 0..n {
+        let s = sample_at(field, origin + t * dir);
+        let sigma = softplus(s.raw + p.shift);
+        let alpha = 1.0 - (-sigma * interval).exp();
+        let w = transmittance * alpha;
+        let sg = sigmoid3(s.k);
+        let nrm = 2.0 * sg - 1.0;
+        opacity_before += w;
+        normal_before += w * nrm;
+        let t_next = transmittance * (1.0 - alpha);
+        let v_sigma = interval
+            * (v_opacity * (t_next - (opacity - opacity_before))
+                + v_normal.dot(t_next * nrm - (normal - normal_before)))
+            + v_sigma_background;
+        let v_raw = v_sigma * sigmoid(s.raw + p.shift);
+        let v_k = w * v_normal * 2.0 * sg * (Vec3::ONE - sg);
+        for c in 0..8 {
+            let (v, cw) = (s.index[c], s.weight[c]);
+            grads[v] += cw * v_raw;
+            for j in 0..3 {
+                grads[nv + 3 * v + j] += cw * v_k[j];
+            }
+        }
+        transmittance = t_next;
+        t += p.step;
+    }
+    loss
+}
+
+/// CPU twin of the kernel over a batch: per-ray losses and the summed gradient.
+pub fn geometry_step_cpu(
+    field: &GeometryField,
+    p: &GeometryParams,
+    rays: &[TrainRay],
+) -> (Vec<RayLoss>, Vec<f32>) {
+    use rayon::prelude::*;
+    let len = field.values.len();
+    let chunk = rays
+        .len()
+        .div_ceil(rayon::current_num_threads().max(1))
+        .max(1);
+    let parts: Vec<(Vec<RayLoss>, Vec<f32>)> = rays
+        .par_chunks(chunk)
+        .map(|rays| {
+            let mut grads = vec![0.0; len];
+            let losses = rays
+                .iter()
+                .map(|r| geometry_ray_cpu(field, p, r, &mut grads))
+                .collect();
+            (losses, grads)
+        })
+        .collect();
+    let mut losses = Vec::with_capacity(rays.len());
+    let mut grads = vec![0.0; len];
+    for (l, g) in parts {
+        losses.extend(l);
+        grads.iter_mut().zip(g).for_each(|(a, b)| *a += b);
+    }
+    (losses, grads)
+}
+
+/// Sum of all per-ray losses.
+pub fn total_loss(losses: &[RayLoss]) -> f64 {
+    losses
+        .iter()
+        .map(|l| (l.mask + l.normal + l.background) as f64)
+        .sum()
+}
+
+/// The GPU kernel.
+pub struct GeometryStep {
+    kernel: Kernel,
+}
+
+impl GeometryStep {
+    pub fn new(ctx: &GpuContext, float_atomics: FloatAtomics) -> Result<Self, FieldError> {
+        Ok(Self {
+            kernel: Kernel::with_atomics(ctx, "geometry_step", float_atomics)?,
+        })
+    }
+
+    /// Bind groups for persistent buffers: (params, field, rays, losses) and the gradients.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        params: &wgpu::Buffer,
+        field: &wgpu::Buffer,
+        rays: &wgpu::Buffer,
+        losses: &wgpu::Buffer,
+        grads: &wgpu::Buffer,
+    ) -> [wgpu::BindGroup; 2] {
+        [
+            self.kernel.bind(ctx, 0, &[params, field, rays, losses]),
+            self.kernel.bind(ctx, 1, &[grads]),
+        ]
+    }
+
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: &[wgpu::BindGroup; 2],
+        n_rays: u32,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        self.kernel
+            .dispatch_1d(encoder, &[&groups[0], &groups[1]], n_rays, timestamps);
+    }
+
+    /// Upload, run once, read back: per-ray losses and the gradient (for tests and tools).
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        field: &GeometryField,
+        p: &GeometryParams,
+        rays: &[TrainRay],
+    ) -> Result<(Vec<RayLoss>, Vec<f32>), FieldError> {
+        let params = buffers::uniform(ctx, "geometry params", p);
+        let field_buf = buffers::upload(ctx, "geometry field", &field.values)?;
+        let rays_buf = buffers::upload(ctx, "train rays", rays)?;
+        let losses = buffers::output(ctx, "ray losses", rays.len() as u64 * 16)?;
+        let grads = buffers::zeroed(ctx, "geometry grads", field.values.len() as u64 * 4)?;
+        let groups = self.bind(ctx, &params, &field_buf, &rays_buf, &losses, &grads);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        self.encode(&mut encoder, &groups, rays.len() as u32, None);
+        ctx.queue.submit([encoder.finish()]);
+        Ok((
+            buffers::read_back(ctx, &losses, rays.len())?,
+            buffers::read_back(ctx, &grads, field.values.len())?,
+        ))
+    }
+}

@@ -1,0 +1,168 @@
+//! The geometry training step: finite-difference check of its hand-written gradient (CPU twin),
+//! and the WGSL kernel against the twin on random inputs in both float-atomic modes.
+
+mod common;
+
+use glam::Vec3;
+use ingrid::field::GridParams;
+use ingrid::field::geometry_step::{
+    GeometryField, GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu,
+    total_loss,
+};
+use ingrid::field::raymarch::MarchSettings;
+use ingrid::gpu::FloatAtomics;
+use ingrid::gpu::harness::{Tolerance, compare, random_vec};
+use ingrid::rng::Rng;
+
+fn random_field(rng: &mut Rng, grid: GridParams) -> GeometryField {
+    let v = grid.voxel_count();
+    let mut field = GeometryField::new(grid, 0.0);
+    field.values[..v].copy_from_slice(&random_vec(rng, v, -2.0, 7.0));
+    field.values[v..].copy_from_slice(&random_vec(rng, 3 * v, -2.0, 2.0));
+    field
+}
+
+fn random_rays(rng: &mut Rng, grid: GridParams, n: usize) -> Vec<TrainRay> {
+    let centre = 0.5 * (grid.min() + grid.max());
+    let size = (grid.max() - grid.min()).length();
+    (0..n)
+        .map(|k| {
+            let dir = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+            let origin = centre - size * dir
+                + 0.2 * size * Vec3::new(rng.normal(), rng.normal(), rng.normal());
+            let labelled = k % 2 == 0;
+            let normal = match k % 4 {
+                0 => Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize(),
+                _ => Vec3::ZERO, // unknown normal, or a background ray
+            };
+            TrainRay {
+                origin: origin.to_array(),
+                t_min: 0.0,
+                dir: dir.to_array(),
+                t_max: f32::MAX,
+                normal: normal.to_array(),
+                labelled: if labelled { 1.0 } else { 0.0 },
+            }
+        })
+        .collect()
+}
+
+/// Checks the analytic gradient of one weighting of the losses against central differences.
+fn finite_difference_check(weights: GeometryWeights, seed: u64) {
+    let mut rng = Rng::new(seed);
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.05, 0.04, 0.03), 0.01);
+    let mut field = random_field(&mut rng, grid);
+    let rays = random_rays(&mut rng, grid, 12);
+    // No early termination: the loss is then smooth in every parameter.
+    let settings = MarchSettings {
+        t_stop: 0.0,
+        ..MarchSettings::for_voxel(grid.voxel_size)
+    };
+    let p = GeometryParams::new(grid, &settings, &weights, &rays);
+    let (_, grads) = geometry_step_cpu(&field, &p, &rays);
+
+    let nv = grid.voxel_count();
+    let mut checked = [0usize; 2];
+    let eps = 1e-2;
+    let mut order: Vec<usize> = (0..field.values.len()).collect();
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i as u32 + 1) as usize);
+    }
+    for &i in order.iter().filter(|&&i| grads[i].abs() > 1e-2).take(80) {
+        let keep = field.values[i];
+        field.values[i] = keep + eps;
+        let up = total_loss(&geometry_step_cpu(&field, &p, &rays).0);
+        field.values[i] = keep - eps;
+        let down = total_loss(&geometry_step_cpu(&field, &p, &rays).0);
+        field.values[i] = keep;
+        let fd = ((up - down) / (2.0 * eps as f64)) as f32;
+        let what = if i < nv { "density" } else { "normal" };
+        assert!(
+            (fd - grads[i]).abs() <= 1e-4 + 3e-3 * grads[i].abs(),
+            "{weights:?}: v_{what}[{i}]: analytic {} vs finite difference {fd}",
+            grads[i]
+        );
+        checked[(i >= nv) as usize] += 1;
+    }
+    assert!(
+        checked[0] >= 10,
+        "{weights:?}: checked {checked:?} density/normal entries"
+    );
+    if weights.normal > 0.0 {
+        assert!(
+            checked[1] >= 10,
+            "{weights:?}: checked {checked:?} density/normal entries"
+        );
+    }
+}
+
+#[test]
+fn gradient_of_each_loss_matches_finite_differences() {
+    // Weights of order one per ray, so that gradients stand well above the f32 noise of the
+    // finite differences (~3e-5 here); each term alone, then all together. Densities are high
+    // enough that transmittance falls along every ray, so each compositing term matters.
+    let only = |mask, normal, background| GeometryWeights {
+        mask,
+        normal,
+        background,
+    };
+    finite_difference_check(only(12.0, 0.0, 0.0), 11);
+    finite_difference_check(only(0.0, 3.0, 0.0), 12);
+    finite_difference_check(only(0.0, 0.0, 6.0), 13);
+    finite_difference_check(only(12.0, 3.0, 1.5), 14);
+}
+
+#[test]
+fn kernel_matches_cpu_twin_in_both_atomic_modes() {
+    let ctx = common::gpu();
+    let mut rng = Rng::new(3);
+    let grid = GridParams::covering(
+        Vec3::new(-0.05, -0.04, 0.0),
+        Vec3::new(0.05, 0.04, 0.06),
+        0.008,
+    );
+    let field = random_field(&mut rng, grid);
+    let rays = random_rays(&mut rng, grid, 2000);
+    let settings = MarchSettings::for_voxel(grid.voxel_size);
+    let p = GeometryParams::new(grid, &settings, &GeometryWeights::default(), &rays);
+    let (cpu_losses, cpu_grads) = geometry_step_cpu(&field, &p, &rays);
+    let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let flat = |l: &[ingrid::field::geometry_step::RayLoss]| -> Vec<f32> {
+        l.iter()
+            .flat_map(|r| [r.mask, r.normal, r.background, r.opacity])
+            .collect()
+    };
+    for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
+        if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
+            continue;
+        }
+        let (losses, grads) = GeometryStep::new(&ctx, mode)
+            .unwrap()
+            .run(&ctx, &field, &p, &rays)
+            .unwrap();
+        compare(
+            &format!("ray losses {mode:?}"),
+            &flat(&losses),
+            &flat(&cpu_losses),
+            Tolerance {
+                abs: 1e-6,
+                rel: 1e-3,
+            },
+        )
+        .unwrap();
+        compare(
+            &format!("gradient {mode:?}"),
+            &grads,
+            &cpu_grads,
+            Tolerance {
+                abs: 1e-4 * scale,
+                rel: 1e-3,
+            },
+        )
+        .unwrap();
+    }
+    assert!(
+        cpu_grads.iter().filter(|g| **g != 0.0).count() > grid.voxel_count(),
+        "rays reach most voxels"
+    );
+}
