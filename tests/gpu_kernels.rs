@@ -236,3 +236,40 @@ fn poisoned_outputs_are_caught() {
             .contains("poison")
     );
 }
+
+#[test]
+fn adam_matches_cpu_twin_over_steps_and_ranges() {
+    use ingrid::field::adam::{Adam, AdamParams, AdamSettings, adam_cpu};
+    use ingrid::gpu::buffers;
+    let ctx = common::gpu();
+    let adam = Adam::new(&ctx).unwrap();
+    let mut rng = Rng::new(5);
+    let n = 5000;
+    let mut values = random_vec(&mut rng, n, -1.0, 1.0);
+    let (mut m1, mut m2) = (vec![0.0; n], vec![0.0; n]);
+    let values_buf = buffers::upload(&ctx, "values", &values).unwrap();
+    let grads_buf = buffers::upload(&ctx, "grads", &vec![0.0f32; n]).unwrap();
+    let m1_buf = buffers::zeroed(&ctx, "m1", n as u64 * 4).unwrap();
+    let m2_buf = buffers::zeroed(&ctx, "m2", n as u64 * 4).unwrap();
+    // Two ranges with their own learning rates, as density and normal grids.
+    let ranges = [(0, 2000, AdamSettings { lr: 0.1, ..Default::default() }), (2000, 3000, AdamSettings { lr: 0.01, masked: false, ..Default::default() })];
+    for t in 1..=4 {
+        // A fifth of the gradients are exactly zero: masked Adam must skip them.
+        let grads: Vec<f32> = (0..n).map(|i| if (i + t) % 5 == 0 { 0.0 } else { rng.range(-2.0, 2.0) }).collect();
+        ctx.queue.write_buffer(&grads_buf, 0, bytemuck::cast_slice(&grads));
+        for (offset, count, settings) in &ranges {
+            let p = AdamParams::new(settings, t as u32, *offset, *count);
+            adam_cpu(&p, &mut values, &grads, &mut m1, &mut m2);
+            let params = buffers::uniform(&ctx, "adam params", &p);
+            let group = adam.bind(&ctx, [&params, &values_buf, &grads_buf, &m1_buf, &m2_buf]);
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            adam.encode(&mut encoder, &group, *count as u32, None);
+            ctx.queue.submit([encoder.finish()]);
+        }
+    }
+    let tol = Tolerance { abs: 1e-6, rel: 1e-5 };
+    compare("values", &buffers::read_back(&ctx, &values_buf, n).unwrap(), &values, tol).unwrap();
+    compare("m1", &buffers::read_back(&ctx, &m1_buf, n).unwrap(), &m1, tol).unwrap();
+    compare("m2", &buffers::read_back(&ctx, &m2_buf, n).unwrap(), &m2, tol).unwrap();
+    assert!(m2[5 * 100 - 1] > 0.0 && m1.iter().all(|m| m.is_finite()));
+}

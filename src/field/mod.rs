@@ -1,6 +1,7 @@
 //! Voxel fields and the kernels that render and train them.
 //! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
 
+pub mod adam;
 pub mod geometry_step;
 pub mod grid;
 pub mod ray;

@@ -1,0 +1,44 @@
+// Adam over a range of parameters, one invocation per parameter. Masked (DVGO's masked Adam):
+// a parameter whose gradient is exactly zero this step keeps its value and its moments, so
+// voxels no ray reached do not drift. CPU twin: field::adam::adam_cpu.
+#import dispatch
+
+// Keep in sync with field::adam::AdamParams (48 bytes).
+struct AdamParams {
+    offset: u32,         // first parameter of the range
+    count: u32,
+    masked: u32,         // 1: skip zero gradients
+    _pad0: u32,
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    bias1: f32,          // 1 - beta1^t
+    bias2: f32,          // 1 - beta2^t
+    _pad1: f32,
+    _pad2: f32,
+}
+
+@group(0) @binding(0) var<uniform> params: AdamParams;
+@group(0) @binding(1) var<storage, read_write> values: array<f32>;
+@group(0) @binding(2) var<storage, read> grads: array<f32>;
+@group(0) @binding(3) var<storage, read_write> m1: array<f32>;
+@group(0) @binding(4) var<storage, read_write> m2: array<f32>;
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let k = flat_index(gid, groups);
+    if (k >= params.count) {
+        return;
+    }
+    let i = params.offset + k;
+    let g = grads[i];
+    if (params.masked == 1u && g == 0.0) {
+        return;
+    }
+    let m = params.beta1 * m1[i] + (1.0 - params.beta1) * g;
+    let v = params.beta2 * m2[i] + (1.0 - params.beta2) * g * g;
+    m1[i] = m;
+    m2[i] = v;
+    values[i] -= params.lr * (m / params.bias1) / (sqrt(v / params.bias2) + params.eps);
+}

@@ -1,0 +1,104 @@
+//! Adam as a kernel: owns shaders/adam.wgsl; `adam_cpu` is its CPU twin.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::FieldError;
+use crate::gpu::kernel::Kernel;
+use crate::gpu::GpuContext;
+
+/// Optimiser hyperparameters for one parameter range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdamSettings {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    /// DVGO's masked Adam: parameters with a zero gradient are left alone.
+    pub masked: bool,
+}
+
+impl Default for AdamSettings {
+    /// DVGO / NFL: lr 0.1 on dense grids, betas (0.9, 0.99).
+    fn default() -> Self {
+        Self { lr: 0.1, beta1: 0.9, beta2: 0.99, eps: 1e-15, masked: true }
+    }
+}
+
+/// Keep in sync with `AdamParams` in shaders/adam.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct AdamParams {
+    pub offset: u32,
+    pub count: u32,
+    pub masked: u32,
+    pub _pad0: u32,
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    pub bias1: f32,
+    pub bias2: f32,
+    pub _pad1: [f32; 2],
+}
+const _: () = assert!(std::mem::size_of::<AdamParams>() == 48);
+
+impl AdamParams {
+    /// Step `t` (1-based) over parameters `offset..offset + count`.
+    pub fn new(s: &AdamSettings, t: u32, offset: usize, count: usize) -> Self {
+        Self {
+            offset: offset as u32,
+            count: count as u32,
+            masked: s.masked as u32,
+            _pad0: 0,
+            lr: s.lr,
+            beta1: s.beta1,
+            beta2: s.beta2,
+            eps: s.eps,
+            bias1: 1.0 - s.beta1.powi(t as i32),
+            bias2: 1.0 - s.beta2.powi(t as i32),
+            _pad1: [0.0; 2],
+        }
+    }
+}
+
+/// CPU twin of one Adam step.
+pub fn adam_cpu(p: &AdamParams, values: &mut [f32], grads: &[f32], m1: &mut [f32], m2: &mut [f32]) {
+    let range = p.offset as usize..(p.offset + p.count) as usize;
+    for i in range {
+        let g = grads[i];
+        if p.masked == 1 && g == 0.0 {
+            continue;
+        }
+        let m = p.beta1 * m1[i] + (1.0 - p.beta1) * g;
+        let v = p.beta2 * m2[i] + (1.0 - p.beta2) * g * g;
+        m1[i] = m;
+        m2[i] = v;
+        values[i] -= p.lr * (m / p.bias1) / ((v / p.bias2).sqrt() + p.eps);
+    }
+}
+
+/// The GPU optimiser step over persistent buffers.
+pub struct Adam {
+    kernel: Kernel,
+}
+
+impl Adam {
+    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
+        Ok(Self { kernel: Kernel::new(ctx, "adam")? })
+    }
+
+    /// Bind group over (params, values, grads, first moments, second moments).
+    pub fn bind(&self, ctx: &GpuContext, buffers: [&wgpu::Buffer; 5]) -> wgpu::BindGroup {
+        self.kernel.bind(ctx, 0, &buffers)
+    }
+
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        group: &wgpu::BindGroup,
+        count: u32,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        self.kernel.dispatch_1d(encoder, &[group], count, timestamps);
+    }
+}
