@@ -252,11 +252,38 @@ fn adam_matches_cpu_twin_over_steps_and_ranges() {
     let m1_buf = buffers::zeroed(&ctx, "m1", n as u64 * 4).unwrap();
     let m2_buf = buffers::zeroed(&ctx, "m2", n as u64 * 4).unwrap();
     // Two ranges with their own learning rates, as density and normal grids.
-    let ranges = [(0, 2000, AdamSettings { lr: 0.1, ..Default::default() }), (2000, 3000, AdamSettings { lr: 0.01, masked: false, ..Default::default() })];
+    let ranges = [
+        (
+            0,
+            2000,
+            AdamSettings {
+                lr: 0.1,
+                ..Default::default()
+            },
+        ),
+        (
+            2000,
+            3000,
+            AdamSettings {
+                lr: 0.01,
+                masked: false,
+                ..Default::default()
+            },
+        ),
+    ];
     for t in 1..=4 {
         // A fifth of the gradients are exactly zero: masked Adam must skip them.
-        let grads: Vec<f32> = (0..n).map(|i| if (i + t) % 5 == 0 { 0.0 } else { rng.range(-2.0, 2.0) }).collect();
-        ctx.queue.write_buffer(&grads_buf, 0, bytemuck::cast_slice(&grads));
+        let grads: Vec<f32> = (0..n)
+            .map(|i| {
+                if (i + t) % 5 == 0 {
+                    0.0
+                } else {
+                    rng.range(-2.0, 2.0)
+                }
+            })
+            .collect();
+        ctx.queue
+            .write_buffer(&grads_buf, 0, bytemuck::cast_slice(&grads));
         for (offset, count, settings) in &ranges {
             let p = AdamParams::new(settings, t as u32, *offset, *count);
             adam_cpu(&p, &mut values, &grads, &mut m1, &mut m2);
@@ -267,9 +294,80 @@ fn adam_matches_cpu_twin_over_steps_and_ranges() {
             ctx.queue.submit([encoder.finish()]);
         }
     }
-    let tol = Tolerance { abs: 1e-6, rel: 1e-5 };
-    compare("values", &buffers::read_back(&ctx, &values_buf, n).unwrap(), &values, tol).unwrap();
-    compare("m1", &buffers::read_back(&ctx, &m1_buf, n).unwrap(), &m1, tol).unwrap();
-    compare("m2", &buffers::read_back(&ctx, &m2_buf, n).unwrap(), &m2, tol).unwrap();
+    let tol = Tolerance {
+        abs: 1e-6,
+        rel: 1e-5,
+    };
+    compare(
+        "values",
+        &buffers::read_back(&ctx, &values_buf, n).unwrap(),
+        &values,
+        tol,
+    )
+    .unwrap();
+    compare(
+        "m1",
+        &buffers::read_back(&ctx, &m1_buf, n).unwrap(),
+        &m1,
+        tol,
+    )
+    .unwrap();
+    compare(
+        "m2",
+        &buffers::read_back(&ctx, &m2_buf, n).unwrap(),
+        &m2,
+        tol,
+    )
+    .unwrap();
     assert!(m2[5 * 100 - 1] > 0.0 && m1.iter().all(|m| m.is_finite()));
+}
+
+#[test]
+fn total_variation_matches_cpu_twin() {
+    use ingrid::field::tv::{TotalVariation, TvParams, tv_grad_cpu};
+    use ingrid::gpu::buffers;
+    let ctx = common::gpu();
+    let mut rng = Rng::new(8);
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.1, 0.07, 0.05), 0.005);
+    let v = grid.voxel_count();
+    let values = random_vec(&mut rng, 4 * v, -3.0, 3.0);
+    let values_buf = buffers::upload(&ctx, "values", &values).unwrap();
+    let grads_buf = buffers::zeroed(&ctx, "grads", values.len() as u64 * 4).unwrap();
+    // Density (1 channel at 0) and normals (3 channels after it), as the field lays them out.
+    let ranges = [
+        TvParams::new(&grid, 0, 1, 1e-2),
+        TvParams::new(&grid, v, 3, 5e-3),
+    ];
+    let mut cpu = vec![0.0; values.len()];
+    ranges
+        .iter()
+        .for_each(|p| tv_grad_cpu(p, &values, &mut cpu));
+    for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
+        if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
+            continue;
+        }
+        let tv = TotalVariation::new(&ctx, mode).unwrap();
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        encoder.clear_buffer(&grads_buf, 0, None);
+        let params: Vec<_> = ranges
+            .iter()
+            .map(|p| buffers::uniform(&ctx, "tv params", p))
+            .collect();
+        for params in &params {
+            let groups = tv.bind(&ctx, params, &values_buf, &grads_buf);
+            tv.encode(&mut encoder, &groups, v as u32, None);
+        }
+        ctx.queue.submit([encoder.finish()]);
+        let gpu: Vec<f32> = buffers::read_back(&ctx, &grads_buf, values.len()).unwrap();
+        compare(
+            &format!("tv {mode:?}"),
+            &gpu,
+            &cpu,
+            Tolerance {
+                abs: 1e-9,
+                rel: 1e-4,
+            },
+        )
+        .unwrap();
+    }
 }

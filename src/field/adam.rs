@@ -3,8 +3,8 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::FieldError;
-use crate::gpu::kernel::Kernel;
 use crate::gpu::GpuContext;
+use crate::gpu::kernel::Kernel;
 
 /// Optimiser hyperparameters for one parameter range.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -20,7 +20,13 @@ pub struct AdamSettings {
 impl Default for AdamSettings {
     /// DVGO / NFL: lr 0.1 on dense grids, betas (0.9, 0.99).
     fn default() -> Self {
-        Self { lr: 0.1, beta1: 0.9, beta2: 0.99, eps: 1e-15, masked: true }
+        Self {
+            lr: 0.1,
+            beta1: 0.9,
+            beta2: 0.99,
+            eps: 1e-15,
+            masked: true,
+        }
     }
 }
 
@@ -84,7 +90,9 @@ pub struct Adam {
 
 impl Adam {
     pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
-        Ok(Self { kernel: Kernel::new(ctx, "adam")? })
+        Ok(Self {
+            kernel: Kernel::new(ctx, "adam")?,
+        })
     }
 
     /// Bind group over (params, values, grads, first moments, second moments).
@@ -99,6 +107,7 @@ impl Adam {
         count: u32,
         timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
-        self.kernel.dispatch_1d(encoder, &[group], count, timestamps);
+        self.kernel
+            .dispatch_1d(encoder, &[group], count, timestamps);
     }
 }

@@ -7,6 +7,7 @@ pub mod grid;
 pub mod ray;
 pub mod raymarch;
 pub mod splat;
+pub mod tv;
 
 pub use grid::{DenseGrid, GridParams};
 pub use ray::GpuRay;
