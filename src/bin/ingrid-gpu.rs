@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ingrid::data::{self, Dataset};
+use ingrid::field::fit::{self, FitSettings, TrainingRays};
+use ingrid::field::io::save_geometry;
 use ingrid::gpu::GpuContext;
 use ingrid::world::Scene;
 use ingrid::world::masks::MaskNoise;
@@ -46,6 +48,24 @@ enum Command {
         scene: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+    /// Fit the geometry fields (density, normals) to a dataset's training frames.
+    Fit {
+        #[arg(long)]
+        data: PathBuf,
+        /// Run folder: receives field.safetensors and fit.json.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        iters: Option<u32>,
+        /// Voxel size, metres [default: 0.005].
+        #[arg(long)]
+        voxel: Option<f32>,
+        /// Rays per training step [default: 8192].
+        #[arg(long)]
+        rays: Option<u32>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
@@ -131,6 +151,24 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             Ok(())
+        }
+        Command::Fit {
+            data,
+            out,
+            iters,
+            voxel,
+            rays,
+            seed,
+        } => {
+            let defaults = FitSettings::default();
+            let settings = FitSettings {
+                iters: iters.unwrap_or(defaults.iters),
+                voxel: voxel.unwrap_or(defaults.voxel),
+                rays_per_step: rays.unwrap_or(defaults.rays_per_step),
+                seed,
+                ..defaults
+            };
+            fit_command(&data, &out, settings)
         }
         Command::CheckData { dir, json } => {
             let summary = data::check::check(&dir)?;
@@ -228,6 +266,56 @@ fn render(args: RenderArgs) -> Result<()> {
         report.eval,
         report.rays as f64 / secs / 1e6,
         size = args.size
+    );
+    Ok(())
+}
+
+fn fit_command(
+    data_dir: &std::path::Path,
+    run: &std::path::Path,
+    settings: FitSettings,
+) -> Result<()> {
+    let ctx = GpuContext::new()?;
+    let data = Dataset::open(data_dir)?;
+    let load = std::time::Instant::now();
+    let rays = TrainingRays::from_dataset(&data)?;
+    eprintln!(
+        "{} training rays ({} labelled) loaded in {:.1} s; fitting on {}",
+        rays.rays.len(),
+        rays.labelled,
+        load.elapsed().as_secs_f64(),
+        ctx.summary.name
+    );
+    let mut progress = |step: u32, l: &ingrid::field::fit::StepLosses, rate: f64| {
+        eprintln!(
+            "step {step:>6}/{}  {rate:6.1} it/s  mask {:.4}  normal {:.4}  background {:.5}  mean opacity {:.3}",
+            settings.iters, l.mask, l.normal, l.background, l.mean_opacity
+        );
+    };
+    let (field, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut progress)?;
+    let eval = fit::evaluate(&ctx, &data, &field, &settings.march())?;
+    std::fs::create_dir_all(run)
+        .with_context(|| format!("cannot create run folder {}", run.display()))?;
+    save_geometry(
+        &run.join("field.safetensors"),
+        &field,
+        settings.march().shift,
+    )?;
+    let mut json = serde_json::to_value(&report)?;
+    json["eval"] = serde_json::to_value(eval)?;
+    let path = run.join("fit.json");
+    let tmp = run.join(".fit.json.partial");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
+    std::fs::rename(&tmp, &path)?;
+    println!(
+        "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {:.3}, depth L1 {:.4} m; wrote {}",
+        report.iters,
+        report.seconds,
+        report.rays_per_second,
+        eval.frames,
+        eval.mask_iou,
+        eval.depth_l1_m,
+        run.display()
     );
     Ok(())
 }

@@ -2,8 +2,10 @@
 //! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
 
 pub mod adam;
+pub mod fit;
 pub mod geometry_step;
 pub mod grid;
+pub mod io;
 pub mod ray;
 pub mod raymarch;
 pub mod splat;

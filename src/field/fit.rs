@@ -1,0 +1,528 @@
+//! Fitting the geometry (density + normal grids) to a dataset's training frames on the GPU:
+//! rays sampled uniformly from all training pixels, one fused geometry step, total variation,
+//! masked Adam, per step. Evaluation renders the eval frames with the ray marcher.
+
+use std::time::Instant;
+
+use glam::{Mat3, Vec3};
+use serde::Serialize;
+
+use super::FieldError;
+use super::adam::{Adam, AdamParams, AdamSettings};
+use super::geometry_step::{
+    GeometryField, GeometryParams, GeometryStep, GeometryWeights, RayLoss, TrainRay,
+};
+use super::grid::{DenseGrid, GridParams};
+use super::ray::GpuRay;
+use super::raymarch::{MarchSettings, RayMarcher};
+use super::tv::{TotalVariation, TvParams};
+use crate::data::{DataError, Dataset, Frame, Split};
+use crate::gpu::{GpuContext, buffers};
+use crate::rng::Rng;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error(transparent)]
+    Field(#[from] FieldError),
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+    #[error("training diverged at step {step}: {loss} loss is {value}")]
+    Diverged {
+        step: u32,
+        loss: &'static str,
+        value: f32,
+    },
+    #[error(
+        "--voxel {voxel} m gives a {dims:?} grid whose {channels} channels need {needed_mib} MiB in one storage \
+         binding; this device allows {limit_mib} MiB: use --voxel {suggest:.4} or larger"
+    )]
+    TooLarge {
+        voxel: f32,
+        dims: [u32; 3],
+        channels: usize,
+        needed_mib: u64,
+        limit_mib: u64,
+        suggest: f32,
+    },
+    #[error("{0}")]
+    Settings(String),
+}
+
+/// Everything a fit is configured by; defaults are the predecessors' (see method notes).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FitSettings {
+    pub iters: u32,
+    /// Metres per voxel.
+    pub voxel: f32,
+    pub rays_per_step: u32,
+    pub seed: u64,
+    /// Samples per voxel along a ray (DVGO: 2).
+    pub samples_per_voxel: f32,
+    pub alpha_init: f32,
+    pub w_mask: f32,
+    pub w_normal: f32,
+    pub w_background: f32,
+    pub w_tv: f32,
+    pub lr_density: f32,
+    pub lr_normal: f32,
+    /// Learning rates decay by 10x over this many steps (DVGO: 20k).
+    pub lr_decay_steps: u32,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        Self {
+            iters: 1000,
+            voxel: 0.005,
+            rays_per_step: 8192,
+            seed: 0,
+            samples_per_voxel: 2.0,
+            alpha_init: 1e-2,
+            w_mask: 1.0,
+            w_normal: 0.1,
+            w_background: 0.01,
+            w_tv: 1e-5,
+            lr_density: 0.1,
+            lr_normal: 0.1,
+            lr_decay_steps: 20_000,
+        }
+    }
+}
+
+impl FitSettings {
+    pub fn march(&self) -> MarchSettings {
+        MarchSettings {
+            step: self.voxel / self.samples_per_voxel,
+            shift: (1.0 / (1.0 - self.alpha_init) - 1.0).ln(),
+            ..MarchSettings::for_voxel(self.voxel)
+        }
+    }
+
+    fn weights(&self) -> GeometryWeights {
+        GeometryWeights {
+            mask: self.w_mask,
+            normal: self.w_normal,
+            background: self.w_background,
+        }
+    }
+
+    fn check(&self) -> Result<(), FitError> {
+        let positive = [
+            self.voxel,
+            self.samples_per_voxel,
+            self.alpha_init,
+            self.lr_density,
+            self.lr_normal,
+        ];
+        if self.iters == 0
+            || self.rays_per_step == 0
+            || positive.iter().any(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err(FitError::Settings(format!(
+                "iterations, rays, voxel size and learning rates must be positive: {self:?}"
+            )));
+        }
+        if self.alpha_init >= 1.0 {
+            return Err(FitError::Settings("alpha_init must be below 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// All training pixels as rays, normals rotated to the world frame once.
+pub struct TrainingRays {
+    pub rays: Vec<TrainRay>,
+    pub labelled: usize,
+}
+
+/// World rays through every pixel of `frame` (origin, unit direction, planar-depth factor).
+pub fn frame_rays(frame: &Frame) -> Vec<(Vec3, Vec3, f32)> {
+    let k = frame.camera.intrinsics;
+    let mut out = Vec::with_capacity((k.w * k.h) as usize);
+    for y in 0..k.h {
+        for x in 0..k.w {
+            let d_cam = frame.camera.camera_dir(x as f32 + 0.5, y as f32 + 0.5);
+            let (o, d) = frame.camera.pixel_ray(x, y);
+            out.push((o, d, 1.0 / d_cam.length()));
+        }
+    }
+    out
+}
+
+impl TrainingRays {
+    pub fn from_dataset(data: &Dataset) -> Result<Self, FitError> {
+        use rayon::prelude::*;
+        let frames: Vec<&Frame> = data.frames_in(Split::Train).collect();
+        let json = data.root.join("transforms.json");
+        if frames.is_empty() {
+            return Err(
+                DataError::new(&json, "frames[].split", "no frame has split \"train\"").into(),
+            );
+        }
+        let per_frame: Vec<Vec<TrainRay>> = frames
+            .par_iter()
+            .map(|frame| {
+                let images = data.load_images(frame)?;
+                let world_from_camera = Mat3::from_mat4(frame.camera.world_from_camera);
+                let rays = frame_rays(frame);
+                Ok(rays
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (o, d, _))| {
+                        let labelled = images.masks.iter().any(|m| m[i] > 0);
+                        let n = images.normal[i];
+                        let normal = if n == Vec3::ZERO {
+                            Vec3::ZERO
+                        } else {
+                            (world_from_camera * n).normalize()
+                        };
+                        TrainRay {
+                            origin: o.to_array(),
+                            t_min: 0.0,
+                            dir: d.to_array(),
+                            t_max: f32::MAX,
+                            normal: normal.to_array(),
+                            labelled: labelled as u32 as f32,
+                        }
+                    })
+                    .collect())
+            })
+            .collect::<Result<_, DataError>>()?;
+        let rays: Vec<TrainRay> = per_frame.into_iter().flatten().collect();
+        let labelled = rays.iter().filter(|r| r.labelled > 0.5).count();
+        if labelled == 0 {
+            return Err(DataError::new(
+                &json,
+                "frames[].mask_paths",
+                "no training pixel is labelled at any mask level: nothing to fit",
+            )
+            .into());
+        }
+        Ok(Self { rays, labelled })
+    }
+}
+
+/// Per-step loss means, as logged.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct StepLosses {
+    pub step: u32,
+    pub mask: f32,
+    pub normal: f32,
+    pub background: f32,
+    pub mean_opacity: f32,
+}
+
+impl StepLosses {
+    fn of(step: u32, losses: &[RayLoss]) -> Result<Self, FitError> {
+        let sum = |f: fn(&RayLoss) -> f32| losses.iter().map(f).sum::<f32>();
+        let out = Self {
+            step,
+            mask: sum(|l| l.mask),
+            normal: sum(|l| l.normal),
+            background: sum(|l| l.background),
+            mean_opacity: sum(|l| l.opacity) / losses.len().max(1) as f32,
+        };
+        for (loss, value) in [
+            ("mask", out.mask),
+            ("normal", out.normal),
+            ("background", out.background),
+        ] {
+            if !value.is_finite() {
+                return Err(FitError::Diverged { step, loss, value });
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Seconds spent per pass over the whole fit (GPU timestamps when available).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct PassTimes {
+    pub geometry: f64,
+    pub tv: f64,
+    pub adam: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FitReport {
+    pub iters: u32,
+    pub seconds: f64,
+    pub rays_per_second: f64,
+    pub samples_per_second: Option<f64>,
+    pub device: String,
+    pub settings: FitSettings,
+    pub grid_dims: [u32; 3],
+    pub losses: StepLosses,
+    pub history: Vec<StepLosses>,
+}
+
+/// The GPU state of a fit: parameters, gradients, Adam moments and the step's inputs.
+pub struct Fitter<'a> {
+    ctx: &'a GpuContext,
+    settings: FitSettings,
+    grid: GridParams,
+    step_kernel: GeometryStep,
+    tv: TotalVariation,
+    adam: Adam,
+    field: wgpu::Buffer,
+    grads: wgpu::Buffer,
+    params: wgpu::Buffer,
+    rays: wgpu::Buffer,
+    losses: wgpu::Buffer,
+    adam_params: [wgpu::Buffer; 2],
+    step_groups: [wgpu::BindGroup; 2],
+    tv_groups: [[wgpu::BindGroup; 2]; 2],
+    adam_groups: [wgpu::BindGroup; 2],
+    batch: Vec<TrainRay>,
+    rng: Rng,
+    step: u32,
+}
+
+impl<'a> Fitter<'a> {
+    pub fn new(
+        ctx: &'a GpuContext,
+        workspace: (Vec3, Vec3),
+        settings: FitSettings,
+    ) -> Result<Self, FitError> {
+        settings.check()?;
+        let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+        let channels = GeometryField::CHANNELS;
+        let needed = grid.voxel_count() as u64 * channels as u64 * 4;
+        let limit = ctx.device.limits().max_storage_buffer_binding_size;
+        if needed > limit {
+            let suggest = settings.voxel * ((needed as f64 / limit as f64).cbrt() as f32) * 1.01;
+            return Err(FitError::TooLarge {
+                voxel: settings.voxel,
+                dims: grid.dims,
+                channels,
+                needed_mib: needed >> 20,
+                limit_mib: limit >> 20,
+                suggest,
+            });
+        }
+        let field = GeometryField::new(grid, 0.0);
+        let v = grid.voxel_count();
+        let n = settings.rays_per_step as usize;
+        let field_buf = buffers::upload(ctx, "field", &field.values)?;
+        let grads = buffers::zeroed(ctx, "grads", needed)?;
+        let m1 = buffers::zeroed(ctx, "adam m1", needed)?;
+        let m2 = buffers::zeroed(ctx, "adam m2", needed)?;
+        let params = buffers::uniform(
+            ctx,
+            "geometry params",
+            &GeometryParams::new(grid, &settings.march(), &settings.weights(), &[]),
+        );
+        let rays = buffers::zeroed(ctx, "train rays", n as u64 * 48)?;
+        let losses = buffers::zeroed(ctx, "ray losses", n as u64 * 16)?;
+        let step_kernel = GeometryStep::new(ctx, ctx.float_atomics)?;
+        let tv = TotalVariation::new(ctx, ctx.float_atomics)?;
+        let adam = Adam::new(ctx)?;
+        let step_groups = step_kernel.bind(ctx, &params, &field_buf, &rays, &losses, &grads);
+        let tv_params = [
+            TvParams::new(&grid, 0, 1, settings.w_tv),
+            TvParams::new(&grid, v, 3, settings.w_tv),
+        ]
+        .map(|p| buffers::uniform(ctx, "tv params", &p));
+        let tv_groups = [0, 1].map(|i| tv.bind(ctx, &tv_params[i], &field_buf, &grads));
+        let adam_params = [0, 1].map(|_| {
+            buffers::uniform(
+                ctx,
+                "adam params",
+                &AdamParams::new(&AdamSettings::default(), 1, 0, 0),
+            )
+        });
+        let adam_groups =
+            [0, 1].map(|i| adam.bind(ctx, [&adam_params[i], &field_buf, &grads, &m1, &m2]));
+        Ok(Self {
+            ctx,
+            settings,
+            grid,
+            step_kernel,
+            tv,
+            adam,
+            field: field_buf,
+            grads,
+            params,
+            rays,
+            losses,
+            adam_params,
+            step_groups,
+            tv_groups,
+            adam_groups,
+            batch: Vec::with_capacity(n),
+            rng: Rng::new(settings.seed),
+            step: 0,
+        })
+    }
+
+    pub fn grid(&self) -> GridParams {
+        self.grid
+    }
+
+    /// One optimisation step on a fresh random batch; `timer` gets the three passes.
+    pub fn step(&mut self, all: &TrainingRays, timer: Option<&mut crate::gpu::timing::GpuTimer>) {
+        let s = &self.settings;
+        self.batch.clear();
+        for _ in 0..s.rays_per_step {
+            self.batch
+                .push(all.rays[self.rng.below(all.rays.len() as u32) as usize]);
+        }
+        self.step += 1;
+        let q = &self.ctx.queue;
+        q.write_buffer(&self.rays, 0, bytemuck::cast_slice(&self.batch));
+        let params = GeometryParams::new(self.grid, &s.march(), &s.weights(), &self.batch);
+        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let decay = 0.1f32.powf(self.step as f32 / s.lr_decay_steps as f32);
+        let v = self.grid.voxel_count();
+        let ranges = [(0, v, s.lr_density), (v, 3 * v, s.lr_normal)];
+        for (buf, (offset, count, lr)) in self.adam_params.iter().zip(ranges) {
+            let adam = AdamSettings {
+                lr: lr * decay,
+                ..AdamSettings::default()
+            };
+            q.write_buffer(
+                buf,
+                0,
+                bytemuck::bytes_of(&AdamParams::new(&adam, self.step, offset, count)),
+            );
+        }
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        encoder.clear_buffer(&self.grads, 0, None);
+        let mut timer = timer;
+        let t = timer.as_mut().and_then(|t| t.next_pass());
+        self.step_kernel
+            .encode(&mut encoder, &self.step_groups, s.rays_per_step, t);
+        for groups in &self.tv_groups {
+            self.tv.encode(
+                &mut encoder,
+                groups,
+                v as u32,
+                timer.as_mut().and_then(|t| t.next_pass()),
+            );
+        }
+        for (group, (_, count, _)) in self.adam_groups.iter().zip(ranges) {
+            self.adam.encode(
+                &mut encoder,
+                group,
+                count as u32,
+                timer.as_mut().and_then(|t| t.next_pass()),
+            );
+        }
+        if let Some(t) = timer.as_ref() {
+            t.resolve(&mut encoder);
+        }
+        q.submit([encoder.finish()]);
+    }
+
+    /// The losses of the last step (blocks until it is done).
+    pub fn last_losses(&self) -> Result<StepLosses, FitError> {
+        let losses: Vec<RayLoss> =
+            buffers::read_back(self.ctx, &self.losses, self.settings.rays_per_step as usize)?;
+        StepLosses::of(self.step, &losses)
+    }
+
+    pub fn field(&self) -> Result<GeometryField, FitError> {
+        let values = buffers::read_back(
+            self.ctx,
+            &self.field,
+            self.grid.voxel_count() * GeometryField::CHANNELS,
+        )?;
+        Ok(GeometryField {
+            grid: self.grid,
+            values,
+        })
+    }
+}
+
+/// Trains for `settings.iters` steps; `progress(step, losses, steps_per_second)` every `log_every`.
+pub fn fit(
+    ctx: &GpuContext,
+    data: &Dataset,
+    rays: &TrainingRays,
+    settings: FitSettings,
+    log_every: u32,
+    progress: &mut dyn FnMut(u32, &StepLosses, f64),
+) -> Result<(GeometryField, FitReport), FitError> {
+    let mut fitter = Fitter::new(ctx, (data.workspace_min, data.workspace_max), settings)?;
+    let start = Instant::now();
+    let mut history = Vec::new();
+    let mut last = StepLosses::default();
+    for i in 1..=settings.iters {
+        fitter.step(rays, None);
+        if i % log_every.max(1) == 0 || i == settings.iters {
+            last = fitter.last_losses()?;
+            history.push(last);
+            progress(i, &last, i as f64 / start.elapsed().as_secs_f64());
+        }
+    }
+    let field = fitter.field()?; // waits for the last step
+    let seconds = start.elapsed().as_secs_f64();
+    let report = FitReport {
+        iters: settings.iters,
+        seconds,
+        rays_per_second: settings.iters as f64 * settings.rays_per_step as f64 / seconds,
+        samples_per_second: None,
+        device: ctx.summary.name.clone(),
+        settings,
+        grid_dims: fitter.grid().dims,
+        losses: last,
+        history,
+    };
+    Ok((field, report))
+}
+
+/// Object-only figures on the eval frames (see `evaluate`).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct EvalFigures {
+    /// IoU of (rendered opacity > 0.5) against the union of ground-truth object pixels.
+    pub mask_iou: f64,
+    /// Mean |rendered planar depth - true depth| over ground-truth object pixels, metres;
+    /// rendered depth = sum(w t) / opacity along the ray, converted to planar depth.
+    pub depth_l1_m: f64,
+    pub frames: usize,
+}
+
+/// Renders the density of `field` from every eval frame and scores it against the frame's
+/// instance and depth images (frames without them are skipped).
+pub fn evaluate(
+    ctx: &GpuContext,
+    data: &Dataset,
+    field: &GeometryField,
+    march: &MarchSettings,
+) -> Result<EvalFigures, FitError> {
+    let density = DenseGrid {
+        params: field.grid,
+        channels: 1,
+        data: field.density().to_vec(),
+    };
+    let marcher = RayMarcher::new(ctx)?;
+    let (mut inter, mut union, mut depth_err, mut depth_n, mut frames) =
+        (0u64, 0u64, 0.0f64, 0u64, 0);
+    for frame in data.frames_in(Split::Eval) {
+        let images = data.load_images(frame)?;
+        let (Some(instance), Some(depth)) = (images.instance, images.depth) else {
+            continue;
+        };
+        frames += 1;
+        let pixels = frame_rays(frame);
+        let rays: Vec<GpuRay> = pixels.iter().map(|(o, d, _)| GpuRay::new(*o, *d)).collect();
+        let out = marcher.march(ctx, &density, None, &rays, march)?;
+        for (i, r) in out.results.iter().enumerate() {
+            let (pred, truth) = (r.opacity > 0.5, instance[i] > 0);
+            inter += (pred && truth) as u64;
+            union += (pred || truth) as u64;
+            if truth && depth[i] > 0.0 {
+                let planar = r.depth / r.opacity.max(1e-6) * pixels[i].2;
+                depth_err += (planar - depth[i]).abs() as f64;
+                depth_n += 1;
+            }
+        }
+    }
+    Ok(EvalFigures {
+        mask_iou: inter as f64 / union.max(1) as f64,
+        depth_l1_m: depth_err / depth_n.max(1) as f64,
+        frames,
+    })
+}

@@ -1,0 +1,156 @@
+//! Saving and loading fields as safetensors (https://huggingface.co/docs/safetensors): an
+//! 8-byte little-endian header length, a JSON header naming each tensor's dtype, shape and byte
+//! range, then the raw little-endian data. Readable from Python with `safetensors.numpy.load_file`.
+//!
+//! `field.safetensors` holds `density` [nz, ny, nx] (raw, before softplus + shift) and
+//! `normal` [nz, ny, nx, 3] (raw, decoded as 2 sigmoid(k) - 1); the grid geometry and the
+//! activation shift are in `__metadata__` (`origin`, `voxel_size`, `dims`, `shift`).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde_json::{Value, json};
+
+use super::geometry_step::GeometryField;
+use super::grid::GridParams;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {field}: {message}", path.display())]
+pub struct FieldFileError {
+    pub path: std::path::PathBuf,
+    pub field: String,
+    pub message: String,
+}
+
+fn err(path: &Path, field: &str, message: impl Into<String>) -> FieldFileError {
+    FieldFileError {
+        path: path.into(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// Writes the geometry field atomically (temporary file, then rename).
+pub fn save_geometry(path: &Path, field: &GeometryField, shift: f32) -> Result<(), FieldFileError> {
+    let g = &field.grid;
+    let [nx, ny, nz] = g.dims;
+    let v = g.voxel_count();
+    let mut header = BTreeMap::new();
+    header.insert(
+        "density".to_string(),
+        json!({"dtype": "F32", "shape": [nz, ny, nx], "data_offsets": [0, 4 * v]}),
+    );
+    header.insert(
+        "normal".to_string(),
+        json!({"dtype": "F32", "shape": [nz, ny, nx, 3], "data_offsets": [4 * v, 16 * v]}),
+    );
+    header.insert(
+        "__metadata__".to_string(),
+        json!({"origin": serde_json::to_string(&g.origin).unwrap_or_default(), "voxel_size": g.voxel_size.to_string(),
+               "dims": serde_json::to_string(&g.dims).unwrap_or_default(), "shift": shift.to_string(), "format": "ingrid geometry v1"}),
+    );
+    let mut text =
+        serde_json::to_string(&header).map_err(|e| err(path, "header", e.to_string()))?;
+    while text.len() % 8 != 0 {
+        text.push(' ');
+    }
+    let mut bytes = Vec::with_capacity(8 + text.len() + 4 * field.values.len());
+    bytes.extend((text.len() as u64).to_le_bytes());
+    bytes.extend(text.as_bytes());
+    bytes.extend(field.values.iter().flat_map(|x| x.to_le_bytes()));
+    let tmp = path.with_extension("safetensors.partial");
+    std::fs::write(&tmp, &bytes).map_err(|e| err(path, "(file)", e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(path, "(file)", e.to_string()))
+}
+
+/// Reads a field written by `save_geometry`; returns it and its activation shift.
+pub fn load_geometry(path: &Path) -> Result<(GeometryField, f32), FieldFileError> {
+    let bytes =
+        std::fs::read(path).map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
+        .ok_or_else(|| err(path, "header", "file too short"))?;
+    let header: Value = bytes
+        .get(8..8 + n)
+        .ok_or_else(|| err(path, "header", "header length exceeds the file"))
+        .and_then(|h| serde_json::from_slice(h).map_err(|e| err(path, "header", e.to_string())))?;
+    let meta = &header["__metadata__"];
+    let parse = |key: &str| -> Result<Value, FieldFileError> {
+        let text = meta[key]
+            .as_str()
+            .ok_or_else(|| err(path, &format!("__metadata__.{key}"), "missing"))?;
+        serde_json::from_str(text)
+            .map_err(|e| err(path, &format!("__metadata__.{key}"), e.to_string()))
+    };
+    let origin: [f32; 3] = serde_json::from_value(parse("origin")?)
+        .map_err(|e| err(path, "__metadata__.origin", e.to_string()))?;
+    let dims: [u32; 3] = serde_json::from_value(parse("dims")?)
+        .map_err(|e| err(path, "__metadata__.dims", e.to_string()))?;
+    let voxel_size = parse("voxel_size")?
+        .as_f64()
+        .ok_or_else(|| err(path, "__metadata__.voxel_size", "not a number"))?
+        as f32;
+    let shift = parse("shift")?
+        .as_f64()
+        .ok_or_else(|| err(path, "__metadata__.shift", "not a number"))? as f32;
+    let grid = GridParams {
+        origin,
+        voxel_size,
+        dims,
+        _pad: 0,
+    };
+    let v = grid.voxel_count();
+    let data = &bytes[8 + n..];
+    let mut values = Vec::with_capacity(4 * v);
+    for (name, count) in [("density", v), ("normal", 3 * v)] {
+        let range: [usize; 2] = serde_json::from_value(header[name]["data_offsets"].clone())
+            .map_err(|e| err(path, name, e.to_string()))?;
+        if header[name]["dtype"] != "F32"
+            || range[1] - range[0] != 4 * count
+            || range[1] > data.len()
+        {
+            return Err(err(
+                path,
+                name,
+                format!("expected {count} F32 values inside the file"),
+            ));
+        }
+        values.extend(
+            data[range[0]..range[1]]
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+        );
+    }
+    Ok((GeometryField { grid, values }, shift))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn geometry_round_trips() {
+        let grid =
+            GridParams::covering(Vec3::new(-0.1, 0.0, 0.0), Vec3::new(0.1, 0.05, 0.03), 0.01);
+        let mut field = GeometryField::new(grid, -2.0);
+        field
+            .values
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, x)| *x += i as f32 * 1e-3);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("field.safetensors");
+        save_geometry(&path, &field, -4.5).unwrap();
+        let (back, shift) = load_geometry(&path).unwrap();
+        assert_eq!((back, shift), (field, -4.5));
+        std::fs::write(&path, b"garbage").unwrap();
+        assert!(
+            load_geometry(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("field.safetensors")
+        );
+    }
+}

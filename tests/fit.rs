@@ -1,0 +1,165 @@
+//! A tiny geometry fit on lavapipe, its artifacts, and bad input to `fit`.
+
+mod common;
+
+use std::path::Path;
+
+use ingrid::data::Dataset;
+use ingrid::field::fit::{self, FitError, FitSettings, TrainingRays};
+use ingrid::field::io::load_geometry;
+use ingrid::world::Scene;
+use ingrid::world::synth::{SynthSettings, render_dataset};
+
+fn tiny_dataset(dir: &Path, scene: &str, train: u32, eval: u32) -> std::path::PathBuf {
+    let scene = Scene::load(&common::scene_path(scene)).unwrap();
+    let mut settings = SynthSettings::for_scene(&scene);
+    settings.rig.size = 64;
+    settings.rig.train_views = train;
+    settings.rig.eval_views = eval;
+    settings.mask_noise.level = 0.0;
+    let out = dir.join("data");
+    render_dataset(&scene, &settings, &out, false, &|_, _| {}).unwrap();
+    out
+}
+
+fn tiny_settings() -> FitSettings {
+    FitSettings {
+        iters: 400,
+        voxel: 0.01,
+        rays_per_step: 2048,
+        ..FitSettings::default()
+    }
+}
+
+#[test]
+fn a_tiny_fit_learns_the_mug() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "single_mug", 16, 6)).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    assert_eq!(rays.rays.len(), 16 * 64 * 64);
+    let settings = tiny_settings();
+    let untrained = fit::evaluate(
+        &ctx,
+        &data,
+        &ingrid::field::geometry_step::GeometryField::new(
+            ingrid::field::GridParams::covering(
+                data.workspace_min,
+                data.workspace_max,
+                settings.voxel,
+            ),
+            0.0,
+        ),
+        &settings.march(),
+    )
+    .unwrap();
+    let mut logged = Vec::new();
+    let (field, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut |step, l, _| {
+        logged.push((step, l.mask))
+    })
+    .unwrap();
+    let eval = fit::evaluate(&ctx, &data, &field, &settings.march()).unwrap();
+    eprintln!("untrained {untrained:?}, trained {eval:?}, losses {logged:?}");
+    assert_eq!(logged.len(), 8);
+    assert!(
+        logged[7].1 < 0.7 * logged[0].1,
+        "the mask loss falls: {logged:?}"
+    );
+    assert!(eval.frames == 6 && eval.mask_iou > 0.7, "{eval:?}");
+    assert!(
+        eval.mask_iou > untrained.mask_iou + 0.3 && eval.depth_l1_m < 0.05,
+        "{untrained:?} -> {eval:?}"
+    );
+    assert!(field.values.iter().all(|v| v.is_finite()));
+    assert_eq!(report.iters, 400);
+
+    // The CLI writes field.safetensors and fit.json with the contract keys.
+    let run = tmp.path().join("run");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+        .args([
+            "fit",
+            "--data",
+            tmp.path().join("data").to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .args(["--iters", "20", "--voxel", "0.01", "--rays", "1024"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("fit.json")).unwrap()).unwrap();
+    for key in ["iters", "seconds", "device", "losses"] {
+        assert!(json.get(key).is_some(), "fit.json lacks {key}");
+    }
+    assert!(json["eval"]["mask_iou"].is_number() && json["eval"]["depth_l1_m"].is_number());
+    let (loaded, _) = load_geometry(&run.join("field.safetensors")).unwrap();
+    assert_eq!(loaded.grid.dims, [51, 61, 31]);
+}
+
+#[test]
+fn bad_fits_are_refused_with_reasons() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    // No training frames: every frame marked eval.
+    let dir = tiny_dataset(tmp.path(), "single_mug", 2, 1);
+    let path = dir.join("transforms.json");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("\"train\"", "\"eval\"");
+    std::fs::write(&path, text).unwrap();
+    let err = TrainingRays::from_dataset(&Dataset::open(&dir).unwrap())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("transforms.json") && err.contains("train"),
+        "{err}"
+    );
+
+    // No labelled pixel at any level.
+    let dir = tiny_dataset(&tmp.path().join("b"), "single_mug", 2, 1);
+    for level in ["coarse", "mid", "fine"] {
+        for f in std::fs::read_dir(dir.join("masks").join(level)).unwrap() {
+            image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(64, 64)
+                .save(f.unwrap().path())
+                .unwrap();
+        }
+    }
+    let err = TrainingRays::from_dataset(&Dataset::open(&dir).unwrap())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("no training pixel is labelled"), "{err}");
+
+    // A grid that cannot fit one storage binding says what it needs and what fits.
+    let err = fit::Fitter::new(
+        &ctx,
+        (glam::Vec3::ZERO, glam::Vec3::splat(1.0)),
+        FitSettings {
+            voxel: 0.0005,
+            ..tiny_settings()
+        },
+    )
+    .err()
+    .unwrap();
+    assert!(
+        matches!(err, FitError::TooLarge { .. }) && err.to_string().contains("use --voxel"),
+        "{err}"
+    );
+    let err = fit::Fitter::new(
+        &ctx,
+        (glam::Vec3::ZERO, glam::Vec3::splat(1.0)),
+        FitSettings {
+            voxel: -1.0,
+            ..tiny_settings()
+        },
+    )
+    .err()
+    .unwrap();
+    assert!(matches!(err, FitError::Settings(_)), "{err}");
+}
