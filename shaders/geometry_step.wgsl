@@ -14,10 +14,12 @@
 #import grid
 #import ray
 #import grad_atomics
+#import occupancy
 
-// Keep in sync with field::geometry_step::GeometryParams (64 bytes).
+// Keep in sync with field::geometry_step::GeometryParams (80 bytes).
 struct GeometryParams {
     grid: GridParams,
+    occ: OccupancyParams,
     n_rays: u32,
     step: f32,
     shift: f32,
@@ -50,6 +52,11 @@ struct RayLoss {
 @group(0) @binding(1) var<storage, read> field: array<f32>;
 @group(0) @binding(2) var<storage, read> rays: array<TrainRay>;
 @group(0) @binding(3) var<storage, read_write> losses: array<RayLoss>;
+@group(0) @binding(4) var<storage, read> occupancy: array<u32>;
+
+fn occupied(p: vec3<f32>) -> bool {
+    return occupancy[occupancy_cell(params.occ, params.grid, p)] != 0u;
+}
 
 struct Sample {
     raw: f32,
@@ -98,7 +105,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let t1 = min(span.y, ray.t_max);
     let interval = params.step / g.voxel_size;
 
-    // Forward.
+    // Forward. Samples in empty occupancy cells are skipped (here and in the replay).
     var transmittance = 1.0;
     var opacity = 0.0;
     var normal = vec3<f32>(0.0);
@@ -106,7 +113,13 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var n = 0u;
     var t = t0 + 0.5 * params.step;
     while (t < t1 && n < params.max_samples) {
-        let s = sample_at(ray.origin + t * ray.dir);
+        let p = ray.origin + t * ray.dir;
+        n += 1u;
+        t += params.step;
+        if (!occupied(p)) {
+            continue;
+        }
+        let s = sample_at(p);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
         let w = transmittance * alpha;
@@ -114,8 +127,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         normal += w * (2.0 * sigmoid3(s.k) - 1.0);
         sigma_sum += sigma;
         transmittance *= 1.0 - alpha;
-        n += 1u;
-        t += params.step;
         if (transmittance < params.t_stop) {
             break;
         }
@@ -143,7 +154,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var normal_before = vec3<f32>(0.0);
     t = t0 + 0.5 * params.step;
     for (var j = 0u; j < n; j++) {
-        let s = sample_at(ray.origin + t * ray.dir);
+        let p = ray.origin + t * ray.dir;
+        t += params.step;
+        if (!occupied(p)) {
+            continue;
+        }
+        let s = sample_at(p);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
         let w = transmittance * alpha;
@@ -167,6 +183,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             }
         }
         transmittance = t_next;
-        t += params.step;
     }
 }

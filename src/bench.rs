@@ -202,3 +202,121 @@ pub fn render(
         times,
     ))
 }
+
+/// One geometry training step (fused forward/backward, TV, Adam) on a dataset's rays: GPU passes
+/// by timestamps, and the CPU twins of the same step by wall clock.
+pub fn fit_step(
+    ctx: &GpuContext,
+    data: &crate::data::Dataset,
+    settings: crate::field::fit::FitSettings,
+    steps: u32,
+) -> Result<Vec<BenchRow>, crate::field::fit::FitError> {
+    use crate::field::adam::{AdamParams, AdamSettings, adam_cpu};
+    use crate::field::fit::{Fitter, TrainingRays};
+    use crate::field::geometry_step::{GeometryParams, GeometryWeights, geometry_step_cpu};
+    use crate::field::tv::{TvParams, tv_grad_cpu};
+
+    let rays = TrainingRays::from_dataset(data)?;
+    let mut fitter = Fitter::new(
+        ctx,
+        (data.workspace_min, data.workspace_max),
+        settings,
+        None,
+    )?;
+    let mut times = [Vec::new(), Vec::new(), Vec::new()];
+    for i in 0..=steps {
+        let mut timer = GpuTimer::new(ctx, 5);
+        fitter.step(&rays, timer.as_mut());
+        fitter.last_losses()?;
+        if let (Some(t), true) = (&timer, i > 0) {
+            let s = t.read_seconds(ctx)?;
+            times[0].push(s[0]);
+            times[1].push(s[1] + s[2]);
+            times[2].push(s[3] + s[4]);
+        }
+    }
+    let n = settings.rays_per_step as u64;
+    let device = ctx.summary.name.clone();
+    let mut rows = vec![
+        BenchRow::new(
+            "fit step: forward+backward (fused)",
+            &device,
+            n,
+            "rays",
+            times[0].clone(),
+        ),
+        BenchRow::new(
+            "fit step: total variation",
+            &device,
+            n,
+            "rays",
+            times[1].clone(),
+        ),
+        BenchRow::new("fit step: Adam", &device, n, "rays", times[2].clone()),
+    ];
+    let total: Vec<f64> = (0..times[0].len())
+        .map(|i| times[0][i] + times[1][i] + times[2][i])
+        .collect();
+    rows.push(BenchRow::new(
+        "fit step: all passes",
+        &device,
+        n,
+        "rays",
+        total,
+    ));
+
+    // The CPU twins of the same step, on the trained field and a fresh batch.
+    let mut field = fitter.field()?;
+    let mut rng = Rng::new(9);
+    let batch: Vec<_> = (0..n)
+        .map(|_| rays.rays[rng.below(rays.rays.len() as u32) as usize])
+        .collect();
+    let weights = GeometryWeights {
+        mask: settings.w_mask,
+        normal: settings.w_normal,
+        background: settings.w_background,
+    };
+    let (occ, occupancy) = fitter.occupancy()?;
+    let empty = occupancy.iter().filter(|&&c| c == 0).count();
+    eprintln!(
+        "occupancy after {steps} steps: {empty} of {} cells empty",
+        occupancy.len()
+    );
+    let p = GeometryParams::new(field.grid, occ, &settings.march(), &weights, &batch);
+    let v = field.grid.voxel_count();
+    let (mut m1, mut m2) = (vec![0.0; field.values.len()], vec![0.0; field.values.len()]);
+    let mut cpu = Vec::new();
+    for _ in 0..2 {
+        let start = Instant::now();
+        let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
+        tv_grad_cpu(
+            &TvParams::new(&field.grid, 0, 1, settings.w_tv),
+            &field.values,
+            &mut grads,
+        );
+        tv_grad_cpu(
+            &TvParams::new(&field.grid, v, 3, settings.w_tv),
+            &field.values,
+            &mut grads,
+        );
+        for (offset, count) in [(0, v), (v, 3 * v)] {
+            adam_cpu(
+                &AdamParams::new(&AdamSettings::default(), 1, offset, count),
+                &mut field.values,
+                &grads,
+                &mut m1,
+                &mut m2,
+            );
+        }
+        cpu.push(start.elapsed().as_secs_f64());
+    }
+    let threads = format!("CPU twins, rayon x{}", rayon::current_num_threads());
+    rows.push(BenchRow::new(
+        "fit step: all passes",
+        &threads,
+        n,
+        "rays",
+        cpu,
+    ));
+    Ok(rows)
+}

@@ -144,6 +144,7 @@ fn bad_fits_are_refused_with_reasons() {
             voxel: 0.0005,
             ..tiny_settings()
         },
+        None,
     )
     .err()
     .unwrap();
@@ -158,8 +159,49 @@ fn bad_fits_are_refused_with_reasons() {
             voxel: -1.0,
             ..tiny_settings()
         },
+        None,
     )
     .err()
     .unwrap();
     assert!(matches!(err, FitError::Settings(_)), "{err}");
+}
+
+#[test]
+fn carving_empties_air_and_keeps_objects() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "stacked_cups", 12, 1)).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    let grid = ingrid::field::GridParams::covering(data.workspace_min, data.workspace_max, 0.01);
+    let empty = rays.carve(&grid, 0.2);
+    let (mut inside, mut inside_kept, mut air, mut air_carved) = (0, 0, 0, 0);
+    for (v, &carved) in empty.iter().enumerate() {
+        let [nx, ny, _] = grid.dims;
+        let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
+        let p = grid.min() + glam::Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
+        let near = |o: &ingrid::data::GtObject, margin: f32| {
+            p.cmpge(glam::Vec3::from(o.bbox_min) - margin).all()
+                && p.cmple(glam::Vec3::from(o.bbox_max) + margin).all()
+        };
+        // The core of each object's box (its middle half) projects inside every silhouette.
+        let core = data.gt_objects.iter().any(|o| {
+            let (lo, hi) = (glam::Vec3::from(o.bbox_min), glam::Vec3::from(o.bbox_max));
+            let (c, h) = (0.5 * (lo + hi), 0.25 * (hi - lo));
+            p.cmpge(c - h).all() && p.cmple(c + h).all()
+        });
+        if core {
+            inside += 1;
+            inside_kept += !carved as u32;
+        } else if !data.gt_objects.iter().any(|o| near(o, 0.03)) {
+            air += 1;
+            air_carved += carved as u32;
+        }
+    }
+    assert!(
+        inside > 10 && inside_kept == inside,
+        "{inside_kept} of {inside} object-core voxels kept"
+    );
+    assert!(
+        air_carved as f32 > 0.7 * air as f32,
+        "{air_carved} of {air} air voxels carved"
+    );
 }

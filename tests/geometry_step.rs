@@ -9,6 +9,7 @@ use ingrid::field::geometry_step::{
     GeometryField, GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu,
     total_loss,
 };
+use ingrid::field::occupancy::OccupancyParams;
 use ingrid::field::raymarch::MarchSettings;
 use ingrid::gpu::FloatAtomics;
 use ingrid::gpu::harness::{Tolerance, compare, random_vec};
@@ -58,8 +59,10 @@ fn finite_difference_check(weights: GeometryWeights, seed: u64) {
         t_stop: 0.0,
         ..MarchSettings::for_voxel(grid.voxel_size)
     };
-    let p = GeometryParams::new(grid, &settings, &weights, &rays);
-    let (_, grads) = geometry_step_cpu(&field, &p, &rays);
+    let occ = OccupancyParams::for_grid(&grid, 2);
+    let occupancy = occ.all_occupied();
+    let p = GeometryParams::new(grid, occ, &settings, &weights, &rays);
+    let (_, grads) = geometry_step_cpu(&field, &p, &occupancy, &rays);
 
     let nv = grid.voxel_count();
     let mut checked = [0usize; 2];
@@ -71,9 +74,9 @@ fn finite_difference_check(weights: GeometryWeights, seed: u64) {
     for &i in order.iter().filter(|&&i| grads[i].abs() > 1e-2).take(80) {
         let keep = field.values[i];
         field.values[i] = keep + eps;
-        let up = total_loss(&geometry_step_cpu(&field, &p, &rays).0);
+        let up = total_loss(&geometry_step_cpu(&field, &p, &occupancy, &rays).0);
         field.values[i] = keep - eps;
-        let down = total_loss(&geometry_step_cpu(&field, &p, &rays).0);
+        let down = total_loss(&geometry_step_cpu(&field, &p, &occupancy, &rays).0);
         field.values[i] = keep;
         let fd = ((up - down) / (2.0 * eps as f64)) as f32;
         let what = if i < nv { "density" } else { "normal" };
@@ -124,8 +127,20 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     let field = random_field(&mut rng, grid);
     let rays = random_rays(&mut rng, grid, 2000);
     let settings = MarchSettings::for_voxel(grid.voxel_size);
-    let p = GeometryParams::new(grid, &settings, &GeometryWeights::default(), &rays);
-    let (cpu_losses, cpu_grads) = geometry_step_cpu(&field, &p, &rays);
+    // A third of the occupancy cells empty: skipped samples must be skipped alike.
+    let occ = OccupancyParams::for_grid(&grid, 2);
+    let occupancy: Vec<u32> = (0..occ.cell_count())
+        .map(|_| (rng.below(3) > 0) as u32)
+        .collect();
+    let p = GeometryParams::new(grid, occ, &settings, &GeometryWeights::default(), &rays);
+    let (cpu_losses, cpu_grads) = geometry_step_cpu(&field, &p, &occupancy, &rays);
+    let all = occ.all_occupied();
+    let (dense_losses, _) = geometry_step_cpu(&field, &p, &all, &rays);
+    assert_ne!(
+        total_loss(&cpu_losses),
+        total_loss(&dense_losses),
+        "skipping changes what rays see"
+    );
     let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
     let flat = |l: &[ingrid::field::geometry_step::RayLoss]| -> Vec<f32> {
         l.iter()
@@ -138,7 +153,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         }
         let (losses, grads) = GeometryStep::new(&ctx, mode)
             .unwrap()
-            .run(&ctx, &field, &p, &rays)
+            .run(&ctx, &field, &p, &occupancy, &rays)
             .unwrap();
         compare(
             &format!("ray losses {mode:?}"),
@@ -165,4 +180,59 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         cpu_grads.iter().filter(|g| **g != 0.0).count() > grid.voxel_count(),
         "rays reach most voxels"
     );
+}
+
+#[test]
+fn occupancy_rebuild_matches_cpu_twin() {
+    use ingrid::field::occupancy::{OccupancyBuildParams, OccupancyBuilder, occupancy_cpu};
+    use ingrid::gpu::buffers;
+    let ctx = common::gpu();
+    let mut rng = Rng::new(4);
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.1, 0.08, 0.05), 0.005);
+    // Mostly empty air with a few dense voxels, like a trained field.
+    let density: Vec<f32> = (0..grid.voxel_count())
+        .map(|_| if rng.chance(0.01) { 3.0 } else { -12.0 })
+        .collect();
+    let occ = OccupancyParams::for_grid(&grid, 4);
+    let settings = MarchSettings::for_voxel(grid.voxel_size);
+    let p = OccupancyBuildParams {
+        grid,
+        occ,
+        shift: settings.shift,
+        interval: 0.5,
+        threshold: 1e-4,
+        _pad: 0,
+    };
+    let cpu = occupancy_cpu(&p, &density);
+    let builder = OccupancyBuilder::new(&ctx).unwrap();
+    let params = buffers::uniform(&ctx, "p", &p);
+    let field = buffers::upload(&ctx, "density", &density).unwrap();
+    let out = buffers::output(&ctx, "occupancy", occ.cell_count() as u64 * 4).unwrap();
+    let group = builder.bind(&ctx, &params, &field, &out);
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    builder.encode(&mut encoder, &group, occ.cell_count() as u32);
+    ctx.queue.submit([encoder.finish()]);
+    let gpu: Vec<u32> = buffers::read_back(&ctx, &out, occ.cell_count()).unwrap();
+    ingrid::gpu::harness::compare_exact("occupancy", &gpu, &cpu).unwrap();
+    let empty = cpu.iter().filter(|&&c| c == 0).count();
+    assert!(
+        empty > 0 && empty < cpu.len(),
+        "{empty} of {} cells empty",
+        cpu.len()
+    );
+    // Every dense voxel lies in an occupied cell.
+    for z in 0..grid.dims[2] {
+        for y in 0..grid.dims[1] {
+            for x in 0..grid.dims[0] {
+                if density[grid.index(x, y, z)] > 0.0 {
+                    let p = grid.min() + Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
+                    assert_eq!(
+                        cpu[occ.cell_of(&grid, p)],
+                        1,
+                        "dense voxel ({x}, {y}, {z}) in an empty cell"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -46,6 +46,9 @@ enum Command {
         /// Scene for the renderer benchmark.
         #[arg(long, default_value = "assets/scenes/ycb_clutter.json")]
         scene: PathBuf,
+        /// Also time geometry training steps on this dataset (after 30 warm-up steps).
+        #[arg(long)]
+        fit_data: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -133,11 +136,21 @@ fn run(cli: Cli) -> Result<()> {
             views,
             repeats,
             scene,
+            fit_data,
             json,
         } => {
             let ctx = GpuContext::new()?;
             let mut rows = ingrid::bench::raymarch(&ctx, size, views, repeats)?;
             rows.push(ingrid::bench::render(&scene, size, 10, repeats.min(3))?);
+            if let Some(dir) = fit_data {
+                let data = Dataset::open(&dir)?;
+                rows.extend(ingrid::bench::fit_step(
+                    &ctx,
+                    &data,
+                    FitSettings::default(),
+                    repeats as u32,
+                )?);
+            }
             if json {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {

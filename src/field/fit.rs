@@ -13,6 +13,7 @@ use super::geometry_step::{
     GeometryField, GeometryParams, GeometryStep, GeometryWeights, RayLoss, TrainRay,
 };
 use super::grid::{DenseGrid, GridParams};
+use super::occupancy::{self, OccupancyBuildParams, OccupancyBuilder, OccupancyParams};
 use super::ray::GpuRay;
 use super::raymarch::{MarchSettings, RayMarcher};
 use super::tv::{TotalVariation, TvParams};
@@ -50,6 +51,12 @@ pub enum FitError {
     Settings(String),
 }
 
+/// Steps between rebuilds of the occupancy grid (instant-ngp: 16).
+const OCCUPANCY_EVERY: u32 = 16;
+/// Raw density given to carved voxels: alpha ~1e-6 per half-voxel step, below the occupancy
+/// threshold, so their cells are skipped from the first step.
+const CARVED_DENSITY: f32 = -8.0;
+
 /// Everything a fit is configured by; defaults are the predecessors' (see method notes).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct FitSettings {
@@ -69,6 +76,9 @@ pub struct FitSettings {
     pub lr_normal: f32,
     /// Learning rates decay by 10x over this many steps (DVGO: 20k).
     pub lr_decay_steps: u32,
+    /// Space carving before training: voxels that at least this fraction of the views that
+    /// see them see as background start empty (0 turns carving off).
+    pub carve_fraction: f32,
 }
 
 impl Default for FitSettings {
@@ -87,6 +97,7 @@ impl Default for FitSettings {
             lr_density: 0.1,
             lr_normal: 0.1,
             lr_decay_steps: 20_000,
+            carve_fraction: 0.2,
         }
     }
 }
@@ -133,8 +144,11 @@ impl FitSettings {
 
 /// All training pixels as rays, normals rotated to the world frame once.
 pub struct TrainingRays {
+    /// Frame after frame, each row-major.
     pub rays: Vec<TrainRay>,
     pub labelled: usize,
+    /// The camera of each training frame, in the order of `rays`.
+    pub cameras: Vec<crate::world::Camera>,
 }
 
 /// World rays through every pixel of `frame` (origin, unit direction, planar-depth factor).
@@ -200,7 +214,75 @@ impl TrainingRays {
             )
             .into());
         }
-        Ok(Self { rays, labelled })
+        let cameras = frames.iter().map(|f| f.camera).collect();
+        Ok(Self {
+            rays,
+            labelled,
+            cameras,
+        })
+    }
+
+    /// Space carving from the masks: a voxel is empty when at least `min_fraction` of the
+    /// training views that see it (it projects inside the image) see background there, since
+    /// a background pixel's ray crosses nothing down to the table. Robust to masks that drop a
+    /// region in a few views; voxels hidden behind objects are never carved. The kept region is
+    /// then grown by one voxel, so pixel-sized silhouette errors do not eat the surface.
+    pub fn carve(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
+        let empty = self.carve_votes(grid, min_fraction);
+        let [nx, ny, nz] = grid.dims.map(|d| d as i64);
+        let kept_near = |v: usize| {
+            let (x, y, z) = (v as i64 % nx, (v as i64 / nx) % ny, v as i64 / (nx * ny));
+            (-1..=1).any(|dz: i64| {
+                (-1..=1).any(|dy: i64| {
+                    (-1..=1).any(|dx: i64| {
+                        let (a, b, c) = (x + dx, y + dy, z + dz);
+                        (0..nx).contains(&a)
+                            && (0..ny).contains(&b)
+                            && (0..nz).contains(&c)
+                            && !empty[(a + nx * (b + ny * c)) as usize]
+                    })
+                })
+            })
+        };
+        (0..empty.len())
+            .map(|v| empty[v] && !kept_near(v))
+            .collect()
+    }
+
+    fn carve_votes(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
+        use rayon::prelude::*;
+        let views: Vec<(glam::Mat4, crate::world::Intrinsics, usize)> = self
+            .cameras
+            .iter()
+            .scan(0, |start, c| {
+                let first = *start;
+                *start += (c.intrinsics.w * c.intrinsics.h) as usize;
+                Some((c.world_from_camera.inverse(), c.intrinsics, first))
+            })
+            .collect();
+        let [nx, ny, _] = grid.dims;
+        (0..grid.voxel_count())
+            .into_par_iter()
+            .map(|v| {
+                let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
+                let p = grid.min() + Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
+                let (mut seen, mut background) = (0u32, 0u32);
+                for (camera_from_world, k, first) in &views {
+                    let q = camera_from_world.transform_point3(p);
+                    if q.z >= 0.0 {
+                        continue;
+                    }
+                    let (u, w) = (k.cx + k.fl_x * q.x / -q.z, k.cy - k.fl_y * q.y / -q.z);
+                    if u < 0.0 || w < 0.0 || u >= k.w as f32 || w >= k.h as f32 {
+                        continue;
+                    }
+                    seen += 1;
+                    let pixel = first + (w as usize) * k.w as usize + u as usize;
+                    background += (self.rays[pixel].labelled < 0.5) as u32;
+                }
+                seen > 0 && background as f32 >= min_fraction * seen as f32
+            })
+            .collect()
     }
 }
 
@@ -275,16 +357,22 @@ pub struct Fitter<'a> {
     step_groups: [wgpu::BindGroup; 2],
     tv_groups: [[wgpu::BindGroup; 2]; 2],
     adam_groups: [wgpu::BindGroup; 2],
+    occ: OccupancyParams,
+    occupancy: wgpu::Buffer,
+    occupancy_builder: OccupancyBuilder,
+    occupancy_group: wgpu::BindGroup,
     batch: Vec<TrainRay>,
     rng: Rng,
     step: u32,
 }
 
 impl<'a> Fitter<'a> {
+    /// A fitter over `workspace`, starting from `init` when given (its grid must match).
     pub fn new(
         ctx: &'a GpuContext,
         workspace: (Vec3, Vec3),
         settings: FitSettings,
+        init: Option<&GeometryField>,
     ) -> Result<Self, FitError> {
         settings.check()?;
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
@@ -302,8 +390,17 @@ impl<'a> Fitter<'a> {
                 suggest,
             });
         }
-        let field = GeometryField::new(grid, 0.0);
+        let field = match init {
+            Some(f) if f.grid == grid => f.clone(),
+            Some(_) => {
+                return Err(FitError::Settings(
+                    "the initial field's grid does not match the workspace".into(),
+                ));
+            }
+            None => GeometryField::new(grid, 0.0),
+        };
         let v = grid.voxel_count();
+        let occ = OccupancyParams::for_grid(&grid, occupancy::DEFAULT_CELL);
         let n = settings.rays_per_step as usize;
         let field_buf = buffers::upload(ctx, "field", &field.values)?;
         let grads = buffers::zeroed(ctx, "grads", needed)?;
@@ -312,14 +409,31 @@ impl<'a> Fitter<'a> {
         let params = buffers::uniform(
             ctx,
             "geometry params",
-            &GeometryParams::new(grid, &settings.march(), &settings.weights(), &[]),
+            &GeometryParams::new(grid, occ, &settings.march(), &settings.weights(), &[]),
         );
         let rays = buffers::zeroed(ctx, "train rays", n as u64 * 48)?;
         let losses = buffers::zeroed(ctx, "ray losses", n as u64 * 16)?;
         let step_kernel = GeometryStep::new(ctx, ctx.float_atomics)?;
         let tv = TotalVariation::new(ctx, ctx.float_atomics)?;
         let adam = Adam::new(ctx)?;
-        let step_groups = step_kernel.bind(ctx, &params, &field_buf, &rays, &losses, &grads);
+        let occupancy = buffers::upload(ctx, "occupancy", &occ.all_occupied())?;
+        let step_groups = step_kernel.bind(
+            ctx,
+            [&params, &field_buf, &rays, &losses, &occupancy],
+            &grads,
+        );
+        let march = settings.march();
+        let build = OccupancyBuildParams {
+            grid,
+            occ,
+            shift: march.shift,
+            interval: march.step / grid.voxel_size,
+            threshold: occupancy::DEFAULT_THRESHOLD,
+            _pad: 0,
+        };
+        let occupancy_builder = OccupancyBuilder::new(ctx)?;
+        let build = buffers::uniform(ctx, "occupancy params", &build);
+        let occupancy_group = occupancy_builder.bind(ctx, &build, &field_buf, &occupancy);
         let tv_params = [
             TvParams::new(&grid, 0, 1, settings.w_tv),
             TvParams::new(&grid, v, 3, settings.w_tv),
@@ -351,6 +465,10 @@ impl<'a> Fitter<'a> {
             step_groups,
             tv_groups,
             adam_groups,
+            occ,
+            occupancy,
+            occupancy_builder,
+            occupancy_group,
             batch: Vec::with_capacity(n),
             rng: Rng::new(settings.seed),
             step: 0,
@@ -372,7 +490,8 @@ impl<'a> Fitter<'a> {
         self.step += 1;
         let q = &self.ctx.queue;
         q.write_buffer(&self.rays, 0, bytemuck::cast_slice(&self.batch));
-        let params = GeometryParams::new(self.grid, &s.march(), &s.weights(), &self.batch);
+        let params =
+            GeometryParams::new(self.grid, self.occ, &s.march(), &s.weights(), &self.batch);
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let decay = 0.1f32.powf(self.step as f32 / s.lr_decay_steps as f32);
         let v = self.grid.voxel_count();
@@ -389,6 +508,11 @@ impl<'a> Fitter<'a> {
             );
         }
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        if (self.step - 1).is_multiple_of(OCCUPANCY_EVERY) {
+            let cells = self.occ.cell_count() as u32;
+            self.occupancy_builder
+                .encode(&mut encoder, &self.occupancy_group, cells);
+        }
         encoder.clear_buffer(&self.grads, 0, None);
         let mut timer = timer;
         let t = timer.as_mut().and_then(|t| t.next_pass());
@@ -423,6 +547,14 @@ impl<'a> Fitter<'a> {
         StepLosses::of(self.step, &losses)
     }
 
+    /// The occupancy grid as it stands (1 = occupied), and its geometry.
+    pub fn occupancy(&self) -> Result<(OccupancyParams, Vec<u32>), FitError> {
+        Ok((
+            self.occ,
+            buffers::read_back(self.ctx, &self.occupancy, self.occ.cell_count())?,
+        ))
+    }
+
     pub fn field(&self) -> Result<GeometryField, FitError> {
         let values = buffers::read_back(
             self.ctx,
@@ -445,7 +577,21 @@ pub fn fit(
     log_every: u32,
     progress: &mut dyn FnMut(u32, &StepLosses, f64),
 ) -> Result<(GeometryField, FitReport), FitError> {
-    let mut fitter = Fitter::new(ctx, (data.workspace_min, data.workspace_max), settings)?;
+    let workspace = (data.workspace_min, data.workspace_max);
+    let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+    let mut init = GeometryField::new(grid, 0.0);
+    if settings.carve_fraction > 0.0 {
+        for (v, empty) in rays
+            .carve(&grid, settings.carve_fraction)
+            .into_iter()
+            .enumerate()
+        {
+            if empty {
+                init.values[v] = CARVED_DENSITY;
+            }
+        }
+    }
+    let mut fitter = Fitter::new(ctx, workspace, settings, Some(&init))?;
     let start = Instant::now();
     let mut history = Vec::new();
     let mut last = StepLosses::default();

@@ -7,6 +7,7 @@ use glam::Vec3;
 
 use super::FieldError;
 use super::grid::GridParams;
+use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
 use crate::gpu::kernel::Kernel;
@@ -85,6 +86,7 @@ const _: () = assert!(std::mem::size_of::<RayLoss>() == 16);
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GeometryParams {
     pub grid: GridParams,
+    pub occ: OccupancyParams,
     pub n_rays: u32,
     pub step: f32,
     pub shift: f32,
@@ -94,13 +96,14 @@ pub struct GeometryParams {
     pub w_normal: f32,
     pub w_background: f32,
 }
-const _: () = assert!(std::mem::size_of::<GeometryParams>() == 64);
+const _: () = assert!(std::mem::size_of::<GeometryParams>() == 80);
 
 impl GeometryParams {
     /// Weights become means: mask over all rays, normal over labelled rays with a normal,
     /// background over unlabelled rays.
     pub fn new(
         grid: GridParams,
+        occ: OccupancyParams,
         s: &MarchSettings,
         w: &GeometryWeights,
         rays: &[TrainRay],
@@ -115,6 +118,7 @@ impl GeometryParams {
         let per = |weight: f32, n: usize| if n == 0 { 0.0 } else { weight / n as f32 };
         Self {
             grid,
+            occ,
             n_rays: rays.len() as u32,
             step: s.step,
             shift: s.shift,
@@ -160,9 +164,11 @@ fn sample_at(field: &GeometryField, p: Vec3) -> Sample {
 pub fn geometry_ray_cpu(
     field: &GeometryField,
     p: &GeometryParams,
+    occupancy: &[u32],
     ray: &TrainRay,
     grads: &mut [f32],
 ) -> RayLoss {
+    let occupied = |x: Vec3| occupancy[p.occ.cell_of(&p.grid, x)] != 0;
     let g = &p.grid;
     let (origin, dir, observed) = (
         Vec3::from(ray.origin),
@@ -178,7 +184,13 @@ pub fn geometry_ray_cpu(
         (1.0f32, 0.0f32, Vec3::ZERO, 0.0f32, 0u32);
     let mut t = t0 + 0.5 * p.step;
     while t < t1 && n < p.max_samples {
-        let s = sample_at(field, origin + t * dir);
+        let x = origin + t * dir;
+        n += 1;
+        t += p.step;
+        if !occupied(x) {
+            continue;
+        }
+        let s = sample_at(field, x);
         let sigma = softplus(s.raw + p.shift);
         let alpha = 1.0 - (-sigma * interval).exp();
         let w = transmittance * alpha;
@@ -186,8 +198,6 @@ pub fn geometry_ray_cpu(
         normal += w * (2.0 * sigmoid3(s.k) - 1.0);
         sigma_sum += sigma;
         transmittance *= 1.0 - alpha;
-        n += 1;
-        t += p.step;
         if transmittance < p.t_stop {
             break;
         }
@@ -215,7 +225,12 @@ pub fn geometry_ray_cpu(
     let (mut transmittance, mut opacity_before, mut normal_before) = (1.0f32, 0.0f32, Vec3::ZERO);
     let mut t = t0 + 0.5 * p.step;
     for _ in 0..n {
-        let s = sample_at(field, origin + t * dir);
+        let x = origin + t * dir;
+        t += p.step;
+        if !occupied(x) {
+            continue;
+        }
+        let s = sample_at(field, x);
         let sigma = softplus(s.raw + p.shift);
         let alpha = 1.0 - (-sigma * interval).exp();
         let w = transmittance * alpha;
@@ -238,7 +253,6 @@ pub fn geometry_ray_cpu(
             }
         }
         transmittance = t_next;
-        t += p.step;
     }
     loss
 }
@@ -247,6 +261,7 @@ pub fn geometry_ray_cpu(
 pub fn geometry_step_cpu(
     field: &GeometryField,
     p: &GeometryParams,
+    occupancy: &[u32],
     rays: &[TrainRay],
 ) -> (Vec<RayLoss>, Vec<f32>) {
     use rayon::prelude::*;
@@ -261,7 +276,7 @@ pub fn geometry_step_cpu(
             let mut grads = vec![0.0; len];
             let losses = rays
                 .iter()
-                .map(|r| geometry_ray_cpu(field, p, r, &mut grads))
+                .map(|r| geometry_ray_cpu(field, p, occupancy, r, &mut grads))
                 .collect();
             (losses, grads)
         })
@@ -295,18 +310,16 @@ impl GeometryStep {
         })
     }
 
-    /// Bind groups for persistent buffers: (params, field, rays, losses) and the gradients.
+    /// Bind groups for persistent buffers, (params, field, rays, losses, occupancy), and the
+    /// gradients.
     pub fn bind(
         &self,
         ctx: &GpuContext,
-        params: &wgpu::Buffer,
-        field: &wgpu::Buffer,
-        rays: &wgpu::Buffer,
-        losses: &wgpu::Buffer,
+        inputs: [&wgpu::Buffer; 5],
         grads: &wgpu::Buffer,
     ) -> [wgpu::BindGroup; 2] {
         [
-            self.kernel.bind(ctx, 0, &[params, field, rays, losses]),
+            self.kernel.bind(ctx, 0, &inputs),
             self.kernel.bind(ctx, 1, &[grads]),
         ]
     }
@@ -328,14 +341,20 @@ impl GeometryStep {
         ctx: &GpuContext,
         field: &GeometryField,
         p: &GeometryParams,
+        occupancy: &[u32],
         rays: &[TrainRay],
     ) -> Result<(Vec<RayLoss>, Vec<f32>), FieldError> {
         let params = buffers::uniform(ctx, "geometry params", p);
+        let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let field_buf = buffers::upload(ctx, "geometry field", &field.values)?;
         let rays_buf = buffers::upload(ctx, "train rays", rays)?;
         let losses = buffers::output(ctx, "ray losses", rays.len() as u64 * 16)?;
         let grads = buffers::zeroed(ctx, "geometry grads", field.values.len() as u64 * 4)?;
-        let groups = self.bind(ctx, &params, &field_buf, &rays_buf, &losses, &grads);
+        let groups = self.bind(
+            ctx,
+            [&params, &field_buf, &rays_buf, &losses, &occupancy],
+            &grads,
+        );
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.encode(&mut encoder, &groups, rays.len() as u32, None);
         ctx.queue.submit([encoder.finish()]);

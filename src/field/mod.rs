@@ -6,6 +6,7 @@ pub mod fit;
 pub mod geometry_step;
 pub mod grid;
 pub mod io;
+pub mod occupancy;
 pub mod ray;
 pub mod raymarch;
 pub mod splat;

@@ -1,0 +1,17 @@
+// The coarse occupancy grid used for empty-space skipping: one u32 per cell of `cell` x `cell`
+// x `cell` voxels, 1 where some voxel the cell's samples interpolate from (plus one voxel of
+// margin) has alpha at or above the threshold. CPU twin: field::occupancy.
+
+// Keep in sync with field::occupancy::OccupancyParams (16 bytes).
+struct OccupancyParams {
+    dims: vec3<u32>,     // cells along x, y, z
+    cell: u32,           // voxels per cell edge
+}
+
+// The cell holding world position p (clamped to the grid).
+fn occupancy_cell(o: OccupancyParams, g: GridParams, p: vec3<f32>) -> u32 {
+    let top = vec3<f32>(g.dims - vec3<u32>(1u));
+    let q = clamp((p - g.origin) / g.voxel_size, vec3<f32>(0.0), top);
+    let c = min(vec3<u32>(floor(q)) / o.cell, o.dims - vec3<u32>(1u));
+    return c.x + o.dims.x * (c.y + o.dims.y * c.z);
+}

@@ -1,0 +1,129 @@
+//! Empty-space skipping: a coarse occupancy grid over the density grid. Owns
+//! shaders/occupancy.wgsl (the rebuild) and is the twin of shaders/shared/occupancy.wgsl (the
+//! lookup). A sample whose cell is empty is skipped by forward and backward passes alike: no
+//! trilinear reads, no gradient. Cells are rebuilt from the density every few training steps;
+//! the threshold is low (alpha 1e-4, DVGO's) and cells have a one-voxel margin, so only
+//! voxels that are already negligible stop receiving gradient.
+
+use bytemuck::{Pod, Zeroable};
+use glam::{UVec3, Vec3};
+
+use super::FieldError;
+use super::grid::GridParams;
+use super::ray::softplus;
+use crate::gpu::GpuContext;
+use crate::gpu::kernel::Kernel;
+
+/// Keep in sync with `OccupancyParams` in shaders/shared/occupancy.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct OccupancyParams {
+    pub dims: [u32; 3],
+    pub cell: u32,
+}
+const _: () = assert!(std::mem::size_of::<OccupancyParams>() == 16);
+
+/// Keep in sync with `OccupancyBuildParams` in shaders/occupancy.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct OccupancyBuildParams {
+    pub grid: GridParams,
+    pub occ: OccupancyParams,
+    pub shift: f32,
+    pub interval: f32,
+    pub threshold: f32,
+    pub _pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<OccupancyBuildParams>() == 64);
+
+/// Alpha below which a voxel counts as empty (DVGO's `fast_color_thres`).
+pub const DEFAULT_THRESHOLD: f32 = 1e-4;
+/// Voxels per occupancy cell edge.
+pub const DEFAULT_CELL: u32 = 4;
+
+impl OccupancyParams {
+    pub fn for_grid(grid: &GridParams, cell: u32) -> Self {
+        let cells = (UVec3::from(grid.dims) - UVec3::ONE)
+            .max(UVec3::ONE)
+            .map(|d| d.div_ceil(cell));
+        Self {
+            dims: cells.to_array(),
+            cell,
+        }
+    }
+
+    pub fn cell_count(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    /// An occupancy grid with every cell occupied (no skipping).
+    pub fn all_occupied(&self) -> Vec<u32> {
+        vec![1; self.cell_count()]
+    }
+
+    /// The cell holding `p`; same operations as `occupancy_cell` in WGSL.
+    pub fn cell_of(&self, g: &GridParams, p: Vec3) -> usize {
+        let top = (UVec3::from(g.dims) - UVec3::ONE).as_vec3();
+        let q = ((p - g.min()) / g.voxel_size).clamp(Vec3::ZERO, top);
+        let d = UVec3::from(self.dims);
+        let c = (q.floor().as_uvec3() / self.cell).min(d - UVec3::ONE);
+        (c.x + d.x * (c.y + d.y * c.z)) as usize
+    }
+}
+
+/// CPU twin of the rebuild kernel.
+pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
+    let o = p.occ;
+    let g = &p.grid;
+    let [nx, ny, nz] = o.dims;
+    let mut out = Vec::with_capacity(o.cell_count());
+    for cz in 0..nz {
+        for cy in 0..ny {
+            for cx in 0..nx {
+                let c = [cx, cy, cz];
+                let lo: [u32; 3] = std::array::from_fn(|a| (c[a] * o.cell).saturating_sub(1));
+                let hi: [u32; 3] =
+                    std::array::from_fn(|a| ((c[a] + 1) * o.cell + 1).min(g.dims[a] - 1));
+                let mut raw = -3.0e38f32;
+                for z in lo[2]..=hi[2] {
+                    for y in lo[1]..=hi[1] {
+                        for x in lo[0]..=hi[0] {
+                            raw = raw.max(density[g.index(x, y, z)]);
+                        }
+                    }
+                }
+                let alpha = 1.0 - (-softplus(raw + p.shift) * p.interval).exp();
+                out.push((alpha >= p.threshold) as u32);
+            }
+        }
+    }
+    out
+}
+
+/// The GPU rebuild.
+pub struct OccupancyBuilder {
+    kernel: Kernel,
+}
+
+impl OccupancyBuilder {
+    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
+        Ok(Self {
+            kernel: Kernel::new(ctx, "occupancy")?,
+        })
+    }
+
+    /// Bind group over (params, field, occupancy).
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        params: &wgpu::Buffer,
+        field: &wgpu::Buffer,
+        occupancy: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
+        self.kernel.bind(ctx, 0, &[params, field, occupancy])
+    }
+
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, group: &wgpu::BindGroup, cells: u32) {
+        self.kernel.dispatch_1d(encoder, &[group], cells, None);
+    }
+}
