@@ -42,14 +42,19 @@ impl BenchRow {
     }
 
     pub fn markdown(&self) -> String {
+        let (scale, prefix) = match self.per_second {
+            r if r >= 1e6 => (1e-6, "M"),
+            r if r >= 1e3 => (1e-3, "k"),
+            _ => (1.0, ""),
+        };
         format!(
-            "| {} | {} | {} {} | {:.2} ms | {:.1} M{}/s |",
+            "| {} | {} | {} {} | {:.2} ms | {:.1} {prefix}{}/s |",
             self.name,
             self.device,
             self.items,
             self.unit,
             self.seconds * 1e3,
-            self.per_second / 1e6,
+            self.per_second * scale,
             self.unit
         )
     }
@@ -217,18 +222,14 @@ pub fn fit_step(
     use crate::field::tv::{TvParams, tv_grad_cpu};
 
     let rays = TrainingRays::from_dataset(data)?;
-    let mut fitter = Fitter::new(
-        ctx,
-        (data.workspace_min, data.workspace_max),
-        settings,
-        None,
-    )?;
+    let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
     let mut times = [Vec::new(), Vec::new(), Vec::new()];
-    for i in 0..=steps {
+    const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
+    for i in 0..WARM_UP + steps {
         let mut timer = GpuTimer::new(ctx, 5);
         fitter.step(&rays, timer.as_mut());
         fitter.last_losses()?;
-        if let (Some(t), true) = (&timer, i > 0) {
+        if let (Some(t), true) = (&timer, i >= WARM_UP) {
             let s = t.read_seconds(ctx)?;
             times[0].push(s[0]);
             times[1].push(s[1] + s[2]);
@@ -279,7 +280,8 @@ pub fn fit_step(
     let (occ, occupancy) = fitter.occupancy()?;
     let empty = occupancy.iter().filter(|&&c| c == 0).count();
     eprintln!(
-        "occupancy after {steps} steps: {empty} of {} cells empty",
+        "occupancy after {} steps: {empty} of {} cells empty",
+        WARM_UP + steps,
         occupancy.len()
     );
     let p = GeometryParams::new(field.grid, occ, &settings.march(), &weights, &batch);

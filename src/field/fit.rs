@@ -475,6 +475,26 @@ impl<'a> Fitter<'a> {
         })
     }
 
+    /// A fitter over the dataset's workspace, started from the carved field (see
+    /// `TrainingRays::carve`) unless `settings.carve_fraction` is 0.
+    pub fn for_dataset(
+        ctx: &'a GpuContext,
+        data: &Dataset,
+        rays: &TrainingRays,
+        settings: FitSettings,
+    ) -> Result<Self, FitError> {
+        let workspace = (data.workspace_min, data.workspace_max);
+        let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+        let mut init = GeometryField::new(grid, 0.0);
+        if settings.carve_fraction > 0.0 {
+            let carved = rays.carve(&grid, settings.carve_fraction);
+            for (v, _) in carved.iter().enumerate().filter(|(_, empty)| **empty) {
+                init.values[v] = CARVED_DENSITY;
+            }
+        }
+        Self::new(ctx, workspace, settings, Some(&init))
+    }
+
     pub fn grid(&self) -> GridParams {
         self.grid
     }
@@ -577,21 +597,7 @@ pub fn fit(
     log_every: u32,
     progress: &mut dyn FnMut(u32, &StepLosses, f64),
 ) -> Result<(GeometryField, FitReport), FitError> {
-    let workspace = (data.workspace_min, data.workspace_max);
-    let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
-    let mut init = GeometryField::new(grid, 0.0);
-    if settings.carve_fraction > 0.0 {
-        for (v, empty) in rays
-            .carve(&grid, settings.carve_fraction)
-            .into_iter()
-            .enumerate()
-        {
-            if empty {
-                init.values[v] = CARVED_DENSITY;
-            }
-        }
-    }
-    let mut fitter = Fitter::new(ctx, workspace, settings, Some(&init))?;
+    let mut fitter = Fitter::for_dataset(ctx, data, rays, settings)?;
     let start = Instant::now();
     let mut history = Vec::new();
     let mut last = StepLosses::default();
