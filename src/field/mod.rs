@@ -2,6 +2,7 @@
 //! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
 
 pub mod adam;
+pub mod feature_step;
 pub mod fit;
 pub mod geometry_step;
 pub mod grid;

@@ -10,12 +10,18 @@ pub const WORKGROUP_SIZE: u32 = 64;
 pub const MAX_WORKGROUPS_PER_DIM: u32 = 65_535;
 /// Channels the ray marcher can composite from its value grid in one pass.
 pub const MAX_RAY_CHANNELS: u32 = 16;
+/// Feature channels per level the feature step supports.
+pub const MAX_FEATURE_DIM: u32 = 16;
+/// Mask levels (coarse, mid, fine), each with its own feature field.
+pub const LEVELS: u32 = 3;
 
 /// The WGSL declarations of the constants above.
 pub fn wgsl_prelude() -> String {
     format!(
         "const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
          const MAX_WORKGROUPS_PER_DIM: u32 = {MAX_WORKGROUPS_PER_DIM}u;\n\
-         const MAX_RAY_CHANNELS: u32 = {MAX_RAY_CHANNELS}u;\n"
+         const MAX_RAY_CHANNELS: u32 = {MAX_RAY_CHANNELS}u;\n\
+         const MAX_FEATURE_DIM: u32 = {MAX_FEATURE_DIM}u;\n\
+         const LEVELS: u32 = {LEVELS}u;\n"
     )
 }

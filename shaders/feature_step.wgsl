@@ -1,0 +1,134 @@
+// One contrastive training step of the three feature fields, fused per ray pair: both rays are
+// marched through the (fixed) density, their features composited (F = sum w_i f(x_i)), the
+// pair loss taken, and its gradient splatted back by replaying both marches. Features do not
+// change the density (as Contrastive Lift and GARField). CPU twin: field::feature_step.
+//
+// Feature layout (keep in sync with field::feature_step::FeatureField): voxel v, level l,
+// channel c at features[(v * LEVELS + l) * dim + c]. Grads alike (bind group 1).
+//
+// Pair loss (GARField's): positive pairs weight * |F_a - F_b|, negative pairs
+// weight * max(0, margin - |F_a - F_b|); weight arrives divided by the number of pairs.
+#import dispatch
+#import grid
+#import ray
+#import grad_atomics
+#import occupancy
+
+// Keep in sync with field::feature_step::FeatureParams (80 bytes).
+struct FeatureParams {
+    grid: GridParams,
+    occ: OccupancyParams,
+    n_pairs: u32,
+    dim: u32,
+    step: f32,
+    shift: f32,
+    t_stop: f32,
+    max_samples: u32,
+    margin: f32,
+    weight: f32,
+}
+
+// Keep in sync with field::feature_step::FeaturePair (64 bytes).
+struct FeaturePair {
+    origin_a: vec3<f32>,
+    level: u32,
+    dir_a: vec3<f32>,
+    positive: u32,       // 1: both pixels carry the same mask label in their view
+    origin_b: vec3<f32>,
+    _pad0: u32,
+    dir_b: vec3<f32>,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: FeatureParams;
+@group(0) @binding(1) var<storage, read> density: array<f32>;   // the geometry field; density first
+@group(0) @binding(2) var<storage, read> features: array<f32>;
+@group(0) @binding(3) var<storage, read> pairs: array<FeaturePair>;
+@group(0) @binding(4) var<storage, read> occupancy: array<u32>;
+@group(0) @binding(5) var<storage, read_write> losses: array<f32>;
+
+alias Feature = array<f32, MAX_FEATURE_DIM>;
+
+fn feature_index(v: u32, level: u32, c: u32) -> u32 {
+    return (v * LEVELS + level) * params.dim + c;
+}
+
+// Marches one ray; composites its features when `grad` is all zero, else splats `grad`.
+fn march(origin: vec3<f32>, dir: vec3<f32>, level: u32, splat: bool, grad: Feature) -> Feature {
+    let g = params.grid;
+    let span = clip_to_box(origin, dir, grid_min(g), grid_max(g));
+    let interval = params.step / g.voxel_size;
+    var out: Feature;
+    var transmittance = 1.0;
+    var n = 0u;
+    var t = max(span.x, 0.0) + 0.5 * params.step;
+    while (t < span.y && n < params.max_samples) {
+        let p = origin + t * dir;
+        n += 1u;
+        t += params.step;
+        if (occupancy[occupancy_cell(params.occ, g, p)] == 0u) {
+            continue;
+        }
+        let corners = trilinear_corners(g, p);
+        var raw = 0.0;
+        for (var k = 0u; k < 8u; k++) {
+            raw += corners.weight[k] * density[corners.index[k]];
+        }
+        let alpha = 1.0 - exp(-softplus(raw + params.shift) * interval);
+        let w = transmittance * alpha;
+        for (var k = 0u; k < 8u; k++) {
+            let v = corners.index[k];
+            let cw = corners.weight[k] * w;
+            for (var c = 0u; c < params.dim; c++) {
+                if (splat) {
+                    grad_add(feature_index(v, level, c), cw * grad[c]);
+                } else {
+                    out[c] += cw * features[feature_index(v, level, c)];
+                }
+            }
+        }
+        transmittance *= 1.0 - alpha;
+        if (transmittance < params.t_stop) {
+            break;
+        }
+    }
+    return out;
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = flat_index(gid, groups);
+    if (i >= params.n_pairs) {
+        return;
+    }
+    let pair = pairs[i];
+    var none: Feature;
+    let fa = march(pair.origin_a, pair.dir_a, pair.level, false, none);
+    let fb = march(pair.origin_b, pair.dir_b, pair.level, false, none);
+    var dist2 = 0.0;
+    for (var c = 0u; c < params.dim; c++) {
+        dist2 += (fa[c] - fb[c]) * (fa[c] - fb[c]);
+    }
+    let dist = sqrt(dist2);
+    var loss = 0.0;
+    var scale = 0.0;     // dL/dF_a = scale * (F_a - F_b)
+    if (pair.positive == 1u) {
+        loss = params.weight * dist;
+        scale = params.weight / max(dist, 1e-12);
+    } else if (dist < params.margin) {
+        loss = params.weight * (params.margin - dist);
+        scale = -params.weight / max(dist, 1e-12);
+    }
+    losses[i] = loss;
+    if (scale == 0.0 || dist == 0.0) {
+        return;
+    }
+    var ga: Feature;
+    var gb: Feature;
+    for (var c = 0u; c < params.dim; c++) {
+        ga[c] = scale * (fa[c] - fb[c]);
+        gb[c] = -ga[c];
+    }
+    march(pair.origin_a, pair.dir_a, pair.level, true, ga);
+    march(pair.origin_b, pair.dir_b, pair.level, true, gb);
+}

@@ -1,0 +1,297 @@
+//! One contrastive step of the coarse, mid and fine feature fields: owns
+//! shaders/feature_step.wgsl; `feature_step_cpu` is its twin. See the shader for the loss.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+use super::FieldError;
+use super::grid::GridParams;
+use super::occupancy::OccupancyParams;
+use super::ray::{clip_to_box, softplus};
+use super::raymarch::MarchSettings;
+use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM};
+use crate::gpu::kernel::Kernel;
+use crate::gpu::{FloatAtomics, GpuContext, buffers};
+use crate::rng::Rng;
+
+/// Three feature grids of `dim` channels in one buffer. Keep in sync with the shader:
+/// voxel v, level l, channel c at `values[(v * LEVELS + l) * dim + c]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureField {
+    pub grid: GridParams,
+    pub dim: usize,
+    pub values: Vec<f32>,
+}
+
+impl FeatureField {
+    /// Small random values (normal, std 0.1): identical zeros would give every pair distance 0.
+    pub fn random(grid: GridParams, dim: usize, seed: u64) -> Self {
+        let mut rng = Rng::new(seed);
+        let values = (0..grid.voxel_count() * LEVELS as usize * dim)
+            .map(|_| 0.1 * rng.normal())
+            .collect();
+        Self { grid, dim, values }
+    }
+
+    pub fn index(&self, v: usize, level: usize, c: usize) -> usize {
+        (v * LEVELS as usize + level) * self.dim + c
+    }
+}
+
+/// Keep in sync with `FeatureParams` in shaders/feature_step.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct FeatureParams {
+    pub grid: GridParams,
+    pub occ: OccupancyParams,
+    pub n_pairs: u32,
+    pub dim: u32,
+    pub step: f32,
+    pub shift: f32,
+    pub t_stop: f32,
+    pub max_samples: u32,
+    pub margin: f32,
+    pub weight: f32,
+}
+const _: () = assert!(std::mem::size_of::<FeatureParams>() == 80);
+
+impl FeatureParams {
+    /// `weight` is divided by the number of pairs (the loss is a mean).
+    pub fn new(
+        field: &FeatureField,
+        occ: OccupancyParams,
+        s: &MarchSettings,
+        margin: f32,
+        weight: f32,
+        n_pairs: usize,
+    ) -> Self {
+        Self {
+            grid: field.grid,
+            occ,
+            n_pairs: n_pairs as u32,
+            dim: field.dim as u32,
+            step: s.step,
+            shift: s.shift,
+            t_stop: s.t_stop,
+            max_samples: s.max_samples,
+            margin,
+            weight: if n_pairs == 0 {
+                0.0
+            } else {
+                weight / n_pairs as f32
+            },
+        }
+    }
+}
+
+/// Keep in sync with `FeaturePair` in shaders/feature_step.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct FeaturePair {
+    pub origin_a: [f32; 3],
+    pub level: u32,
+    pub dir_a: [f32; 3],
+    /// 1 when both pixels carry the same mask label in their view.
+    pub positive: u32,
+    pub origin_b: [f32; 3],
+    pub _pad0: u32,
+    pub dir_b: [f32; 3],
+    pub _pad1: u32,
+}
+const _: () = assert!(std::mem::size_of::<FeaturePair>() == 64);
+
+/// The CPU twin's march: composites features, or splats `grad` into `grads` when given.
+#[allow(clippy::too_many_arguments)]
+fn march(
+    density: &[f32],
+    f: &FeatureField,
+    p: &FeatureParams,
+    occupancy: &[u32],
+    origin: Vec3,
+    dir: Vec3,
+    level: usize,
+    grad: Option<(&[f32], &mut [f32])>,
+) -> Vec<f32> {
+    let g = &p.grid;
+    let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
+    let interval = p.step / g.voxel_size;
+    let mut out = vec![0.0; f.dim];
+    let mut grad = grad;
+    let (mut transmittance, mut n) = (1.0f32, 0u32);
+    let mut t = near.max(0.0) + 0.5 * p.step;
+    while t < far && n < p.max_samples {
+        let x = origin + t * dir;
+        n += 1;
+        t += p.step;
+        if occupancy[p.occ.cell_of(g, x)] == 0 {
+            continue;
+        }
+        let (index, weight) = g.trilinear_corners(x);
+        let mut raw = 0.0;
+        for k in 0..8 {
+            raw += weight[k] * density[index[k]];
+        }
+        let alpha = 1.0 - (-softplus(raw + p.shift) * interval).exp();
+        let w = transmittance * alpha;
+        for k in 0..8 {
+            let cw = weight[k] * w;
+            for c in 0..f.dim {
+                let at = f.index(index[k], level, c);
+                match grad.as_mut() {
+                    Some((v, grads)) => grads[at] += cw * v[c],
+                    None => out[c] += cw * f.values[at],
+                }
+            }
+        }
+        transmittance *= 1.0 - alpha;
+        if transmittance < p.t_stop {
+            break;
+        }
+    }
+    out
+}
+
+/// CPU twin of the kernel: per-pair losses and the gradient with respect to the features.
+pub fn feature_step_cpu(
+    density: &[f32],
+    f: &FeatureField,
+    p: &FeatureParams,
+    occupancy: &[u32],
+    pairs: &[FeaturePair],
+) -> (Vec<f32>, Vec<f32>) {
+    let mut grads = vec![0.0; f.values.len()];
+    let mut losses = Vec::with_capacity(pairs.len());
+    for pair in pairs {
+        let (oa, da, ob, db) = (
+            Vec3::from(pair.origin_a),
+            Vec3::from(pair.dir_a),
+            Vec3::from(pair.origin_b),
+            Vec3::from(pair.dir_b),
+        );
+        let level = pair.level as usize;
+        let fa = march(density, f, p, occupancy, oa, da, level, None);
+        let fb = march(density, f, p, occupancy, ob, db, level, None);
+        let dist = fa
+            .iter()
+            .zip(&fb)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt();
+        let (loss, scale) = if pair.positive == 1 {
+            (p.weight * dist, p.weight / dist.max(1e-12))
+        } else if dist < p.margin {
+            (p.weight * (p.margin - dist), -p.weight / dist.max(1e-12))
+        } else {
+            (0.0, 0.0)
+        };
+        losses.push(loss);
+        if scale == 0.0 || dist == 0.0 {
+            continue;
+        }
+        let ga: Vec<f32> = fa.iter().zip(&fb).map(|(a, b)| scale * (a - b)).collect();
+        let gb: Vec<f32> = ga.iter().map(|g| -g).collect();
+        march(
+            density,
+            f,
+            p,
+            occupancy,
+            oa,
+            da,
+            level,
+            Some((&ga, &mut grads)),
+        );
+        march(
+            density,
+            f,
+            p,
+            occupancy,
+            ob,
+            db,
+            level,
+            Some((&gb, &mut grads)),
+        );
+    }
+    (losses, grads)
+}
+
+/// The GPU kernel.
+pub struct FeatureStep {
+    kernel: Kernel,
+}
+
+impl FeatureStep {
+    pub fn new(
+        ctx: &GpuContext,
+        float_atomics: FloatAtomics,
+        dim: usize,
+    ) -> Result<Self, FieldError> {
+        if dim == 0 || dim > MAX_FEATURE_DIM as usize {
+            return Err(FieldError::Channels {
+                what: "feature field",
+                got: dim,
+                max: MAX_FEATURE_DIM as usize,
+            });
+        }
+        Ok(Self {
+            kernel: Kernel::with_atomics(ctx, "feature_step", float_atomics)?,
+        })
+    }
+
+    /// Bind groups over (params, geometry field, features, pairs, occupancy, losses) and the
+    /// feature gradients.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        inputs: [&wgpu::Buffer; 6],
+        grads: &wgpu::Buffer,
+    ) -> [wgpu::BindGroup; 2] {
+        [
+            self.kernel.bind(ctx, 0, &inputs),
+            self.kernel.bind(ctx, 1, &[grads]),
+        ]
+    }
+
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: &[wgpu::BindGroup; 2],
+        n_pairs: u32,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        self.kernel
+            .dispatch_1d(encoder, &[&groups[0], &groups[1]], n_pairs, timestamps);
+    }
+
+    /// Upload, run once, read back: per-pair losses and the feature gradient.
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        density: &[f32],
+        f: &FeatureField,
+        p: &FeatureParams,
+        occupancy: &[u32],
+        pairs: &[FeaturePair],
+    ) -> Result<(Vec<f32>, Vec<f32>), FieldError> {
+        let params = buffers::uniform(ctx, "feature params", p);
+        let density = buffers::upload(ctx, "density", density)?;
+        let features = buffers::upload(ctx, "features", &f.values)?;
+        let pairs_buf = buffers::upload(ctx, "pairs", pairs)?;
+        let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
+        let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
+        let grads = buffers::zeroed(ctx, "feature grads", f.values.len() as u64 * 4)?;
+        let groups = self.bind(
+            ctx,
+            [
+                &params, &density, &features, &pairs_buf, &occupancy, &losses,
+            ],
+            &grads,
+        );
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        self.encode(&mut encoder, &groups, pairs.len() as u32, None);
+        ctx.queue.submit([encoder.finish()]);
+        Ok((
+            buffers::read_back(ctx, &losses, pairs.len())?,
+            buffers::read_back(ctx, &grads, f.values.len())?,
+        ))
+    }
+}

@@ -1,0 +1,166 @@
+//! The contrastive feature step: finite differences on its CPU twin, and the kernel against
+//! the twin in both float-atomic modes.
+
+mod common;
+
+use glam::Vec3;
+use ingrid::field::GridParams;
+use ingrid::field::feature_step::{
+    FeatureField, FeaturePair, FeatureParams, FeatureStep, feature_step_cpu,
+};
+use ingrid::field::occupancy::OccupancyParams;
+use ingrid::field::raymarch::MarchSettings;
+use ingrid::gpu::FloatAtomics;
+use ingrid::gpu::harness::{Tolerance, compare, random_vec};
+use ingrid::rng::Rng;
+
+struct Case {
+    density: Vec<f32>,
+    features: FeatureField,
+    occ: OccupancyParams,
+    occupancy: Vec<u32>,
+    pairs: Vec<FeaturePair>,
+    settings: MarchSettings,
+}
+
+fn case(seed: u64, voxel: f32, n_pairs: usize, dim: usize, empty_cells: bool) -> Case {
+    let mut rng = Rng::new(seed);
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.05, 0.04, 0.03), voxel);
+    let density = random_vec(&mut rng, grid.voxel_count(), -2.0, 7.0);
+    let mut features = FeatureField::random(grid, dim, seed);
+    features.values.iter_mut().for_each(|v| *v *= 10.0);
+    let occ = OccupancyParams::for_grid(&grid, 2);
+    let occupancy = (0..occ.cell_count())
+        .map(|_| {
+            if empty_cells {
+                (rng.below(4) > 0) as u32
+            } else {
+                1
+            }
+        })
+        .collect();
+    let centre = 0.5 * (grid.min() + grid.max());
+    let ray = |rng: &mut Rng| {
+        let dir = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+        let origin =
+            centre - 0.2 * dir + 0.01 * Vec3::new(rng.normal(), rng.normal(), rng.normal());
+        (origin.to_array(), dir.to_array())
+    };
+    let pairs = (0..n_pairs)
+        .map(|k| {
+            let (a, b) = (ray(&mut rng), ray(&mut rng));
+            FeaturePair {
+                origin_a: a.0,
+                level: (k % 3) as u32,
+                dir_a: a.1,
+                positive: (k % 2) as u32,
+                origin_b: b.0,
+                _pad0: 0,
+                dir_b: b.1,
+                _pad1: 0,
+            }
+        })
+        .collect();
+    Case {
+        density,
+        features,
+        occ,
+        occupancy,
+        pairs,
+        settings: MarchSettings::for_voxel(voxel),
+    }
+}
+
+#[test]
+fn gradient_matches_finite_differences() {
+    let mut c = case(21, 0.01, 12, 4, false);
+    let settings = MarchSettings {
+        t_stop: 0.0,
+        ..c.settings
+    };
+    let p = FeatureParams::new(&c.features, c.occ, &settings, 3.0, 12.0, c.pairs.len());
+    let (losses, grads) = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    let negatives_active = losses
+        .iter()
+        .skip(0)
+        .step_by(2)
+        .filter(|l| **l > 0.0)
+        .count();
+    assert!(
+        negatives_active >= 3,
+        "some negative pairs are inside the margin"
+    );
+    let total = |f: &FeatureField| -> f64 {
+        feature_step_cpu(&c.density, f, &p, &c.occupancy, &c.pairs)
+            .0
+            .iter()
+            .map(|&l| l as f64)
+            .sum()
+    };
+    let eps = 1e-2;
+    let mut checked = 0;
+    let candidates: Vec<usize> = (0..grads.len())
+        .filter(|&i| grads[i].abs() > 1e-2)
+        .collect();
+    assert!(
+        candidates.len() > 30,
+        "{} parameters with gradient",
+        candidates.len()
+    );
+    for &i in candidates.iter().step_by(candidates.len() / 40 + 1) {
+        let keep = c.features.values[i];
+        c.features.values[i] = keep + eps;
+        let up = total(&c.features);
+        c.features.values[i] = keep - eps;
+        let down = total(&c.features);
+        c.features.values[i] = keep;
+        let fd = ((up - down) / (2.0 * eps as f64)) as f32;
+        assert!(
+            (fd - grads[i]).abs() <= 1e-4 + 3e-3 * grads[i].abs(),
+            "v_feature[{i}]: analytic {} vs finite difference {fd}",
+            grads[i]
+        );
+        checked += 1;
+    }
+    assert!(checked >= 20);
+}
+
+#[test]
+fn kernel_matches_cpu_twin_in_both_atomic_modes() {
+    let ctx = common::gpu();
+    let c = case(5, 0.005, 600, 8, true);
+    let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
+    let (cpu_losses, cpu_grads) =
+        feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
+        if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
+            continue;
+        }
+        let step = FeatureStep::new(&ctx, mode, c.features.dim).unwrap();
+        let (losses, grads) = step
+            .run(&ctx, &c.density, &c.features, &p, &c.occupancy, &c.pairs)
+            .unwrap();
+        compare(
+            &format!("pair losses {mode:?}"),
+            &losses,
+            &cpu_losses,
+            Tolerance {
+                abs: 1e-7,
+                rel: 1e-3,
+            },
+        )
+        .unwrap();
+        compare(
+            &format!("feature gradient {mode:?}"),
+            &grads,
+            &cpu_grads,
+            Tolerance {
+                abs: 1e-4 * scale,
+                rel: 1e-3,
+            },
+        )
+        .unwrap();
+    }
+    assert!(cpu_grads.iter().filter(|g| **g != 0.0).count() > 1000);
+}
