@@ -217,16 +217,18 @@ pub fn fit_step(
     steps: u32,
 ) -> Result<Vec<BenchRow>, crate::field::fit::FitError> {
     use crate::field::adam::{AdamParams, AdamSettings, adam_cpu};
-    use crate::field::fit::{Fitter, TrainingRays};
+    use crate::field::feature_step::{FeatureParams, feature_step_cpu};
+    use crate::field::fit::Fitter;
     use crate::field::geometry_step::{GeometryParams, GeometryWeights, geometry_step_cpu};
+    use crate::field::training_rays::TrainingRays;
     use crate::field::tv::{TvParams, tv_grad_cpu};
 
     let rays = TrainingRays::from_dataset(data)?;
     let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
-    let mut times = [Vec::new(), Vec::new(), Vec::new()];
+    let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
     for i in 0..WARM_UP + steps {
-        let mut timer = GpuTimer::new(ctx, 5);
+        let mut timer = GpuTimer::new(ctx, 7);
         fitter.step(&rays, timer.as_mut());
         fitter.last_losses()?;
         if let (Some(t), true) = (&timer, i >= WARM_UP) {
@@ -234,6 +236,7 @@ pub fn fit_step(
             times[0].push(s[0]);
             times[1].push(s[1] + s[2]);
             times[2].push(s[3] + s[4]);
+            times[3].push(s.get(5).unwrap_or(&0.0) + s.get(6).unwrap_or(&0.0));
         }
     }
     let n = settings.rays_per_step as u64;
@@ -254,9 +257,16 @@ pub fn fit_step(
             times[1].clone(),
         ),
         BenchRow::new("fit step: Adam", &device, n, "rays", times[2].clone()),
+        BenchRow::new(
+            "fit step: features (contrastive step + Adam)",
+            &device,
+            n,
+            "rays",
+            times[3].clone(),
+        ),
     ];
     let total: Vec<f64> = (0..times[0].len())
-        .map(|i| times[0][i] + times[1][i] + times[2][i])
+        .map(|i| times.iter().map(|t| t[i]).sum())
         .collect();
     rows.push(BenchRow::new(
         "fit step: all passes",
@@ -287,9 +297,30 @@ pub fn fit_step(
     let p = GeometryParams::new(field.grid, occ, &settings.march(), &weights, &batch);
     let v = field.grid.voxel_count();
     let (mut m1, mut m2) = (vec![0.0; field.values.len()], vec![0.0; field.values.len()]);
+    let mut features = fitter.features()?;
+    let mut pairs = Vec::new();
+    rays.sample_pairs(&mut rng, settings.features.pairs_per_level, &mut pairs);
+    let (mut f1, mut f2) = match &features {
+        Some(f) => (vec![0.0; f.values.len()], vec![0.0; f.values.len()]),
+        None => (Vec::new(), Vec::new()),
+    };
     let mut cpu = Vec::new();
     for _ in 0..2 {
         let start = Instant::now();
+        if let Some(f) = features.as_mut() {
+            let fs = settings.features;
+            let fp =
+                FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len());
+            let (_, grads) = feature_step_cpu(&field.values, f, &fp, &occupancy, &pairs);
+            let n = f.values.len();
+            adam_cpu(
+                &AdamParams::new(&AdamSettings::default(), 1, 0, n),
+                &mut f.values,
+                &grads,
+                &mut f1,
+                &mut f2,
+            );
+        }
         let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
         tv_grad_cpu(
             &TvParams::new(&field.grid, 0, 1, settings.w_tv),

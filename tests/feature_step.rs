@@ -80,12 +80,7 @@ fn gradient_matches_finite_differences() {
     };
     let p = FeatureParams::new(&c.features, c.occ, &settings, 3.0, 12.0, c.pairs.len());
     let (losses, grads) = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
-    let negatives_active = losses
-        .iter()
-        .skip(0)
-        .step_by(2)
-        .filter(|l| **l > 0.0)
-        .count();
+    let negatives_active = losses.iter().step_by(2).filter(|l| **l > 0.0).count();
     assert!(
         negatives_active >= 3,
         "some negative pairs are inside the margin"

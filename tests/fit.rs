@@ -5,8 +5,10 @@ mod common;
 use std::path::Path;
 
 use ingrid::data::Dataset;
-use ingrid::field::fit::{self, FitError, FitSettings, TrainingRays};
-use ingrid::field::io::load_geometry;
+use ingrid::field::feature_fit::FeatureSettings;
+use ingrid::field::fit::{self, FitError, FitSettings};
+use ingrid::field::io::load_field;
+use ingrid::field::training_rays::TrainingRays;
 use ingrid::world::Scene;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 
@@ -23,10 +25,15 @@ fn tiny_dataset(dir: &Path, scene: &str, train: u32, eval: u32) -> std::path::Pa
 }
 
 fn tiny_settings() -> FitSettings {
+    let features = FeatureSettings {
+        pairs_per_level: 64,
+        ..FeatureSettings::default()
+    };
     FitSettings {
         iters: 400,
         voxel: 0.01,
         rays_per_step: 2048,
+        features,
         ..FitSettings::default()
     }
 }
@@ -54,10 +61,11 @@ fn a_tiny_fit_learns_the_mug() {
     )
     .unwrap();
     let mut logged = Vec::new();
-    let (field, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut |step, l, _| {
-        logged.push((step, l.mask))
-    })
-    .unwrap();
+    let (field, features, report) =
+        fit::fit(&ctx, &data, &rays, settings, 50, &mut |step, l, _| {
+            logged.push((step, l.mask, l.contrastive))
+        })
+        .unwrap();
     let eval = fit::evaluate(&ctx, &data, &field, &settings.march()).unwrap();
     eprintln!("untrained {untrained:?}, trained {eval:?}, losses {logged:?}");
     assert_eq!(logged.len(), 8);
@@ -72,6 +80,17 @@ fn a_tiny_fit_learns_the_mug() {
     );
     assert!(field.values.iter().all(|v| v.is_finite()));
     assert_eq!(report.iters, 400);
+    let features = features.expect("feature fields are on by default");
+    let initial =
+        ingrid::field::feature_step::FeatureField::random(field.grid, 8, settings.seed ^ 0xFEA7);
+    assert!(features.values.iter().all(|v| v.is_finite()));
+    assert_ne!(features.values, initial.values, "the features trained");
+    // Features start after 30% of the steps, once the density has formed.
+    let contrastive: Vec<f32> = logged.iter().map(|l| l.2).collect();
+    assert!(
+        contrastive[..2].iter().all(|&c| c == 0.0) && contrastive[3..].iter().all(|&c| c > 0.0),
+        "{contrastive:?}"
+    );
 
     // The CLI writes field.safetensors and fit.json with the contract keys.
     let run = tmp.path().join("run");
@@ -97,8 +116,13 @@ fn a_tiny_fit_learns_the_mug() {
         assert!(json.get(key).is_some(), "fit.json lacks {key}");
     }
     assert!(json["eval"]["mask_iou"].is_number() && json["eval"]["depth_l1_m"].is_number());
-    let (loaded, _) = load_geometry(&run.join("field.safetensors")).unwrap();
-    assert_eq!(loaded.grid.dims, [51, 61, 31]);
+    let loaded = load_field(&run.join("field.safetensors")).unwrap();
+    assert_eq!(loaded.geometry.grid.dims, [51, 61, 31]);
+    assert_eq!(
+        loaded.features.map(|f| f.dim),
+        Some(8),
+        "features saved beside the geometry"
+    );
 }
 
 #[test]

@@ -5,8 +5,10 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ingrid::data::{self, Dataset};
-use ingrid::field::fit::{self, FitSettings, TrainingRays};
-use ingrid::field::io::save_geometry;
+use ingrid::field::feature_fit::FeatureSettings;
+use ingrid::field::fit::{self, FitSettings};
+use ingrid::field::io::save_field;
+use ingrid::field::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 use ingrid::world::Scene;
 use ingrid::world::masks::MaskNoise;
@@ -67,6 +69,9 @@ enum Command {
         /// Rays per training step [default: 8192].
         #[arg(long)]
         rays: Option<u32>,
+        /// Feature channels per level (coarse, mid, fine); 0 trains geometry only [default: 8].
+        #[arg(long)]
+        feature_dim: Option<usize>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
@@ -171,6 +176,7 @@ fn run(cli: Cli) -> Result<()> {
             iters,
             voxel,
             rays,
+            feature_dim,
             seed,
         } => {
             let defaults = FitSettings::default();
@@ -179,6 +185,10 @@ fn run(cli: Cli) -> Result<()> {
                 voxel: voxel.unwrap_or(defaults.voxel),
                 rays_per_step: rays.unwrap_or(defaults.rays_per_step),
                 seed,
+                features: FeatureSettings {
+                    dim: feature_dim.unwrap_or(defaults.features.dim),
+                    ..defaults.features
+                },
                 ..defaults
             };
             fit_command(&data, &out, settings)
@@ -301,18 +311,20 @@ fn fit_command(
     );
     let mut progress = |step: u32, l: &ingrid::field::fit::StepLosses, rate: f64| {
         eprintln!(
-            "step {step:>6}/{}  {rate:6.1} it/s  mask {:.4}  normal {:.4}  background {:.5}  mean opacity {:.3}",
-            settings.iters, l.mask, l.normal, l.background, l.mean_opacity
+            "step {step:>6}/{}  {rate:6.1} it/s  mask {:.4}  normal {:.4}  background {:.5}  contrastive {:.4}  mean opacity {:.3}",
+            settings.iters, l.mask, l.normal, l.background, l.contrastive, l.mean_opacity
         );
     };
-    let (field, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut progress)?;
+    let (field, features, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut progress)?;
     let eval = fit::evaluate(&ctx, &data, &field, &settings.march())?;
     std::fs::create_dir_all(run)
         .with_context(|| format!("cannot create run folder {}", run.display()))?;
-    save_geometry(
+    let shift = settings.march().shift;
+    save_field(
         &run.join("field.safetensors"),
         &field,
-        settings.march().shift,
+        features.as_ref(),
+        shift,
     )?;
     let mut json = serde_json::to_value(&report)?;
     json["eval"] = serde_json::to_value(eval)?;

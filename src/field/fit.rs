@@ -4,11 +4,13 @@
 
 use std::time::Instant;
 
-use glam::{Mat3, Vec3};
+use glam::Vec3;
 use serde::Serialize;
 
 use super::FieldError;
 use super::adam::{Adam, AdamParams, AdamSettings};
+use super::feature_fit::{FeatureFitter, FeatureSettings};
+use super::feature_step::FeatureField;
 use super::geometry_step::{
     GeometryField, GeometryParams, GeometryStep, GeometryWeights, RayLoss, TrainRay,
 };
@@ -16,8 +18,9 @@ use super::grid::{DenseGrid, GridParams};
 use super::occupancy::{self, OccupancyBuildParams, OccupancyBuilder, OccupancyParams};
 use super::ray::GpuRay;
 use super::raymarch::{MarchSettings, RayMarcher};
+use super::training_rays::{TrainingRays, frame_rays};
 use super::tv::{TotalVariation, TvParams};
-use crate::data::{DataError, Dataset, Frame, Split};
+use crate::data::{DataError, Dataset, Split};
 use crate::gpu::{GpuContext, buffers};
 use crate::rng::Rng;
 
@@ -79,6 +82,8 @@ pub struct FitSettings {
     /// Space carving before training: voxels that at least this fraction of the views that
     /// see them see as background start empty (0 turns carving off).
     pub carve_fraction: f32,
+    /// The three contrastive feature fields.
+    pub features: FeatureSettings,
 }
 
 impl Default for FitSettings {
@@ -98,6 +103,7 @@ impl Default for FitSettings {
             lr_normal: 0.1,
             lr_decay_steps: 20_000,
             carve_fraction: 0.2,
+            features: FeatureSettings::default(),
         }
     }
 }
@@ -142,150 +148,6 @@ impl FitSettings {
     }
 }
 
-/// All training pixels as rays, normals rotated to the world frame once.
-pub struct TrainingRays {
-    /// Frame after frame, each row-major.
-    pub rays: Vec<TrainRay>,
-    pub labelled: usize,
-    /// The camera of each training frame, in the order of `rays`.
-    pub cameras: Vec<crate::world::Camera>,
-}
-
-/// World rays through every pixel of `frame` (origin, unit direction, planar-depth factor).
-pub fn frame_rays(frame: &Frame) -> Vec<(Vec3, Vec3, f32)> {
-    let k = frame.camera.intrinsics;
-    let mut out = Vec::with_capacity((k.w * k.h) as usize);
-    for y in 0..k.h {
-        for x in 0..k.w {
-            let d_cam = frame.camera.camera_dir(x as f32 + 0.5, y as f32 + 0.5);
-            let (o, d) = frame.camera.pixel_ray(x, y);
-            out.push((o, d, 1.0 / d_cam.length()));
-        }
-    }
-    out
-}
-
-impl TrainingRays {
-    pub fn from_dataset(data: &Dataset) -> Result<Self, FitError> {
-        use rayon::prelude::*;
-        let frames: Vec<&Frame> = data.frames_in(Split::Train).collect();
-        let json = data.root.join("transforms.json");
-        if frames.is_empty() {
-            return Err(
-                DataError::new(&json, "frames[].split", "no frame has split \"train\"").into(),
-            );
-        }
-        let per_frame: Vec<Vec<TrainRay>> = frames
-            .par_iter()
-            .map(|frame| {
-                let images = data.load_images(frame)?;
-                let world_from_camera = Mat3::from_mat4(frame.camera.world_from_camera);
-                let rays = frame_rays(frame);
-                Ok(rays
-                    .iter()
-                    .enumerate()
-                    .map(|(i, (o, d, _))| {
-                        let labelled = images.masks.iter().any(|m| m[i] > 0);
-                        let n = images.normal[i];
-                        let normal = if n == Vec3::ZERO {
-                            Vec3::ZERO
-                        } else {
-                            (world_from_camera * n).normalize()
-                        };
-                        TrainRay {
-                            origin: o.to_array(),
-                            t_min: 0.0,
-                            dir: d.to_array(),
-                            t_max: f32::MAX,
-                            normal: normal.to_array(),
-                            labelled: labelled as u32 as f32,
-                        }
-                    })
-                    .collect())
-            })
-            .collect::<Result<_, DataError>>()?;
-        let rays: Vec<TrainRay> = per_frame.into_iter().flatten().collect();
-        let labelled = rays.iter().filter(|r| r.labelled > 0.5).count();
-        if labelled == 0 {
-            return Err(DataError::new(
-                &json,
-                "frames[].mask_paths",
-                "no training pixel is labelled at any mask level: nothing to fit",
-            )
-            .into());
-        }
-        let cameras = frames.iter().map(|f| f.camera).collect();
-        Ok(Self {
-            rays,
-            labelled,
-            cameras,
-        })
-    }
-
-    /// Space carving from the masks: a voxel is empty when at least `min_fraction` of the
-    /// training views that see it (it projects inside the image) see background there, since
-    /// a background pixel's ray crosses nothing down to the table. Robust to masks that drop a
-    /// region in a few views; voxels hidden behind objects are never carved. The kept region is
-    /// then grown by one voxel, so pixel-sized silhouette errors do not eat the surface.
-    pub fn carve(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
-        let empty = self.carve_votes(grid, min_fraction);
-        let [nx, ny, nz] = grid.dims.map(|d| d as i64);
-        let kept_near = |v: usize| {
-            let (x, y, z) = (v as i64 % nx, (v as i64 / nx) % ny, v as i64 / (nx * ny));
-            (-1..=1).any(|dz: i64| {
-                (-1..=1).any(|dy: i64| {
-                    (-1..=1).any(|dx: i64| {
-                        let (a, b, c) = (x + dx, y + dy, z + dz);
-                        (0..nx).contains(&a)
-                            && (0..ny).contains(&b)
-                            && (0..nz).contains(&c)
-                            && !empty[(a + nx * (b + ny * c)) as usize]
-                    })
-                })
-            })
-        };
-        (0..empty.len())
-            .map(|v| empty[v] && !kept_near(v))
-            .collect()
-    }
-
-    fn carve_votes(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
-        use rayon::prelude::*;
-        let views: Vec<(glam::Mat4, crate::world::Intrinsics, usize)> = self
-            .cameras
-            .iter()
-            .scan(0, |start, c| {
-                let first = *start;
-                *start += (c.intrinsics.w * c.intrinsics.h) as usize;
-                Some((c.world_from_camera.inverse(), c.intrinsics, first))
-            })
-            .collect();
-        let [nx, ny, _] = grid.dims;
-        (0..grid.voxel_count())
-            .into_par_iter()
-            .map(|v| {
-                let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-                let p = grid.min() + Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
-                let (mut seen, mut background) = (0u32, 0u32);
-                for (camera_from_world, k, first) in &views {
-                    let q = camera_from_world.transform_point3(p);
-                    if q.z >= 0.0 {
-                        continue;
-                    }
-                    let (u, w) = (k.cx + k.fl_x * q.x / -q.z, k.cy - k.fl_y * q.y / -q.z);
-                    if u < 0.0 || w < 0.0 || u >= k.w as f32 || w >= k.h as f32 {
-                        continue;
-                    }
-                    seen += 1;
-                    let pixel = first + (w as usize) * k.w as usize + u as usize;
-                    background += (self.rays[pixel].labelled < 0.5) as u32;
-                }
-                seen > 0 && background as f32 >= min_fraction * seen as f32
-            })
-            .collect()
-    }
-}
-
 /// Per-step loss means, as logged.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct StepLosses {
@@ -293,23 +155,27 @@ pub struct StepLosses {
     pub mask: f32,
     pub normal: f32,
     pub background: f32,
+    /// Contrastive loss of the feature fields (0 when they are off).
+    pub contrastive: f32,
     pub mean_opacity: f32,
 }
 
 impl StepLosses {
-    fn of(step: u32, losses: &[RayLoss]) -> Result<Self, FitError> {
+    fn of(step: u32, losses: &[RayLoss], contrastive: f32) -> Result<Self, FitError> {
         let sum = |f: fn(&RayLoss) -> f32| losses.iter().map(f).sum::<f32>();
         let out = Self {
             step,
             mask: sum(|l| l.mask),
             normal: sum(|l| l.normal),
             background: sum(|l| l.background),
+            contrastive,
             mean_opacity: sum(|l| l.opacity) / losses.len().max(1) as f32,
         };
         for (loss, value) in [
             ("mask", out.mask),
             ("normal", out.normal),
             ("background", out.background),
+            ("contrastive", out.contrastive),
         ] {
             if !value.is_finite() {
                 return Err(FitError::Diverged { step, loss, value });
@@ -317,14 +183,6 @@ impl StepLosses {
         }
         Ok(out)
     }
-}
-
-/// Seconds spent per pass over the whole fit (GPU timestamps when available).
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct PassTimes {
-    pub geometry: f64,
-    pub tv: f64,
-    pub adam: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -359,6 +217,7 @@ pub struct Fitter<'a> {
     adam_groups: [wgpu::BindGroup; 2],
     occ: OccupancyParams,
     occupancy: wgpu::Buffer,
+    features: Option<FeatureFitter>,
     occupancy_builder: OccupancyBuilder,
     occupancy_group: wgpu::BindGroup,
     batch: Vec<TrainRay>,
@@ -449,6 +308,18 @@ impl<'a> Fitter<'a> {
         });
         let adam_groups =
             [0, 1].map(|i| adam.bind(ctx, [&adam_params[i], &field_buf, &grads, &m1, &m2]));
+        let features = match settings.features.dim {
+            0 => None,
+            _ => Some(FeatureFitter::new(
+                ctx,
+                grid,
+                occ,
+                settings.features,
+                settings.seed,
+                &field_buf,
+                &occupancy,
+            )?),
+        };
         Ok(Self {
             ctx,
             settings,
@@ -467,6 +338,7 @@ impl<'a> Fitter<'a> {
             adam_groups,
             occ,
             occupancy,
+            features,
             occupancy_builder,
             occupancy_group,
             batch: Vec::with_capacity(n),
@@ -554,6 +426,19 @@ impl<'a> Fitter<'a> {
                 timer.as_mut().and_then(|t| t.next_pass()),
             );
         }
+        let feature_start = (s.features.start_fraction * s.iters as f32) as u32;
+        if let Some(features) = self.features.as_mut().filter(|_| self.step > feature_start) {
+            let march = s.march();
+            features.encode_step(
+                self.ctx,
+                &mut encoder,
+                all,
+                &mut self.rng,
+                &march,
+                decay,
+                &mut timer,
+            );
+        }
         if let Some(t) = timer.as_ref() {
             t.resolve(&mut encoder);
         }
@@ -564,7 +449,11 @@ impl<'a> Fitter<'a> {
     pub fn last_losses(&self) -> Result<StepLosses, FitError> {
         let losses: Vec<RayLoss> =
             buffers::read_back(self.ctx, &self.losses, self.settings.rays_per_step as usize)?;
-        StepLosses::of(self.step, &losses)
+        let contrastive = match &self.features {
+            Some(f) => f.last_loss(self.ctx)?,
+            None => 0.0,
+        };
+        StepLosses::of(self.step, &losses, contrastive)
     }
 
     /// The occupancy grid as it stands (1 = occupied), and its geometry.
@@ -573,6 +462,15 @@ impl<'a> Fitter<'a> {
             self.occ,
             buffers::read_back(self.ctx, &self.occupancy, self.occ.cell_count())?,
         ))
+    }
+
+    /// The feature fields, when trained.
+    pub fn features(&self) -> Result<Option<FeatureField>, FitError> {
+        Ok(self
+            .features
+            .as_ref()
+            .map(|f| f.features(self.ctx))
+            .transpose()?)
     }
 
     pub fn field(&self) -> Result<GeometryField, FitError> {
@@ -596,7 +494,7 @@ pub fn fit(
     settings: FitSettings,
     log_every: u32,
     progress: &mut dyn FnMut(u32, &StepLosses, f64),
-) -> Result<(GeometryField, FitReport), FitError> {
+) -> Result<(GeometryField, Option<FeatureField>, FitReport), FitError> {
     let mut fitter = Fitter::for_dataset(ctx, data, rays, settings)?;
     let start = Instant::now();
     let mut history = Vec::new();
@@ -622,7 +520,7 @@ pub fn fit(
         losses: last,
         history,
     };
-    Ok((field, report))
+    Ok((field, fitter.features()?, report))
 }
 
 /// Object-only figures on the eval frames (see `evaluate`).

@@ -2,15 +2,17 @@
 //! 8-byte little-endian header length, a JSON header naming each tensor's dtype, shape and byte
 //! range, then the raw little-endian data. Readable from Python with `safetensors.numpy.load_file`.
 //!
-//! `field.safetensors` holds `density` [nz, ny, nx] (raw, before softplus + shift) and
-//! `normal` [nz, ny, nx, 3] (raw, decoded as 2 sigmoid(k) - 1); the grid geometry and the
-//! activation shift are in `__metadata__` (`origin`, `voxel_size`, `dims`, `shift`).
+//! `field.safetensors` holds `density` [nz, ny, nx] (raw, before softplus + shift),
+//! `normal` [nz, ny, nx, 3] (raw, decoded as 2 sigmoid(k) - 1) and, when trained, `features`
+//! [nz, ny, nx, 3, D] (levels coarse, mid, fine); the grid geometry and the activation shift
+//! are in `__metadata__` (`origin`, `voxel_size`, `dims`, `shift`). See docs/run-folder.md.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde_json::{Value, json};
 
+use super::feature_step::FeatureField;
 use super::geometry_step::GeometryField;
 use super::grid::GridParams;
 
@@ -30,12 +32,24 @@ fn err(path: &Path, field: &str, message: impl Into<String>) -> FieldFileError {
     }
 }
 
-/// Writes the geometry field atomically (temporary file, then rename).
-pub fn save_geometry(path: &Path, field: &GeometryField, shift: f32) -> Result<(), FieldFileError> {
+/// Writes the fields atomically (temporary file, then rename).
+pub fn save_field(
+    path: &Path,
+    field: &GeometryField,
+    features: Option<&FeatureField>,
+    shift: f32,
+) -> Result<(), FieldFileError> {
     let g = &field.grid;
     let [nx, ny, nz] = g.dims;
     let v = g.voxel_count();
     let mut header = BTreeMap::new();
+    if let Some(f) = features {
+        let end = 16 * v + 4 * f.values.len();
+        header.insert(
+            "features".to_string(),
+            json!({"dtype": "F32", "shape": [nz, ny, nx, 3, f.dim], "data_offsets": [16 * v, end]}),
+        );
+    }
     header.insert(
         "density".to_string(),
         json!({"dtype": "F32", "shape": [nz, ny, nx], "data_offsets": [0, 4 * v]}),
@@ -58,13 +72,23 @@ pub fn save_geometry(path: &Path, field: &GeometryField, shift: f32) -> Result<(
     bytes.extend((text.len() as u64).to_le_bytes());
     bytes.extend(text.as_bytes());
     bytes.extend(field.values.iter().flat_map(|x| x.to_le_bytes()));
+    if let Some(f) = features {
+        bytes.extend(f.values.iter().flat_map(|x| x.to_le_bytes()));
+    }
     let tmp = path.with_extension("safetensors.partial");
     std::fs::write(&tmp, &bytes).map_err(|e| err(path, "(file)", e.to_string()))?;
     std::fs::rename(&tmp, path).map_err(|e| err(path, "(file)", e.to_string()))
 }
 
-/// Reads a field written by `save_geometry`; returns it and its activation shift.
-pub fn load_geometry(path: &Path) -> Result<(GeometryField, f32), FieldFileError> {
+/// The contents of a `field.safetensors`.
+pub struct FieldFile {
+    pub geometry: GeometryField,
+    pub features: Option<FeatureField>,
+    pub shift: f32,
+}
+
+/// Reads a file written by `save_field`.
+pub fn load_field(path: &Path) -> Result<FieldFile, FieldFileError> {
     let bytes =
         std::fs::read(path).map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
     let n = bytes
@@ -102,27 +126,42 @@ pub fn load_geometry(path: &Path) -> Result<(GeometryField, f32), FieldFileError
     };
     let v = grid.voxel_count();
     let data = &bytes[8 + n..];
-    let mut values = Vec::with_capacity(4 * v);
-    for (name, count) in [("density", v), ("normal", 3 * v)] {
+    let tensor = |name: &str, count: usize| -> Result<Vec<f32>, FieldFileError> {
         let range: [usize; 2] = serde_json::from_value(header[name]["data_offsets"].clone())
             .map_err(|e| err(path, name, e.to_string()))?;
-        if header[name]["dtype"] != "F32"
-            || range[1] - range[0] != 4 * count
-            || range[1] > data.len()
-        {
-            return Err(err(
-                path,
-                name,
-                format!("expected {count} F32 values inside the file"),
-            ));
+        let fits = range[0] <= range[1] && range[1] <= data.len();
+        if header[name]["dtype"] != "F32" || !fits || range[1] - range[0] != 4 * count {
+            let message = format!("expected {count} F32 values inside the file");
+            return Err(err(path, name, message));
         }
-        values.extend(
-            data[range[0]..range[1]]
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-        );
-    }
-    Ok((GeometryField { grid, values }, shift))
+        let bytes = &data[range[0]..range[1]];
+        Ok(bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    };
+    let mut values = tensor("density", v)?;
+    values.extend(tensor("normal", 3 * v)?);
+    let dim = header["features"]["shape"]
+        .as_array()
+        .and_then(|s| s.get(4))
+        .and_then(Value::as_u64);
+    let features = match dim {
+        Some(dim) => {
+            let dim = dim as usize;
+            Some(FeatureField {
+                grid,
+                dim,
+                values: tensor("features", v * 3 * dim)?,
+            })
+        }
+        None => None,
+    };
+    Ok(FieldFile {
+        geometry: GeometryField { grid, values },
+        features,
+        shift,
+    })
 }
 
 #[cfg(test)]
@@ -142,15 +181,15 @@ mod tests {
             .for_each(|(i, x)| *x += i as f32 * 1e-3);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("field.safetensors");
-        save_geometry(&path, &field, -4.5).unwrap();
-        let (back, shift) = load_geometry(&path).unwrap();
-        assert_eq!((back, shift), (field, -4.5));
+        let features = FeatureField::random(grid, 4, 1);
+        save_field(&path, &field, Some(&features), -4.5).unwrap();
+        let back = load_field(&path).unwrap();
+        let expected = (field.clone(), Some(features), -4.5);
+        assert_eq!((back.geometry, back.features, back.shift), expected);
+        save_field(&path, &field, None, -4.5).unwrap();
+        assert!(load_field(&path).unwrap().features.is_none());
         std::fs::write(&path, b"garbage").unwrap();
-        assert!(
-            load_geometry(&path)
-                .unwrap_err()
-                .to_string()
-                .contains("field.safetensors")
-        );
+        let err = load_field(&path).err().unwrap().to_string();
+        assert!(err.contains("field.safetensors"), "{err}");
     }
 }

@@ -2,6 +2,7 @@
 //! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
 
 pub mod adam;
+pub mod feature_fit;
 pub mod feature_step;
 pub mod fit;
 pub mod geometry_step;
@@ -11,6 +12,7 @@ pub mod occupancy;
 pub mod ray;
 pub mod raymarch;
 pub mod splat;
+pub mod training_rays;
 pub mod tv;
 
 pub use grid::{DenseGrid, GridParams};

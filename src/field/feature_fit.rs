@@ -1,0 +1,205 @@
+//! The feature half of a fit: the three feature grids, their gradient and Adam moments on the
+//! GPU, and one contrastive step per training step (pairs from `TrainingRays::sample_pairs`).
+
+use super::FieldError;
+use super::adam::{Adam, AdamParams, AdamSettings};
+use super::feature_step::{FeatureField, FeaturePair, FeatureParams, FeatureStep};
+use super::grid::GridParams;
+use super::occupancy::OccupancyParams;
+use super::raymarch::MarchSettings;
+use super::training_rays::TrainingRays;
+use crate::gpu::constants::LEVELS;
+use crate::gpu::timing::GpuTimer;
+use crate::gpu::{GpuContext, GpuError, buffers};
+use crate::rng::Rng;
+
+/// Contrastive settings (GARField's margin; INGRID's 256 pairs per level per step).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FeatureSettings {
+    /// Channels per level; 0 turns the feature fields off.
+    pub dim: usize,
+    pub pairs_per_level: usize,
+    pub margin: f32,
+    pub weight: f32,
+    pub lr: f32,
+    /// Features train from this fraction of the fit on, once the density has formed (their
+    /// rendering weights come from it; before that the work is wasted).
+    pub start_fraction: f32,
+}
+
+impl Default for FeatureSettings {
+    fn default() -> Self {
+        Self {
+            dim: 8,
+            pairs_per_level: 256,
+            margin: 1.0,
+            weight: 1.0,
+            lr: 0.1,
+            start_fraction: 0.3,
+        }
+    }
+}
+
+pub struct FeatureFitter {
+    settings: FeatureSettings,
+    grid: GridParams,
+    occ: OccupancyParams,
+    step_kernel: FeatureStep,
+    adam: Adam,
+    features: wgpu::Buffer,
+    grads: wgpu::Buffer,
+    params: wgpu::Buffer,
+    pairs: wgpu::Buffer,
+    losses: wgpu::Buffer,
+    adam_params: wgpu::Buffer,
+    step_groups: [wgpu::BindGroup; 2],
+    adam_group: wgpu::BindGroup,
+    batch: Vec<FeaturePair>,
+    dim: usize,
+    steps: u32,
+}
+
+impl FeatureFitter {
+    /// Feature buffers beside the geometry fit's `field` and `occupancy` buffers.
+    pub fn new(
+        ctx: &GpuContext,
+        grid: GridParams,
+        occ: OccupancyParams,
+        settings: FeatureSettings,
+        seed: u64,
+        field: &wgpu::Buffer,
+        occupancy: &wgpu::Buffer,
+    ) -> Result<Self, FieldError> {
+        let init = FeatureField::random(grid, settings.dim, seed ^ 0xFEA7);
+        let bytes = init.values.len() as u64 * 4;
+        let features = buffers::upload(ctx, "features", &init.values)?;
+        let grads = buffers::zeroed(ctx, "feature grads", bytes)?;
+        let m1 = buffers::zeroed(ctx, "feature m1", bytes)?;
+        let m2 = buffers::zeroed(ctx, "feature m2", bytes)?;
+        let max_pairs = settings.pairs_per_level * LEVELS as usize;
+        let pairs = buffers::zeroed(ctx, "feature pairs", (max_pairs * 64) as u64)?;
+        let losses = buffers::zeroed(ctx, "pair losses", (max_pairs * 4) as u64)?;
+        let step_kernel = FeatureStep::new(ctx, ctx.float_atomics, settings.dim)?;
+        let params = buffers::uniform(
+            ctx,
+            "feature params",
+            &FeatureParams::new(
+                &init,
+                occ,
+                &MarchSettings::for_voxel(grid.voxel_size),
+                1.0,
+                1.0,
+                0,
+            ),
+        );
+        let step_groups = step_kernel.bind(
+            ctx,
+            [&params, field, &features, &pairs, occupancy, &losses],
+            &grads,
+        );
+        let adam = Adam::new(ctx)?;
+        let adam_params = buffers::uniform(
+            ctx,
+            "feature adam",
+            &AdamParams::new(&AdamSettings::default(), 1, 0, 0),
+        );
+        let adam_group = adam.bind(ctx, [&adam_params, &features, &grads, &m1, &m2]);
+        Ok(Self {
+            settings,
+            grid,
+            occ,
+            step_kernel,
+            adam,
+            features,
+            grads,
+            params,
+            pairs,
+            losses,
+            adam_params,
+            step_groups,
+            adam_group,
+            batch: Vec::with_capacity(max_pairs),
+            dim: settings.dim,
+            steps: 0,
+        })
+    }
+
+    fn shape(&self) -> FeatureField {
+        FeatureField {
+            grid: self.grid,
+            dim: self.dim,
+            values: Vec::new(),
+        }
+    }
+
+    /// Records one contrastive step (feature step, then Adam); Adam's step count is the
+    /// number of feature steps taken.
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode_step(
+        &mut self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        rays: &TrainingRays,
+        rng: &mut Rng,
+        march: &MarchSettings,
+        lr_scale: f32,
+        timer: &mut Option<&mut GpuTimer>,
+    ) {
+        let s = self.settings;
+        self.steps += 1;
+        let t = self.steps;
+        rays.sample_pairs(rng, s.pairs_per_level, &mut self.batch);
+        let q = &ctx.queue;
+        q.write_buffer(&self.pairs, 0, bytemuck::cast_slice(&self.batch));
+        let params = FeatureParams::new(
+            &self.shape(),
+            self.occ,
+            march,
+            s.margin,
+            s.weight,
+            self.batch.len(),
+        );
+        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let count = self.grid.voxel_count() * LEVELS as usize * self.dim;
+        let adam = AdamSettings {
+            lr: s.lr * lr_scale,
+            ..AdamSettings::default()
+        };
+        q.write_buffer(
+            &self.adam_params,
+            0,
+            bytemuck::bytes_of(&AdamParams::new(&adam, t, 0, count)),
+        );
+        encoder.clear_buffer(&self.grads, 0, None);
+        let n = self.batch.len() as u32;
+        self.step_kernel.encode(
+            encoder,
+            &self.step_groups,
+            n,
+            timer.as_mut().and_then(|t| t.next_pass()),
+        );
+        self.adam.encode(
+            encoder,
+            &self.adam_group,
+            count as u32,
+            timer.as_mut().and_then(|t| t.next_pass()),
+        );
+    }
+
+    /// Mean contrastive loss of the last step (blocks); 0 before the first.
+    pub fn last_loss(&self, ctx: &GpuContext) -> Result<f32, GpuError> {
+        if self.steps == 0 {
+            return Ok(0.0);
+        }
+        let losses: Vec<f32> = buffers::read_back(ctx, &self.losses, self.batch.len())?;
+        Ok(losses.iter().sum())
+    }
+
+    pub fn features(&self, ctx: &GpuContext) -> Result<FeatureField, GpuError> {
+        let count = self.grid.voxel_count() * LEVELS as usize * self.dim;
+        Ok(FeatureField {
+            values: buffers::read_back(ctx, &self.features, count)?,
+            ..self.shape()
+        })
+    }
+}
