@@ -85,6 +85,19 @@ fn a_tiny_fit_learns_the_mug() {
         ingrid::field::feature_step::FeatureField::random(field.grid, 8, settings.seed ^ 0xFEA7);
     assert!(features.values.iter().all(|v| v.is_finite()));
     assert_ne!(features.values, initial.values, "the features trained");
+    let figures =
+        fit::evaluate_features(&ctx, &data, &field, &features, &settings.march()).unwrap();
+    assert_eq!(
+        figures.iter().map(|f| f.level).collect::<Vec<_>>(),
+        ["coarse", "mid", "fine"]
+    );
+    // One object: every query's nearest reference is that object.
+    assert!(
+        figures
+            .iter()
+            .all(|f| f.queries > 0 && f.references > 0 && f.nn_accuracy == 1.0),
+        "{figures:?}"
+    );
     // Features start after 30% of the steps, once the density has formed.
     let contrastive: Vec<f32> = logged.iter().map(|l| l.2).collect();
     assert!(

@@ -328,6 +328,16 @@ fn fit_command(
     )?;
     let mut json = serde_json::to_value(&report)?;
     json["eval"] = serde_json::to_value(eval)?;
+    if let Some(f) = &features {
+        let figures = fit::evaluate_features(&ctx, &data, &field, f, &settings.march())?;
+        for fig in &figures {
+            eprintln!(
+                "features {}: 1-NN object accuracy {:.3} ({} queries)",
+                fig.level, fig.nn_accuracy, fig.queries
+            );
+        }
+        json["eval"]["features"] = serde_json::to_value(figures)?;
+    }
     let path = run.join("fit.json");
     let tmp = run.join(".fit.json.partial");
     std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;

@@ -576,3 +576,123 @@ pub fn evaluate(
         frames,
     })
 }
+
+/// How well one feature level tells ground-truth objects apart.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FeatureFigures {
+    pub level: &'static str,
+    /// 1-nearest-neighbour accuracy of the ground-truth object id: references are rendered
+    /// features of object pixels of the training frames, queries those of the eval frames
+    /// (pixels with opacity > 0.5 and a ground-truth object).
+    pub nn_accuracy: f64,
+    pub references: usize,
+    pub queries: usize,
+}
+
+/// The density and how to march it, for rendering feature levels.
+struct DensityView<'a> {
+    ctx: &'a GpuContext,
+    marcher: RayMarcher,
+    density: DenseGrid,
+    march: MarchSettings,
+}
+
+impl DensityView<'_> {
+    /// `values` rendered at object pixels of `split` frames (every `stride`-th), with the
+    /// pixel's ground-truth object id, where opacity exceeds 0.5.
+    fn object_pixels(
+        &self,
+        data: &Dataset,
+        values: &DenseGrid,
+        split: Split,
+        stride: usize,
+    ) -> Result<Vec<(u16, Vec<f32>)>, FitError> {
+        let mut out = Vec::new();
+        for frame in data.frames_in(split) {
+            let images = data.load_images(frame)?;
+            let Some(instance) = images.instance else {
+                continue;
+            };
+            let pixels: Vec<usize> = (0..instance.len())
+                .filter(|&i| instance[i] > 0)
+                .step_by(stride)
+                .collect();
+            let all = frame_rays(frame);
+            let rays: Vec<GpuRay> = pixels
+                .iter()
+                .map(|&i| GpuRay::new(all[i].0, all[i].1))
+                .collect();
+            let rendered =
+                self.marcher
+                    .march(self.ctx, &self.density, Some(values), &rays, &self.march)?;
+            for (k, &i) in pixels.iter().enumerate() {
+                if rendered.results[k].opacity > 0.5 {
+                    out.push((
+                        instance[i],
+                        rendered.values[k * values.channels..(k + 1) * values.channels].to_vec(),
+                    ));
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Every k-th element, so that at most `max` remain.
+fn thin<T>(items: Vec<T>, max: usize) -> Vec<T> {
+    let k = items.len().div_ceil(max.max(1)).max(1);
+    items.into_iter().step_by(k).collect()
+}
+
+/// Nearest-neighbour separability of each feature level (see `FeatureFigures`).
+pub fn evaluate_features(
+    ctx: &GpuContext,
+    data: &Dataset,
+    field: &GeometryField,
+    features: &FeatureField,
+    march: &MarchSettings,
+) -> Result<Vec<FeatureFigures>, FitError> {
+    use rayon::prelude::*;
+    let view = DensityView {
+        ctx,
+        marcher: RayMarcher::new(ctx)?,
+        density: DenseGrid {
+            params: field.grid,
+            channels: 1,
+            data: field.density().to_vec(),
+        },
+        march: *march,
+    };
+    let mut out = Vec::new();
+    for (level, name) in ["coarse", "mid", "fine"].into_iter().enumerate() {
+        let v = field.grid.voxel_count();
+        let values = DenseGrid {
+            params: field.grid,
+            channels: features.dim,
+            data: (0..v)
+                .flat_map(|x| (0..features.dim).map(move |c| (x, c)))
+                .map(|(x, c)| features.values[features.index(x, level, c)])
+                .collect(),
+        };
+        // Brute-force 1-NN: cap both sets (evenly thinned) to keep it to about a second.
+        let refs = thin(view.object_pixels(data, &values, Split::Train, 7)?, 20_000);
+        let queries = thin(view.object_pixels(data, &values, Split::Eval, 5)?, 5_000);
+        let correct = queries
+            .par_iter()
+            .filter(|(id, q)| {
+                let dist =
+                    |f: &Vec<f32>| f.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
+                refs.iter()
+                    .min_by(|a, b| dist(&a.1).total_cmp(&dist(&b.1)))
+                    .is_some_and(|r| r.0 == *id)
+            })
+            .count();
+        out.push(FeatureFigures {
+            level: name,
+            nn_accuracy: correct as f64 / queries.len().max(1) as f64,
+            references: refs.len(),
+            queries: queries.len(),
+        });
+    }
+    Ok(out)
+}
