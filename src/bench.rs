@@ -224,6 +224,9 @@ pub fn fit_step(
     use crate::field::tv::{TvParams, tv_grad_cpu};
 
     let rays = TrainingRays::from_dataset(data)?;
+    // Features from the first step, so that the timed steps include the contrastive pass.
+    let mut settings = settings;
+    settings.features.start_fraction = 0.0;
     let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
     let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit

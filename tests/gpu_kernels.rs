@@ -354,7 +354,7 @@ fn total_variation_matches_cpu_twin() {
             .map(|p| buffers::uniform(&ctx, "tv params", p))
             .collect();
         for params in &params {
-            let groups = tv.bind(&ctx, params, &values_buf, &grads_buf);
+            let groups = tv.bind(&ctx, &[params, &values_buf], &grads_buf);
             tv.encode(&mut encoder, &groups, v as u32, None);
         }
         ctx.queue.submit([encoder.finish()]);

@@ -94,7 +94,7 @@ impl FeatureFitter {
         );
         let step_groups = step_kernel.bind(
             ctx,
-            [&params, field, &features, &pairs, occupancy, &losses],
+            &[&params, field, &features, &pairs, occupancy, &losses],
             &grads,
         );
         let adam = Adam::new(ctx)?;

@@ -10,7 +10,7 @@ use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
 use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM};
-use crate::gpu::kernel::Kernel;
+use crate::gpu::kernel::GradKernel;
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 use crate::rng::Rng;
 
@@ -216,7 +216,14 @@ pub fn feature_step_cpu(
 
 /// The GPU kernel.
 pub struct FeatureStep {
-    kernel: Kernel,
+    kernel: GradKernel,
+}
+
+impl std::ops::Deref for FeatureStep {
+    type Target = GradKernel;
+    fn deref(&self) -> &GradKernel {
+        &self.kernel
+    }
 }
 
 impl FeatureStep {
@@ -233,33 +240,8 @@ impl FeatureStep {
             });
         }
         Ok(Self {
-            kernel: Kernel::with_atomics(ctx, "feature_step", float_atomics)?,
+            kernel: GradKernel::new(ctx, "feature_step", float_atomics)?,
         })
-    }
-
-    /// Bind groups over (params, geometry field, features, pairs, occupancy, losses) and the
-    /// feature gradients.
-    pub fn bind(
-        &self,
-        ctx: &GpuContext,
-        inputs: [&wgpu::Buffer; 6],
-        grads: &wgpu::Buffer,
-    ) -> [wgpu::BindGroup; 2] {
-        [
-            self.kernel.bind(ctx, 0, &inputs),
-            self.kernel.bind(ctx, 1, &[grads]),
-        ]
-    }
-
-    pub fn encode(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        groups: &[wgpu::BindGroup; 2],
-        n_pairs: u32,
-        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
-    ) {
-        self.kernel
-            .dispatch_1d(encoder, &[&groups[0], &groups[1]], n_pairs, timestamps);
     }
 
     /// Upload, run once, read back: per-pair losses and the feature gradient.
@@ -281,7 +263,7 @@ impl FeatureStep {
         let grads = buffers::zeroed(ctx, "feature grads", f.values.len() as u64 * 4)?;
         let groups = self.bind(
             ctx,
-            [
+            &[
                 &params, &density, &features, &pairs_buf, &occupancy, &losses,
             ],
             &grads,

@@ -278,7 +278,7 @@ impl<'a> Fitter<'a> {
         let occupancy = buffers::upload(ctx, "occupancy", &occ.all_occupied())?;
         let step_groups = step_kernel.bind(
             ctx,
-            [&params, &field_buf, &rays, &losses, &occupancy],
+            &[&params, &field_buf, &rays, &losses, &occupancy],
             &grads,
         );
         let march = settings.march();
@@ -298,7 +298,7 @@ impl<'a> Fitter<'a> {
             TvParams::new(&grid, v, 3, settings.w_tv),
         ]
         .map(|p| buffers::uniform(ctx, "tv params", &p));
-        let tv_groups = [0, 1].map(|i| tv.bind(ctx, &tv_params[i], &field_buf, &grads));
+        let tv_groups = [0, 1].map(|i| tv.bind(ctx, &[&tv_params[i], &field_buf], &grads));
         let adam_params = [0, 1].map(|_| {
             buffers::uniform(
                 ctx,

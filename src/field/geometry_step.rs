@@ -10,7 +10,7 @@ use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
-use crate::gpu::kernel::Kernel;
+use crate::gpu::kernel::GradKernel;
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 
 /// Density and normal grids in one buffer. Keep in sync with shaders/geometry_step.wgsl:
@@ -300,39 +300,21 @@ pub fn total_loss(losses: &[RayLoss]) -> f64 {
 
 /// The GPU kernel.
 pub struct GeometryStep {
-    kernel: Kernel,
+    kernel: GradKernel,
+}
+
+impl std::ops::Deref for GeometryStep {
+    type Target = GradKernel;
+    fn deref(&self) -> &GradKernel {
+        &self.kernel
+    }
 }
 
 impl GeometryStep {
     pub fn new(ctx: &GpuContext, float_atomics: FloatAtomics) -> Result<Self, FieldError> {
         Ok(Self {
-            kernel: Kernel::with_atomics(ctx, "geometry_step", float_atomics)?,
+            kernel: GradKernel::new(ctx, "geometry_step", float_atomics)?,
         })
-    }
-
-    /// Bind groups for persistent buffers, (params, field, rays, losses, occupancy), and the
-    /// gradients.
-    pub fn bind(
-        &self,
-        ctx: &GpuContext,
-        inputs: [&wgpu::Buffer; 5],
-        grads: &wgpu::Buffer,
-    ) -> [wgpu::BindGroup; 2] {
-        [
-            self.kernel.bind(ctx, 0, &inputs),
-            self.kernel.bind(ctx, 1, &[grads]),
-        ]
-    }
-
-    pub fn encode(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        groups: &[wgpu::BindGroup; 2],
-        n_rays: u32,
-        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
-    ) {
-        self.kernel
-            .dispatch_1d(encoder, &[&groups[0], &groups[1]], n_rays, timestamps);
     }
 
     /// Upload, run once, read back: per-ray losses and the gradient (for tests and tools).
@@ -352,7 +334,7 @@ impl GeometryStep {
         let grads = buffers::zeroed(ctx, "geometry grads", field.values.len() as u64 * 4)?;
         let groups = self.bind(
             ctx,
-            [&params, &field_buf, &rays_buf, &losses, &occupancy],
+            &[&params, &field_buf, &rays_buf, &losses, &occupancy],
             &grads,
         );
         let mut encoder = ctx.device.create_command_encoder(&Default::default());

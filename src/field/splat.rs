@@ -6,7 +6,7 @@ use glam::Vec3;
 
 use super::FieldError;
 use super::grid::GridParams;
-use crate::gpu::kernel::Kernel;
+use crate::gpu::kernel::GradKernel;
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 
 /// Keep in sync with `SplatParams` in shaders/splat.wgsl.
@@ -42,18 +42,18 @@ pub fn splat_cpu(grid: &GridParams, points: &[SplatPoint]) -> Vec<f32> {
 
 /// The GPU splatter, in one float-atomic mode.
 pub struct Splatter {
-    kernel: Kernel,
+    kernel: GradKernel,
 }
 
 impl Splatter {
     pub fn new(ctx: &GpuContext, float_atomics: FloatAtomics) -> Result<Self, FieldError> {
         Ok(Self {
-            kernel: Kernel::with_atomics(ctx, "splat", float_atomics)?,
+            kernel: GradKernel::new(ctx, "splat", float_atomics)?,
         })
     }
 
     pub fn float_atomics(&self) -> FloatAtomics {
-        self.kernel.float_atomics
+        self.kernel.kernel.float_atomics
     }
 
     pub fn splat(
@@ -71,11 +71,9 @@ impl Splatter {
         let params = buffers::uniform(ctx, "splat params", &params);
         let points_buf = buffers::upload(ctx, "splat points", points)?;
         let out = buffers::zeroed(ctx, "splat grid", grid.voxel_count() as u64 * 4)?;
-        let inputs = self.kernel.bind(ctx, 0, &[&params, &points_buf]);
-        let grads = self.kernel.bind(ctx, 1, &[&out]);
+        let groups = self.kernel.bind(ctx, &[&params, &points_buf], &out);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        self.kernel
-            .dispatch_1d(&mut encoder, &[&inputs, &grads], n_points, None);
+        self.kernel.encode(&mut encoder, &groups, n_points, None);
         ctx.queue.submit([encoder.finish()]);
         Ok(buffers::read_back(ctx, &out, grid.voxel_count())?)
     }

@@ -5,7 +5,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::FieldError;
 use super::grid::GridParams;
-use crate::gpu::kernel::Kernel;
+use crate::gpu::kernel::GradKernel;
 use crate::gpu::{FloatAtomics, GpuContext};
 
 /// Keep in sync with `TvParams` in shaders/tv.wgsl.
@@ -82,39 +82,21 @@ pub fn tv_grad_cpu(p: &TvParams, values: &[f32], grads: &mut [f32]) {
 
 /// The GPU kernel.
 pub struct TotalVariation {
-    kernel: Kernel,
+    kernel: GradKernel,
+}
+
+impl std::ops::Deref for TotalVariation {
+    type Target = GradKernel;
+    fn deref(&self) -> &GradKernel {
+        &self.kernel
+    }
 }
 
 impl TotalVariation {
     pub fn new(ctx: &GpuContext, float_atomics: FloatAtomics) -> Result<Self, FieldError> {
         Ok(Self {
-            kernel: Kernel::with_atomics(ctx, "tv", float_atomics)?,
+            kernel: GradKernel::new(ctx, "tv", float_atomics)?,
         })
-    }
-
-    /// Bind groups over (params, values) and the gradients.
-    pub fn bind(
-        &self,
-        ctx: &GpuContext,
-        params: &wgpu::Buffer,
-        values: &wgpu::Buffer,
-        grads: &wgpu::Buffer,
-    ) -> [wgpu::BindGroup; 2] {
-        [
-            self.kernel.bind(ctx, 0, &[params, values]),
-            self.kernel.bind(ctx, 1, &[grads]),
-        ]
-    }
-
-    pub fn encode(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        groups: &[wgpu::BindGroup; 2],
-        voxels: u32,
-        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
-    ) {
-        self.kernel
-            .dispatch_1d(encoder, &[&groups[0], &groups[1]], voxels, timestamps);
     }
 }
 

@@ -106,6 +106,49 @@ impl Kernel {
     }
 }
 
+/// A kernel that accumulates into a gradient buffer: its inputs in bind group 0, the gradient
+/// buffer alone in bind group 1 (`shaders/shared/grad_atomics.wgsl`).
+pub struct GradKernel {
+    pub kernel: Kernel,
+}
+
+impl GradKernel {
+    pub fn new(
+        ctx: &GpuContext,
+        name: &'static str,
+        float_atomics: FloatAtomics,
+    ) -> Result<Self, GpuError> {
+        Ok(Self {
+            kernel: Kernel::with_atomics(ctx, name, float_atomics)?,
+        })
+    }
+
+    /// Bind groups over `inputs` (in binding order) and `grads`.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        inputs: &[&wgpu::Buffer],
+        grads: &wgpu::Buffer,
+    ) -> [wgpu::BindGroup; 2] {
+        [
+            self.kernel.bind(ctx, 0, inputs),
+            self.kernel.bind(ctx, 1, &[grads]),
+        ]
+    }
+
+    /// Records one dispatch over `n` invocations.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: &[wgpu::BindGroup; 2],
+        n: u32,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        self.kernel
+            .dispatch_1d(encoder, &[&groups[0], &groups[1]], n, timestamps);
+    }
+}
+
 /// Workgroup counts (x, y) covering `n` invocations; shaders recover the flat index with
 /// `flat_index` (shaders/shared/ray.wgsl). Folds into 2D past 65,535 workgroups.
 pub fn workgroups_1d(n: u32) -> (u32, u32) {
