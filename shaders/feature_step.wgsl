@@ -46,6 +46,8 @@ struct FeaturePair {
 @group(0) @binding(3) var<storage, read> pairs: array<FeaturePair>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
 @group(0) @binding(5) var<storage, read_write> losses: array<f32>;
+// 1 for every voxel that received a gradient this step (read and reset by adam_blocks.wgsl).
+@group(0) @binding(6) var<storage, read_write> touched: array<atomic<u32>>;
 
 alias Feature = array<f32, MAX_FEATURE_DIM>;
 
@@ -79,6 +81,9 @@ fn march(origin: vec3<f32>, dir: vec3<f32>, level: u32, splat: bool, grad: Featu
         for (var k = 0u; k < 8u; k++) {
             let v = corners.index[k];
             let cw = corners.weight[k] * w;
+            if (splat) {
+                atomicStore(&touched[v], 1u);
+            }
             for (var c = 0u; c < params.dim; c++) {
                 if (splat) {
                     grad_add(feature_index(v, level, c), cw * grad[c]);

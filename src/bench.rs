@@ -216,7 +216,9 @@ pub fn fit_step(
     settings: crate::field::fit::FitSettings,
     steps: u32,
 ) -> Result<Vec<BenchRow>, crate::field::fit::FitError> {
-    use crate::field::adam::{AdamParams, AdamSettings, adam_cpu};
+    use crate::field::adam::{
+        AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
+    };
     use crate::field::feature_step::{FeatureParams, feature_step_cpu};
     use crate::field::fit::Fitter;
     use crate::field::geometry_step::{GeometryParams, GeometryWeights, geometry_step_cpu};
@@ -228,7 +230,7 @@ pub fn fit_step(
     let mut settings = settings;
     settings.features.start_fraction = 0.0;
     let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
-    let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+    let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
     for i in 0..WARM_UP + steps {
         let mut timer = GpuTimer::new(ctx, 7);
@@ -239,7 +241,8 @@ pub fn fit_step(
             times[0].push(s[0]);
             times[1].push(s[1] + s[2]);
             times[2].push(s[3] + s[4]);
-            times[3].push(s.get(5).unwrap_or(&0.0) + s.get(6).unwrap_or(&0.0));
+            times[3].push(*s.get(5).unwrap_or(&0.0));
+            times[4].push(*s.get(6).unwrap_or(&0.0));
         }
     }
     let n = settings.rays_per_step as u64;
@@ -261,11 +264,18 @@ pub fn fit_step(
         ),
         BenchRow::new("fit step: Adam", &device, n, "rays", times[2].clone()),
         BenchRow::new(
-            "fit step: features (contrastive step + Adam)",
+            "fit step: contrastive step (768 pairs)",
             &device,
             n,
             "rays",
             times[3].clone(),
+        ),
+        BenchRow::new(
+            "fit step: feature Adam",
+            &device,
+            n,
+            "rays",
+            times[4].clone(),
         ),
     ];
     let total: Vec<f64> = (0..times[0].len())
@@ -314,15 +324,10 @@ pub fn fit_step(
             let fs = settings.features;
             let fp =
                 FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len());
-            let (_, grads) = feature_step_cpu(&field.values, f, &fp, &occupancy, &pairs);
-            let n = f.values.len();
-            adam_cpu(
-                &AdamParams::new(&AdamSettings::default(), 1, 0, n),
-                &mut f.values,
-                &grads,
-                &mut f1,
-                &mut f2,
-            );
+            let mut out = feature_step_cpu(&field.values, f, &fp, &occupancy, &pairs);
+            let blocks = AdamBlocksParams::new(&AdamSettings::default(), 1, v, f.values.len() / v);
+            let (values, grads, touched) = (&mut f.values, &mut out.grads, &mut out.touched);
+            adam_blocks_cpu(&blocks, values, grads, &mut f1, &mut f2, touched);
         }
         let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
         tv_grad_cpu(

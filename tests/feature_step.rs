@@ -79,7 +79,8 @@ fn gradient_matches_finite_differences() {
         ..c.settings
     };
     let p = FeatureParams::new(&c.features, c.occ, &settings, 3.0, 12.0, c.pairs.len());
-    let (losses, grads) = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    let out = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    let (losses, grads) = (out.losses, out.grads);
     let negatives_active = losses.iter().step_by(2).filter(|l| **l > 0.0).count();
     assert!(
         negatives_active >= 3,
@@ -87,7 +88,7 @@ fn gradient_matches_finite_differences() {
     );
     let total = |f: &FeatureField| -> f64 {
         feature_step_cpu(&c.density, f, &p, &c.occupancy, &c.pairs)
-            .0
+            .losses
             .iter()
             .map(|&l| l as f64)
             .sum()
@@ -125,21 +126,24 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     let ctx = common::gpu();
     let c = case(5, 0.005, 600, 8, true);
     let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
-    let (cpu_losses, cpu_grads) =
-        feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    let cpu = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    let (cpu_losses, cpu_grads) = (&cpu.losses, &cpu.grads);
     let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
     for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
         if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             continue;
         }
         let step = FeatureStep::new(&ctx, mode, c.features.dim).unwrap();
-        let (losses, grads) = step
+        let gpu = step
             .run(&ctx, &c.density, &c.features, &p, &c.occupancy, &c.pairs)
             .unwrap();
+        let (losses, grads) = (&gpu.losses, &gpu.grads);
+        let what = format!("touched voxels {mode:?}");
+        ingrid::gpu::harness::compare_exact(&what, &gpu.touched, &cpu.touched).unwrap();
         compare(
             &format!("pair losses {mode:?}"),
-            &losses,
-            &cpu_losses,
+            losses,
+            cpu_losses,
             Tolerance {
                 abs: 1e-7,
                 rel: 1e-3,
@@ -148,8 +152,8 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         .unwrap();
         compare(
             &format!("feature gradient {mode:?}"),
-            &grads,
-            &cpu_grads,
+            grads,
+            cpu_grads,
             Tolerance {
                 abs: 1e-4 * scale,
                 rel: 1e-3,

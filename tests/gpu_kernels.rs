@@ -371,3 +371,83 @@ fn total_variation_matches_cpu_twin() {
         .unwrap();
     }
 }
+
+#[test]
+fn sparse_block_adam_equals_masked_adam_and_its_twin() {
+    use ingrid::field::adam::{
+        AdamBlocks, AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
+    };
+    use ingrid::gpu::buffers;
+    let ctx = common::gpu();
+    let adam = AdamBlocks::new(&ctx).unwrap();
+    let mut rng = Rng::new(12);
+    let (blocks, block) = (3000, 24);
+    let n = blocks * block;
+    let start = random_vec(&mut rng, n, -1.0, 1.0);
+    let (mut dense, mut sparse) = (start.clone(), start.clone());
+    let (mut dm1, mut dm2, mut sm1, mut sm2) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let values = buffers::upload(&ctx, "values", &start).unwrap();
+    let grads_buf = buffers::zeroed(&ctx, "grads", n as u64 * 4).unwrap();
+    let m1 = buffers::zeroed(&ctx, "m1", n as u64 * 4).unwrap();
+    let m2 = buffers::zeroed(&ctx, "m2", n as u64 * 4).unwrap();
+    let touched_buf = buffers::zeroed(&ctx, "touched", blocks as u64 * 4).unwrap();
+    let settings = AdamSettings::default();
+    for t in 1..=3u32 {
+        // A tenth of the blocks receive gradient, some of its entries exactly zero.
+        let touched: Vec<u32> = (0..blocks).map(|_| rng.chance(0.1) as u32).collect();
+        let grads: Vec<f32> = (0..n)
+            .map(|i| {
+                if touched[i / block] == 1 && !rng.chance(0.1) {
+                    rng.range(-1.0, 1.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        adam_cpu(
+            &AdamParams::new(&settings, t, 0, n),
+            &mut dense,
+            &grads,
+            &mut dm1,
+            &mut dm2,
+        );
+        let p = AdamBlocksParams::new(&settings, t, blocks, block);
+        let (mut g, mut flags) = (grads.clone(), touched.clone());
+        adam_blocks_cpu(&p, &mut sparse, &mut g, &mut sm1, &mut sm2, &mut flags);
+        assert!(
+            g.iter().all(|x| *x == 0.0) && flags.iter().all(|f| *f == 0),
+            "the twin resets what it visits"
+        );
+        ctx.queue
+            .write_buffer(&grads_buf, 0, bytemuck::cast_slice(&grads));
+        ctx.queue
+            .write_buffer(&touched_buf, 0, bytemuck::cast_slice(&touched));
+        let params = buffers::uniform(&ctx, "p", &p);
+        let group = adam.bind(&ctx, [&params, &values, &grads_buf, &m1, &m2, &touched_buf]);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        adam.encode(&mut encoder, &group, blocks as u32, None);
+        ctx.queue.submit([encoder.finish()]);
+    }
+    assert_eq!(
+        sparse, dense,
+        "sparse block Adam is masked Adam, bit for bit"
+    );
+    let tol = Tolerance {
+        abs: 1e-6,
+        rel: 1e-5,
+    };
+    compare(
+        "values",
+        &buffers::read_back(&ctx, &values, n).unwrap(),
+        &sparse,
+        tol,
+    )
+    .unwrap();
+    compare("m2", &buffers::read_back(&ctx, &m2, n).unwrap(), &sm2, tol).unwrap();
+    let left: Vec<f32> = buffers::read_back(&ctx, &grads_buf, n).unwrap();
+    assert!(
+        left.iter().all(|g| *g == 0.0),
+        "the kernel resets the gradients it consumed"
+    );
+}

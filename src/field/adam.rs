@@ -111,3 +111,98 @@ impl Adam {
             .dispatch_1d(encoder, &[group], count, timestamps);
     }
 }
+
+/// Keep in sync with `AdamBlocksParams` in shaders/adam_blocks.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct AdamBlocksParams {
+    pub blocks: u32,
+    pub block: u32,
+    pub _pad0: [u32; 2],
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    pub bias1: f32,
+    pub bias2: f32,
+    pub _pad1: [f32; 2],
+}
+const _: () = assert!(std::mem::size_of::<AdamBlocksParams>() == 48);
+
+impl AdamBlocksParams {
+    /// Step `t` (1-based) over `blocks` blocks of `block` parameters.
+    pub fn new(s: &AdamSettings, t: u32, blocks: usize, block: usize) -> Self {
+        let p = AdamParams::new(s, t, 0, 0);
+        Self {
+            blocks: blocks as u32,
+            block: block as u32,
+            _pad0: [0; 2],
+            lr: p.lr,
+            beta1: p.beta1,
+            beta2: p.beta2,
+            eps: p.eps,
+            bias1: p.bias1,
+            bias2: p.bias2,
+            _pad1: [0.0; 2],
+        }
+    }
+}
+
+/// CPU twin of the sparse step: visits flagged blocks only and resets their flags and gradients.
+pub fn adam_blocks_cpu(
+    p: &AdamBlocksParams,
+    values: &mut [f32],
+    grads: &mut [f32],
+    m1: &mut [f32],
+    m2: &mut [f32],
+    touched: &mut [u32],
+) {
+    let block = p.block as usize;
+    for (b, flag) in touched.iter_mut().enumerate().take(p.blocks as usize) {
+        if *flag == 0 {
+            continue;
+        }
+        *flag = 0;
+        for i in b * block..(b + 1) * block {
+            let g = grads[i];
+            if g == 0.0 {
+                continue;
+            }
+            grads[i] = 0.0;
+            let m = p.beta1 * m1[i] + (1.0 - p.beta1) * g;
+            let v = p.beta2 * m2[i] + (1.0 - p.beta2) * g * g;
+            m1[i] = m;
+            m2[i] = v;
+            values[i] -= p.lr * (m / p.bias1) / ((v / p.bias2).sqrt() + p.eps);
+        }
+    }
+}
+
+/// The sparse GPU optimiser step.
+pub struct AdamBlocks {
+    kernel: Kernel,
+}
+
+impl AdamBlocks {
+    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
+        Ok(Self {
+            kernel: Kernel::new(ctx, "adam_blocks")?,
+        })
+    }
+
+    /// Bind group over (params, values, grads, first moments, second moments, touched flags).
+    pub fn bind(&self, ctx: &GpuContext, buffers: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
+        self.kernel.bind(ctx, 0, &buffers)
+    }
+
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        group: &wgpu::BindGroup,
+        blocks: u32,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        self.kernel
+            .dispatch_1d(encoder, &[group], blocks, timestamps);
+    }
+}

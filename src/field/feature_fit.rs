@@ -2,7 +2,7 @@
 //! GPU, and one contrastive step per training step (pairs from `TrainingRays::sample_pairs`).
 
 use super::FieldError;
-use super::adam::{Adam, AdamParams, AdamSettings};
+use super::adam::{AdamBlocks, AdamBlocksParams, AdamSettings};
 use super::feature_step::{FeatureField, FeaturePair, FeatureParams, FeatureStep};
 use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
@@ -45,9 +45,8 @@ pub struct FeatureFitter {
     grid: GridParams,
     occ: OccupancyParams,
     step_kernel: FeatureStep,
-    adam: Adam,
+    adam: AdamBlocks,
     features: wgpu::Buffer,
-    grads: wgpu::Buffer,
     params: wgpu::Buffer,
     pairs: wgpu::Buffer,
     losses: wgpu::Buffer,
@@ -76,6 +75,7 @@ impl FeatureFitter {
         let grads = buffers::zeroed(ctx, "feature grads", bytes)?;
         let m1 = buffers::zeroed(ctx, "feature m1", bytes)?;
         let m2 = buffers::zeroed(ctx, "feature m2", bytes)?;
+        let touched = buffers::zeroed(ctx, "touched voxels", grid.voxel_count() as u64 * 4)?;
         let max_pairs = settings.pairs_per_level * LEVELS as usize;
         let pairs = buffers::zeroed(ctx, "feature pairs", (max_pairs * 64) as u64)?;
         let losses = buffers::zeroed(ctx, "pair losses", (max_pairs * 4) as u64)?;
@@ -94,16 +94,18 @@ impl FeatureFitter {
         );
         let step_groups = step_kernel.bind(
             ctx,
-            &[&params, field, &features, &pairs, occupancy, &losses],
+            &[
+                &params, field, &features, &pairs, occupancy, &losses, &touched,
+            ],
             &grads,
         );
-        let adam = Adam::new(ctx)?;
+        let adam = AdamBlocks::new(ctx)?;
         let adam_params = buffers::uniform(
             ctx,
             "feature adam",
-            &AdamParams::new(&AdamSettings::default(), 1, 0, 0),
+            &AdamBlocksParams::new(&AdamSettings::default(), 1, 0, 0),
         );
-        let adam_group = adam.bind(ctx, [&adam_params, &features, &grads, &m1, &m2]);
+        let adam_group = adam.bind(ctx, [&adam_params, &features, &grads, &m1, &m2, &touched]);
         Ok(Self {
             settings,
             grid,
@@ -111,7 +113,6 @@ impl FeatureFitter {
             step_kernel,
             adam,
             features,
-            grads,
             params,
             pairs,
             losses,
@@ -160,17 +161,15 @@ impl FeatureFitter {
             self.batch.len(),
         );
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        let count = self.grid.voxel_count() * LEVELS as usize * self.dim;
+        // Sparse Adam over the voxels the step touched; it also resets their gradients and
+        // flags, so the gradient buffer needs no clearing.
+        let blocks = self.grid.voxel_count();
         let adam = AdamSettings {
             lr: s.lr * lr_scale,
             ..AdamSettings::default()
         };
-        q.write_buffer(
-            &self.adam_params,
-            0,
-            bytemuck::bytes_of(&AdamParams::new(&adam, t, 0, count)),
-        );
-        encoder.clear_buffer(&self.grads, 0, None);
+        let adam = AdamBlocksParams::new(&adam, t, blocks, LEVELS as usize * self.dim);
+        q.write_buffer(&self.adam_params, 0, bytemuck::bytes_of(&adam));
         let n = self.batch.len() as u32;
         self.step_kernel.encode(
             encoder,
@@ -181,7 +180,7 @@ impl FeatureFitter {
         self.adam.encode(
             encoder,
             &self.adam_group,
-            count as u32,
+            blocks as u32,
             timer.as_mut().and_then(|t| t.next_pass()),
         );
     }

@@ -110,7 +110,7 @@ fn march(
     origin: Vec3,
     dir: Vec3,
     level: usize,
-    grad: Option<(&[f32], &mut [f32])>,
+    grad: Option<(&[f32], &mut [f32], &mut [u32])>,
 ) -> Vec<f32> {
     let g = &p.grid;
     let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
@@ -135,10 +135,13 @@ fn march(
         let w = transmittance * alpha;
         for k in 0..8 {
             let cw = weight[k] * w;
+            if let Some((_, _, touched)) = grad.as_mut() {
+                touched[index[k]] = 1;
+            }
             for c in 0..f.dim {
                 let at = f.index(index[k], level, c);
                 match grad.as_mut() {
-                    Some((v, grads)) => grads[at] += cw * v[c],
+                    Some((v, grads, _)) => grads[at] += cw * v[c],
                     None => out[c] += cw * f.values[at],
                 }
             }
@@ -151,15 +154,26 @@ fn march(
     out
 }
 
-/// CPU twin of the kernel: per-pair losses and the gradient with respect to the features.
+/// What one feature step produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureStepOutput {
+    pub losses: Vec<f32>,
+    /// Gradient with respect to the features.
+    pub grads: Vec<f32>,
+    /// 1 for every voxel that received a gradient contribution.
+    pub touched: Vec<u32>,
+}
+
+/// CPU twin of the kernel.
 pub fn feature_step_cpu(
     density: &[f32],
     f: &FeatureField,
     p: &FeatureParams,
     occupancy: &[u32],
     pairs: &[FeaturePair],
-) -> (Vec<f32>, Vec<f32>) {
+) -> FeatureStepOutput {
     let mut grads = vec![0.0; f.values.len()];
+    let mut touched = vec![0u32; f.grid.voxel_count()];
     let mut losses = Vec::with_capacity(pairs.len());
     for pair in pairs {
         let (oa, da, ob, db) = (
@@ -198,7 +212,7 @@ pub fn feature_step_cpu(
             oa,
             da,
             level,
-            Some((&ga, &mut grads)),
+            Some((&ga, &mut grads, &mut touched)),
         );
         march(
             density,
@@ -208,10 +222,14 @@ pub fn feature_step_cpu(
             ob,
             db,
             level,
-            Some((&gb, &mut grads)),
+            Some((&gb, &mut grads, &mut touched)),
         );
     }
-    (losses, grads)
+    FeatureStepOutput {
+        losses,
+        grads,
+        touched,
+    }
 }
 
 /// The GPU kernel.
@@ -244,7 +262,7 @@ impl FeatureStep {
         })
     }
 
-    /// Upload, run once, read back: per-pair losses and the feature gradient.
+    /// Upload, run once, read back.
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -253,27 +271,27 @@ impl FeatureStep {
         p: &FeatureParams,
         occupancy: &[u32],
         pairs: &[FeaturePair],
-    ) -> Result<(Vec<f32>, Vec<f32>), FieldError> {
+    ) -> Result<FeatureStepOutput, FieldError> {
         let params = buffers::uniform(ctx, "feature params", p);
         let density = buffers::upload(ctx, "density", density)?;
         let features = buffers::upload(ctx, "features", &f.values)?;
         let pairs_buf = buffers::upload(ctx, "pairs", pairs)?;
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
+        let v = f.grid.voxel_count();
+        let touched = buffers::zeroed(ctx, "touched", v as u64 * 4)?;
         let grads = buffers::zeroed(ctx, "feature grads", f.values.len() as u64 * 4)?;
-        let groups = self.bind(
-            ctx,
-            &[
-                &params, &density, &features, &pairs_buf, &occupancy, &losses,
-            ],
-            &grads,
-        );
+        let inputs = [
+            &params, &density, &features, &pairs_buf, &occupancy, &losses, &touched,
+        ];
+        let groups = self.bind(ctx, &inputs, &grads);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.encode(&mut encoder, &groups, pairs.len() as u32, None);
         ctx.queue.submit([encoder.finish()]);
-        Ok((
-            buffers::read_back(ctx, &losses, pairs.len())?,
-            buffers::read_back(ctx, &grads, f.values.len())?,
-        ))
+        Ok(FeatureStepOutput {
+            losses: buffers::read_back(ctx, &losses, pairs.len())?,
+            grads: buffers::read_back(ctx, &grads, f.values.len())?,
+            touched: buffers::read_back(ctx, &touched, v)?,
+        })
     }
 }

@@ -1,0 +1,52 @@
+// Sparse Adam over fixed-size blocks of parameters (one block per voxel, e.g. the 3 x D feature
+// channels of a voxel): only blocks flagged in `touched` by the backward kernel are visited;
+// their flags and gradients are reset here, so neither the whole gradient buffer nor the whole
+// moment buffers are swept every step. Within a block the masked rule holds (zero gradients
+// are skipped), so the result equals masked Adam over the whole range. CPU twin:
+// field::adam::adam_blocks_cpu.
+#import dispatch
+
+// Keep in sync with field::adam::AdamBlocksParams (48 bytes).
+struct AdamBlocksParams {
+    blocks: u32,
+    block: u32,         // parameters per block
+    _pad0: u32,
+    _pad1: u32,
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    bias1: f32,         // 1 - beta1^t
+    bias2: f32,         // 1 - beta2^t
+    _pad2: f32,
+    _pad3: f32,
+}
+
+@group(0) @binding(0) var<uniform> params: AdamBlocksParams;
+@group(0) @binding(1) var<storage, read_write> values: array<f32>;
+@group(0) @binding(2) var<storage, read_write> grads: array<f32>;
+@group(0) @binding(3) var<storage, read_write> m1: array<f32>;
+@group(0) @binding(4) var<storage, read_write> m2: array<f32>;
+@group(0) @binding(5) var<storage, read_write> touched: array<u32>;
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let b = flat_index(gid, groups);
+    if (b >= params.blocks || touched[b] == 0u) {
+        return;
+    }
+    touched[b] = 0u;
+    for (var j = 0u; j < params.block; j++) {
+        let i = b * params.block + j;
+        let g = grads[i];
+        if (g == 0.0) {
+            continue;
+        }
+        grads[i] = 0.0;
+        let m = params.beta1 * m1[i] + (1.0 - params.beta1) * g;
+        let v = params.beta2 * m2[i] + (1.0 - params.beta2) * g * g;
+        m1[i] = m;
+        m2[i] = v;
+        values[i] -= params.lr * (m / params.bias1) / (sqrt(v / params.bias2) + params.eps);
+    }
+}
