@@ -5,6 +5,7 @@
 // are skipped), so the result equals masked Adam over the whole range. CPU twin:
 // field::adam::adam_blocks_cpu.
 #import dispatch
+#import adam
 
 // Keep in sync with field::adam::AdamBlocksParams (48 bytes).
 struct AdamBlocksParams {
@@ -43,10 +44,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             continue;
         }
         grads[i] = 0.0;
-        let m = params.beta1 * m1[i] + (1.0 - params.beta1) * g;
-        let v = params.beta2 * m2[i] + (1.0 - params.beta2) * g * g;
-        m1[i] = m;
-        m2[i] = v;
-        values[i] -= params.lr * (m / params.bias1) / (sqrt(v / params.bias2) + params.eps);
+        let p = params;
+        let u = adam_update(g, m1[i], m2[i], p.lr, p.beta1, p.beta2, p.eps, p.bias1, p.bias2);
+        m1[i] = u.x;
+        m2[i] = u.y;
+        values[i] -= u.z;
     }
 }

@@ -75,12 +75,29 @@ pub fn adam_cpu(p: &AdamParams, values: &mut [f32], grads: &[f32], m1: &mut [f32
         if p.masked == 1 && g == 0.0 {
             continue;
         }
-        let m = p.beta1 * m1[i] + (1.0 - p.beta1) * g;
-        let v = p.beta2 * m2[i] + (1.0 - p.beta2) * g * g;
-        m1[i] = m;
-        m2[i] = v;
-        values[i] -= p.lr * (m / p.bias1) / ((v / p.bias2).sqrt() + p.eps);
+        values[i] -= adam_update(
+            g, &mut m1[i], &mut m2[i], p.lr, p.beta1, p.beta2, p.eps, p.bias1, p.bias2,
+        );
     }
+}
+
+/// The Adam update of one parameter, twin of shaders/shared/adam.wgsl: updates the moments and
+/// returns the amount to subtract from the parameter.
+#[allow(clippy::too_many_arguments)]
+pub fn adam_update(
+    g: f32,
+    m1: &mut f32,
+    m2: &mut f32,
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    bias1: f32,
+    bias2: f32,
+) -> f32 {
+    *m1 = beta1 * *m1 + (1.0 - beta1) * g;
+    *m2 = beta2 * *m2 + (1.0 - beta2) * g * g;
+    lr * (*m1 / bias1) / ((*m2 / bias2).sqrt() + eps)
 }
 
 /// The GPU optimiser step over persistent buffers.
@@ -169,11 +186,9 @@ pub fn adam_blocks_cpu(
                 continue;
             }
             grads[i] = 0.0;
-            let m = p.beta1 * m1[i] + (1.0 - p.beta1) * g;
-            let v = p.beta2 * m2[i] + (1.0 - p.beta2) * g * g;
-            m1[i] = m;
-            m2[i] = v;
-            values[i] -= p.lr * (m / p.bias1) / ((v / p.bias2).sqrt() + p.eps);
+            values[i] -= adam_update(
+                g, &mut m1[i], &mut m2[i], p.lr, p.beta1, p.beta2, p.eps, p.bias1, p.bias2,
+            );
         }
     }
 }
