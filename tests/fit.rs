@@ -105,6 +105,44 @@ fn a_tiny_fit_learns_the_mug() {
         "{contrastive:?}"
     );
 
+    // `points` on the trained field: a shell inside the mug's box, with features.
+    let trained = tmp.path().join("trained");
+    std::fs::create_dir_all(&trained).unwrap();
+    let shift = settings.march().shift;
+    ingrid::field::io::save_field(
+        &trained.join("field.safetensors"),
+        &field,
+        Some(&features),
+        shift,
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+        .args(["points", "--run", trained.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ply = std::fs::read(trained.join("points.ply")).unwrap();
+    assert!(
+        ply.starts_with(b"ply\nformat binary_little_endian 1.0\n")
+            && trained.join("points.safetensors").exists()
+    );
+    let points = ingrid::field::points::surface_points(&field, Some(&features), shift, 0.5);
+    let mug = &data.gt_objects[0];
+    let near = |p: &glam::Vec3| {
+        p.cmpge(glam::Vec3::from(mug.bbox_min) - 0.02).all()
+            && p.cmple(glam::Vec3::from(mug.bbox_max) + 0.02).all()
+    };
+    let inside = points.positions.iter().filter(|p| near(p)).count();
+    assert!(
+        points.positions.len() > 20 && inside as f32 > 0.9 * points.positions.len() as f32,
+        "{inside} of {} points near the mug",
+        points.positions.len()
+    );
+
     // The CLI writes field.safetensors and fit.json with the contract keys.
     let run = tmp.path().join("run");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))

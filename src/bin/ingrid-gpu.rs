@@ -7,7 +7,8 @@ use clap::{Parser, Subcommand};
 use ingrid::data::{self, Dataset};
 use ingrid::field::feature_fit::FeatureSettings;
 use ingrid::field::fit::{self, FitSettings};
-use ingrid::field::io::save_field;
+use ingrid::field::io::{load_field, save_field};
+use ingrid::field::points::{surface_points, write_ply, write_safetensors};
 use ingrid::field::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 use ingrid::world::Scene;
@@ -74,6 +75,15 @@ enum Command {
         feature_dim: Option<usize>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// Extract surface points (with normals and the three feature vectors) from a fitted run:
+    /// writes RUN/points.ply and RUN/points.safetensors.
+    Points {
+        #[arg(long)]
+        run: PathBuf,
+        /// Surface threshold: alpha over one voxel length.
+        #[arg(long, default_value_t = ingrid::field::points::DEFAULT_ALPHA)]
+        alpha: f32,
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
@@ -192,6 +202,28 @@ fn run(cli: Cli) -> Result<()> {
                 ..defaults
             };
             fit_command(&data, &out, settings)
+        }
+        Command::Points { run, alpha } => {
+            if !(alpha > 0.0 && alpha < 1.0) {
+                bail!("--alpha must lie in (0, 1), got {alpha}");
+            }
+            let file = load_field(&run.join("field.safetensors"))?;
+            let points = surface_points(&file.geometry, file.features.as_ref(), file.shift, alpha);
+            if points.positions.is_empty() {
+                bail!(
+                    "{}: no voxel reaches alpha {alpha}: the field is empty (was it fitted?)",
+                    run.display()
+                );
+            }
+            write_ply(&run.join("points.ply"), &points)?;
+            write_safetensors(&run.join("points.safetensors"), &points)?;
+            println!(
+                "{} surface points ({} feature channels per level) -> {}",
+                points.positions.len(),
+                points.dim,
+                run.join("points.ply").display()
+            );
+            Ok(())
         }
         Command::CheckData { dir, json } => {
             let summary = data::check::check(&dir)?;

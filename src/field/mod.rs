@@ -9,6 +9,7 @@ pub mod geometry_step;
 pub mod grid;
 pub mod io;
 pub mod occupancy;
+pub mod points;
 pub mod ray;
 pub mod raymarch;
 pub mod splat;
