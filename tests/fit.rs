@@ -143,6 +143,36 @@ fn a_tiny_fit_learns_the_mug() {
         points.positions.len()
     );
 
+    // `render-field`: six pictures per chosen frame, at the frame's size.
+    let pictures = tmp.path().join("pictures");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+        .args([
+            "render-field",
+            "--run",
+            trained.to_str().unwrap(),
+            "--data",
+            tmp.path().join("data").to_str().unwrap(),
+        ])
+        .args(["--out", pictures.to_str().unwrap(), "--frames", "0,17"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for name in ["depth", "opacity", "normal", "coarse", "mid", "fine"] {
+        for frame in [0, 17] {
+            let path = pictures.join(format!("frame_{frame:04}_{name}.png"));
+            assert_eq!(
+                image::image_dimensions(&path).unwrap(),
+                (64, 64),
+                "{}",
+                path.display()
+            );
+        }
+    }
+
     // The CLI writes field.safetensors and fit.json with the contract keys.
     let run = tmp.path().join("run");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))

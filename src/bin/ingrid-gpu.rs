@@ -76,6 +76,21 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Render a fitted field from dataset cameras: depth, opacity, normals and each feature
+    /// level as PCA colour, as PNGs (FRAME_depth.png, ...).
+    RenderField {
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Frame indices in transforms.json [default: the first train and the first eval frame].
+        #[arg(long, value_delimiter = ',')]
+        frames: Vec<usize>,
+        #[arg(long)]
+        overwrite: bool,
+    },
     /// Extract surface points (with normals and the three feature vectors) from a fitted run:
     /// writes RUN/points.ply and RUN/points.safetensors.
     Points {
@@ -203,6 +218,13 @@ fn run(cli: Cli) -> Result<()> {
             };
             fit_command(&data, &out, settings)
         }
+        Command::RenderField {
+            run,
+            data,
+            out,
+            frames,
+            overwrite,
+        } => render_field_command(&run, &data, &out, frames, overwrite),
         Command::Points { run, alpha } => {
             if !(alpha > 0.0 && alpha < 1.0) {
                 bail!("--alpha must lie in (0, 1), got {alpha}");
@@ -383,6 +405,61 @@ fn fit_command(
         eval.mask_iou,
         eval.depth_l1_m,
         run.display()
+    );
+    Ok(())
+}
+
+fn render_field_command(
+    run: &std::path::Path,
+    data_dir: &std::path::Path,
+    out: &std::path::Path,
+    frames: Vec<usize>,
+    overwrite: bool,
+) -> Result<()> {
+    use ingrid::data::Split;
+    let ctx = GpuContext::new()?;
+    let file = load_field(&run.join("field.safetensors"))?;
+    let data = Dataset::open(data_dir)?;
+    let frames = if frames.is_empty() {
+        [Split::Train, Split::Eval]
+            .iter()
+            .filter_map(|s| data.frames_in(*s).next().map(|f| f.index))
+            .collect()
+    } else {
+        frames
+    };
+    let marcher = ingrid::field::raymarch::RayMarcher::new(&ctx)?;
+    let mut march =
+        ingrid::field::raymarch::MarchSettings::for_voxel(file.geometry.grid.voxel_size);
+    march.shift = file.shift;
+    let writer = data::DatasetWriter::create(out, overwrite)?;
+    for i in &frames {
+        let frame = data.frames.get(*i).with_context(|| {
+            format!("--frames {i}: the dataset has {} frames", data.frames.len())
+        })?;
+        let pictures = ingrid::field::render_field::render_frame(
+            &ctx,
+            &marcher,
+            &file.geometry,
+            file.features.as_ref(),
+            &march,
+            frame,
+        )?;
+        for (name, pixels) in &pictures.images {
+            writer.write_rgb(
+                &format!("frame_{i:04}_{name}.png"),
+                pictures.width,
+                pictures.height,
+                pixels,
+            )?;
+        }
+    }
+    let dir = writer.finish()?;
+    println!(
+        "rendered {} frames of {} into {}",
+        frames.len(),
+        run.display(),
+        dir.display()
     );
     Ok(())
 }

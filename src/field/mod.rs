@@ -12,6 +12,7 @@ pub mod occupancy;
 pub mod points;
 pub mod ray;
 pub mod raymarch;
+pub mod render_field;
 pub mod splat;
 pub mod training_rays;
 pub mod tv;
