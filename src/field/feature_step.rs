@@ -36,6 +36,20 @@ impl FeatureField {
     pub fn index(&self, v: usize, level: usize, c: usize) -> usize {
         (v * LEVELS as usize + level) * self.dim + c
     }
+
+    /// One level (0 coarse, 1 mid, 2 fine) as a `dim`-channel grid, as the ray marcher takes it.
+    pub fn level_grid(&self, level: usize) -> super::grid::DenseGrid {
+        let v = self.grid.voxel_count();
+        let data = (0..v)
+            .flat_map(|x| (0..self.dim).map(move |c| self.index(x, level, c)))
+            .map(|i| self.values[i])
+            .collect();
+        super::grid::DenseGrid {
+            params: self.grid,
+            channels: self.dim,
+            data,
+        }
+    }
 }
 
 /// Keep in sync with `FeatureParams` in shaders/feature_step.wgsl.

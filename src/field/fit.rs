@@ -540,11 +540,7 @@ pub fn evaluate(
     field: &GeometryField,
     march: &MarchSettings,
 ) -> Result<EvalFigures, FitError> {
-    let density = DenseGrid {
-        params: field.grid,
-        channels: 1,
-        data: field.density().to_vec(),
-    };
+    let density = field.density_grid();
     let marcher = RayMarcher::new(ctx)?;
     let (mut inter, mut union, mut depth_err, mut depth_n, mut frames) =
         (0u64, 0u64, 0.0f64, 0u64, 0);
@@ -654,24 +650,12 @@ pub fn evaluate_features(
     let view = DensityView {
         ctx,
         marcher: RayMarcher::new(ctx)?,
-        density: DenseGrid {
-            params: field.grid,
-            channels: 1,
-            data: field.density().to_vec(),
-        },
+        density: field.density_grid(),
         march: *march,
     };
     let mut out = Vec::new();
     for (level, name) in ["coarse", "mid", "fine"].into_iter().enumerate() {
-        let v = field.grid.voxel_count();
-        let values = DenseGrid {
-            params: field.grid,
-            channels: features.dim,
-            data: (0..v)
-                .flat_map(|x| (0..features.dim).map(move |c| (x, c)))
-                .map(|(x, c)| features.values[features.index(x, level, c)])
-                .collect(),
-        };
+        let values = features.level_grid(level);
         // Brute-force 1-NN: cap both sets (evenly thinned) to keep it to about a second.
         let refs = thin(view.object_pixels(data, &values, Split::Train, 7)?, 20_000);
         let queries = thin(view.object_pixels(data, &values, Split::Eval, 5)?, 5_000);

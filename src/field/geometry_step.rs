@@ -35,6 +35,15 @@ impl GeometryField {
     pub fn density(&self) -> &[f32] {
         &self.values[..self.grid.voxel_count()]
     }
+
+    /// The raw density as a one-channel grid, as the ray marcher takes it.
+    pub fn density_grid(&self) -> super::grid::DenseGrid {
+        super::grid::DenseGrid {
+            params: self.grid,
+            channels: 1,
+            data: self.density().to_vec(),
+        }
+    }
 }
 
 /// Loss weights before normalisation by ray counts.

@@ -36,11 +36,7 @@ pub fn render_frame(
 ) -> Result<FieldPictures, FieldError> {
     let g = field.grid;
     let v = g.voxel_count();
-    let density = DenseGrid {
-        params: g,
-        channels: 1,
-        data: field.density().to_vec(),
-    };
+    let density = field.density_grid();
     let sigmoid = |x: f32| 1.0 / (1.0 + (-x).exp());
     let normals = DenseGrid {
         params: g,
@@ -104,14 +100,7 @@ pub fn render_frame(
     ];
     if let Some(f) = features {
         for (level, name) in ["coarse", "mid", "fine"].into_iter().enumerate() {
-            let values = DenseGrid {
-                params: g,
-                channels: f.dim,
-                data: (0..v)
-                    .flat_map(|x| (0..f.dim).map(move |c| f.index(x, level, c)))
-                    .map(|i| f.values[i])
-                    .collect(),
-            };
+            let values = f.level_grid(level);
             let rendered = marcher.march(ctx, &density, Some(&values), &rays, march)?;
             let opaque: Vec<bool> = rendered.results.iter().map(|r| r.opacity > 0.5).collect();
             images.push((name, pca_colours(&rendered.values, f.dim, &opaque)));
