@@ -2,22 +2,9 @@
 
 mod common;
 
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn ingrid(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
-        .args(args)
-        .output()
-        .expect("run ingrid-gpu")
-}
-
-fn text(out: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
+use common::{ingrid, text};
 
 #[test]
 fn info_json_names_the_adapter() {

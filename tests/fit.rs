@@ -116,15 +116,7 @@ fn a_tiny_fit_learns_the_mug() {
         shift,
     )
     .unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
-        .args(["points", "--run", trained.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ingrid_ok(&["points", "--run", trained.to_str().unwrap()]);
     let ply = std::fs::read(trained.join("points.ply")).unwrap();
     assert!(
         ply.starts_with(b"ply\nformat binary_little_endian 1.0\n")
@@ -145,22 +137,18 @@ fn a_tiny_fit_learns_the_mug() {
 
     // `render-field`: six pictures per chosen frame, at the frame's size.
     let pictures = tmp.path().join("pictures");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
-        .args([
-            "render-field",
-            "--run",
-            trained.to_str().unwrap(),
-            "--data",
-            tmp.path().join("data").to_str().unwrap(),
-        ])
-        .args(["--out", pictures.to_str().unwrap(), "--frames", "0,17"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let data_dir = tmp.path().join("data");
+    common::ingrid_ok(&[
+        "render-field",
+        "--run",
+        trained.to_str().unwrap(),
+        "--data",
+        data_dir.to_str().unwrap(),
+        "--out",
+        pictures.to_str().unwrap(),
+        "--frames",
+        "0,17",
+    ]);
     for name in ["depth", "opacity", "normal", "coarse", "mid", "fine"] {
         for frame in [0, 17] {
             let path = pictures.join(format!("frame_{frame:04}_{name}.png"));
@@ -175,22 +163,19 @@ fn a_tiny_fit_learns_the_mug() {
 
     // The CLI writes field.safetensors and fit.json with the contract keys.
     let run = tmp.path().join("run");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
-        .args([
-            "fit",
-            "--data",
-            tmp.path().join("data").to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ])
-        .args(["--iters", "20", "--voxel", "0.01", "--rays", "1024"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ingrid_ok(&[
+        "fit",
+        "--data",
+        data_dir.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--iters",
+        "20",
+        "--voxel",
+        "0.01",
+        "--rays",
+        "1024",
+    ]);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("fit.json")).unwrap()).unwrap();
     for key in ["iters", "seconds", "device", "losses"] {
