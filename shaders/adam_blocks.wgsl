@@ -11,7 +11,7 @@
 struct AdamBlocksParams {
     blocks: u32,
     block: u32,         // parameters per block
-    _pad0: u32,
+    first_block: u32,   // of this range in `touched` (a split grid runs once per binding)
     _pad1: u32,
     lr: f32,
     beta1: f32,
@@ -33,10 +33,10 @@ struct AdamBlocksParams {
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let b = flat_index(gid, groups);
-    if (b >= params.blocks || touched[b] == 0u) {
+    if (b >= params.blocks || touched[params.first_block + b] == 0u) {
         return;
     }
-    touched[b] = 0u;
+    touched[params.first_block + b] = 0u;
     for (var j = 0u; j < params.block; j++) {
         let i = b * params.block + j;
         let g = grads[i];

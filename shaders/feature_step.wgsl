@@ -4,17 +4,18 @@
 // change the density (as Contrastive Lift and GARField). CPU twin: field::feature_step.
 //
 // Feature layout (keep in sync with field::feature_step::FeatureField): voxel v, level l,
-// channel c at features[(v * LEVELS + l) * dim + c]. Grads alike (bind group 1).
+// channel c at element (v * LEVELS + l) * dim + c of an array split across MAX_SPLIT_BINDINGS
+// bindings of `chunk_len` elements (gpu::split). Grads alike (bind group 1).
 //
 // Pair loss (GARField's): positive pairs weight * |F_a - F_b|, negative pairs
 // weight * max(0, margin - |F_a - F_b|); weight arrives divided by the number of pairs.
 #import dispatch
 #import grid
 #import ray
-#import grad_atomics
+#import grad_atomics_split
 #import occupancy
 
-// Keep in sync with field::feature_step::FeatureParams (80 bytes).
+// Keep in sync with field::feature_step::FeatureParams (96 bytes).
 struct FeatureParams {
     grid: GridParams,
     occ: OccupancyParams,
@@ -26,6 +27,10 @@ struct FeatureParams {
     max_samples: u32,
     margin: f32,
     weight: f32,
+    chunk_len: u32,      // feature (and gradient) elements per binding
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Keep in sync with field::feature_step::FeaturePair (64 bytes).
@@ -42,17 +47,30 @@ struct FeaturePair {
 
 @group(0) @binding(0) var<uniform> params: FeatureParams;
 @group(0) @binding(1) var<storage, read> density: array<f32>;   // the geometry field; density first
-@group(0) @binding(2) var<storage, read> features: array<f32>;
+@group(0) @binding(2) var<storage, read> features0: array<f32>;
 @group(0) @binding(3) var<storage, read> pairs: array<FeaturePair>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
 @group(0) @binding(5) var<storage, read_write> losses: array<f32>;
 // 1 for every voxel that received a gradient this step (read and reset by adam_blocks.wgsl).
 @group(0) @binding(6) var<storage, read_write> touched: array<atomic<u32>>;
+@group(0) @binding(7) var<storage, read> features1: array<f32>;
+@group(0) @binding(8) var<storage, read> features2: array<f32>;
+@group(0) @binding(9) var<storage, read> features3: array<f32>;
 
 alias Feature = array<f32, MAX_FEATURE_DIM>;
 
 fn feature_index(v: u32, level: u32, c: u32) -> u32 {
     return (v * LEVELS + level) * params.dim + c;
+}
+
+fn feature_load(i: u32) -> f32 {
+    let j = i % params.chunk_len;
+    switch (i / params.chunk_len) {
+        case 0u: { return features0[j]; }
+        case 1u: { return features1[j]; }
+        case 2u: { return features2[j]; }
+        default: { return features3[j]; }
+    }
 }
 
 // Marches one ray; composites its features when `grad` is all zero, else splats `grad`.
@@ -78,21 +96,23 @@ fn march(origin: vec3<f32>, dir: vec3<f32>, level: u32, splat: bool, grad: Featu
         }
         let alpha = 1.0 - exp(-softplus(raw + params.shift) * interval);
         let w = transmittance * alpha;
-        for (var k = 0u; k < 8u; k++) {
-            let v = corners.index[k];
-            let cw = corners.weight[k] * w;
-            if (splat) {
-                atomicStore(&touched[v], 1u);
-            }
-            for (var c = 0u; c < params.dim; c++) {
+        transmittance *= 1.0 - alpha;
+        if (w >= MIN_FEATURE_WEIGHT) {
+            for (var k = 0u; k < 8u; k++) {
+                let v = corners.index[k];
+                let cw = corners.weight[k] * w;
                 if (splat) {
-                    grad_add(feature_index(v, level, c), cw * grad[c]);
-                } else {
-                    out[c] += cw * features[feature_index(v, level, c)];
+                    atomicStore(&touched[v], 1u);
+                }
+                for (var c = 0u; c < params.dim; c++) {
+                    if (splat) {
+                        split_grad_add(params.chunk_len, feature_index(v, level, c), cw * grad[c]);
+                    } else {
+                        out[c] += cw * feature_load(feature_index(v, level, c));
+                    }
                 }
             }
         }
-        transmittance *= 1.0 - alpha;
         if (transmittance < params.t_stop) {
             break;
         }

@@ -10,13 +10,20 @@
 //   mask:       w_mask * (O - labelled)^2                       (every ray)
 //   normal:     w_normal * (1 - cos(N, n_obs)), N = sum w_i (2 sigmoid(k_i) - 1)   (labelled rays with a normal)
 //   background: w_background * sum_i sigma_i                   (rays no mask level labels)
+//   consistency: w_consistency * (1 - cos(-g / |g|, n_obs)), g = sum w_i grad(sigma)(x_i)
+//               (the paper's Eq. 2 as intended; labelled rays with a normal)
+//   distortion: w_distortion * (sum_ij w_i w_j |s_i - s_j| + 1/3 sum_i w_i^2 ds), s = (t - t0) / voxel
+//               (mip-NeRF 360's; every ray): pulls each ray's weights onto one thin surface, so
+//               the masks cannot be met by a thick fog body behind it
+// A per-sample quantity c_i composited as C = sum w_i c_i has dC/dsigma_k =
+// ds (T_{k+1} c_k - sum_{i>k} w_i c_i); the distortion's dL/dw_i enters the same way.
 #import dispatch
 #import grid
 #import ray
 #import grad_atomics
 #import occupancy
 
-// Keep in sync with field::geometry_step::GeometryParams (80 bytes).
+// Keep in sync with field::geometry_step::GeometryParams (96 bytes).
 struct GeometryParams {
     grid: GridParams,
     occ: OccupancyParams,
@@ -28,6 +35,10 @@ struct GeometryParams {
     w_mask: f32,
     w_normal: f32,
     w_background: f32,
+    w_consistency: f32,
+    w_distortion: f32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 // Keep in sync with field::geometry_step::TrainRay (48 bytes).
@@ -40,11 +51,13 @@ struct TrainRay {
     labelled: f32,       // 1 where some mask level labels the pixel, 0 = background
 }
 
-// Keep in sync with field::geometry_step::RayLoss (16 bytes).
+// Keep in sync with field::geometry_step::RayLoss (24 bytes).
 struct RayLoss {
     mask: f32,
     normal: f32,
     background: f32,
+    consistency: f32,
+    distortion: f32,
     opacity: f32,
 }
 
@@ -84,6 +97,16 @@ fn sample_at(p: vec3<f32>) -> Sample {
     return s;
 }
 
+// Gradient of the raw density at p (1/m), from the same 8 corners as `sample_at`.
+fn raw_gradient(p: vec3<f32>, corners: Corners) -> vec3<f32> {
+    let d = trilinear_weight_gradients(params.grid, p);
+    var grad = vec3<f32>(0.0);
+    for (var c = 0u; c < 8u; c++) {
+        grad += d[c] * field[corners.index[c]];
+    }
+    return grad;
+}
+
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));
 }
@@ -104,12 +127,21 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let t0 = max(span.x, ray.t_min);
     let t1 = min(span.y, ray.t_max);
     let interval = params.step / g.voxel_size;
+    let labelled = ray.labelled > 0.5;
+    let has_normal = labelled && dot(ray.normal, ray.normal) > 0.5;
+    let consistent = has_normal && params.w_consistency > 0.0;
 
     // Forward. Samples in empty occupancy cells are skipped (here and in the replay).
     var transmittance = 1.0;
     var opacity = 0.0;
     var normal = vec3<f32>(0.0);
     var sigma_sum = 0.0;
+    var density_grad = vec3<f32>(0.0); // g of the consistency term
+    // Distortion: running sum_j<i w_j and sum_j<i w_j s_j, half the pair sum, sum w_i^2.
+    var dist_w = 0.0;
+    var dist_ws = 0.0;
+    var dist_pairs = 0.0;
+    var dist_sq = 0.0;
     var n = 0u;
     var t = t0 + 0.5 * params.step;
     while (t < t1 && n < params.max_samples) {
@@ -126,6 +158,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         opacity += w;
         normal += w * (2.0 * sigmoid3(s.k) - 1.0);
         sigma_sum += sigma;
+        let s_i = (t - params.step - t0) / g.voxel_size; // this sample's t, from the entry
+        dist_pairs += w * (s_i * dist_w - dist_ws);
+        dist_w += w;
+        dist_ws += w * s_i;
+        dist_sq += w * w;
+        if (consistent) {
+            density_grad += w * sigmoid(s.raw + params.shift) * raw_gradient(p, s.corners);
+        }
         transmittance *= 1.0 - alpha;
         if (transmittance < params.t_stop) {
             break;
@@ -133,25 +173,48 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
 
     // Losses and their gradients with respect to the ray's outputs.
-    let labelled = ray.labelled > 0.5;
     let err = opacity - ray.labelled;
     let v_opacity = 2.0 * params.w_mask * err;
     var v_normal = vec3<f32>(0.0);
     var normal_loss = 0.0;
-    if (labelled && dot(ray.normal, ray.normal) > 0.5) {
+    if (has_normal) {
         let len = max(length(normal), 1e-8);
         let cos_n = dot(normal, ray.normal) / len;
         normal_loss = params.w_normal * (1.0 - cos_n);
         v_normal = -params.w_normal * (ray.normal / len - cos_n * normal / (len * len));
     }
+    // Consistency: loss = w (1 + g.n / |g|), so v_g = w (n - cos_g g / |g|) / |g|.
+    var v_grad = vec3<f32>(0.0);
+    var consistency_loss = 0.0;
+    if (consistent) {
+        let len = max(length(density_grad), 1e-8);
+        let cos_g = dot(density_grad, ray.normal) / len;
+        consistency_loss = params.w_consistency * (1.0 + cos_g);
+        v_grad = params.w_consistency * (ray.normal - cos_g * density_grad / len) / len;
+    }
+    // Distortion: L = w (2 pairs + sq ds / 3); its dL/dw summed against w, for the suffixes.
+    let w_d = params.w_distortion;
+    let distortion_loss = w_d * (2.0 * dist_pairs + dist_sq * interval / 3.0);
+    let dist_g_total = w_d * (4.0 * dist_pairs + 2.0 * dist_sq * interval / 3.0);
     let v_sigma_background = select(params.w_background, 0.0, labelled);
-    losses[i] = RayLoss(params.w_mask * err * err, normal_loss, v_sigma_background * sigma_sum, opacity);
+    losses[i] = RayLoss(
+        params.w_mask * err * err,
+        normal_loss,
+        v_sigma_background * sigma_sum,
+        consistency_loss,
+        distortion_loss,
+        opacity,
+    );
 
     // Backward: replay the same samples, with prefix sums giving what lies behind each one.
     let nv = voxel_total();
     transmittance = 1.0;
     var opacity_before = 0.0;
     var normal_before = vec3<f32>(0.0);
+    var grad_before = vec3<f32>(0.0);
+    var w_before = 0.0;      // distortion: sum_j<k w_j, sum_j<k w_j s_j, sum_i<=k w_i g_i
+    var ws_before = 0.0;
+    var g_before = 0.0;
     t = t0 + 0.5 * params.step;
     for (var j = 0u; j < n; j++) {
         let p = ray.origin + t * ray.dir;
@@ -168,14 +231,41 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         opacity_before += w;
         normal_before += w * nrm;
         let t_next = transmittance * (1.0 - alpha);
-        let v_sigma = interval * (v_opacity * (t_next - (opacity - opacity_before))
+        var v_sigma = interval * (v_opacity * (t_next - (opacity - opacity_before))
             + dot(v_normal, t_next * nrm - (normal - normal_before))) + v_sigma_background;
-        let v_raw = v_sigma * sigmoid(s.raw + params.shift);
+        if (w_d > 0.0) {
+            // dL/dw_k = w_d (2 sum_j w_j |s_k - s_j| + 2/3 w_k ds)
+            let s_k = (t - params.step - t0) / g.voxel_size;
+            let abs_sum = s_k * (2.0 * w_before - opacity) + dist_ws - 2.0 * ws_before;
+            let g_k = w_d * (2.0 * abs_sum + 2.0 * w * interval / 3.0);
+            g_before += w * g_k;
+            v_sigma += interval * (t_next * g_k - (dist_g_total - g_before));
+            w_before += w;
+            ws_before += w * s_k;
+        }
+        let d_sigma = sigmoid(s.raw + params.shift); // softplus'
+        // Consistency: c_i = softplus'(raw) grad(raw) composited like the normal; c_i also
+        // depends on the corners directly, through softplus'' and the weight gradients.
+        var v_raw_direct = 0.0;
+        var d_weights: array<vec3<f32>, 8>;
+        if (consistent) {
+            let grad_raw = raw_gradient(p, s.corners);
+            let c_i = d_sigma * grad_raw;
+            grad_before += w * c_i;
+            v_sigma += interval * dot(v_grad, t_next * c_i - (density_grad - grad_before));
+            v_raw_direct = w * d_sigma * (1.0 - d_sigma) * dot(v_grad, grad_raw);
+            d_weights = trilinear_weight_gradients(g, p);
+        }
+        let v_raw = v_sigma * d_sigma + v_raw_direct;
         let v_k = w * v_normal * 2.0 * sg * (1.0 - sg);
         for (var c = 0u; c < 8u; c++) {
             let v = s.corners.index[c];
             let cw = s.corners.weight[c];
-            grad_add(v, cw * v_raw);
+            var v_corner = cw * v_raw;
+            if (consistent) {
+                v_corner += w * d_sigma * dot(v_grad, d_weights[c]);
+            }
+            grad_add(v, v_corner);
             if (any(v_k != vec3<f32>(0.0))) {
                 grad_add(nv + 3u * v, cw * v_k.x);
                 grad_add(nv + 3u * v + 1u, cw * v_k.y);

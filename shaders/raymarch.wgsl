@@ -18,12 +18,13 @@ struct MarchParams {
     _pad1: u32,
 }
 
-// Keep in sync with field::raymarch::RayResult (16 bytes).
+// Keep in sync with field::raymarch::RayResult (20 bytes).
 struct RayResult {
     opacity: f32,        // sum of weights
     depth: f32,          // sum of weight * t (metres, not normalised by opacity)
     transmittance: f32,  // left after the last sample
     samples: u32,        // samples taken before termination
+    median_depth: f32,   // t where the opacity reaches 0.5 (linear within the sample), 0 if never
 }
 
 @group(0) @binding(0) var<uniform> params: MarchParams;
@@ -51,6 +52,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var opacity = 0.0;
     var depth = 0.0;
     var samples = 0u;
+    var median_depth = 0.0;
     var t = t0 + 0.5 * params.step;
     while (t < t1 && samples < params.max_samples) {
         let corners = trilinear_corners(g, ray.origin + t * ray.dir);
@@ -60,6 +62,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
         let alpha = 1.0 - exp(-softplus(raw + params.shift) * interval);
         let w = transmittance * alpha;
+        if (opacity < 0.5 && opacity + w >= 0.5) {
+            median_depth = t + params.step * ((0.5 - opacity) / w - 0.5);
+        }
         opacity += w;
         depth += w * t;
         for (var c = 0u; c < params.channels; c++) {
@@ -76,7 +81,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             break;
         }
     }
-    results[i] = RayResult(opacity, depth, transmittance, samples);
+    results[i] = RayResult(opacity, depth, transmittance, samples, median_depth);
     for (var c = 0u; c < params.channels; c++) {
         ray_values[i * params.channels + c] = acc[c];
     }

@@ -1,14 +1,19 @@
 // Total-variation regulariser: adds the gradient of
 //   L = weight / V * sum_voxels sum_axes sum_channels (x[v + e] - x[v])^2
 // over one grid (channels interleaved, starting at `offset` in the parameter buffer) to the
-// gradient buffer (bind group 1). One invocation per voxel; CPU twin: field::tv::tv_grad_cpu.
+// gradient buffer (bind group 1), for the voxels of occupied cells only: empty space is
+// uniform and never sampled, and skipping it makes the pass as sparse as the scene.
+// One invocation per voxel; CPU twin: field::tv::tv_grad_cpu.
 #import dispatch
 #import grad_atomics
+#import grid
+#import occupancy
 
-// Keep in sync with field::tv::TvParams (32 bytes).
+// Keep in sync with field::tv::TvParams (48 bytes).
 struct TvParams {
     dims: vec3<u32>,
     offset: u32,
+    occ: OccupancyParams,
     channels: u32,
     weight: f32,         // already divided by the voxel count
     _pad0: u32,
@@ -17,6 +22,7 @@ struct TvParams {
 
 @group(0) @binding(0) var<uniform> params: TvParams;
 @group(0) @binding(1) var<storage, read> values: array<f32>;
+@group(0) @binding(2) var<storage, read> occupancy: array<u32>;
 
 fn at(v: u32, c: u32) -> f32 {
     return values[params.offset + v * params.channels + c];
@@ -30,6 +36,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let p = vec3<u32>(v % d.x, (v / d.x) % d.y, v / (d.x * d.y));
+    if (occupancy[occupancy_cell_of_voxel(params.occ, p)] == 0u) {
+        return;
+    }
     let stride = vec3<u32>(1u, d.x, d.x * d.y);
     for (var c = 0u; c < params.channels; c++) {
         let x = at(v, c);

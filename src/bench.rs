@@ -221,14 +221,15 @@ pub fn fit_step(
     };
     use crate::field::feature_step::{FeatureParams, feature_step_cpu};
     use crate::field::fit::Fitter;
-    use crate::field::geometry_step::{GeometryParams, GeometryWeights, geometry_step_cpu};
+    use crate::field::geometry_step::{GeometryParams, geometry_step_cpu};
     use crate::field::training_rays::TrainingRays;
     use crate::field::tv::{TvParams, tv_grad_cpu};
 
     let rays = TrainingRays::from_dataset(data)?;
-    // Features from the first step, so that the timed steps include the contrastive pass.
+    // Features and consistency from the first step, so that the timed steps include them.
     let mut settings = settings;
     settings.features.start_fraction = 0.0;
+    settings.consistency_start_fraction = 0.0;
     let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
     let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
@@ -292,14 +293,9 @@ pub fn fit_step(
     // The CPU twins of the same step, on the trained field and a fresh batch.
     let mut field = fitter.field()?;
     let mut rng = Rng::new(9);
-    let batch: Vec<_> = (0..n)
-        .map(|_| rays.rays[rng.below(rays.rays.len() as u32) as usize])
-        .collect();
-    let weights = GeometryWeights {
-        mask: settings.w_mask,
-        normal: settings.w_normal,
-        background: settings.w_background,
-    };
+    let mut batch = Vec::new();
+    rays.sample_batch(&mut rng, n as usize, settings.labelled_fraction, &mut batch);
+    let weights = settings.weights(settings.iters);
     let (occ, occupancy) = fitter.occupancy()?;
     let empty = occupancy.iter().filter(|&&c| c == 0).count();
     eprintln!(
@@ -325,21 +321,16 @@ pub fn fit_step(
             let fp =
                 FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len());
             let mut out = feature_step_cpu(&field.values, f, &fp, &occupancy, &pairs);
-            let blocks = AdamBlocksParams::new(&AdamSettings::default(), 1, v, f.values.len() / v);
+            let blocks =
+                AdamBlocksParams::new(&AdamSettings::default(), 1, 0, v, f.values.len() / v);
             let (values, grads, touched) = (&mut f.values, &mut out.grads, &mut out.touched);
             adam_blocks_cpu(&blocks, values, grads, &mut f1, &mut f2, touched);
         }
         let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
-        tv_grad_cpu(
-            &TvParams::new(&field.grid, 0, 1, settings.w_tv),
-            &field.values,
-            &mut grads,
-        );
-        tv_grad_cpu(
-            &TvParams::new(&field.grid, v, 3, settings.w_tv),
-            &field.values,
-            &mut grads,
-        );
+        for (offset, channels) in [(0, 1), (v, 3)] {
+            let tv = TvParams::new(&field.grid, occ, offset, channels, settings.w_tv);
+            tv_grad_cpu(&tv, &field.values, &occupancy, &mut grads);
+        }
         for (offset, count) in [(0, v), (v, 3 * v)] {
             adam_cpu(
                 &AdamParams::new(&AdamSettings::default(), 1, offset, count),

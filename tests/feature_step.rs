@@ -122,22 +122,31 @@ fn gradient_matches_finite_differences() {
 }
 
 #[test]
-fn kernel_matches_cpu_twin_in_both_atomic_modes() {
+fn kernel_matches_cpu_twin_in_both_atomic_modes_in_one_and_split_bindings() {
     let ctx = common::gpu();
     let c = case(5, 0.005, 600, 8, true);
     let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
     let cpu = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
     let (cpu_losses, cpu_grads) = (&cpu.losses, &cpu.grads);
     let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
-    for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
+    // Bindings of a third of the grid: the features and their gradient span three buffers.
+    let third = Some(c.features.values.len() as u64 * 4 / 3 + 64);
+    let split = FeatureStep::layout(&ctx, &c.features, third).unwrap();
+    assert_eq!(split.used, 3, "{split:?}");
+    for (mode, max_binding) in [
+        (FloatAtomics::CompareExchange, None),
+        (FloatAtomics::Native, None),
+        (FloatAtomics::CompareExchange, third),
+        (FloatAtomics::Native, third),
+    ] {
         if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             continue;
         }
         let step = FeatureStep::new(&ctx, mode, c.features.dim).unwrap();
-        let gpu = step
-            .run(&ctx, &c.density, &c.features, &p, &c.occupancy, &c.pairs)
-            .unwrap();
+        let (d, f, o, pairs) = (&c.density, &c.features, &c.occupancy, &c.pairs);
+        let gpu = step.run(&ctx, d, f, &p, o, pairs, max_binding).unwrap();
         let (losses, grads) = (&gpu.losses, &gpu.grads);
+        let mode = format!("{mode:?} {max_binding:?}");
         let what = format!("touched voxels {mode:?}");
         ingrid::gpu::harness::compare_exact(&what, &gpu.touched, &cpu.touched).unwrap();
         compare(

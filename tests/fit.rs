@@ -62,17 +62,15 @@ fn a_tiny_fit_learns_the_mug() {
     .unwrap();
     let mut logged = Vec::new();
     let (field, features, report) =
-        fit::fit(&ctx, &data, &rays, settings, 50, &mut |step, l, _| {
+        fit::fit(&ctx, &data, &rays, settings, 10, &mut |step, l, _| {
             logged.push((step, l.mask, l.contrastive))
         })
         .unwrap();
     let eval = fit::evaluate(&ctx, &data, &field, &settings.march()).unwrap();
     eprintln!("untrained {untrained:?}, trained {eval:?}, losses {logged:?}");
-    assert_eq!(logged.len(), 8);
-    assert!(
-        logged[7].1 < 0.7 * logged[0].1,
-        "the mask loss falls: {logged:?}"
-    );
+    assert_eq!(logged.len(), 40);
+    let late = logged[36..].iter().map(|l| l.1).sum::<f32>() / 4.0;
+    assert!(late < 0.5 * logged[0].1, "the mask loss falls: {logged:?}");
     assert!(eval.frames == 6 && eval.mask_iou > 0.7, "{eval:?}");
     assert!(
         eval.mask_iou > untrained.mask_iou + 0.3 && eval.depth_l1_m < 0.05,
@@ -101,7 +99,7 @@ fn a_tiny_fit_learns_the_mug() {
     // Features start after 30% of the steps, once the density has formed.
     let contrastive: Vec<f32> = logged.iter().map(|l| l.2).collect();
     assert!(
-        contrastive[..2].iter().all(|&c| c == 0.0) && contrastive[3..].iter().all(|&c| c > 0.0),
+        contrastive[..12].iter().all(|&c| c == 0.0) && contrastive[12..].iter().all(|&c| c > 0.0),
         "{contrastive:?}"
     );
 
@@ -254,6 +252,54 @@ fn bad_fits_are_refused_with_reasons() {
     .err()
     .unwrap();
     assert!(matches!(err, FitError::Settings(_)), "{err}");
+}
+
+#[test]
+fn feature_grids_split_across_bindings_train_as_in_one() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "stacked_cups", 6, 1)).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    let mut settings = tiny_settings();
+    settings.features.start_fraction = 0.0;
+    let grid =
+        ingrid::field::GridParams::covering(data.workspace_min, data.workspace_max, settings.voxel);
+    let feature_bytes = grid.voxel_count() as u64 * 3 * 8 * 4;
+    let run = |max_binding_bytes| {
+        let settings = FitSettings {
+            max_binding_bytes,
+            ..settings
+        };
+        let mut fitter = fit::Fitter::for_dataset(&ctx, &data, &rays, settings).unwrap();
+        for _ in 0..3 {
+            fitter.step(&rays, None);
+        }
+        let used = fitter.feature_layout().unwrap().used;
+        (used, fitter.features().unwrap().unwrap().values)
+    };
+    let (one, whole) = run(None);
+    let (three, split) = run(Some(feature_bytes / 3 + 1024));
+    assert_eq!((one, three), (1, 3));
+    let initial =
+        ingrid::field::feature_step::FeatureField::random(grid, 8, settings.seed ^ 0xFEA7);
+    let moved = split
+        .iter()
+        .zip(&initial.values)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(moved > 1000, "{moved} features trained");
+    // Float atomics sum in a different order each run, so Adam's first steps may differ where
+    // a gradient is ~0; everywhere else the split run is the same computation.
+    let close = split
+        .iter()
+        .zip(&whole)
+        .filter(|(a, b)| (*a - *b).abs() < 1e-4)
+        .count();
+    assert!(
+        close as f64 > 0.999 * whole.len() as f64,
+        "{close} of {} agree",
+        whole.len()
+    );
 }
 
 #[test]

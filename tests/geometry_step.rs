@@ -104,15 +104,19 @@ fn gradient_of_each_loss_matches_finite_differences() {
     // Weights of order one per ray, so that gradients stand well above the f32 noise of the
     // finite differences (~3e-5 here); each term alone, then all together. Densities are high
     // enough that transmittance falls along every ray, so each compositing term matters.
-    let only = |mask, normal, background| GeometryWeights {
+    let only = |mask, normal, background, consistency, distortion| GeometryWeights {
         mask,
         normal,
         background,
+        consistency,
+        distortion,
     };
-    finite_difference_check(only(12.0, 0.0, 0.0), 11);
-    finite_difference_check(only(0.0, 3.0, 0.0), 12);
-    finite_difference_check(only(0.0, 0.0, 6.0), 13);
-    finite_difference_check(only(12.0, 3.0, 1.5), 14);
+    finite_difference_check(only(12.0, 0.0, 0.0, 0.0, 0.0), 11);
+    finite_difference_check(only(0.0, 3.0, 0.0, 0.0, 0.0), 12);
+    finite_difference_check(only(0.0, 0.0, 6.0, 0.0, 0.0), 13);
+    finite_difference_check(only(0.0, 0.0, 0.0, 3.0, 0.0), 15);
+    finite_difference_check(only(0.0, 0.0, 0.0, 0.0, 3.0), 16);
+    finite_difference_check(only(12.0, 3.0, 1.5, 3.0, 3.0), 14);
 }
 
 #[test]
@@ -132,7 +136,12 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     let occupancy: Vec<u32> = (0..occ.cell_count())
         .map(|_| (rng.below(3) > 0) as u32)
         .collect();
-    let p = GeometryParams::new(grid, occ, &settings, &GeometryWeights::default(), &rays);
+    let weights = GeometryWeights {
+        consistency: 0.05,
+        distortion: 0.02,
+        ..GeometryWeights::default()
+    };
+    let p = GeometryParams::new(grid, occ, &settings, &weights, &rays);
     let (cpu_losses, cpu_grads) = geometry_step_cpu(&field, &p, &occupancy, &rays);
     let all = occ.all_occupied();
     let (dense_losses, _) = geometry_step_cpu(&field, &p, &all, &rays);
@@ -144,7 +153,16 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
     let flat = |l: &[ingrid::field::geometry_step::RayLoss]| -> Vec<f32> {
         l.iter()
-            .flat_map(|r| [r.mask, r.normal, r.background, r.opacity])
+            .flat_map(|r| {
+                [
+                    r.mask,
+                    r.normal,
+                    r.background,
+                    r.consistency,
+                    r.distortion,
+                    r.opacity,
+                ]
+            })
             .collect()
     };
     for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {

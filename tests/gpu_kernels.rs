@@ -73,8 +73,14 @@ fn raymarch_matches_cpu_twin_on_random_grids() {
         });
         let rays = random_rays(&mut rng, params, 3000);
         let settings = MarchSettings::for_voxel(params.voxel_size);
+        // The 8-channel grid goes through bindings of 3 channels, as one too large for a
+        // binding would: marched in channel groups of 3, 3 and 2.
+        let limit = match channels {
+            8 => params.voxel_count() as u64 * 3 * 4,
+            _ => u64::MAX,
+        };
         let gpu = marcher
-            .march(&ctx, &density, values.as_ref(), &rays, &settings)
+            .march_within(&ctx, &density, values.as_ref(), &rays, &settings, limit)
             .unwrap();
         let cpu = raymarch_cpu(&density, values.as_ref(), &rays, &settings).unwrap();
 
@@ -104,6 +110,13 @@ fn raymarch_matches_cpu_twin_on_random_grids() {
             "transmittance",
             &field(&gpu, |r| r.transmittance),
             &field(&cpu, |r| r.transmittance),
+            tol,
+        )
+        .unwrap();
+        compare(
+            "median depth",
+            &field(&gpu, |r| r.median_depth),
+            &field(&cpu, |r| r.median_depth),
             tol,
         )
         .unwrap();
@@ -177,6 +190,21 @@ fn raymarch_of_a_uniform_slab_matches_the_closed_form() {
         r.transmittance
     );
     assert!((r.opacity + r.transmittance - 1.0).abs() < 1e-5);
+    assert_eq!(r.median_depth, 0.0, "opacity never reaches 0.5");
+
+    // Denser: opacity reaches 0.5 after L = voxel ln 2 / sigma of slab, entered at t = 1.
+    let dense = DenseGrid::filled(params, 1, 2.0);
+    let out = RayMarcher::new(&ctx)
+        .unwrap()
+        .march(&ctx, &dense, None, &rays, &settings)
+        .unwrap();
+    let sigma = ingrid::field::ray::softplus(2.0 + settings.shift);
+    let expected = 1.0 + 0.01 * std::f32::consts::LN_2 / sigma;
+    let median = out.results[0].median_depth;
+    assert!(
+        (median - expected).abs() < 0.2 * settings.step,
+        "median depth {median} vs {expected}"
+    );
 }
 
 #[test]
@@ -334,14 +362,26 @@ fn total_variation_matches_cpu_twin() {
     let values_buf = buffers::upload(&ctx, "values", &values).unwrap();
     let grads_buf = buffers::zeroed(&ctx, "grads", values.len() as u64 * 4).unwrap();
     // Density (1 channel at 0) and normals (3 channels after it), as the field lays them out.
+    // A third of the occupancy cells empty: their voxels get no gradient, on both sides.
+    let occ = ingrid::field::occupancy::OccupancyParams::for_grid(&grid, 4);
+    let occupancy: Vec<u32> = (0..occ.cell_count())
+        .map(|_| (rng.below(3) > 0) as u32)
+        .collect();
+    let occupancy_buf = buffers::upload(&ctx, "occupancy", &occupancy).unwrap();
     let ranges = [
-        TvParams::new(&grid, 0, 1, 1e-2),
-        TvParams::new(&grid, v, 3, 5e-3),
+        TvParams::new(&grid, occ, 0, 1, 1e-2),
+        TvParams::new(&grid, occ, v, 3, 5e-3),
     ];
     let mut cpu = vec![0.0; values.len()];
     ranges
         .iter()
-        .for_each(|p| tv_grad_cpu(p, &values, &mut cpu));
+        .for_each(|p| tv_grad_cpu(p, &values, &occupancy, &mut cpu));
+    let zeros = cpu.iter().filter(|g| **g == 0.0).count();
+    assert!(
+        zeros > cpu.len() / 8,
+        "empty cells skipped: {zeros} of {} zero",
+        cpu.len()
+    );
     for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
         if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             continue;
@@ -354,7 +394,7 @@ fn total_variation_matches_cpu_twin() {
             .map(|p| buffers::uniform(&ctx, "tv params", p))
             .collect();
         for params in &params {
-            let groups = tv.bind(&ctx, &[params, &values_buf], &grads_buf);
+            let groups = tv.bind(&ctx, &[params, &values_buf, &occupancy_buf], &grads_buf);
             tv.encode(&mut encoder, &groups, v as u32, None);
         }
         ctx.queue.submit([encoder.finish()]);
@@ -373,11 +413,12 @@ fn total_variation_matches_cpu_twin() {
 }
 
 #[test]
-fn sparse_block_adam_equals_masked_adam_and_its_twin() {
+fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
     use ingrid::field::adam::{
         AdamBlocks, AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
     };
     use ingrid::gpu::buffers;
+    use ingrid::gpu::split::{SplitBuffer, SplitLayout};
     let ctx = common::gpu();
     let adam = AdamBlocks::new(&ctx).unwrap();
     let mut rng = Rng::new(12);
@@ -387,10 +428,12 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin() {
     let (mut dense, mut sparse) = (start.clone(), start.clone());
     let (mut dm1, mut dm2, mut sm1, mut sm2) =
         (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let values = buffers::upload(&ctx, "values", &start).unwrap();
-    let grads_buf = buffers::zeroed(&ctx, "grads", n as u64 * 4).unwrap();
-    let m1 = buffers::zeroed(&ctx, "m1", n as u64 * 4).unwrap();
-    let m2 = buffers::zeroed(&ctx, "m2", n as u64 * 4).unwrap();
+    // The GPU side runs split across two bindings, one pass per binding, as a big grid would.
+    let layout = SplitLayout::new("adam test", n, block, 1700 * block as u64 * 4).unwrap();
+    assert_eq!(layout.used, 2);
+    let values = SplitBuffer::upload(&ctx, "values", layout, &start).unwrap();
+    let [grads_buf, m1, m2] =
+        ["grads", "m1", "m2"].map(|l| SplitBuffer::zeroed(&ctx, l, layout).unwrap());
     let touched_buf = buffers::zeroed(&ctx, "touched", blocks as u64 * 4).unwrap();
     let settings = AdamSettings::default();
     for t in 1..=3u32 {
@@ -412,22 +455,38 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin() {
             &mut dm1,
             &mut dm2,
         );
-        let p = AdamBlocksParams::new(&settings, t, blocks, block);
         let (mut g, mut flags) = (grads.clone(), touched.clone());
-        adam_blocks_cpu(&p, &mut sparse, &mut g, &mut sm1, &mut sm2, &mut flags);
+        ctx.queue
+            .write_buffer(&touched_buf, 0, bytemuck::cast_slice(&touched));
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        for c in 0..layout.used {
+            let r = layout.range(c);
+            let p = AdamBlocksParams::new(&settings, t, r.start / block, r.len() / block, block);
+            let (v, gc) = (&mut sparse[r.clone()], &mut g[r.clone()]);
+            let (a, b) = (&mut sm1[r.clone()], &mut sm2[r.clone()]);
+            adam_blocks_cpu(&p, v, gc, a, b, &mut flags);
+            ctx.queue
+                .write_buffer(&grads_buf.chunks[c], 0, bytemuck::cast_slice(&grads[r]));
+            let params = buffers::uniform(&ctx, "p", &p);
+            let chunk = [&values, &grads_buf, &m1, &m2].map(|b| &b.chunks[c]);
+            let group = adam.bind(
+                &ctx,
+                [
+                    &params,
+                    chunk[0],
+                    chunk[1],
+                    chunk[2],
+                    chunk[3],
+                    &touched_buf,
+                ],
+            );
+            adam.encode(&mut encoder, &group, p.blocks, None);
+        }
+        ctx.queue.submit([encoder.finish()]);
         assert!(
             g.iter().all(|x| *x == 0.0) && flags.iter().all(|f| *f == 0),
             "the twin resets what it visits"
         );
-        ctx.queue
-            .write_buffer(&grads_buf, 0, bytemuck::cast_slice(&grads));
-        ctx.queue
-            .write_buffer(&touched_buf, 0, bytemuck::cast_slice(&touched));
-        let params = buffers::uniform(&ctx, "p", &p);
-        let group = adam.bind(&ctx, [&params, &values, &grads_buf, &m1, &m2, &touched_buf]);
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        adam.encode(&mut encoder, &group, blocks as u32, None);
-        ctx.queue.submit([encoder.finish()]);
     }
     assert_eq!(
         sparse, dense,
@@ -437,15 +496,9 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin() {
         abs: 1e-6,
         rel: 1e-5,
     };
-    compare(
-        "values",
-        &buffers::read_back(&ctx, &values, n).unwrap(),
-        &sparse,
-        tol,
-    )
-    .unwrap();
-    compare("m2", &buffers::read_back(&ctx, &m2, n).unwrap(), &sm2, tol).unwrap();
-    let left: Vec<f32> = buffers::read_back(&ctx, &grads_buf, n).unwrap();
+    compare("values", &values.read_back(&ctx).unwrap(), &sparse, tol).unwrap();
+    compare("m2", &m2.read_back(&ctx).unwrap(), &sm2, tol).unwrap();
+    let left: Vec<f32> = grads_buf.read_back(&ctx).unwrap();
     assert!(
         left.iter().all(|g| *g == 0.0),
         "the kernel resets the gradients it consumed"

@@ -36,6 +36,25 @@ fn trilinear_corners(g: GridParams, p: vec3<f32>) -> Corners {
     return c;
 }
 
+// d weight[k] / dp of `trilinear_corners` at p, world units (1/m). Zero along an axis where p
+// lies outside the grid, since the lookup clamps there.
+fn trilinear_weight_gradients(g: GridParams, p: vec3<f32>) -> array<vec3<f32>, 8> {
+    let top = vec3<f32>(g.dims - vec3<u32>(1u));
+    let raw_q = (p - g.origin) / g.voxel_size;
+    let q = clamp(raw_q, vec3<f32>(0.0), top);
+    let i0 = min(vec3<u32>(floor(q)), g.dims - vec3<u32>(2u));
+    let f = q - vec3<f32>(i0);
+    let inside = select(vec3<f32>(0.0), vec3<f32>(1.0 / g.voxel_size), raw_q == q);
+    var d: array<vec3<f32>, 8>;
+    for (var k = 0u; k < 8u; k++) {
+        let bit = vec3<u32>(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
+        let w3 = select(vec3<f32>(1.0) - f, f, bit == vec3<u32>(1u));
+        let sign = select(vec3<f32>(-1.0), vec3<f32>(1.0), bit == vec3<u32>(1u));
+        d[k] = inside * sign * vec3<f32>(w3.y * w3.z, w3.x * w3.z, w3.x * w3.y);
+    }
+    return d;
+}
+
 // World-space box covered by the grid's voxel centres.
 fn grid_min(g: GridParams) -> vec3<f32> {
     return g.origin;

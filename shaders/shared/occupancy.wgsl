@@ -8,6 +8,12 @@ struct OccupancyParams {
     cell: u32,           // voxels per cell edge
 }
 
+// The cell holding voxel (x, y, z).
+fn occupancy_cell_of_voxel(o: OccupancyParams, voxel: vec3<u32>) -> u32 {
+    let c = min(voxel / o.cell, o.dims - vec3<u32>(1u));
+    return c.x + o.dims.x * (c.y + o.dims.y * c.z);
+}
+
 // The cell holding world position p (clamped to the grid).
 fn occupancy_cell(o: OccupancyParams, g: GridParams, p: vec3<f32>) -> u32 {
     let top = vec3<f32>(g.dims - vec3<u32>(1u));

@@ -75,6 +75,10 @@ enum Command {
         feature_dim: Option<usize>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Any other setting, KEY=VALUE with the keys of fit.json's `settings`
+        /// (e.g. --set w_consistency=0.05 --set features.margin=0.5); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
     },
     /// Render a fitted field from dataset cameras: depth, opacity, normals and each feature
     /// level as PCA colour, as PNGs (FRAME_depth.png, ...).
@@ -203,6 +207,7 @@ fn run(cli: Cli) -> Result<()> {
             rays,
             feature_dim,
             seed,
+            overrides,
         } => {
             let defaults = FitSettings::default();
             let settings = FitSettings {
@@ -215,7 +220,8 @@ fn run(cli: Cli) -> Result<()> {
                     ..defaults.features
                 },
                 ..defaults
-            };
+            }
+            .with_overrides(&overrides)?;
             fit_command(&data, &out, settings)
         }
         Command::RenderField {
@@ -365,8 +371,15 @@ fn fit_command(
     );
     let mut progress = |step: u32, l: &ingrid::field::fit::StepLosses, rate: f64| {
         eprintln!(
-            "step {step:>6}/{}  {rate:6.1} it/s  mask {:.4}  normal {:.4}  background {:.5}  contrastive {:.4}  mean opacity {:.3}",
-            settings.iters, l.mask, l.normal, l.background, l.contrastive, l.mean_opacity
+            "step {step:>6}/{}  {rate:6.1} it/s  mask {:.4}  normal {:.4}  background {:.5}  consistency {:.4}  distortion {:.4}  contrastive {:.4}  mean opacity {:.3}",
+            settings.iters,
+            l.mask,
+            l.normal,
+            l.background,
+            l.consistency,
+            l.distortion,
+            l.contrastive,
+            l.mean_opacity
         );
     };
     let (field, features, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut progress)?;
@@ -397,13 +410,14 @@ fn fit_command(
     std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
     std::fs::rename(&tmp, &path)?;
     println!(
-        "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {:.3}, depth L1 {:.4} m; wrote {}",
+        "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {:.3}, depth L1 {:.4} m (median depth {:.4} m); wrote {}",
         report.iters,
         report.seconds,
         report.rays_per_second,
         eval.frames,
         eval.mask_iou,
         eval.depth_l1_m,
+        eval.depth_median_l1_m,
         run.display()
     );
     Ok(())
@@ -453,6 +467,12 @@ fn render_field_command(
                 pixels,
             )?;
         }
+        writer.write_u16(
+            &format!("frame_{i:04}_depth_mm.png"),
+            pictures.width,
+            pictures.height,
+            &pictures.depth_mm,
+        )?;
     }
     let dir = writer.finish()?;
     println!(

@@ -135,7 +135,9 @@ impl Adam {
 pub struct AdamBlocksParams {
     pub blocks: u32,
     pub block: u32,
-    pub _pad0: [u32; 2],
+    /// Index in `touched` of this range's first block.
+    pub first_block: u32,
+    pub _pad0: u32,
     pub lr: f32,
     pub beta1: f32,
     pub beta2: f32,
@@ -147,13 +149,15 @@ pub struct AdamBlocksParams {
 const _: () = assert!(std::mem::size_of::<AdamBlocksParams>() == 48);
 
 impl AdamBlocksParams {
-    /// Step `t` (1-based) over `blocks` blocks of `block` parameters.
-    pub fn new(s: &AdamSettings, t: u32, blocks: usize, block: usize) -> Self {
+    /// Step `t` (1-based) over `blocks` blocks of `block` parameters, whose flags start at
+    /// `first_block` in the touched array.
+    pub fn new(s: &AdamSettings, t: u32, first_block: usize, blocks: usize, block: usize) -> Self {
         let p = AdamParams::new(s, t, 0, 0);
         Self {
             blocks: blocks as u32,
             block: block as u32,
-            _pad0: [0; 2],
+            first_block: first_block as u32,
+            _pad0: 0,
             lr: p.lr,
             beta1: p.beta1,
             beta2: p.beta2,
@@ -166,6 +170,7 @@ impl AdamBlocksParams {
 }
 
 /// CPU twin of the sparse step: visits flagged blocks only and resets their flags and gradients.
+/// `values`, `grads` and the moments hold this range's blocks; `touched` is the whole array.
 pub fn adam_blocks_cpu(
     p: &AdamBlocksParams,
     values: &mut [f32],
@@ -175,7 +180,8 @@ pub fn adam_blocks_cpu(
     touched: &mut [u32],
 ) {
     let block = p.block as usize;
-    for (b, flag) in touched.iter_mut().enumerate().take(p.blocks as usize) {
+    let flags = &mut touched[p.first_block as usize..][..p.blocks as usize];
+    for (b, flag) in flags.iter_mut().enumerate() {
         if *flag == 0 {
             continue;
         }

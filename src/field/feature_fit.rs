@@ -9,12 +9,13 @@ use super::occupancy::OccupancyParams;
 use super::raymarch::MarchSettings;
 use super::training_rays::TrainingRays;
 use crate::gpu::constants::LEVELS;
+use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::timing::GpuTimer;
 use crate::gpu::{GpuContext, GpuError, buffers};
 use crate::rng::Rng;
 
 /// Contrastive settings (GARField's margin; INGRID's 256 pairs per level per step).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeatureSettings {
     /// Channels per level; 0 turns the feature fields off.
     pub dim: usize,
@@ -46,20 +47,24 @@ pub struct FeatureFitter {
     occ: OccupancyParams,
     step_kernel: FeatureStep,
     adam: AdamBlocks,
-    features: wgpu::Buffer,
+    layout: SplitLayout,
+    features: SplitBuffer,
     params: wgpu::Buffer,
     pairs: wgpu::Buffer,
     losses: wgpu::Buffer,
-    adam_params: wgpu::Buffer,
+    /// One sparse Adam per binding of the split features.
+    adam_params: Vec<wgpu::Buffer>,
     step_groups: [wgpu::BindGroup; 2],
-    adam_group: wgpu::BindGroup,
+    adam_groups: Vec<wgpu::BindGroup>,
     batch: Vec<FeaturePair>,
     dim: usize,
     steps: u32,
 }
 
 impl FeatureFitter {
-    /// Feature buffers beside the geometry fit's `field` and `occupancy` buffers.
+    /// Feature buffers beside the geometry fit's `field` and `occupancy` buffers, split across
+    /// bindings of at most `max_binding` bytes (default: the device's limit).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         grid: GridParams,
@@ -68,13 +73,14 @@ impl FeatureFitter {
         seed: u64,
         field: &wgpu::Buffer,
         occupancy: &wgpu::Buffer,
+        max_binding: Option<u64>,
     ) -> Result<Self, FieldError> {
         let init = FeatureField::random(grid, settings.dim, seed ^ 0xFEA7);
-        let bytes = init.values.len() as u64 * 4;
-        let features = buffers::upload(ctx, "features", &init.values)?;
-        let grads = buffers::zeroed(ctx, "feature grads", bytes)?;
-        let m1 = buffers::zeroed(ctx, "feature m1", bytes)?;
-        let m2 = buffers::zeroed(ctx, "feature m2", bytes)?;
+        let layout = FeatureStep::layout(ctx, &init, max_binding)?;
+        let features = SplitBuffer::upload(ctx, "features", layout, &init.values)?;
+        let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
+        let m1 = SplitBuffer::zeroed(ctx, "feature m1", layout)?;
+        let m2 = SplitBuffer::zeroed(ctx, "feature m2", layout)?;
         let touched = buffers::zeroed(ctx, "touched voxels", grid.voxel_count() as u64 * 4)?;
         let max_pairs = settings.pairs_per_level * LEVELS as usize;
         let pairs = buffers::zeroed(ctx, "feature pairs", (max_pairs * 64) as u64)?;
@@ -92,33 +98,49 @@ impl FeatureFitter {
                 0,
             ),
         );
-        let step_groups = step_kernel.bind(
+        let step_groups = step_kernel.bind_step(
             ctx,
-            &[
-                &params, field, &features, &pairs, occupancy, &losses, &touched,
-            ],
+            [&params, field, &pairs, occupancy, &losses, &touched],
+            &features,
             &grads,
         );
         let adam = AdamBlocks::new(ctx)?;
-        let adam_params = buffers::uniform(
-            ctx,
-            "feature adam",
-            &AdamBlocksParams::new(&AdamSettings::default(), 1, 0, 0),
-        );
-        let adam_group = adam.bind(ctx, [&adam_params, &features, &grads, &m1, &m2, &touched]);
+        let adam_params: Vec<wgpu::Buffer> = (0..layout.used)
+            .map(|_| {
+                let p = AdamBlocksParams::new(&AdamSettings::default(), 1, 0, 0, 0);
+                buffers::uniform(ctx, "feature adam", &p)
+            })
+            .collect();
+        let adam_groups = (0..layout.used)
+            .map(|c| {
+                let chunk = [&features, &grads, &m1, &m2].map(|b| &b.chunks[c]);
+                adam.bind(
+                    ctx,
+                    [
+                        &adam_params[c],
+                        chunk[0],
+                        chunk[1],
+                        chunk[2],
+                        chunk[3],
+                        &touched,
+                    ],
+                )
+            })
+            .collect();
         Ok(Self {
             settings,
             grid,
             occ,
             step_kernel,
             adam,
+            layout,
             features,
             params,
             pairs,
             losses,
             adam_params,
             step_groups,
-            adam_group,
+            adam_groups,
             batch: Vec::with_capacity(max_pairs),
             dim: settings.dim,
             steps: 0,
@@ -160,16 +182,8 @@ impl FeatureFitter {
             s.weight,
             self.batch.len(),
         );
+        let params = params.split(&self.layout);
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        // Sparse Adam over the voxels the step touched; it also resets their gradients and
-        // flags, so the gradient buffer needs no clearing.
-        let blocks = self.grid.voxel_count();
-        let adam = AdamSettings {
-            lr: s.lr * lr_scale,
-            ..AdamSettings::default()
-        };
-        let adam = AdamBlocksParams::new(&adam, t, blocks, LEVELS as usize * self.dim);
-        q.write_buffer(&self.adam_params, 0, bytemuck::bytes_of(&adam));
         let n = self.batch.len() as u32;
         self.step_kernel.encode(
             encoder,
@@ -177,12 +191,23 @@ impl FeatureFitter {
             n,
             timer.as_mut().and_then(|t| t.next_pass()),
         );
-        self.adam.encode(
-            encoder,
-            &self.adam_group,
-            blocks as u32,
-            timer.as_mut().and_then(|t| t.next_pass()),
-        );
+        // Sparse Adam over the voxels the step touched, binding by binding; it also resets
+        // their gradients and flags, so the gradient buffers need no clearing.
+        let block = LEVELS as usize * self.dim;
+        let adam = AdamSettings {
+            lr: s.lr * lr_scale,
+            ..AdamSettings::default()
+        };
+        let slot = timer.as_mut().and_then(|t| t.next_pass());
+        let passes = self.adam_groups.len();
+        for (c, (buf, group)) in self.adam_params.iter().zip(&self.adam_groups).enumerate() {
+            let range = self.layout.range(c);
+            let (first, blocks) = (range.start / block, range.len() / block);
+            let p = AdamBlocksParams::new(&adam, t, first, blocks, block);
+            q.write_buffer(buf, 0, bytemuck::bytes_of(&p));
+            let timestamps = GpuTimer::spread(slot.clone(), c, passes);
+            self.adam.encode(encoder, group, blocks as u32, timestamps);
+        }
     }
 
     /// Mean contrastive loss of the last step (blocks); 0 before the first.
@@ -195,10 +220,14 @@ impl FeatureFitter {
     }
 
     pub fn features(&self, ctx: &GpuContext) -> Result<FeatureField, GpuError> {
-        let count = self.grid.voxel_count() * LEVELS as usize * self.dim;
         Ok(FeatureField {
-            values: buffers::read_back(ctx, &self.features, count)?,
+            values: self.features.read_back(ctx)?,
             ..self.shape()
         })
+    }
+
+    /// How the feature grids are split across storage bindings.
+    pub fn layout(&self) -> SplitLayout {
+        self.layout
     }
 }

@@ -9,8 +9,9 @@ use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
-use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM};
+use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT};
 use crate::gpu::kernel::GradKernel;
+use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 use crate::rng::Rng;
 
@@ -66,11 +67,15 @@ pub struct FeatureParams {
     pub max_samples: u32,
     pub margin: f32,
     pub weight: f32,
+    /// Feature elements per storage binding (gpu::split); the CPU twin ignores it.
+    pub chunk_len: u32,
+    pub _pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<FeatureParams>() == 80);
+const _: () = assert!(std::mem::size_of::<FeatureParams>() == 96);
 
 impl FeatureParams {
-    /// `weight` is divided by the number of pairs (the loss is a mean).
+    /// `weight` is divided by the number of pairs (the loss is a mean). The features sit in
+    /// one binding; `split` sets the layout of a split grid.
     pub fn new(
         field: &FeatureField,
         occ: OccupancyParams,
@@ -94,6 +99,16 @@ impl FeatureParams {
             } else {
                 weight / n_pairs as f32
             },
+            chunk_len: field.values.len().max(1) as u32,
+            _pad: [0; 3],
+        }
+    }
+
+    /// These parameters for features split as `layout`.
+    pub fn split(self, layout: &SplitLayout) -> Self {
+        Self {
+            chunk_len: layout.chunk_len as u32,
+            ..self
         }
     }
 }
@@ -147,20 +162,22 @@ fn march(
         }
         let alpha = 1.0 - (-softplus(raw + p.shift) * interval).exp();
         let w = transmittance * alpha;
-        for k in 0..8 {
-            let cw = weight[k] * w;
-            if let Some((_, _, touched)) = grad.as_mut() {
-                touched[index[k]] = 1;
-            }
-            for c in 0..f.dim {
-                let at = f.index(index[k], level, c);
-                match grad.as_mut() {
-                    Some((v, grads, _)) => grads[at] += cw * v[c],
-                    None => out[c] += cw * f.values[at],
+        transmittance *= 1.0 - alpha;
+        if w >= MIN_FEATURE_WEIGHT {
+            for k in 0..8 {
+                let cw = weight[k] * w;
+                if let Some((_, _, touched)) = grad.as_mut() {
+                    touched[index[k]] = 1;
+                }
+                for c in 0..f.dim {
+                    let at = f.index(index[k], level, c);
+                    match grad.as_mut() {
+                        Some((v, grads, _)) => grads[at] += cw * v[c],
+                        None => out[c] += cw * f.values[at],
+                    }
                 }
             }
         }
-        transmittance *= 1.0 - alpha;
         if transmittance < p.t_stop {
             break;
         }
@@ -276,7 +293,40 @@ impl FeatureStep {
         })
     }
 
-    /// Upload, run once, read back.
+    /// The kernel's bind groups. `inputs` = (params, density, pairs, occupancy, losses,
+    /// touched); features and their gradient are split alike.
+    pub fn bind_step(
+        &self,
+        ctx: &GpuContext,
+        inputs: [&wgpu::Buffer; 6],
+        features: &SplitBuffer,
+        grads: &SplitBuffer,
+    ) -> [wgpu::BindGroup; 2] {
+        let [params, density, pairs, occupancy, losses, touched] = inputs;
+        let f = &features.chunks;
+        let group0 = [
+            params, density, &f[0], pairs, occupancy, losses, touched, &f[1], &f[2], &f[3],
+        ];
+        self.bind_split(ctx, &group0, &grads.bindings())
+    }
+
+    /// The features' split for this device, or for bindings of `max_binding` bytes.
+    pub fn layout(
+        ctx: &GpuContext,
+        f: &FeatureField,
+        max_binding: Option<u64>,
+    ) -> Result<SplitLayout, FieldError> {
+        let limit = max_binding.unwrap_or_else(|| SplitLayout::device_limit(ctx));
+        Ok(SplitLayout::new(
+            "feature grids",
+            f.values.len(),
+            LEVELS as usize * f.dim,
+            limit,
+        )?)
+    }
+
+    /// Upload, run once, read back; `max_binding` forces a split (tests).
+    #[allow(clippy::too_many_arguments)]
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -285,26 +335,26 @@ impl FeatureStep {
         p: &FeatureParams,
         occupancy: &[u32],
         pairs: &[FeaturePair],
+        max_binding: Option<u64>,
     ) -> Result<FeatureStepOutput, FieldError> {
-        let params = buffers::uniform(ctx, "feature params", p);
+        let layout = Self::layout(ctx, f, max_binding)?;
+        let params = buffers::uniform(ctx, "feature params", &p.split(&layout));
         let density = buffers::upload(ctx, "density", density)?;
-        let features = buffers::upload(ctx, "features", &f.values)?;
+        let features = SplitBuffer::upload(ctx, "features", layout, &f.values)?;
         let pairs_buf = buffers::upload(ctx, "pairs", pairs)?;
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
         let v = f.grid.voxel_count();
         let touched = buffers::zeroed(ctx, "touched", v as u64 * 4)?;
-        let grads = buffers::zeroed(ctx, "feature grads", f.values.len() as u64 * 4)?;
-        let inputs = [
-            &params, &density, &features, &pairs_buf, &occupancy, &losses, &touched,
-        ];
-        let groups = self.bind(ctx, &inputs, &grads);
+        let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
+        let inputs = [&params, &density, &pairs_buf, &occupancy, &losses, &touched];
+        let groups = self.bind_step(ctx, inputs, &features, &grads);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.encode(&mut encoder, &groups, pairs.len() as u32, None);
         ctx.queue.submit([encoder.finish()]);
         Ok(FeatureStepOutput {
             losses: buffers::read_back(ctx, &losses, pairs.len())?,
-            grads: buffers::read_back(ctx, &grads, f.values.len())?,
+            grads: grads.read_back(ctx)?,
             touched: buffers::read_back(ctx, &touched, v)?,
         })
     }

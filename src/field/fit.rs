@@ -21,6 +21,8 @@ use super::raymarch::{MarchSettings, RayMarcher};
 use super::training_rays::{TrainingRays, frame_rays};
 use super::tv::{TotalVariation, TvParams};
 use crate::data::{DataError, Dataset, Split};
+use crate::gpu::constants::{LEVELS, MAX_SPLIT_BINDINGS};
+use crate::gpu::split::SplitLayout;
 use crate::gpu::{GpuContext, buffers};
 use crate::rng::Rng;
 
@@ -39,13 +41,14 @@ pub enum FitError {
         value: f32,
     },
     #[error(
-        "--voxel {voxel} m gives a {dims:?} grid whose {channels} channels need {needed_mib} MiB in one storage \
-         binding; this device allows {limit_mib} MiB: use --voxel {suggest:.4} or larger"
+        "--voxel {voxel} m gives a {dims:?} grid whose {channels} channels need {needed_mib} MiB in \
+         {bindings} storage binding(s); this device allows {limit_mib} MiB there: use --voxel {suggest:.4} or larger"
     )]
     TooLarge {
         voxel: f32,
         dims: [u32; 3],
         channels: usize,
+        bindings: u64,
         needed_mib: u64,
         limit_mib: u64,
         suggest: f32,
@@ -61,12 +64,14 @@ const OCCUPANCY_EVERY: u32 = 16;
 const CARVED_DENSITY: f32 = -8.0;
 
 /// Everything a fit is configured by; defaults are the predecessors' (see method notes).
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
 pub struct FitSettings {
     pub iters: u32,
     /// Metres per voxel.
     pub voxel: f32,
     pub rays_per_step: u32,
+    /// Fraction of each batch drawn from labelled pixels (the rest from all pixels).
+    pub labelled_fraction: f32,
     pub seed: u64,
     /// Samples per voxel along a ray (DVGO: 2).
     pub samples_per_voxel: f32,
@@ -74,6 +79,12 @@ pub struct FitSettings {
     pub w_mask: f32,
     pub w_normal: f32,
     pub w_background: f32,
+    /// Density-normal consistency (Eq. 2), switched on after `consistency_start_fraction`
+    /// of the iterations: from the first step it fogs the field (method notes).
+    pub w_consistency: f32,
+    pub consistency_start_fraction: f32,
+    /// Distortion (mip-NeRF 360's, voxel units): one thin surface per ray instead of fog.
+    pub w_distortion: f32,
     pub w_tv: f32,
     pub lr_density: f32,
     pub lr_normal: f32,
@@ -84,6 +95,8 @@ pub struct FitSettings {
     pub carve_fraction: f32,
     /// The three contrastive feature fields.
     pub features: FeatureSettings,
+    /// Largest storage binding to use (default: the device's); grids above it are split.
+    pub max_binding_bytes: Option<u64>,
 }
 
 impl Default for FitSettings {
@@ -92,23 +105,51 @@ impl Default for FitSettings {
             iters: 1000,
             voxel: 0.005,
             rays_per_step: 8192,
+            labelled_fraction: 0.5,
             seed: 0,
             samples_per_voxel: 2.0,
             alpha_init: 1e-2,
             w_mask: 1.0,
             w_normal: 0.1,
             w_background: 0.01,
+            w_consistency: 0.01,
+            consistency_start_fraction: 0.5,
+            w_distortion: 0.0,
             w_tv: 1e-5,
             lr_density: 0.1,
             lr_normal: 0.1,
             lr_decay_steps: 20_000,
             carve_fraction: 0.2,
             features: FeatureSettings::default(),
+            max_binding_bytes: None,
         }
     }
 }
 
 impl FitSettings {
+    /// These settings with `key=value` overrides applied, keys as in fit.json's `settings`
+    /// (`w_consistency=0.05`, `features.margin=0.5`).
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, FitError> {
+        let mut json = serde_json::to_value(self).map_err(|e| FitError::Settings(e.to_string()))?;
+        for item in overrides {
+            let (key, value) = item
+                .split_once('=')
+                .ok_or_else(|| FitError::Settings(format!("--set {item}: expected KEY=VALUE")))?;
+            let mut slot = &mut json;
+            for part in key.split('.') {
+                slot = slot.get_mut(part).ok_or_else(|| {
+                    FitError::Settings(format!(
+                        "--set {item}: no setting `{key}`; the settings are those of fit.json: {}",
+                        serde_json::to_string(self).unwrap_or_default()
+                    ))
+                })?;
+            }
+            *slot = serde_json::from_str(value)
+                .map_err(|e| FitError::Settings(format!("--set {item}: {e}")))?;
+        }
+        serde_json::from_value(json).map_err(|e| FitError::Settings(format!("--set: {e}")))
+    }
+
     pub fn march(&self) -> MarchSettings {
         MarchSettings {
             step: self.voxel / self.samples_per_voxel,
@@ -117,11 +158,19 @@ impl FitSettings {
         }
     }
 
-    fn weights(&self) -> GeometryWeights {
+    /// The loss weights at `step` (1-based).
+    pub fn weights(&self, step: u32) -> GeometryWeights {
+        let consistency_on = step as f32 > self.consistency_start_fraction * self.iters as f32;
         GeometryWeights {
             mask: self.w_mask,
             normal: self.w_normal,
             background: self.w_background,
+            consistency: if consistency_on {
+                self.w_consistency
+            } else {
+                0.0
+            },
+            distortion: self.w_distortion,
         }
     }
 
@@ -155,6 +204,8 @@ pub struct StepLosses {
     pub mask: f32,
     pub normal: f32,
     pub background: f32,
+    pub consistency: f32,
+    pub distortion: f32,
     /// Contrastive loss of the feature fields (0 when they are off).
     pub contrastive: f32,
     pub mean_opacity: f32,
@@ -168,6 +219,8 @@ impl StepLosses {
             mask: sum(|l| l.mask),
             normal: sum(|l| l.normal),
             background: sum(|l| l.background),
+            consistency: sum(|l| l.consistency),
+            distortion: sum(|l| l.distortion),
             contrastive,
             mean_opacity: sum(|l| l.opacity) / losses.len().max(1) as f32,
         };
@@ -175,6 +228,8 @@ impl StepLosses {
             ("mask", out.mask),
             ("normal", out.normal),
             ("background", out.background),
+            ("consistency", out.consistency),
+            ("distortion", out.distortion),
             ("contrastive", out.contrastive),
         ] {
             if !value.is_finite() {
@@ -234,20 +289,32 @@ impl<'a> Fitter<'a> {
     ) -> Result<Self, FitError> {
         settings.check()?;
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
-        let channels = GeometryField::CHANNELS;
-        let needed = grid.voxel_count() as u64 * channels as u64 * 4;
-        let limit = ctx.device.limits().max_storage_buffer_binding_size;
-        if needed > limit {
-            let suggest = settings.voxel * ((needed as f64 / limit as f64).cbrt() as f32) * 1.01;
-            return Err(FitError::TooLarge {
-                voxel: settings.voxel,
-                dims: grid.dims,
-                channels,
-                needed_mib: needed >> 20,
-                limit_mib: limit >> 20,
-                suggest,
-            });
+        let limit = settings
+            .max_binding_bytes
+            .unwrap_or_else(|| SplitLayout::device_limit(ctx));
+        // Density and normals share one binding; the feature grids split across up to
+        // MAX_SPLIT_BINDINGS of them.
+        let feature_channels = LEVELS as usize * settings.features.dim;
+        for (channels, bindings) in [
+            (GeometryField::CHANNELS, 1),
+            (feature_channels, MAX_SPLIT_BINDINGS as u64),
+        ] {
+            let needed = grid.voxel_count() as u64 * channels as u64 * 4;
+            let limit = limit * bindings;
+            if needed > limit {
+                let ratio = (needed as f64 / limit as f64).cbrt() as f32;
+                return Err(FitError::TooLarge {
+                    voxel: settings.voxel,
+                    dims: grid.dims,
+                    channels,
+                    bindings,
+                    needed_mib: needed >> 20,
+                    limit_mib: limit >> 20,
+                    suggest: settings.voxel * ratio * 1.01,
+                });
+            }
         }
+        let needed = grid.voxel_count() as u64 * GeometryField::CHANNELS as u64 * 4;
         let field = match init {
             Some(f) if f.grid == grid => f.clone(),
             Some(_) => {
@@ -267,10 +334,10 @@ impl<'a> Fitter<'a> {
         let params = buffers::uniform(
             ctx,
             "geometry params",
-            &GeometryParams::new(grid, occ, &settings.march(), &settings.weights(), &[]),
+            &GeometryParams::new(grid, occ, &settings.march(), &settings.weights(0), &[]),
         );
-        let rays = buffers::zeroed(ctx, "train rays", n as u64 * 48)?;
-        let losses = buffers::zeroed(ctx, "ray losses", n as u64 * 16)?;
+        let rays = buffers::zeroed(ctx, "train rays", (n * size_of::<TrainRay>()) as u64)?;
+        let losses = buffers::zeroed(ctx, "ray losses", (n * size_of::<RayLoss>()) as u64)?;
         let step_kernel = GeometryStep::new(ctx, ctx.float_atomics)?;
         let tv = TotalVariation::new(ctx, ctx.float_atomics)?;
         let adam = Adam::new(ctx)?;
@@ -293,11 +360,12 @@ impl<'a> Fitter<'a> {
         let build = buffers::uniform(ctx, "occupancy params", &build);
         let occupancy_group = occupancy_builder.bind(ctx, &build, &field_buf, &occupancy);
         let tv_params = [
-            TvParams::new(&grid, 0, 1, settings.w_tv),
-            TvParams::new(&grid, v, 3, settings.w_tv),
+            TvParams::new(&grid, occ, 0, 1, settings.w_tv),
+            TvParams::new(&grid, occ, v, 3, settings.w_tv),
         ]
         .map(|p| buffers::uniform(ctx, "tv params", &p));
-        let tv_groups = [0, 1].map(|i| tv.bind(ctx, &[&tv_params[i], &field_buf], &grads));
+        let tv_groups =
+            [0, 1].map(|i| tv.bind(ctx, &[&tv_params[i], &field_buf, &occupancy], &grads));
         let adam_params = [0, 1].map(|_| {
             buffers::uniform(
                 ctx,
@@ -317,6 +385,7 @@ impl<'a> Fitter<'a> {
                 settings.seed,
                 &field_buf,
                 &occupancy,
+                settings.max_binding_bytes,
             )?),
         };
         Ok(Self {
@@ -373,16 +442,18 @@ impl<'a> Fitter<'a> {
     /// One optimisation step on a fresh random batch; `timer` gets the three passes.
     pub fn step(&mut self, all: &TrainingRays, timer: Option<&mut crate::gpu::timing::GpuTimer>) {
         let s = &self.settings;
-        self.batch.clear();
-        for _ in 0..s.rays_per_step {
-            self.batch
-                .push(all.rays[self.rng.below(all.rays.len() as u32) as usize]);
-        }
+        let n = s.rays_per_step as usize;
+        all.sample_batch(&mut self.rng, n, s.labelled_fraction, &mut self.batch);
         self.step += 1;
         let q = &self.ctx.queue;
         q.write_buffer(&self.rays, 0, bytemuck::cast_slice(&self.batch));
-        let params =
-            GeometryParams::new(self.grid, self.occ, &s.march(), &s.weights(), &self.batch);
+        let params = GeometryParams::new(
+            self.grid,
+            self.occ,
+            &s.march(),
+            &s.weights(self.step),
+            &self.batch,
+        );
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let decay = 0.1f32.powf(self.step as f32 / s.lr_decay_steps as f32);
         let v = self.grid.voxel_count();
@@ -463,6 +534,11 @@ impl<'a> Fitter<'a> {
         ))
     }
 
+    /// How the feature grids are split across storage bindings, when trained.
+    pub fn feature_layout(&self) -> Option<crate::gpu::split::SplitLayout> {
+        self.features.as_ref().map(|f| f.layout())
+    }
+
     /// The feature fields, when trained.
     pub fn features(&self) -> Result<Option<FeatureField>, FitError> {
         Ok(self
@@ -529,6 +605,9 @@ pub struct EvalFigures {
     /// Mean |rendered planar depth - true depth| over ground-truth object pixels, metres;
     /// rendered depth = sum(w t) / opacity along the ray, converted to planar depth.
     pub depth_l1_m: f64,
+    /// The same with the median depth (where the opacity reaches 0.5; the expected depth on
+    /// rays that never reach it), which faint fog along the ray does not shift.
+    pub depth_median_l1_m: f64,
     pub frames: usize,
 }
 
@@ -544,6 +623,7 @@ pub fn evaluate(
     let marcher = RayMarcher::new(ctx)?;
     let (mut inter, mut union, mut depth_err, mut depth_n, mut frames) =
         (0u64, 0u64, 0.0f64, 0u64, 0);
+    let mut median_err = 0.0f64;
     for frame in data.frames_in(Split::Eval) {
         let images = data.load_images(frame)?;
         let (Some(instance), Some(depth)) = (images.instance, images.depth) else {
@@ -558,8 +638,14 @@ pub fn evaluate(
             inter += (pred && truth) as u64;
             union += (pred || truth) as u64;
             if truth && depth[i] > 0.0 {
-                let planar = r.depth / r.opacity.max(1e-6) * pixels[i].2;
-                depth_err += (planar - depth[i]).abs() as f64;
+                let expected = r.depth / r.opacity.max(1e-6);
+                let median = if r.median_depth > 0.0 {
+                    r.median_depth
+                } else {
+                    expected
+                };
+                depth_err += (expected * pixels[i].2 - depth[i]).abs() as f64;
+                median_err += (median * pixels[i].2 - depth[i]).abs() as f64;
                 depth_n += 1;
             }
         }
@@ -567,6 +653,7 @@ pub fn evaluate(
     Ok(EvalFigures {
         mask_iou: inter as f64 / union.max(1) as f64,
         depth_l1_m: depth_err / depth_n.max(1) as f64,
+        depth_median_l1_m: median_err / depth_n.max(1) as f64,
         frames,
     })
 }
@@ -677,4 +764,27 @@ pub fn evaluate_features(
         });
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_set_nested_settings_and_name_unknown_keys() {
+        let set = |items: &[&str]| {
+            let items: Vec<String> = items.iter().map(|s| s.to_string()).collect();
+            FitSettings::default().with_overrides(&items)
+        };
+        let s = set(&["w_consistency=0.25", "features.margin=0.5", "iters=7"]).unwrap();
+        assert_eq!(
+            (s.w_consistency, s.features.margin, s.iters),
+            (0.25, 0.5, 7)
+        );
+        let unknown = set(&["w_fog=1"]).unwrap_err().to_string();
+        assert!(unknown.contains("no setting `w_fog`"), "{unknown}");
+        let bad = set(&["iters=many"]).unwrap_err().to_string();
+        assert!(bad.contains("--set iters=many"), "{bad}");
+        assert!(set(&["iters"]).is_err());
+    }
 }

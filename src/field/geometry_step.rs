@@ -1,5 +1,5 @@
 //! One geometry training step: owns shaders/geometry_step.wgsl; `geometry_step_cpu` is its twin.
-//! Forward march, per-ray losses (mask, normal, background) and the backward replay, fused per
+//! Forward march, per-ray losses (mask, normal, background, consistency, distortion) and the backward replay, fused per
 //! ray; see the shader's header for the exact losses.
 
 use bytemuck::{Pod, Zeroable};
@@ -52,6 +52,10 @@ pub struct GeometryWeights {
     pub mask: f32,
     pub normal: f32,
     pub background: f32,
+    /// Density-normal consistency (the paper's Eq. 2).
+    pub consistency: f32,
+    /// Distortion (mip-NeRF 360's), in voxel units along the ray.
+    pub distortion: f32,
 }
 
 impl Default for GeometryWeights {
@@ -60,6 +64,8 @@ impl Default for GeometryWeights {
             mask: 1.0,
             normal: 0.1,
             background: 0.01,
+            consistency: 0.0,
+            distortion: 0.0,
         }
     }
 }
@@ -86,9 +92,11 @@ pub struct RayLoss {
     pub mask: f32,
     pub normal: f32,
     pub background: f32,
+    pub consistency: f32,
+    pub distortion: f32,
     pub opacity: f32,
 }
-const _: () = assert!(std::mem::size_of::<RayLoss>() == 16);
+const _: () = assert!(std::mem::size_of::<RayLoss>() == 24);
 
 /// Keep in sync with `GeometryParams` in shaders/geometry_step.wgsl.
 #[repr(C)]
@@ -104,12 +112,15 @@ pub struct GeometryParams {
     pub w_mask: f32,
     pub w_normal: f32,
     pub w_background: f32,
+    pub w_consistency: f32,
+    pub w_distortion: f32,
+    pub _pad: [u32; 2],
 }
-const _: () = assert!(std::mem::size_of::<GeometryParams>() == 80);
+const _: () = assert!(std::mem::size_of::<GeometryParams>() == 96);
 
 impl GeometryParams {
-    /// Weights become means: mask over all rays, normal over labelled rays with a normal,
-    /// background over unlabelled rays.
+    /// Weights become means: mask and distortion over all rays, normal and consistency over
+    /// labelled rays with a normal, background over unlabelled rays.
     pub fn new(
         grid: GridParams,
         occ: OccupancyParams,
@@ -136,8 +147,17 @@ impl GeometryParams {
             w_mask: per(w.mask, rays.len()),
             w_normal: per(w.normal, with_normal),
             w_background: per(w.background, background),
+            w_consistency: per(w.consistency, with_normal),
+            w_distortion: per(w.distortion, rays.len()),
+            _pad: [0; 2],
         }
     }
+}
+
+/// Gradient of the raw density at x (1/m), from the sample's corners.
+fn raw_gradient(field: &GeometryField, s: &Sample, x: Vec3) -> Vec3 {
+    let d = field.grid.trilinear_weight_gradients(x);
+    (0..8).map(|c| d[c] * field.values[s.index[c]]).sum()
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -188,9 +208,14 @@ pub fn geometry_ray_cpu(
     let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
     let interval = p.step / g.voxel_size;
     let sigmoid3 = |k: Vec3| Vec3::new(sigmoid(k.x), sigmoid(k.y), sigmoid(k.z));
+    let labelled = ray.labelled > 0.5;
+    let has_normal = labelled && observed.dot(observed) > 0.5;
+    let consistent = has_normal && p.w_consistency > 0.0;
 
     let (mut transmittance, mut opacity, mut normal, mut sigma_sum, mut n) =
         (1.0f32, 0.0f32, Vec3::ZERO, 0.0f32, 0u32);
+    let mut density_grad = Vec3::ZERO;
+    let (mut dist_w, mut dist_ws, mut dist_pairs, mut dist_sq) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     let mut t = t0 + 0.5 * p.step;
     while t < t1 && n < p.max_samples {
         let x = origin + t * dir;
@@ -206,32 +231,53 @@ pub fn geometry_ray_cpu(
         opacity += w;
         normal += w * (2.0 * sigmoid3(s.k) - 1.0);
         sigma_sum += sigma;
+        let s_i = (t - p.step - t0) / g.voxel_size;
+        dist_pairs += w * (s_i * dist_w - dist_ws);
+        dist_w += w;
+        dist_ws += w * s_i;
+        dist_sq += w * w;
+        if consistent {
+            density_grad += w * sigmoid(s.raw + p.shift) * raw_gradient(field, &s, x);
+        }
         transmittance *= 1.0 - alpha;
         if transmittance < p.t_stop {
             break;
         }
     }
 
-    let labelled = ray.labelled > 0.5;
     let err = opacity - ray.labelled;
     let v_opacity = 2.0 * p.w_mask * err;
     let (mut v_normal, mut normal_loss) = (Vec3::ZERO, 0.0);
-    if labelled && observed.dot(observed) > 0.5 {
+    if has_normal {
         let len = normal.length().max(1e-8);
         let cos_n = normal.dot(observed) / len;
         normal_loss = p.w_normal * (1.0 - cos_n);
         v_normal = -p.w_normal * (observed / len - cos_n * normal / (len * len));
     }
+    let (mut v_grad, mut consistency) = (Vec3::ZERO, 0.0);
+    if consistent {
+        let len = density_grad.length().max(1e-8);
+        let cos_g = density_grad.dot(observed) / len;
+        consistency = p.w_consistency * (1.0 + cos_g);
+        v_grad = p.w_consistency * (observed - cos_g * density_grad / len) / len;
+    }
+    let w_d = p.w_distortion;
+    let distortion = w_d * (2.0 * dist_pairs + dist_sq * interval / 3.0);
+    let dist_g_total = w_d * (4.0 * dist_pairs + 2.0 * dist_sq * interval / 3.0);
     let v_sigma_background = if labelled { 0.0 } else { p.w_background };
     let loss = RayLoss {
         mask: p.w_mask * err * err,
         normal: normal_loss,
         background: v_sigma_background * sigma_sum,
+        consistency,
+        distortion,
         opacity,
     };
 
     let nv = g.voxel_count();
     let (mut transmittance, mut opacity_before, mut normal_before) = (1.0f32, 0.0f32, Vec3::ZERO);
+    let mut grad_before = Vec3::ZERO;
+    let (mut w_before, mut ws_before, mut g_before) = (0.0f32, 0.0f32, 0.0f32);
     let mut t = t0 + 0.5 * p.step;
     for _ in 0..n {
         let x = origin + t * dir;
@@ -248,15 +294,34 @@ pub fn geometry_ray_cpu(
         opacity_before += w;
         normal_before += w * nrm;
         let t_next = transmittance * (1.0 - alpha);
-        let v_sigma = interval
+        let mut v_sigma = interval
             * (v_opacity * (t_next - (opacity - opacity_before))
                 + v_normal.dot(t_next * nrm - (normal - normal_before)))
             + v_sigma_background;
-        let v_raw = v_sigma * sigmoid(s.raw + p.shift);
+        if w_d > 0.0 {
+            let s_k = (t - p.step - t0) / g.voxel_size;
+            let abs_sum = s_k * (2.0 * w_before - opacity) + dist_ws - 2.0 * ws_before;
+            let g_k = w_d * (2.0 * abs_sum + 2.0 * w * interval / 3.0);
+            g_before += w * g_k;
+            v_sigma += interval * (t_next * g_k - (dist_g_total - g_before));
+            w_before += w;
+            ws_before += w * s_k;
+        }
+        let d_sigma = sigmoid(s.raw + p.shift);
+        let (mut v_raw_direct, mut d_weights) = (0.0, [Vec3::ZERO; 8]);
+        if consistent {
+            let grad_raw = raw_gradient(field, &s, x);
+            let c_i = d_sigma * grad_raw;
+            grad_before += w * c_i;
+            v_sigma += interval * v_grad.dot(t_next * c_i - (density_grad - grad_before));
+            v_raw_direct = w * d_sigma * (1.0 - d_sigma) * v_grad.dot(grad_raw);
+            d_weights = g.trilinear_weight_gradients(x);
+        }
+        let v_raw = v_sigma * d_sigma + v_raw_direct;
         let v_k = w * v_normal * 2.0 * sg * (Vec3::ONE - sg);
-        for c in 0..8 {
+        for (c, d_weight) in d_weights.iter().enumerate() {
             let (v, cw) = (s.index[c], s.weight[c]);
-            grads[v] += cw * v_raw;
+            grads[v] += cw * v_raw + w * d_sigma * v_grad.dot(*d_weight);
             for j in 0..3 {
                 grads[nv + 3 * v + j] += cw * v_k[j];
             }
@@ -303,7 +368,7 @@ pub fn geometry_step_cpu(
 pub fn total_loss(losses: &[RayLoss]) -> f64 {
     losses
         .iter()
-        .map(|l| (l.mask + l.normal + l.background) as f64)
+        .map(|l| (l.mask + l.normal + l.background + l.consistency + l.distortion) as f64)
         .sum()
 }
 
@@ -339,7 +404,11 @@ impl GeometryStep {
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let field_buf = buffers::upload(ctx, "geometry field", &field.values)?;
         let rays_buf = buffers::upload(ctx, "train rays", rays)?;
-        let losses = buffers::output(ctx, "ray losses", rays.len() as u64 * 16)?;
+        let losses = buffers::output(
+            ctx,
+            "ray losses",
+            (rays.len() * size_of::<RayLoss>()) as u64,
+        )?;
         let grads = buffers::zeroed(ctx, "geometry grads", field.values.len() as u64 * 4)?;
         let groups = self.bind(
             ctx,

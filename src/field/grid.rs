@@ -65,6 +65,36 @@ impl GridParams {
         }
         (index, weight)
     }
+
+    /// d weight[k] / dp of `trilinear_corners` (1/m), zero along axes where p lies outside the
+    /// grid. Same operations as `trilinear_weight_gradients` in WGSL.
+    pub fn trilinear_weight_gradients(&self, p: Vec3) -> [Vec3; 8] {
+        let dims = UVec3::from(self.dims);
+        let top = (dims - UVec3::ONE).as_vec3();
+        let raw_q = (p - self.min()) / self.voxel_size;
+        let q = raw_q.clamp(Vec3::ZERO, top);
+        let i0 = q.floor().as_uvec3().min(dims - UVec3::splat(2));
+        let f = q - i0.as_vec3();
+        let inside = Vec3::select(
+            raw_q.cmpeq(q),
+            Vec3::splat(1.0 / self.voxel_size),
+            Vec3::ZERO,
+        );
+        let mut d = [Vec3::ZERO; 8];
+        for (k, d) in d.iter_mut().enumerate() {
+            let bit = UVec3::new(k as u32 & 1, (k as u32 >> 1) & 1, (k as u32 >> 2) & 1);
+            let w = |b: u32, f: f32| if b == 1 { f } else { 1.0 - f };
+            let sign = |b: u32| if b == 1 { 1.0 } else { -1.0 };
+            let (wx, wy, wz) = (w(bit.x, f.x), w(bit.y, f.y), w(bit.z, f.z));
+            *d = inside
+                * Vec3::new(
+                    sign(bit.x) * wy * wz,
+                    sign(bit.y) * wx * wz,
+                    sign(bit.z) * wx * wy,
+                );
+        }
+        d
+    }
 }
 
 /// A grid of `channels` floats per voxel, voxel-major (channels interleaved).
@@ -92,6 +122,22 @@ impl DenseGrid {
             v += weight[k] * self.data[index[k] * self.channels + c];
         }
         v
+    }
+}
+
+impl DenseGrid {
+    /// A grid of the chosen channels only, in that order.
+    pub fn select_channels(&self, channels: &[usize]) -> DenseGrid {
+        let data = self
+            .data
+            .chunks_exact(self.channels)
+            .flat_map(|voxel| channels.iter().map(move |&c| voxel[c]))
+            .collect();
+        DenseGrid {
+            params: self.params,
+            channels: channels.len(),
+            data,
+        }
     }
 }
 
@@ -133,5 +179,33 @@ mod tests {
         }
         let (_, w) = params.trilinear_corners(Vec3::new(0.0131, 0.0772, 0.0313));
         assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn weight_gradients_match_finite_differences() {
+        let params = GridParams::covering(Vec3::ZERO, Vec3::new(0.1, 0.2, 0.05), 0.01);
+        let eps = 1e-4;
+        for p in [
+            Vec3::new(0.0131, 0.0772, 0.0313),
+            Vec3::new(0.0919, 0.1504, 0.0071),
+        ] {
+            let d = params.trilinear_weight_gradients(p);
+            for (axis, e) in Vec3::AXES.iter().enumerate() {
+                let e = *e * eps;
+                let (_, up) = params.trilinear_corners(p + e);
+                let (_, down) = params.trilinear_corners(p - e);
+                for k in 0..8 {
+                    let fd = (up[k] - down[k]) / (2.0 * eps);
+                    assert!(
+                        (fd - d[k][axis]).abs() < 1e-2,
+                        "corner {k} axis {axis} at {p}: {fd} vs {}",
+                        d[k][axis]
+                    );
+                }
+            }
+        }
+        // Outside the grid the lookup clamps, so the weights do not move.
+        let outside = params.trilinear_weight_gradients(Vec3::new(-0.05, 0.1, 0.02));
+        assert!(outside.iter().all(|d| d.x == 0.0) && outside.iter().any(|d| d.y != 0.0));
     }
 }

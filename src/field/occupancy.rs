@@ -61,6 +61,13 @@ impl OccupancyParams {
         vec![1; self.cell_count()]
     }
 
+    /// The cell holding voxel `voxel`; same operations as `occupancy_cell_of_voxel` in WGSL.
+    pub fn cell_of_voxel(&self, voxel: UVec3) -> usize {
+        let d = UVec3::from(self.dims);
+        let c = (voxel / self.cell).min(d - UVec3::ONE);
+        (c.x + d.x * (c.y + d.y * c.z)) as usize
+    }
+
     /// The cell holding `p`; same operations as `occupancy_cell` in WGSL.
     pub fn cell_of(&self, g: &GridParams, p: Vec3) -> usize {
         let top = (UVec3::from(g.dims) - UVec3::ONE).as_vec3();

@@ -12,7 +12,7 @@ use super::grid::{DenseGrid, GridParams};
 use super::ray::{GpuRay, clip_to_box, softplus};
 use crate::gpu::constants::MAX_RAY_CHANNELS;
 use crate::gpu::kernel::Kernel;
-use crate::gpu::{GpuContext, buffers};
+use crate::gpu::{GpuContext, GpuError, buffers};
 
 /// How rays are sampled and composited.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,8 +65,11 @@ pub struct RayResult {
     pub transmittance: f32,
     /// Samples taken before termination.
     pub samples: u32,
+    /// Where the opacity reaches 0.5 (metres along the ray, linear within the sample), 0 if
+    /// it never does: the surface depth that fog in front of or behind it does not shift.
+    pub median_depth: f32,
 }
-const _: () = assert!(std::mem::size_of::<RayResult>() == 16);
+const _: () = assert!(std::mem::size_of::<RayResult>() == 20);
 
 /// Results per ray and `channels` composited values per ray.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,6 +124,7 @@ pub fn raymarch_cpu(
                 depth: 0.0,
                 transmittance: 1.0,
                 samples: 0,
+                median_depth: 0.0,
             };
             let mut t = t0 + 0.5 * s.step;
             while t < t1 && r.samples < s.max_samples {
@@ -131,6 +135,9 @@ pub fn raymarch_cpu(
                 }
                 let alpha = 1.0 - (-softplus(raw + s.shift) * interval).exp();
                 let w = r.transmittance * alpha;
+                if r.opacity < 0.5 && r.opacity + w >= 0.5 {
+                    r.median_depth = t + s.step * ((0.5 - r.opacity) / w - 0.5);
+                }
                 r.opacity += w;
                 r.depth += w * t;
                 if let Some(v) = values {
@@ -214,7 +221,11 @@ impl RayMarcher {
         let density_buf = buffers::upload(ctx, "density", &density.data)?;
         let values_buf = buffers::upload(ctx, "values", values.map_or(&[][..], |v| &v.data))?;
         let rays_buf = buffers::upload(ctx, "rays", rays)?;
-        let results = buffers::output(ctx, "ray results", rays.len() as u64 * 16)?;
+        let results = buffers::output(
+            ctx,
+            "ray results",
+            (rays.len() * size_of::<RayResult>()) as u64,
+        )?;
         let ray_values = buffers::output(ctx, "ray values", (rays.len() * channels) as u64 * 4)?;
         let bind_group = self.kernel.bind(
             ctx,
@@ -256,6 +267,9 @@ impl RayMarcher {
     }
 
     /// Upload, dispatch and read back in one call.
+    ///
+    /// A value grid too large for one storage binding is marched in groups of channels that
+    /// each fit one, and the groups' values are interleaved back per ray.
     pub fn march(
         &self,
         ctx: &GpuContext,
@@ -264,6 +278,46 @@ impl RayMarcher {
         rays: &[GpuRay],
         s: &MarchSettings,
     ) -> Result<MarchOutput, FieldError> {
+        let limit = crate::gpu::split::SplitLayout::device_limit(ctx);
+        self.march_within(ctx, density, values, rays, s, limit)
+    }
+
+    /// `march` with value bindings of at most `limit` bytes.
+    pub fn march_within(
+        &self,
+        ctx: &GpuContext,
+        density: &DenseGrid,
+        values: Option<&DenseGrid>,
+        rays: &[GpuRay],
+        s: &MarchSettings,
+        limit: u64,
+    ) -> Result<MarchOutput, FieldError> {
+        if let Some(v) = values.filter(|v| v.data.len() as u64 * 4 > limit) {
+            let per_channel = v.params.voxel_count() as u64 * 4;
+            let group = (limit / per_channel) as usize;
+            if group == 0 {
+                return Err(GpuError::BindingTooLarge {
+                    what: "one channel of the value grid".into(),
+                    needed: per_channel,
+                    limit,
+                }
+                .into());
+            }
+            let mut out: Option<MarchOutput> = None;
+            let mut per_ray = vec![0.0; rays.len() * v.channels];
+            for first in (0..v.channels).step_by(group) {
+                let channels: Vec<usize> = (first..(first + group).min(v.channels)).collect();
+                let part = v.select_channels(&channels);
+                let marched = self.march_within(ctx, density, Some(&part), rays, s, limit)?;
+                for (r, values) in marched.values.chunks_exact(channels.len()).enumerate() {
+                    per_ray[r * v.channels + first..][..channels.len()].copy_from_slice(values);
+                }
+                out.get_or_insert(marched);
+            }
+            let mut out = out.expect("at least one channel group");
+            out.values = per_ray;
+            return Ok(out);
+        }
         let job = self.prepare(ctx, density, values, rays, s)?;
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.encode(&mut encoder, &job, None);

@@ -24,6 +24,9 @@ pub struct FieldPictures {
     pub height: u32,
     /// (name, pixels): depth, opacity, normal, then coarse, mid, fine when features exist.
     pub images: Vec<(&'static str, Vec<[u8; 3]>)>,
+    /// Planar depth in millimetres where the opacity exceeds 0.5, else 0: the dataset's own
+    /// depth format, for comparing with ground truth.
+    pub depth_mm: Vec<u16>,
 }
 
 pub fn render_frame(
@@ -63,6 +66,17 @@ pub fn render_frame(
         .fold((f32::MAX, 0.0f32), |(lo, hi), (d, _)| {
             (lo.min(*d), hi.max(*d))
         });
+    let depth_mm = depth
+        .iter()
+        .zip(&out.results)
+        .map(|(d, r)| {
+            if r.opacity > 0.5 {
+                (d * 1000.0).round().clamp(0.0, 65535.0) as u16
+            } else {
+                0
+            }
+        })
+        .collect();
     let grey = |x: f32| [(x.clamp(0.0, 1.0) * 255.0) as u8; 3];
     let mut images = vec![
         (
@@ -110,6 +124,7 @@ pub fn render_frame(
         width: frame.camera.intrinsics.w,
         height: frame.camera.intrinsics.h,
         images,
+        depth_mm,
     })
 }
 

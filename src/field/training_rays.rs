@@ -16,6 +16,8 @@ pub struct TrainingRays {
     /// Frame after frame, each row-major.
     pub rays: Vec<TrainRay>,
     pub labelled: usize,
+    /// Indices into `rays` of the labelled ones.
+    pub labelled_rays: Vec<u32>,
     /// The camera of each training frame, in the order of `rays`.
     pub cameras: Vec<crate::world::Camera>,
     /// Per frame: its first ray, and its labelled pixels per level grouped by label.
@@ -124,7 +126,10 @@ impl TrainingRays {
             });
             rays.extend(frame_rays);
         }
-        let labelled = rays.iter().filter(|r| r.labelled > 0.5).count();
+        let labelled_rays: Vec<u32> = (0..rays.len() as u32)
+            .filter(|&i| rays[i as usize].labelled > 0.5)
+            .collect();
+        let labelled = labelled_rays.len();
         if labelled == 0 {
             return Err(DataError::new(
                 &json,
@@ -137,9 +142,32 @@ impl TrainingRays {
         Ok(Self {
             rays,
             labelled,
+            labelled_rays,
             cameras,
             frames: labels,
         })
+    }
+
+    /// A training batch of `n` rays: `labelled_fraction` of them drawn from the labelled rays,
+    /// the rest from all rays. Objects cover a few percent of a tabletop view, so uniform
+    /// batches would spend almost every ray on empty table.
+    pub fn sample_batch(
+        &self,
+        rng: &mut Rng,
+        n: usize,
+        labelled_fraction: f32,
+        out: &mut Vec<TrainRay>,
+    ) {
+        out.clear();
+        let from_labelled = (n as f32 * labelled_fraction.clamp(0.0, 1.0)).round() as usize;
+        let labelled = &self.labelled_rays;
+        out.extend(
+            (0..from_labelled)
+                .map(|_| self.rays[labelled[rng.below(labelled.len() as u32) as usize] as usize]),
+        );
+        out.extend(
+            (from_labelled..n).map(|_| self.rays[rng.below(self.rays.len() as u32) as usize]),
+        );
     }
 
     /// `per_level` pairs for each level, each level's pairs from one random training view

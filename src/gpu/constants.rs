@@ -14,6 +14,13 @@ pub const MAX_RAY_CHANNELS: u32 = 16;
 pub const MAX_FEATURE_DIM: u32 = 16;
 /// Mask levels (coarse, mid, fine), each with its own feature field.
 pub const LEVELS: u32 = 3;
+/// Storage bindings a grid too large for one binding is split across (gpu::split). The WGSL
+/// side spells out this many bindings (shaders/shared/grad_atomics_split.wgsl, feature_step.wgsl):
+/// keep in sync.
+pub const MAX_SPLIT_BINDINGS: u32 = 4;
+/// Samples whose compositing weight is below this add nothing to the rendered features and
+/// receive no feature gradient (DVGO skips weights below 1e-4 alike).
+pub const MIN_FEATURE_WEIGHT: f32 = 1e-4;
 
 /// The WGSL declarations of the constants above.
 pub fn wgsl_prelude() -> String {
@@ -22,6 +29,8 @@ pub fn wgsl_prelude() -> String {
          const MAX_WORKGROUPS_PER_DIM: u32 = {MAX_WORKGROUPS_PER_DIM}u;\n\
          const MAX_RAY_CHANNELS: u32 = {MAX_RAY_CHANNELS}u;\n\
          const MAX_FEATURE_DIM: u32 = {MAX_FEATURE_DIM}u;\n\
-         const LEVELS: u32 = {LEVELS}u;\n"
+         const LEVELS: u32 = {LEVELS}u;\n\
+         const MAX_SPLIT_BINDINGS: u32 = {MAX_SPLIT_BINDINGS}u;\n\
+         const MIN_FEATURE_WEIGHT: f32 = {MIN_FEATURE_WEIGHT:e};\n"
     )
 }

@@ -130,9 +130,19 @@ impl GradKernel {
         inputs: &[&wgpu::Buffer],
         grads: &wgpu::Buffer,
     ) -> [wgpu::BindGroup; 2] {
+        self.bind_split(ctx, inputs, &[grads])
+    }
+
+    /// Bind groups over `inputs` and a gradient split across several bindings (gpu::split).
+    pub fn bind_split(
+        &self,
+        ctx: &GpuContext,
+        inputs: &[&wgpu::Buffer],
+        grads: &[&wgpu::Buffer],
+    ) -> [wgpu::BindGroup; 2] {
         [
             self.kernel.bind(ctx, 0, inputs),
-            self.kernel.bind(ctx, 1, &[grads]),
+            self.kernel.bind(ctx, 1, grads),
         ]
     }
 

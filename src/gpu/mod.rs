@@ -7,6 +7,7 @@ pub mod context;
 pub mod harness;
 pub mod kernel;
 pub mod shaders;
+pub mod split;
 pub mod timing;
 pub mod wgsl;
 

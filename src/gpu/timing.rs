@@ -51,6 +51,24 @@ impl GpuTimer {
         })
     }
 
+    /// One timing slot spread over `passes` consecutive passes: the first writes the start, the
+    /// last the end (a kernel run once per binding of a split grid is timed as one).
+    pub fn spread(
+        slot: Option<wgpu::ComputePassTimestampWrites<'_>>,
+        pass: usize,
+        passes: usize,
+    ) -> Option<wgpu::ComputePassTimestampWrites<'_>> {
+        let slot = slot?;
+        Some(wgpu::ComputePassTimestampWrites {
+            query_set: slot.query_set,
+            beginning_of_pass_write_index: slot.beginning_of_pass_write_index.filter(|_| pass == 0),
+            end_of_pass_write_index: slot.end_of_pass_write_index.filter(|_| pass + 1 == passes),
+        })
+        .filter(|w| {
+            w.beginning_of_pass_write_index.is_some() || w.end_of_pass_write_index.is_some()
+        })
+    }
+
     /// Records the copy of all timestamps written so far; call before `encoder.finish()`.
     pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
         if self.used > 0 {
