@@ -63,9 +63,17 @@ fn feature_index(v: u32, level: u32, c: u32) -> u32 {
     return (v * LEVELS + level) * params.dim + c;
 }
 
-fn feature_load(i: u32) -> f32 {
-    let j = i % params.chunk_len;
-    switch (i / params.chunk_len) {
+// (binding, index in it) of channel 0 of voxel v at `level`: one division per corner, not
+// per channel, since a voxel never straddles two bindings.
+fn feature_slot(v: u32, level: u32) -> vec2<u32> {
+    let i = feature_index(v, level, 0u);
+    let chunk = i / params.chunk_len;
+    return vec2<u32>(chunk, i - chunk * params.chunk_len);
+}
+
+fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
+    let j = slot.y + c;
+    switch (slot.x) {
         case 0u: { return features0[j]; }
         case 1u: { return features1[j]; }
         case 2u: { return features2[j]; }
@@ -101,14 +109,15 @@ fn march(origin: vec3<f32>, dir: vec3<f32>, level: u32, splat: bool, grad: Featu
             for (var k = 0u; k < 8u; k++) {
                 let v = corners.index[k];
                 let cw = corners.weight[k] * w;
+                let slot = feature_slot(v, level);
                 if (splat) {
                     atomicStore(&touched[v], 1u);
-                }
-                for (var c = 0u; c < params.dim; c++) {
-                    if (splat) {
-                        split_grad_add(params.chunk_len, feature_index(v, level, c), cw * grad[c]);
-                    } else {
-                        out[c] += cw * feature_load(feature_index(v, level, c));
+                    for (var c = 0u; c < params.dim; c++) {
+                        split_grad_add(slot.x, slot.y + c, cw * grad[c]);
+                    }
+                } else {
+                    for (var c = 0u; c < params.dim; c++) {
+                        out[c] += cw * feature_load(slot, c);
                     }
                 }
             }

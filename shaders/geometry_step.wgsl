@@ -37,8 +37,8 @@ struct GeometryParams {
     w_background: f32,
     w_consistency: f32,
     w_distortion: f32,
+    normal_to_density: f32, // 1: the normal loss moves density too; 0: only the normal grid
     _pad0: u32,
-    _pad1: u32,
 }
 
 // Keep in sync with field::geometry_step::TrainRay (48 bytes).
@@ -232,7 +232,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         normal_before += w * nrm;
         let t_next = transmittance * (1.0 - alpha);
         var v_sigma = interval * (v_opacity * (t_next - (opacity - opacity_before))
-            + dot(v_normal, t_next * nrm - (normal - normal_before))) + v_sigma_background;
+            + params.normal_to_density * dot(v_normal, t_next * nrm - (normal - normal_before)))
+            + v_sigma_background;
         if (w_d > 0.0) {
             // dL/dw_k = w_d (2 sum_j w_j |s_k - s_j| + 2/3 w_k ds)
             let s_k = (t - params.step - t0) / g.voxel_size;

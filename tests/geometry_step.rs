@@ -110,6 +110,7 @@ fn gradient_of_each_loss_matches_finite_differences() {
         background,
         consistency,
         distortion,
+        normal_to_density: 1.0,
     };
     finite_difference_check(only(12.0, 0.0, 0.0, 0.0, 0.0), 11);
     finite_difference_check(only(0.0, 3.0, 0.0, 0.0, 0.0), 12);
@@ -117,6 +118,42 @@ fn gradient_of_each_loss_matches_finite_differences() {
     finite_difference_check(only(0.0, 0.0, 0.0, 3.0, 0.0), 15);
     finite_difference_check(only(0.0, 0.0, 0.0, 0.0, 3.0), 16);
     finite_difference_check(only(12.0, 3.0, 1.5, 3.0, 3.0), 14);
+}
+
+#[test]
+fn normal_loss_can_be_kept_from_the_density() {
+    let mut rng = Rng::new(21);
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.05, 0.04, 0.03), 0.01);
+    let field = random_field(&mut rng, grid);
+    let rays = random_rays(&mut rng, grid, 12);
+    let settings = MarchSettings::for_voxel(grid.voxel_size);
+    let occ = OccupancyParams::for_grid(&grid, 2);
+    let run = |normal_to_density| {
+        let w = GeometryWeights {
+            mask: 0.0,
+            normal: 3.0,
+            background: 0.0,
+            normal_to_density,
+            ..GeometryWeights::default()
+        };
+        let p = GeometryParams::new(grid, occ, &settings, &w, &rays);
+        geometry_step_cpu(&field, &p, &occ.all_occupied(), &rays).1
+    };
+    let (full, normals_only) = (run(1.0), run(0.0));
+    let v = grid.voxel_count();
+    assert!(
+        full[..v].iter().any(|g| *g != 0.0),
+        "the normal loss moves density"
+    );
+    assert!(
+        normals_only[..v].iter().all(|g| *g == 0.0),
+        "unless told not to"
+    );
+    assert_eq!(
+        full[v..],
+        normals_only[v..],
+        "the normal grid's gradient is the same"
+    );
 }
 
 #[test]
@@ -139,6 +176,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     let weights = GeometryWeights {
         consistency: 0.05,
         distortion: 0.02,
+        normal_to_density: 0.5, // any scale, so that both sides must apply it
         ..GeometryWeights::default()
     };
     let p = GeometryParams::new(grid, occ, &settings, &weights, &rays);

@@ -1,5 +1,6 @@
 // Gradient accumulation into a gradient split across MAX_SPLIT_BINDINGS (= 4) buffers: bind
-// group 1, bindings 0..3, `chunk_len` elements each (gpu::split::SplitBuffer; keep in sync).
+// group 1, bindings 0..3 (gpu::split::SplitBuffer; keep in sync). `split_grad_add(chunk, j, v)`
+// adds v to element j of binding `chunk`; the caller locates the element once per voxel.
 // Native atomic<f32> where the device has SHADER_FLOAT32_ATOMIC, else compare-exchange on the
 // f32 bits, as shared/grad_atomics.wgsl.
 
@@ -9,9 +10,8 @@
 @group(1) @binding(2) var<storage, read_write> grads2: array<atomic<f32>>;
 @group(1) @binding(3) var<storage, read_write> grads3: array<atomic<f32>>;
 
-fn split_grad_add(chunk_len: u32, i: u32, v: f32) {
-    let j = i % chunk_len;
-    switch (i / chunk_len) {
+fn split_grad_add(chunk: u32, j: u32, v: f32) {
+    switch (chunk) {
         case 0u: { atomicAdd(&grads0[j], v); }
         case 1u: { atomicAdd(&grads1[j], v); }
         case 2u: { atomicAdd(&grads2[j], v); }
@@ -46,9 +46,7 @@ fn split_cas(c: u32, j: u32, old: u32, new_bits: u32) -> vec2<u32> {
     }
 }
 
-fn split_grad_add(chunk_len: u32, i: u32, v: f32) {
-    let c = i / chunk_len;
-    let j = i % chunk_len;
+fn split_grad_add(c: u32, j: u32, v: f32) {
     var old = 0u; // a wrong guess only costs one failed exchange
     loop {
         let r = split_cas(c, j, old, bitcast<u32>(bitcast<f32>(old) + v));

@@ -52,6 +52,9 @@ enum Command {
         /// Also time geometry training steps on this dataset (after 30 warm-up steps).
         #[arg(long)]
         fit_data: Option<PathBuf>,
+        /// Fit settings for the training-step benchmark, as `fit --set`; repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
         #[arg(long)]
         json: bool,
     },
@@ -171,6 +174,7 @@ fn run(cli: Cli) -> Result<()> {
             repeats,
             scene,
             fit_data,
+            overrides,
             json,
         } => {
             let ctx = GpuContext::new()?;
@@ -181,7 +185,7 @@ fn run(cli: Cli) -> Result<()> {
                 rows.extend(ingrid::bench::fit_step(
                     &ctx,
                     &data,
-                    FitSettings::default(),
+                    FitSettings::default().with_overrides(&overrides)?,
                     repeats as u32,
                 )?);
             }

@@ -70,7 +70,9 @@ pub struct FitSettings {
     /// Metres per voxel.
     pub voxel: f32,
     pub rays_per_step: u32,
-    /// Fraction of each batch drawn from labelled pixels (the rest from all pixels).
+    /// Fraction of each batch drawn from labelled pixels (the rest from all pixels). 0 by
+    /// default: on single_mug 0.5 raised eval IoU 0.918 -> 0.931 but doubled the step time
+    /// (labelled rays march through the objects) and worsened the expected depth.
     pub labelled_fraction: f32,
     pub seed: u64,
     /// Samples per voxel along a ray (DVGO: 2).
@@ -78,6 +80,9 @@ pub struct FitSettings {
     pub alpha_init: f32,
     pub w_mask: f32,
     pub w_normal: f32,
+    /// 1: the normal loss also moves density (its true gradient); 0: it trains the normal
+    /// grid only, and density is shaped by the other terms.
+    pub normal_to_density: f32,
     pub w_background: f32,
     /// Density-normal consistency (Eq. 2), switched on after `consistency_start_fraction`
     /// of the iterations: from the first step it fogs the field (method notes).
@@ -105,16 +110,17 @@ impl Default for FitSettings {
             iters: 1000,
             voxel: 0.005,
             rays_per_step: 8192,
-            labelled_fraction: 0.5,
+            labelled_fraction: 0.0,
             seed: 0,
             samples_per_voxel: 2.0,
             alpha_init: 1e-2,
             w_mask: 1.0,
             w_normal: 0.1,
+            normal_to_density: 1.0,
             w_background: 0.01,
             w_consistency: 0.01,
             consistency_start_fraction: 0.5,
-            w_distortion: 0.0,
+            w_distortion: 0.01,
             w_tv: 1e-5,
             lr_density: 0.1,
             lr_normal: 0.1,
@@ -171,6 +177,7 @@ impl FitSettings {
                 0.0
             },
             distortion: self.w_distortion,
+            normal_to_density: self.normal_to_density,
         }
     }
 

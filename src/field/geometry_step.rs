@@ -56,6 +56,8 @@ pub struct GeometryWeights {
     pub consistency: f32,
     /// Distortion (mip-NeRF 360's), in voxel units along the ray.
     pub distortion: f32,
+    /// Scale of the normal loss's gradient into the density (1 = its true gradient).
+    pub normal_to_density: f32,
 }
 
 impl Default for GeometryWeights {
@@ -66,6 +68,7 @@ impl Default for GeometryWeights {
             background: 0.01,
             consistency: 0.0,
             distortion: 0.0,
+            normal_to_density: 1.0,
         }
     }
 }
@@ -114,7 +117,9 @@ pub struct GeometryParams {
     pub w_background: f32,
     pub w_consistency: f32,
     pub w_distortion: f32,
-    pub _pad: [u32; 2],
+    /// 1: the normal loss's gradient reaches the density; 0: it trains the normal grid only.
+    pub normal_to_density: f32,
+    pub _pad: u32,
 }
 const _: () = assert!(std::mem::size_of::<GeometryParams>() == 96);
 
@@ -149,7 +154,8 @@ impl GeometryParams {
             w_background: per(w.background, background),
             w_consistency: per(w.consistency, with_normal),
             w_distortion: per(w.distortion, rays.len()),
-            _pad: [0; 2],
+            normal_to_density: w.normal_to_density,
+            _pad: 0,
         }
     }
 }
@@ -296,7 +302,7 @@ pub fn geometry_ray_cpu(
         let t_next = transmittance * (1.0 - alpha);
         let mut v_sigma = interval
             * (v_opacity * (t_next - (opacity - opacity_before))
-                + v_normal.dot(t_next * nrm - (normal - normal_before)))
+                + p.normal_to_density * v_normal.dot(t_next * nrm - (normal - normal_before)))
             + v_sigma_background;
         if w_d > 0.0 {
             let s_k = (t - p.step - t0) / g.voxel_size;

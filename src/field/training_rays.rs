@@ -149,8 +149,9 @@ impl TrainingRays {
     }
 
     /// A training batch of `n` rays: `labelled_fraction` of them drawn from the labelled rays,
-    /// the rest from all rays. Objects cover a few percent of a tabletop view, so uniform
-    /// batches would spend almost every ray on empty table.
+    /// the rest from all rays. The batch is in pixel order (frame, row, column): neighbouring
+    /// invocations then march neighbouring rays of similar length, so a SIMD group does not
+    /// wait on one long ray among short ones. The losses are sums, so order changes nothing else.
     pub fn sample_batch(
         &self,
         rng: &mut Rng,
@@ -158,16 +159,18 @@ impl TrainingRays {
         labelled_fraction: f32,
         out: &mut Vec<TrainRay>,
     ) {
-        out.clear();
         let from_labelled = (n as f32 * labelled_fraction.clamp(0.0, 1.0)).round() as usize;
         let labelled = &self.labelled_rays;
-        out.extend(
-            (0..from_labelled)
-                .map(|_| self.rays[labelled[rng.below(labelled.len() as u32) as usize] as usize]),
-        );
-        out.extend(
-            (from_labelled..n).map(|_| self.rays[rng.below(self.rays.len() as u32) as usize]),
-        );
+        let mut picks: Vec<u32> = Vec::with_capacity(n);
+        for k in 0..n {
+            picks.push(match k < from_labelled {
+                true => labelled[rng.below(labelled.len() as u32) as usize],
+                false => rng.below(self.rays.len() as u32),
+            });
+        }
+        picks.sort_unstable();
+        out.clear();
+        out.extend(picks.iter().map(|&i| self.rays[i as usize]));
     }
 
     /// `per_level` pairs for each level, each level's pairs from one random training view
