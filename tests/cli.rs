@@ -135,3 +135,26 @@ fn bad_input_exits_non_zero_with_file_and_field_and_writes_nothing() {
     ]);
     assert!(!out.status.success() && text(&out).contains("missing.json"));
 }
+
+#[test]
+fn fit_set_names_unknown_settings_before_touching_anything() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let args = |set: &'static str| {
+        let out = ingrid(&[
+            "fit",
+            "--data",
+            "/nonexistent",
+            "--out",
+            run.to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        (out.status.success(), text(&out))
+    };
+    let (ok, msg) = args("w_fog=1");
+    assert!(!ok && msg.contains("no setting `w_fog`"), "{msg}");
+    let (ok, msg) = args("w_distortion=much");
+    assert!(!ok && msg.contains("--set w_distortion=much"), "{msg}");
+    assert!(!run.exists(), "nothing written");
+}

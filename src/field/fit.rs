@@ -200,6 +200,34 @@ impl FitSettings {
         if self.alpha_init >= 1.0 {
             return Err(FitError::Settings("alpha_init must be below 1".into()));
         }
+        let weights = [
+            ("w_mask", self.w_mask),
+            ("w_normal", self.w_normal),
+            ("w_background", self.w_background),
+            ("w_consistency", self.w_consistency),
+            ("w_distortion", self.w_distortion),
+            ("w_tv", self.w_tv),
+        ];
+        if let Some((name, w)) = weights.iter().find(|(_, w)| !(w.is_finite() && *w >= 0.0)) {
+            return Err(FitError::Settings(format!(
+                "{name} must be a finite weight >= 0, got {w}"
+            )));
+        }
+        let fractions = [
+            ("labelled_fraction", self.labelled_fraction),
+            ("normal_to_density", self.normal_to_density),
+            (
+                "consistency_start_fraction",
+                self.consistency_start_fraction,
+            ),
+            ("carve_fraction", self.carve_fraction),
+            ("features.start_fraction", self.features.start_fraction),
+        ];
+        if let Some((name, f)) = fractions.iter().find(|(_, f)| !(0.0..=1.0).contains(f)) {
+            return Err(FitError::Settings(format!(
+                "{name} must lie in [0, 1], got {f}"
+            )));
+        }
         Ok(())
     }
 }
@@ -793,5 +821,18 @@ mod tests {
         let bad = set(&["iters=many"]).unwrap_err().to_string();
         assert!(bad.contains("--set iters=many"), "{bad}");
         assert!(set(&["iters"]).is_err());
+        // Values that parse but make no sense are refused when the fit starts.
+        let bad = set(&["w_distortion=-1"])
+            .unwrap()
+            .check()
+            .unwrap_err()
+            .to_string();
+        assert!(bad.contains("w_distortion"), "{bad}");
+        let bad = set(&["labelled_fraction=2"])
+            .unwrap()
+            .check()
+            .unwrap_err()
+            .to_string();
+        assert!(bad.contains("labelled_fraction"), "{bad}");
     }
 }
