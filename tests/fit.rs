@@ -288,15 +288,17 @@ fn feature_grids_split_across_bindings_train_as_in_one() {
         .filter(|(a, b)| a != b)
         .count();
     assert!(moved > 1000, "{moved} features trained");
-    // Float atomics sum in a different order each run, so Adam's first steps may differ where
-    // a gradient is ~0; everywhere else the split run is the same computation.
+    // Float atomics sum in a different order each run, so where a gradient cancels to ~0 its
+    // sign, and with it Adam's first steps (+-lr), may differ: 0.1-0.3% of the values. Everywhere
+    // else the split run is the same computation (a wrong chunk offset in the split Adam leaves
+    // about 3% apart).
     let close = split
         .iter()
         .zip(&whole)
         .filter(|(a, b)| (*a - *b).abs() < 1e-4)
         .count();
     assert!(
-        close as f64 > 0.999 * whole.len() as f64,
+        close as f64 > 0.99 * whole.len() as f64,
         "{close} of {} agree",
         whole.len()
     );
