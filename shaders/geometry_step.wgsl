@@ -97,9 +97,9 @@ fn sample_at(p: vec3<f32>) -> Sample {
     return s;
 }
 
-// Gradient of the raw density at p (1/m), from the same 8 corners as `sample_at`.
-fn raw_gradient(p: vec3<f32>, corners: Corners) -> vec3<f32> {
-    let d = trilinear_weight_gradients(params.grid, p);
+// Gradient of the raw density (1/m) from the same 8 corners as `sample_at` and their weight
+// gradients `d` (trilinear_weight_gradients at the sample).
+fn raw_gradient(d: array<vec3<f32>, 8>, corners: Corners) -> vec3<f32> {
     var grad = vec3<f32>(0.0);
     for (var c = 0u; c < 8u; c++) {
         grad += d[c] * field[corners.index[c]];
@@ -164,7 +164,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         dist_ws += w * s_i;
         dist_sq += w * w;
         if (consistent) {
-            density_grad += w * sigmoid(s.raw + params.shift) * raw_gradient(p, s.corners);
+            let grad_raw = raw_gradient(trilinear_weight_gradients(g, p), s.corners);
+            density_grad += w * sigmoid(s.raw + params.shift) * grad_raw;
         }
         transmittance *= 1.0 - alpha;
         if (transmittance < params.t_stop) {
@@ -250,12 +251,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         var v_raw_direct = 0.0;
         var d_weights: array<vec3<f32>, 8>;
         if (consistent) {
-            let grad_raw = raw_gradient(p, s.corners);
+            d_weights = trilinear_weight_gradients(g, p);
+            let grad_raw = raw_gradient(d_weights, s.corners);
             let c_i = d_sigma * grad_raw;
             grad_before += w * c_i;
             v_sigma += interval * dot(v_grad, t_next * c_i - (density_grad - grad_before));
             v_raw_direct = w * d_sigma * (1.0 - d_sigma) * dot(v_grad, grad_raw);
-            d_weights = trilinear_weight_gradients(g, p);
         }
         let v_raw = v_sigma * d_sigma + v_raw_direct;
         let v_k = w * v_normal * 2.0 * sg * (1.0 - sg);

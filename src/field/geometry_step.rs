@@ -160,9 +160,8 @@ impl GeometryParams {
     }
 }
 
-/// Gradient of the raw density at x (1/m), from the sample's corners.
-fn raw_gradient(field: &GeometryField, s: &Sample, x: Vec3) -> Vec3 {
-    let d = field.grid.trilinear_weight_gradients(x);
+/// Gradient of the raw density (1/m) from the sample's corners and their weight gradients `d`.
+fn raw_gradient(field: &GeometryField, s: &Sample, d: &[Vec3; 8]) -> Vec3 {
     (0..8).map(|c| d[c] * field.values[s.index[c]]).sum()
 }
 
@@ -243,7 +242,9 @@ pub fn geometry_ray_cpu(
         dist_ws += w * s_i;
         dist_sq += w * w;
         if consistent {
-            density_grad += w * sigmoid(s.raw + p.shift) * raw_gradient(field, &s, x);
+            density_grad += w
+                * sigmoid(s.raw + p.shift)
+                * raw_gradient(field, &s, &g.trilinear_weight_gradients(x));
         }
         transmittance *= 1.0 - alpha;
         if transmittance < p.t_stop {
@@ -316,12 +317,12 @@ pub fn geometry_ray_cpu(
         let d_sigma = sigmoid(s.raw + p.shift);
         let (mut v_raw_direct, mut d_weights) = (0.0, [Vec3::ZERO; 8]);
         if consistent {
-            let grad_raw = raw_gradient(field, &s, x);
+            d_weights = g.trilinear_weight_gradients(x);
+            let grad_raw = raw_gradient(field, &s, &d_weights);
             let c_i = d_sigma * grad_raw;
             grad_before += w * c_i;
             v_sigma += interval * v_grad.dot(t_next * c_i - (density_grad - grad_before));
             v_raw_direct = w * d_sigma * (1.0 - d_sigma) * v_grad.dot(grad_raw);
-            d_weights = g.trilinear_weight_gradients(x);
         }
         let v_raw = v_sigma * d_sigma + v_raw_direct;
         let v_k = w * v_normal * 2.0 * sg * (Vec3::ONE - sg);
