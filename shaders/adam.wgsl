@@ -10,14 +10,7 @@ struct AdamParams {
     count: u32,
     masked: u32,         // 1: skip zero gradients
     _pad0: u32,
-    lr: f32,
-    beta1: f32,
-    beta2: f32,
-    eps: f32,
-    bias1: f32,          // 1 - beta1^t
-    bias2: f32,          // 1 - beta2^t
-    _pad1: f32,
-    _pad2: f32,
+    step: AdamStep,
 }
 
 @group(0) @binding(0) var<uniform> params: AdamParams;
@@ -37,8 +30,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if (params.masked == 1u && g == 0.0) {
         return;
     }
-    let p = params;
-    let u = adam_update(g, m1[i], m2[i], p.lr, p.beta1, p.beta2, p.eps, p.bias1, p.bias2);
+    let u = adam_update(g, m1[i], m2[i], params.step);
     m1[i] = u.x;
     m2[i] = u.y;
     values[i] -= u.z;

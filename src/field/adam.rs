@@ -30,6 +30,38 @@ impl Default for AdamSettings {
     }
 }
 
+/// The hyperparameters of one Adam step, shared by both kernels' parameters. Keep in sync with
+/// `AdamStep` in shaders/shared/adam.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct AdamStep {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    /// 1 - beta1^t
+    pub bias1: f32,
+    /// 1 - beta2^t
+    pub bias2: f32,
+    pub _pad: [f32; 2],
+}
+const _: () = assert!(std::mem::size_of::<AdamStep>() == 32);
+
+impl AdamStep {
+    /// Step `t` (1-based).
+    pub fn new(s: &AdamSettings, t: u32) -> Self {
+        Self {
+            lr: s.lr,
+            beta1: s.beta1,
+            beta2: s.beta2,
+            eps: s.eps,
+            bias1: 1.0 - s.beta1.powi(t as i32),
+            bias2: 1.0 - s.beta2.powi(t as i32),
+            _pad: [0.0; 2],
+        }
+    }
+}
+
 /// Keep in sync with `AdamParams` in shaders/adam.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
@@ -38,13 +70,7 @@ pub struct AdamParams {
     pub count: u32,
     pub masked: u32,
     pub _pad0: u32,
-    pub lr: f32,
-    pub beta1: f32,
-    pub beta2: f32,
-    pub eps: f32,
-    pub bias1: f32,
-    pub bias2: f32,
-    pub _pad1: [f32; 2],
+    pub step: AdamStep,
 }
 const _: () = assert!(std::mem::size_of::<AdamParams>() == 48);
 
@@ -56,13 +82,7 @@ impl AdamParams {
             count: count as u32,
             masked: s.masked as u32,
             _pad0: 0,
-            lr: s.lr,
-            beta1: s.beta1,
-            beta2: s.beta2,
-            eps: s.eps,
-            bias1: 1.0 - s.beta1.powi(t as i32),
-            bias2: 1.0 - s.beta2.powi(t as i32),
-            _pad1: [0.0; 2],
+            step: AdamStep::new(s, t),
         }
     }
 }
@@ -75,29 +95,16 @@ pub fn adam_cpu(p: &AdamParams, values: &mut [f32], grads: &[f32], m1: &mut [f32
         if p.masked == 1 && g == 0.0 {
             continue;
         }
-        values[i] -= adam_update(
-            g, &mut m1[i], &mut m2[i], p.lr, p.beta1, p.beta2, p.eps, p.bias1, p.bias2,
-        );
+        values[i] -= adam_update(g, &mut m1[i], &mut m2[i], &p.step);
     }
 }
 
 /// The Adam update of one parameter, twin of shaders/shared/adam.wgsl: updates the moments and
 /// returns the amount to subtract from the parameter.
-#[allow(clippy::too_many_arguments)]
-pub fn adam_update(
-    g: f32,
-    m1: &mut f32,
-    m2: &mut f32,
-    lr: f32,
-    beta1: f32,
-    beta2: f32,
-    eps: f32,
-    bias1: f32,
-    bias2: f32,
-) -> f32 {
-    *m1 = beta1 * *m1 + (1.0 - beta1) * g;
-    *m2 = beta2 * *m2 + (1.0 - beta2) * g * g;
-    lr * (*m1 / bias1) / ((*m2 / bias2).sqrt() + eps)
+pub fn adam_update(g: f32, m1: &mut f32, m2: &mut f32, s: &AdamStep) -> f32 {
+    *m1 = s.beta1 * *m1 + (1.0 - s.beta1) * g;
+    *m2 = s.beta2 * *m2 + (1.0 - s.beta2) * g * g;
+    s.lr * (*m1 / s.bias1) / ((*m2 / s.bias2).sqrt() + s.eps)
 }
 
 /// The GPU optimiser step over persistent buffers.
@@ -138,13 +145,7 @@ pub struct AdamBlocksParams {
     /// Index in `touched` of this range's first block.
     pub first_block: u32,
     pub _pad0: u32,
-    pub lr: f32,
-    pub beta1: f32,
-    pub beta2: f32,
-    pub eps: f32,
-    pub bias1: f32,
-    pub bias2: f32,
-    pub _pad1: [f32; 2],
+    pub step: AdamStep,
 }
 const _: () = assert!(std::mem::size_of::<AdamBlocksParams>() == 48);
 
@@ -152,19 +153,12 @@ impl AdamBlocksParams {
     /// Step `t` (1-based) over `blocks` blocks of `block` parameters, whose flags start at
     /// `first_block` in the touched array.
     pub fn new(s: &AdamSettings, t: u32, first_block: usize, blocks: usize, block: usize) -> Self {
-        let p = AdamParams::new(s, t, 0, 0);
         Self {
             blocks: blocks as u32,
             block: block as u32,
             first_block: first_block as u32,
             _pad0: 0,
-            lr: p.lr,
-            beta1: p.beta1,
-            beta2: p.beta2,
-            eps: p.eps,
-            bias1: p.bias1,
-            bias2: p.bias2,
-            _pad1: [0.0; 2],
+            step: AdamStep::new(s, t),
         }
     }
 }
@@ -192,9 +186,7 @@ pub fn adam_blocks_cpu(
                 continue;
             }
             grads[i] = 0.0;
-            values[i] -= adam_update(
-                g, &mut m1[i], &mut m2[i], p.lr, p.beta1, p.beta2, p.eps, p.bias1, p.bias2,
-            );
+            values[i] -= adam_update(g, &mut m1[i], &mut m2[i], &p.step);
         }
     }
 }
