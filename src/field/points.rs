@@ -150,27 +150,15 @@ pub fn write_ply(path: &Path, p: &SurfacePoints) -> Result<(), FieldFileError> {
 /// The artifact the clustering stage reads (safetensors; see the module documentation).
 pub fn write_safetensors(path: &Path, p: &SurfacePoints) -> Result<(), FieldFileError> {
     let n = p.positions.len();
+    let vec3_bytes = |vs: &[glam::Vec3]| -> Vec<u8> {
+        vs.iter()
+            .flat_map(|v| v.to_array())
+            .flat_map(f32::to_le_bytes)
+            .collect()
+    };
     let mut tensors: Vec<(&str, &str, Vec<usize>, Vec<u8>)> = vec![
-        (
-            "positions",
-            "F32",
-            vec![n, 3],
-            p.positions
-                .iter()
-                .flat_map(|v| v.to_array())
-                .flat_map(f32::to_le_bytes)
-                .collect(),
-        ),
-        (
-            "normals",
-            "F32",
-            vec![n, 3],
-            p.normals
-                .iter()
-                .flat_map(|v| v.to_array())
-                .flat_map(f32::to_le_bytes)
-                .collect(),
-        ),
+        ("positions", "F32", vec![n, 3], vec3_bytes(&p.positions)),
+        ("normals", "F32", vec![n, 3], vec3_bytes(&p.normals)),
         (
             "voxels",
             "U32",
