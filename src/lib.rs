@@ -2,9 +2,16 @@
 //!
 //! The data flow, stage by stage, is in ARCHITECTURE.md.
 
+pub mod atomic;
 pub mod bench;
+pub mod cluster;
 pub mod data;
+pub mod eval;
 pub mod field;
 pub mod gpu;
+pub mod pipeline;
 pub mod rng;
+pub mod settings;
+pub mod tree;
+pub mod union_find;
 pub mod world;

@@ -133,9 +133,44 @@ fn a_tiny_fit_learns_the_mug() {
         points.positions.len()
     );
 
+    // `tree` on the trained run: one mug, so a node whose box overlaps the mug's (this
+    // 400-step, 1 cm fit carries fog: 0.41 here; the oracle tests check the boxes closely),
+    // and Table II rows.
+    let data_dir = tmp.path().join("data");
+    let out = common::ingrid_ok(&[
+        "tree",
+        "--run",
+        trained.to_str().unwrap(),
+        "--data",
+        data_dir.to_str().unwrap(),
+    ]);
+    let tree = ingrid::tree::read_tree(&trained.join("tree.json"), points.positions.len()).unwrap();
+    let mug_box = (
+        glam::Vec3::from(mug.bbox_min),
+        glam::Vec3::from(mug.bbox_max),
+    );
+    let best = tree
+        .nodes
+        .iter()
+        .map(|n| ingrid::eval::box_iou(n.bbox(), mug_box))
+        .fold(0.0, f32::max);
+    assert!(
+        best > 0.3,
+        "best node box IoU {best}\n{}",
+        common::text(&out)
+    );
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("tree_eval.json")).unwrap()).unwrap();
+    let methods: Vec<&str> = eval["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(methods, ["coarse", "mid", "fine", "leaves"]);
+
     // `render-field`: six pictures per chosen frame, at the frame's size.
     let pictures = tmp.path().join("pictures");
-    let data_dir = tmp.path().join("data");
     common::ingrid_ok(&[
         "render-field",
         "--run",

@@ -1,6 +1,6 @@
 //! `ingrid-gpu`: the headless command line of the engine.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
@@ -106,6 +106,30 @@ enum Command {
         /// Surface threshold: alpha over one voxel length.
         #[arg(long, default_value_t = ingrid::field::points::DEFAULT_ALPHA)]
         alpha: f32,
+    },
+    /// Cluster the surface points per level (HDBSCAN) and build the instance candidate tree:
+    /// writes RUN/tree.json (and RUN/points.* first if absent) and prints the tree; with
+    /// --data, scores the levels and the leaves against the dataset's objects in
+    /// RUN/tree_eval.json.
+    Tree {
+        #[arg(long)]
+        run: PathBuf,
+        /// Dataset with ground-truth objects and eval frames with instance images.
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// HDBSCAN's smallest cluster, in surface points [default: 40].
+        #[arg(long)]
+        min_cluster_size: Option<usize>,
+        /// HDBSCAN's min_samples [default: 10].
+        #[arg(long)]
+        min_samples: Option<usize>,
+        /// HDBSCAN's cluster_selection_epsilon (standardised feature units) [default: 0].
+        #[arg(long)]
+        selection_epsilon: Option<f64>,
+        /// Any setting as KEY=VALUE (`cluster.max_points=50000`, `tree.duplicate_iou=0.85`);
+        /// the keys are those of tree.json's `clustering.settings` and `settings`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
@@ -256,6 +280,25 @@ fn run(cli: Cli) -> Result<()> {
                 run.join("points.ply").display()
             );
             Ok(())
+        }
+        Command::Tree {
+            run,
+            data,
+            min_cluster_size,
+            min_samples,
+            selection_epsilon,
+            overrides,
+        } => {
+            let mut settings = ingrid::settings::with_overrides(
+                &ingrid::pipeline::TreeStageSettings::default(),
+                &overrides,
+            )
+            .map_err(anyhow::Error::msg)?;
+            let c = &mut settings.cluster;
+            c.min_cluster_size = min_cluster_size.unwrap_or(c.min_cluster_size);
+            c.min_samples = min_samples.unwrap_or(c.min_samples);
+            c.selection_epsilon = selection_epsilon.unwrap_or(c.selection_epsilon);
+            tree_command(&run, data.as_deref(), &settings)
         }
         Command::CheckData { dir, json } => {
             let summary = data::check::check(&dir)?;
@@ -410,9 +453,8 @@ fn fit_command(
         json["eval"]["features"] = serde_json::to_value(figures)?;
     }
     let path = run.join("fit.json");
-    let tmp = run.join(".fit.json.partial");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
-    std::fs::rename(&tmp, &path)?;
+    ingrid::atomic::write(&path, serde_json::to_string_pretty(&json)?.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
     println!(
         "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {:.3}, depth L1 {:.4} m (median depth {:.4} m); wrote {}",
         report.iters,
@@ -485,6 +527,73 @@ fn render_field_command(
         run.display(),
         dir.display()
     );
+    Ok(())
+}
+
+fn tree_command(
+    run: &Path,
+    data: Option<&Path>,
+    settings: &ingrid::pipeline::TreeStageSettings,
+) -> Result<()> {
+    // open the dataset first: a bad --data fails before any work or output
+    let data = data.map(Dataset::open).transpose()?;
+    let start = std::time::Instant::now();
+    let stage = ingrid::pipeline::run_tree_stage(run, settings)?;
+    if stage.extracted_points {
+        eprintln!(
+            "extracted {} surface points from the field -> {}",
+            stage.points.positions.len(),
+            run.join("points.safetensors").display()
+        );
+    }
+    for l in &stage.levels {
+        eprintln!(
+            "{:>6}: {} clusters, {} noise points, HDBSCAN on {} points, {:.2} s{}",
+            l.level,
+            l.clusters,
+            l.noise_points,
+            l.sampled_points,
+            l.seconds,
+            l.note
+                .as_ref()
+                .map(|n| format!(" ({n})"))
+                .unwrap_or_default()
+        );
+    }
+    let tree = &stage.tree;
+    print!("{}", tree.to_text());
+    println!(
+        "{} nodes, {} roots, {} leaves, {} connected components ({:.2} s) -> {}",
+        tree.nodes.len(),
+        tree.roots.len(),
+        tree.leaves().count(),
+        tree.components.len(),
+        start.elapsed().as_secs_f64(),
+        run.join("tree.json").display()
+    );
+    if let Some(data) = data {
+        let eval = ingrid::pipeline::write_tree_eval(run, &data, &stage)?;
+        println!(
+            "method   instances  precision  recall  mask_recall  (one-to-one: precision recall)"
+        );
+        for m in &eval.methods {
+            println!(
+                "{:<8} {:>9}  {:>9.3}  {:>6.3}  {:>11.3}  ({:.3} {:.3})",
+                m.method,
+                m.instances,
+                m.precision,
+                m.recall,
+                m.mask_recall,
+                m.precision_one_to_one,
+                m.recall_one_to_one
+            );
+        }
+        println!(
+            "({} view-object pairs for mask recall) -> {}",
+            eval.mask_pairs,
+            run.join("tree_eval.json").display()
+        );
+    }
     Ok(())
 }
 

@@ -136,24 +136,7 @@ impl FitSettings {
     /// These settings with `key=value` overrides applied, keys as in fit.json's `settings`
     /// (`w_consistency=0.05`, `features.margin=0.5`).
     pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, FitError> {
-        let mut json = serde_json::to_value(self).map_err(|e| FitError::Settings(e.to_string()))?;
-        for item in overrides {
-            let (key, value) = item
-                .split_once('=')
-                .ok_or_else(|| FitError::Settings(format!("--set {item}: expected KEY=VALUE")))?;
-            let mut slot = &mut json;
-            for part in key.split('.') {
-                slot = slot.get_mut(part).ok_or_else(|| {
-                    FitError::Settings(format!(
-                        "--set {item}: no setting `{key}`; the settings are those of fit.json: {}",
-                        serde_json::to_string(self).unwrap_or_default()
-                    ))
-                })?;
-            }
-            *slot = serde_json::from_str(value)
-                .map_err(|e| FitError::Settings(format!("--set {item}: {e}")))?;
-        }
-        serde_json::from_value(json).map_err(|e| FitError::Settings(format!("--set: {e}")))
+        crate::settings::with_overrides(self, overrides).map_err(FitError::Settings)
     }
 
     pub fn march(&self) -> MarchSettings {

@@ -75,9 +75,78 @@ pub fn save_field(
     if let Some(f) = features {
         bytes.extend(f.values.iter().flat_map(|x| x.to_le_bytes()));
     }
-    let tmp = path.with_extension("safetensors.partial");
-    std::fs::write(&tmp, &bytes).map_err(|e| err(path, "(file)", e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(path, "(file)", e.to_string()))
+    crate::atomic::write(path, &bytes).map_err(|e| err(path, "(file)", e.to_string()))
+}
+
+/// A safetensors file read whole: its JSON header and its data section.
+pub struct SafeTensors {
+    path: std::path::PathBuf,
+    pub header: Value,
+    data: Vec<u8>,
+}
+
+impl SafeTensors {
+    pub fn read(path: &Path) -> Result<Self, FieldFileError> {
+        let mut bytes =
+            std::fs::read(path).map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
+        let n = bytes
+            .get(..8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
+            .ok_or_else(|| err(path, "header", "file too short"))?;
+        let header: Value = bytes
+            .get(8..8usize.saturating_add(n))
+            .ok_or_else(|| err(path, "header", "header length exceeds the file"))
+            .and_then(|h| {
+                serde_json::from_slice(h).map_err(|e| err(path, "header", e.to_string()))
+            })?;
+        let data = bytes.split_off(8 + n);
+        Ok(Self {
+            path: path.into(),
+            header,
+            data,
+        })
+    }
+
+    /// The raw bytes of tensor `name`, checked to hold `count` values of `dtype` (4 bytes each).
+    fn bytes(&self, name: &str, dtype: &str, count: usize) -> Result<&[u8], FieldFileError> {
+        let path = &self.path;
+        let range: [usize; 2] =
+            serde_json::from_value(self.header[name]["data_offsets"].clone())
+                .map_err(|e| err(path, name, format!("missing or malformed: {e}")))?;
+        let fits = range[0] <= range[1] && range[1] <= self.data.len();
+        if self.header[name]["dtype"] != dtype || !fits || range[1] - range[0] != 4 * count {
+            let message = format!("expected {count} {dtype} values inside the file");
+            return Err(err(path, name, message));
+        }
+        Ok(&self.data[range[0]..range[1]])
+    }
+
+    pub fn f32s(&self, name: &str, count: usize) -> Result<Vec<f32>, FieldFileError> {
+        let b = self.bytes(name, "F32", count)?;
+        Ok(b.chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    }
+
+    pub fn u32s(&self, name: &str, count: usize) -> Result<Vec<u32>, FieldFileError> {
+        let b = self.bytes(name, "U32", count)?;
+        Ok(b.chunks_exact(4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    }
+
+    /// Dimension `axis` of tensor `name`'s shape.
+    pub fn shape(&self, name: &str, axis: usize) -> Option<usize> {
+        self.header[name]["shape"]
+            .as_array()
+            .and_then(|s| s.get(axis))
+            .and_then(Value::as_u64)
+            .map(|d| d as usize)
+    }
+
+    pub fn error(&self, field: &str, message: impl Into<String>) -> FieldFileError {
+        err(&self.path, field, message)
+    }
 }
 
 /// The contents of a `field.safetensors`.
@@ -89,16 +158,8 @@ pub struct FieldFile {
 
 /// Reads a file written by `save_field`.
 pub fn load_field(path: &Path) -> Result<FieldFile, FieldFileError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
-    let n = bytes
-        .get(..8)
-        .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
-        .ok_or_else(|| err(path, "header", "file too short"))?;
-    let header: Value = bytes
-        .get(8..8 + n)
-        .ok_or_else(|| err(path, "header", "header length exceeds the file"))
-        .and_then(|h| serde_json::from_slice(h).map_err(|e| err(path, "header", e.to_string())))?;
+    let file = SafeTensors::read(path)?;
+    let header = &file.header;
     let meta = &header["__metadata__"];
     let parse = |key: &str| -> Result<Value, FieldFileError> {
         let text = meta[key]
@@ -125,36 +186,15 @@ pub fn load_field(path: &Path) -> Result<FieldFile, FieldFileError> {
         _pad: 0,
     };
     let v = grid.voxel_count();
-    let data = &bytes[8 + n..];
-    let tensor = |name: &str, count: usize| -> Result<Vec<f32>, FieldFileError> {
-        let range: [usize; 2] = serde_json::from_value(header[name]["data_offsets"].clone())
-            .map_err(|e| err(path, name, e.to_string()))?;
-        let fits = range[0] <= range[1] && range[1] <= data.len();
-        if header[name]["dtype"] != "F32" || !fits || range[1] - range[0] != 4 * count {
-            let message = format!("expected {count} F32 values inside the file");
-            return Err(err(path, name, message));
-        }
-        let bytes = &data[range[0]..range[1]];
-        Ok(bytes
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect())
-    };
+    let tensor = |name: &str, count: usize| file.f32s(name, count);
     let mut values = tensor("density", v)?;
     values.extend(tensor("normal", 3 * v)?);
-    let dim = header["features"]["shape"]
-        .as_array()
-        .and_then(|s| s.get(4))
-        .and_then(Value::as_u64);
-    let features = match dim {
-        Some(dim) => {
-            let dim = dim as usize;
-            Some(FeatureField {
-                grid,
-                dim,
-                values: tensor("features", v * 3 * dim)?,
-            })
-        }
+    let features = match file.shape("features", 4) {
+        Some(dim) => Some(FeatureField {
+            grid,
+            dim,
+            values: tensor("features", v * 3 * dim)?,
+        }),
         None => None,
     };
     Ok(FieldFile {

@@ -14,8 +14,9 @@ use serde_json::json;
 
 use super::feature_step::FeatureField;
 use super::geometry_step::GeometryField;
-use super::io::FieldFileError;
-use super::ray::softplus;
+use super::io::{FieldFileError, SafeTensors};
+use super::ray::{GpuRay, softplus};
+use super::raymarch::{MarchSettings, raymarch_cpu};
 
 /// Surface points with their attributes (features empty when the fit had none).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -26,6 +27,8 @@ pub struct SurfacePoints {
     pub features: Vec<f32>,
     pub dim: usize,
     pub voxels: Vec<u32>,
+    /// Edge of the field's voxels, metres (the points' spacing).
+    pub voxel_size: f32,
 }
 
 /// Default surface threshold: alpha over one voxel length of 0.5.
@@ -48,6 +51,7 @@ pub fn surface_points(
         .collect();
     let mut out = SurfacePoints {
         dim: features.map_or(0, |f| f.dim),
+        voxel_size: g.voxel_size,
         ..Default::default()
     };
     for z in 0..nz {
@@ -86,13 +90,62 @@ pub fn surface_points(
                     .push(g.min() + Vec3::new(x as f32, y as f32, z as f32) * g.voxel_size);
                 out.normals.push(decoded.normalize_or_zero());
                 out.voxels.push(v as u32);
-                if let Some(f) = features {
-                    out.features.extend(
-                        (0..3)
-                            .flat_map(|l| (0..f.dim).map(move |c| f.index(v, l, c)))
-                            .map(|i| f.values[i]),
-                    );
+            }
+        }
+    }
+    if let Some(f) = features {
+        out.features = probe_features(field, f, shift, &out);
+    }
+    out
+}
+
+/// How far outside the surface the feature probes start, in voxels.
+pub const PROBE_VOXELS: f32 = 4.0;
+
+/// Each point's features as the field renders them on a short ray that comes in along the
+/// point's normal from `PROBE_VOXELS` outside: the contrastive loss trains rendered features,
+/// and single voxels, constrained only through the weighted sums they enter, scatter around
+/// them (on stacked_cups the can-versus-rest 1-NN accuracy of raw voxel features is 0.83-0.87).
+/// Points whose probe sees no surface keep their voxel's features.
+fn probe_features(
+    field: &GeometryField,
+    f: &FeatureField,
+    shift: f32,
+    p: &SurfacePoints,
+) -> Vec<f32> {
+    let reach = PROBE_VOXELS * field.grid.voxel_size;
+    let rays: Vec<GpuRay> = p
+        .positions
+        .iter()
+        .zip(&p.normals)
+        .map(|(&x, &n)| {
+            let n = if n == Vec3::ZERO { Vec3::Z } else { n };
+            GpuRay {
+                t_max: 2.0 * reach,
+                ..GpuRay::new(x + n * reach, -n)
+            }
+        })
+        .collect();
+    let march = MarchSettings {
+        shift,
+        ..MarchSettings::for_voxel(field.grid.voxel_size)
+    };
+    let density = field.density_grid();
+    let n = p.positions.len();
+    let mut out = vec![0.0f32; n * 3 * f.dim];
+    for level in 0..3 {
+        let rendered = raymarch_cpu(&density, Some(&f.level_grid(level)), &rays, &march);
+        for i in 0..n {
+            let v = p.voxels[i] as usize;
+            let slot = &mut out[(i * 3 + level) * f.dim..(i * 3 + level + 1) * f.dim];
+            match &rendered {
+                Ok(r) if r.results[i].opacity > 0.5 => {
+                    let o = r.results[i].opacity;
+                    for (c, x) in slot.iter_mut().enumerate() {
+                        *x = r.values[i * f.dim + c] / o;
+                    }
                 }
+                _ => (0..f.dim).for_each(|c| slot[c] = f.values[f.index(v, level, c)]),
             }
         }
     }
@@ -109,9 +162,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FieldFileError> {
         field: "(file)".into(),
         message: e.to_string(),
     };
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).map_err(fail)?;
-    std::fs::rename(&tmp, path).map_err(fail)
+    crate::atomic::write(path, bytes).map_err(fail)
 }
 
 /// Binary little-endian PLY with positions, normals and every feature channel.
@@ -185,7 +236,7 @@ pub fn write_safetensors(path: &Path, p: &SurfacePoints) -> Result<(), FieldFile
     }
     header.insert(
         "__metadata__".into(),
-        json!({"format": "ingrid points v1", "units": "metres"}),
+        json!({"format": "ingrid points v1", "units": "metres", "voxel_size": p.voxel_size.to_string()}),
     );
     let mut text = serde_json::to_string(&header).unwrap_or_default();
     while text.len() % 8 != 0 {
@@ -195,6 +246,48 @@ pub fn write_safetensors(path: &Path, p: &SurfacePoints) -> Result<(), FieldFile
     bytes.extend(text.into_bytes());
     tensors.iter().for_each(|t| bytes.extend(&t.3));
     write_atomic(path, &bytes)
+}
+
+/// Reads a file written by `write_safetensors`.
+pub fn read_safetensors(path: &Path) -> Result<SurfacePoints, FieldFileError> {
+    let file = SafeTensors::read(path)?;
+    let n = file
+        .shape("positions", 0)
+        .ok_or_else(|| file.error("positions", "missing"))?;
+    let vec3s = |name: &str| -> Result<Vec<Vec3>, FieldFileError> {
+        let values = file.f32s(name, 3 * n)?;
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(file.error(name, "non-finite value"));
+        }
+        Ok(values.chunks_exact(3).map(Vec3::from_slice).collect())
+    };
+    let dim = file.shape("features", 2).unwrap_or(0);
+    let voxel_size = file.header["__metadata__"]["voxel_size"]
+        .as_str()
+        .and_then(|t| t.parse::<f32>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .ok_or_else(|| {
+            file.error(
+                "__metadata__.voxel_size",
+                "missing or not a positive number",
+            )
+        })?;
+    let features = if dim > 0 {
+        file.f32s("features", n * 3 * dim)?
+    } else {
+        Vec::new()
+    };
+    if features.iter().any(|v| !v.is_finite()) {
+        return Err(file.error("features", "non-finite value"));
+    }
+    Ok(SurfacePoints {
+        positions: vec3s("positions")?,
+        normals: vec3s("normals")?,
+        features,
+        dim,
+        voxels: file.u32s("voxels", n)?,
+        voxel_size,
+    })
 }
 
 #[cfg(test)]
@@ -253,6 +346,8 @@ mod tests {
         let header = String::from_utf8_lossy(&bytes[..end]);
         assert!(header.contains(&format!("element vertex {}", points.positions.len())));
         assert_eq!(bytes.len() - end, points.positions.len() * (6 + 6) * 4);
-        write_safetensors(&dir.path().join("points.safetensors"), &points).unwrap();
+        let path = dir.path().join("points.safetensors");
+        write_safetensors(&path, &points).unwrap();
+        assert_eq!(read_safetensors(&path).unwrap(), points);
     }
 }

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::render::{Renderer, ViewRender};
 use super::scene::Scene;
 use crate::rng::Rng;
+use crate::union_find::UnionFind;
 
 pub const LEVELS: [&str; 3] = ["coarse", "mid", "fine"];
 
@@ -71,26 +72,6 @@ impl Groupings {
             mid: (0..n).map(|i| (id(i), id(mid.find(i)))).collect(),
             coarse: (0..n).map(|i| (id(i), id(coarse.find(i)))).collect(),
         }
-    }
-}
-
-struct UnionFind(Vec<usize>);
-
-impl UnionFind {
-    fn new(n: usize) -> Self {
-        Self((0..n).collect())
-    }
-    fn find(&mut self, i: usize) -> usize {
-        let mut r = i;
-        while self.0[r] != r {
-            r = self.0[r];
-        }
-        self.0[i] = r;
-        r
-    }
-    fn union(&mut self, a: usize, b: usize) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        self.0[ra.max(rb)] = ra.min(rb);
     }
 }
 

@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod masks;
 pub mod mesh;
+pub mod oracle;
 pub mod render;
 pub mod scene;
 pub mod synth;

@@ -1,0 +1,18 @@
+//! Outputs are written to a temporary sibling and renamed into place, so that a failed or
+//! interrupted stage never leaves a half-written artifact under the final name.
+
+use std::path::{Path, PathBuf};
+
+/// `path` with `.partial` appended to its file name.
+pub fn partial_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".partial");
+    path.with_file_name(name)
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = partial_path(path);
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}

@@ -1,0 +1,108 @@
+//! Mask recall (paper Fig. 7): each instance's surface points are splatted into the eval views
+//! with a depth test against all surface points (a pixel shows the nearest point; splats are
+//! squares of 1.5 voxel footprints), and a ground-truth object counts as detected in a view
+//! when some instance's mask has IoU > 0.75 with its instance-image mask. Recall is over
+//! (view, object) pairs where the object covers at least `MIN_GT_PIXELS` pixels.
+
+use serde::Serialize;
+
+use crate::data::{DataError, Dataset, Split};
+use crate::field::points::SurfacePoints;
+use crate::world::camera::Camera;
+
+pub const MASK_IOU_THRESHOLD: f32 = 0.75;
+/// Objects smaller than this in a view (about 0.1% of a 256 x 256 image) are not counted.
+pub const MIN_GT_PIXELS: usize = 64;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct MaskRecall {
+    pub recall: f32,
+    pub detected: usize,
+    /// (view, object) pairs counted.
+    pub total: usize,
+    /// Mean over counted pairs of the best instance mask IoU.
+    pub mean_best_iou: f32,
+}
+
+/// Index of the nearest surface point per pixel (u32::MAX where none).
+pub fn splat_points(camera: &Camera, points: &SurfacePoints) -> Vec<u32> {
+    let k = camera.intrinsics;
+    let (w, h) = (k.w as usize, k.h as usize);
+    let mut depth = vec![f32::INFINITY; w * h];
+    let mut front = vec![u32::MAX; w * h];
+    for (i, &p) in points.positions.iter().enumerate() {
+        let (u, v, z) = camera.project(p);
+        if z.is_nan() || z <= 1e-4 || !u.is_finite() || !v.is_finite() {
+            continue;
+        }
+        let r = (0.75 * points.voxel_size * k.fl_x / z).max(0.5);
+        let x0 = (u - r).floor().max(0.0) as usize;
+        let y0 = (v - r).floor().max(0.0) as usize;
+        let x1 = ((u + r).ceil() as usize).min(w);
+        let y1 = ((v + r).ceil() as usize).min(h);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let j = y * w + x;
+                if z < depth[j] {
+                    depth[j] = z;
+                    front[j] = i as u32;
+                }
+            }
+        }
+    }
+    front
+}
+
+/// Mask recall of `instances` (each a list of point indices) over the dataset's eval frames
+/// that have instance images.
+pub fn mask_recall(
+    data: &Dataset,
+    points: &SurfacePoints,
+    instances: &[Vec<u32>],
+) -> Result<MaskRecall, DataError> {
+    let mut owners: Vec<Vec<u32>> = vec![Vec::new(); points.positions.len()];
+    for (k, members) in instances.iter().enumerate() {
+        for &i in members {
+            owners[i as usize].push(k as u32);
+        }
+    }
+    let mut out = MaskRecall::default();
+    let mut iou_sum = 0.0f32;
+    for frame in data.frames_in(Split::Eval) {
+        let Some(truth) = data.load_images(frame)?.instance else {
+            continue;
+        };
+        let front = splat_points(&frame.camera, points);
+        let objects = truth.iter().copied().max().unwrap_or(0) as usize + 1;
+        let mut gt_count = vec![0usize; objects];
+        let mut pred_count = vec![0usize; instances.len()];
+        let mut inter = vec![0usize; instances.len() * objects];
+        for (&p, &g) in front.iter().zip(&truth) {
+            gt_count[g as usize] += 1;
+            if p == u32::MAX {
+                continue;
+            }
+            for &k in &owners[p as usize] {
+                pred_count[k as usize] += 1;
+                inter[k as usize * objects + g as usize] += 1;
+            }
+        }
+        for g in 1..objects {
+            if gt_count[g] < MIN_GT_PIXELS {
+                continue;
+            }
+            let best = (0..instances.len())
+                .map(|k| {
+                    let i = inter[k * objects + g];
+                    i as f32 / (pred_count[k] + gt_count[g] - i).max(1) as f32
+                })
+                .fold(0.0f32, f32::max);
+            out.total += 1;
+            out.detected += (best > MASK_IOU_THRESHOLD) as usize;
+            iou_sum += best;
+        }
+    }
+    out.recall = out.detected as f32 / out.total.max(1) as f32;
+    out.mean_best_iou = iou_sum / out.total.max(1) as f32;
+    Ok(out)
+}

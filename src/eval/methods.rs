@@ -1,0 +1,85 @@
+//! Table II for a tree: the instances of each level alone (passive baselines) and the tree's
+//! leaves, scored by box precision / recall and mask recall against the dataset's objects.
+
+use glam::Vec3;
+use serde::Serialize;
+
+use super::{box_scores, mask_recall};
+use crate::cluster::LevelClusters;
+use crate::data::{DataError, Dataset};
+use crate::field::points::SurfacePoints;
+use crate::tree::Tree;
+use crate::tree::build::bbox;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodScores {
+    pub method: String,
+    pub instances: usize,
+    pub precision: f32,
+    pub recall: f32,
+    pub mask_recall: f32,
+    pub precision_one_to_one: f32,
+    pub recall_one_to_one: f32,
+    pub mask_mean_best_iou: f32,
+}
+
+/// `RUN/tree_eval.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TreeEval {
+    pub methods: Vec<MethodScores>,
+    pub matching: String,
+    pub mask_iou_threshold: f32,
+    pub mask_pairs: usize,
+    pub gt_objects: usize,
+}
+
+/// Scores the instances of each level alone and the tree's leaves.
+pub fn evaluate_tree(
+    data: &Dataset,
+    points: &SurfacePoints,
+    levels: &[LevelClusters],
+    tree: &Tree,
+) -> Result<TreeEval, DataError> {
+    let gt: Vec<(Vec3, Vec3)> = data
+        .gt_objects
+        .iter()
+        .map(|o| (Vec3::from(o.bbox_min), Vec3::from(o.bbox_max)))
+        .collect();
+    let mut sets: Vec<(String, Vec<Vec<u32>>)> = levels
+        .iter()
+        .map(|l| (l.level.to_string(), l.members()))
+        .collect();
+    sets.push((
+        "leaves".into(),
+        tree.leaves().map(|n| n.points.clone()).collect(),
+    ));
+    let mut methods = Vec::new();
+    let mut pairs = 0;
+    for (method, instances) in sets {
+        let boxes: Vec<(Vec3, Vec3)> = instances.iter().map(|m| bbox(points, m)).collect();
+        let b = box_scores(&boxes, &gt);
+        let m = mask_recall(data, points, &instances)?;
+        pairs = m.total;
+        methods.push(MethodScores {
+            method,
+            instances: instances.len(),
+            precision: b.precision,
+            recall: b.recall,
+            mask_recall: m.recall,
+            precision_one_to_one: b.precision_one_to_one,
+            recall_one_to_one: b.recall_one_to_one,
+            mask_mean_best_iou: m.mean_best_iou,
+        });
+    }
+    Ok(TreeEval {
+        methods,
+        matching: "precision / recall: best-IoU match per predicted box / per ground-truth box \
+                   (matches may repeat); *_one_to_one: Hungarian assignment maximising the summed \
+                   IoU, unmatched boxes count 0. Boxes: axis-aligned, instance boxes from their \
+                   surface voxels."
+            .into(),
+        mask_iou_threshold: super::MASK_IOU_THRESHOLD,
+        mask_pairs: pairs,
+        gt_objects: gt.len(),
+    })
+}

@@ -1,0 +1,97 @@
+//! The tree stage: RUN/points.safetensors (extracted from RUN/field.safetensors when absent)
+//! -> clusters per level -> RUN/tree.json, and with a dataset RUN/tree_eval.json.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use super::StageError;
+use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
+use crate::data::Dataset;
+use crate::eval::{TreeEval, evaluate_tree};
+use crate::field::io::load_field;
+use crate::field::points::{
+    DEFAULT_ALPHA, SurfacePoints, read_safetensors, surface_points, write_ply, write_safetensors,
+};
+use crate::tree::{Tree, TreeSettings, build_tree, write_tree};
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TreeStageSettings {
+    pub cluster: ClusterSettings,
+    pub tree: TreeSettings,
+}
+
+pub struct TreeStage {
+    pub points: SurfacePoints,
+    pub levels: Vec<LevelClusters>,
+    pub tree: Tree,
+    /// Whether the points were extracted from the field by this stage.
+    pub extracted_points: bool,
+}
+
+/// RUN/points.safetensors, or the surface points of RUN/field.safetensors at the default
+/// threshold (written to RUN/points.* for the next stages) when it is absent.
+pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageError> {
+    let path = run.join("points.safetensors");
+    if path.exists() {
+        return Ok((read_safetensors(&path)?, false));
+    }
+    let field_path = run.join("field.safetensors");
+    if !field_path.exists() {
+        return Err(StageError::Run {
+            path: run.into(),
+            message: "neither points.safetensors nor field.safetensors: run `ingrid-gpu fit` first"
+                .into(),
+        });
+    }
+    let file = load_field(&field_path)?;
+    let points = surface_points(
+        &file.geometry,
+        file.features.as_ref(),
+        file.shift,
+        DEFAULT_ALPHA,
+    );
+    if !points.positions.is_empty() {
+        write_ply(&run.join("points.ply"), &points)?;
+        write_safetensors(&path, &points)?;
+    }
+    Ok((points, true))
+}
+
+/// Clusters the run's surface points and writes RUN/tree.json.
+pub fn run_tree_stage(run: &Path, settings: &TreeStageSettings) -> Result<TreeStage, StageError> {
+    let (points, extracted_points) = load_or_extract_points(run)?;
+    let levels = cluster_points(&points, &settings.cluster)?;
+    let tree = build_tree(&points, &levels, &settings.tree);
+    let clustering = json!({
+        "points_file": "points.safetensors",
+        "point_count": points.positions.len(),
+        "settings": settings.cluster,
+        "levels": levels,
+    });
+    write_tree(&run.join("tree.json"), &tree, clustering)?;
+    Ok(TreeStage {
+        points,
+        levels,
+        tree,
+        extracted_points,
+    })
+}
+
+/// Scores the stage's instance sets against `data` and writes RUN/tree_eval.json.
+pub fn write_tree_eval(
+    run: &Path,
+    data: &Dataset,
+    stage: &TreeStage,
+) -> Result<TreeEval, StageError> {
+    let eval = evaluate_tree(data, &stage.points, &stage.levels, &stage.tree)?;
+    let path = run.join("tree_eval.json");
+    let text = serde_json::to_string_pretty(&eval).unwrap_or_default();
+    crate::atomic::write(&path, text.as_bytes()).map_err(|e| StageError::Run {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    Ok(eval)
+}

@@ -1,0 +1,91 @@
+//! `RUN/tree.json`: the tree, with the clustering that produced it (see docs/run-folder.md).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::Tree;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {field}: {message}", path.display())]
+pub struct TreeFileError {
+    pub path: PathBuf,
+    pub field: String,
+    pub message: String,
+}
+
+#[derive(Serialize, Deserialize)]
+struct TreeJson {
+    #[serde(flatten)]
+    tree: Tree,
+    /// How each level clustered and with which settings (free-form for readers).
+    #[serde(default)]
+    clustering: serde_json::Value,
+}
+
+/// Writes `tree` and `clustering` to `path` atomically (temporary file, then rename).
+pub fn write_tree(
+    path: &Path,
+    tree: &Tree,
+    clustering: serde_json::Value,
+) -> Result<(), TreeFileError> {
+    let fail = |field: &str, e: String| TreeFileError {
+        path: path.into(),
+        field: field.into(),
+        message: e,
+    };
+    let json = TreeJson {
+        tree: tree.clone(),
+        clustering,
+    };
+    let text = serde_json::to_string_pretty(&json).map_err(|e| fail("(json)", e.to_string()))?;
+    crate::atomic::write(path, text.as_bytes()).map_err(|e| fail("(file)", e.to_string()))
+}
+
+/// Reads a tree.json and checks that its ids, parents, children and roots agree and that its
+/// point indices are below `point_count` (the size of the points file it refers to).
+pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError> {
+    let fail = |field: String, message: String| TreeFileError {
+        path: path.into(),
+        field,
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| fail("(file)".into(), e.to_string()))?;
+    let json: TreeJson =
+        serde_json::from_str(&text).map_err(|e| fail("(json)".into(), e.to_string()))?;
+    let tree = json.tree;
+    let n = tree.nodes.len();
+    for (i, node) in tree.nodes.iter().enumerate() {
+        let field = |k: &str| format!("nodes[{i}].{k}");
+        if node.id != i {
+            return Err(fail(field("id"), format!("{} but it is node {i}", node.id)));
+        }
+        if let Some(p) = node.parent
+            && (p >= n || !tree.nodes[p].children.contains(&i))
+        {
+            return Err(fail(
+                field("parent"),
+                format!("{p} does not list it as a child"),
+            ));
+        }
+        if let Some(&c) = node
+            .children
+            .iter()
+            .find(|&&c| c >= n || tree.nodes[c].parent != Some(i))
+        {
+            return Err(fail(field("children"), format!("{c} is not a child of it")));
+        }
+        if let Some(&p) = node.points.iter().find(|&&p| p as usize >= point_count) {
+            let message = format!("point {p}, but the points file holds {point_count}");
+            return Err(fail(field("points"), message));
+        }
+    }
+    if let Some(&r) = tree
+        .roots
+        .iter()
+        .find(|&&r| r >= n || tree.nodes[r].parent.is_some())
+    {
+        return Err(fail("roots".into(), format!("{r} is not a root")));
+    }
+    Ok(tree)
+}
