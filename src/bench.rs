@@ -352,3 +352,49 @@ pub fn fit_step(
     ));
     Ok(rows)
 }
+
+/// Clustering (all three levels) and tree building on oracle points of `scene`, at voxel sizes
+/// that give about `target` points each: one row for clustering, one for the tree, per size.
+pub fn tree(scene: &Path, targets: &[usize]) -> Result<Vec<BenchRow>, String> {
+    use crate::cluster::{ClusterSettings, cluster_points};
+    use crate::tree::{TreeSettings, build_tree};
+    use crate::world::oracle::oracle_points;
+    let scene = Scene::load(scene).map_err(|e| e.to_string())?;
+    let base = oracle_points(&scene, 0.005, 8, 0.05, 0).0.positions.len() as f32;
+    let mut rows = Vec::new();
+    for &target in targets {
+        // surface points scale with 1 / voxel^2
+        let voxel = 0.005 * (base / target as f32).sqrt();
+        let (points, _) = oracle_points(&scene, voxel, 8, 0.05, 0);
+        let n = points.positions.len() as u64;
+        let start = Instant::now();
+        let levels =
+            cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
+        let cluster_s = start.elapsed().as_secs_f64();
+        let start = Instant::now();
+        let tree = build_tree(&points, &levels, &TreeSettings::default());
+        let tree_s = start.elapsed().as_secs_f64();
+        let name = |what: &str| {
+            format!(
+                "{what} ({} nodes, voxel {:.1} mm)",
+                tree.nodes.len(),
+                voxel * 1000.0
+            )
+        };
+        rows.push(BenchRow::new(
+            &name("HDBSCAN x 3 levels"),
+            "CPU",
+            n,
+            "points",
+            vec![cluster_s],
+        ));
+        rows.push(BenchRow::new(
+            &name("tree building"),
+            "CPU",
+            n,
+            "points",
+            vec![tree_s],
+        ));
+    }
+    Ok(rows)
+}

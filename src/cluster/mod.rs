@@ -16,7 +16,7 @@ use crate::field::points::SurfacePoints;
 use crate::rng::Rng;
 use crate::world::masks::LEVELS;
 
-pub use spatial::{cell_of, split_disconnected};
+pub use spatial::{CellMap, cell_of, split_disconnected};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

@@ -1,11 +1,9 @@
 //! Building the tree from the clusters of every level.
 
-use std::collections::HashMap;
-
 use glam::{IVec3, Vec3};
 
 use super::{Node, Tree, TreeSettings};
-use crate::cluster::{LevelClusters, cell_of};
+use crate::cluster::{CellMap, LevelClusters, cell_of};
 use crate::field::points::SurfacePoints;
 use crate::union_find::UnionFind;
 
@@ -182,7 +180,7 @@ fn intersect(a: &[u32], b: &[u32]) -> Vec<u32> {
 /// Groups of roots whose cells come within `reach` cells of each other.
 fn touching_components(drafts: &[Draft], roots: &[usize], reach: i32) -> Vec<Vec<usize>> {
     let mut sets = UnionFind::new(roots.len());
-    let mut owner: HashMap<IVec3, usize> = HashMap::new();
+    let mut owner: CellMap<usize> = CellMap::default();
     for (k, &r) in roots.iter().enumerate() {
         for &c in &drafts[r].cells {
             if let Some(&other) = owner.get(&c) {
