@@ -158,3 +158,34 @@ fn fit_set_names_unknown_settings_before_touching_anything() {
     assert!(!ok && msg.contains("--set w_distortion=much"), "{msg}");
     assert!(!run.exists(), "nothing written");
 }
+
+#[test]
+fn tree_refuses_runs_without_points_and_bad_points_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path();
+    let tree = |extra: &[&str]| {
+        let mut args = vec!["tree", "--run", run.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = ingrid(&args);
+        (out.status.success(), text(&out))
+    };
+    let (ok, msg) = tree(&[]);
+    assert!(!ok && msg.contains("ingrid-gpu fit"), "{msg}");
+    std::fs::write(
+        run.join("points.safetensors"),
+        b"\x10\0\0\0\0\0\0\0{\"positions\": 1}",
+    )
+    .unwrap();
+    let (ok, msg) = tree(&[]);
+    assert!(
+        !ok && msg.contains("points.safetensors") && msg.contains("positions"),
+        "{msg}"
+    );
+    let (ok, msg) = tree(&["--set", "tree.duplicate_iou=high"]);
+    assert!(!ok && msg.contains("tree.duplicate_iou"), "{msg}");
+    let (ok, msg) = tree(&["--set", "tree.containment=1.5"]);
+    assert!(!ok && msg.contains("containment 1.5"), "{msg}");
+    let (ok, msg) = tree(&["--min-cluster-size", "1"]);
+    assert!(!ok && msg.contains("min_cluster_size"), "{msg}");
+    assert!(!run.join("tree.json").exists(), "nothing written");
+}

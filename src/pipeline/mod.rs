@@ -19,6 +19,8 @@ pub enum StageError {
     TreeFile(#[from] crate::tree::TreeFileError),
     #[error(transparent)]
     Data(#[from] crate::data::DataError),
+    #[error("{0}")]
+    Settings(String),
     #[error("{}: {message}", path.display())]
     Run { path: PathBuf, message: String },
 }

@@ -62,6 +62,10 @@ pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), Stage
 
 /// Clusters the run's surface points and writes RUN/tree.json.
 pub fn run_tree_stage(run: &Path, settings: &TreeStageSettings) -> Result<TreeStage, StageError> {
+    settings.cluster.check()?;
+    if let Some(message) = settings.tree.problem() {
+        return Err(StageError::Settings(format!("tree settings: {message}")));
+    }
     let (points, extracted_points) = load_or_extract_points(run)?;
     let levels = cluster_points(&points, &settings.cluster)?;
     let tree = build_tree(&points, &levels, &settings.tree);

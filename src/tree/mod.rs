@@ -41,6 +41,20 @@ impl Default for TreeSettings {
     }
 }
 
+impl TreeSettings {
+    /// Why these settings cannot build a tree, if they cannot.
+    pub fn problem(&self) -> Option<String> {
+        let unit = |v: f32| v > 0.0 && v <= 1.0;
+        if !unit(self.duplicate_iou) || !unit(self.containment) {
+            return Some(format!(
+                "duplicate_iou {} and containment {} must lie in (0, 1]",
+                self.duplicate_iou, self.containment
+            ));
+        }
+        (self.cell_voxels == 0).then(|| "cell_voxels must be at least 1".to_string())
+    }
+}
+
 /// One candidate instance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Node {
