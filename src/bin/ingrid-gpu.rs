@@ -120,7 +120,7 @@ enum Command {
         /// HDBSCAN's smallest cluster, in surface points [default: 40].
         #[arg(long)]
         min_cluster_size: Option<usize>,
-        /// HDBSCAN's min_samples [default: 10].
+        /// HDBSCAN's min_samples [default: 30].
         #[arg(long)]
         min_samples: Option<usize>,
         /// HDBSCAN's cluster_selection_epsilon (standardised feature units) [default: 0].

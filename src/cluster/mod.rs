@@ -1,5 +1,6 @@
 //! Clustering of the surface points per feature level (coarse, mid, fine) with HDBSCAN
-//! (hdbscan-rs): features standardised per channel, at most `max_points` points clustered
+//! (hdbscan-rs): features scaled to unit length, averaged over a small spatial neighbourhood
+//! and standardised per channel, at most `max_points` points clustered
 //! (a seeded sample), the rest assigned to the nearest cluster centroid when they lie within
 //! 1.5 times that cluster's radius, then each cluster cut into spatially connected parts (floaters and
 //! parts smaller than `min_cluster_size` become noise). See docs/tree.md.
@@ -16,7 +17,7 @@ use crate::field::points::SurfacePoints;
 use crate::rng::Rng;
 use crate::world::masks::LEVELS;
 
-pub use spatial::{CellMap, cell_of, split_disconnected};
+pub use spatial::{CellMap, cell_of, smooth_features, split_disconnected};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -31,8 +32,12 @@ pub struct ClusterSettings {
     pub max_points: usize,
     /// Two points of a cluster are connected when at most this many voxels apart (0: no split).
     pub connect_voxels: u32,
-    /// Scale each feature vector to unit length before standardising.
+    /// Scale each feature vector to unit length before smoothing and standardising.
     pub unit_length: bool,
+    /// Average each point's features over the points this many voxels around (0: off).
+    pub smooth_voxels: u32,
+    /// Neighbours whose (unit) feature vector lies farther than this are left out of the mean.
+    pub smooth_max_distance: f32,
     pub seed: u64,
 }
 
@@ -40,11 +45,13 @@ impl Default for ClusterSettings {
     fn default() -> Self {
         Self {
             min_cluster_size: 40,
-            min_samples: 10,
+            min_samples: 30,
             selection_epsilon: 0.0,
             max_points: 30_000,
             connect_voxels: 2,
             unit_length: true,
+            smooth_voxels: 2,
+            smooth_max_distance: 1.0,
             seed: 0,
         }
     }
@@ -131,11 +138,22 @@ pub fn cluster_points(
     if points.dim == 0 {
         return Err(ClusterError::NoFeatures);
     }
+    let start = Instant::now();
+    let smoothed = SurfacePoints {
+        features: smooth_features(
+            points,
+            settings.smooth_voxels,
+            settings.smooth_max_distance,
+            settings.unit_length,
+        ),
+        ..points.clone()
+    };
+    let smoothing = start.elapsed().as_secs_f64();
     (0..LEVELS.len())
         .into_par_iter()
         .map(|level| {
             let start = Instant::now();
-            let features = level_features(points, level);
+            let features = level_features(&smoothed, level);
             let (labels, sampled, note) = cluster_features(&features, points.dim, settings)
                 .map_err(|message| ClusterError::Hdbscan {
                     level: LEVELS[level],
@@ -147,7 +165,7 @@ pub fn cluster_points(
                 labels,
                 sampled,
                 note,
-                start.elapsed().as_secs_f64(),
+                smoothing + start.elapsed().as_secs_f64(),
             ))
         })
         .collect()
@@ -192,19 +210,6 @@ pub fn cluster_features(
     settings: &ClusterSettings,
 ) -> Result<(Vec<i32>, usize, Option<String>), String> {
     let n = features.len() / dim.max(1);
-    let scaled: Vec<f32>;
-    let features = if settings.unit_length {
-        scaled = features
-            .chunks_exact(dim.max(1))
-            .flat_map(|f| {
-                let len = f.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
-                f.iter().map(move |x| x / len)
-            })
-            .collect();
-        &scaled
-    } else {
-        features
-    };
     let standard = standardise(features, dim);
     let dims_kept = standard.len() / n.max(1);
     if dims_kept == 0 {

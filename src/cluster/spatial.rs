@@ -5,6 +5,7 @@ use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use glam::{IVec3, Vec3};
+use rayon::prelude::*;
 
 use super::ClusterSettings;
 use crate::field::points::SurfacePoints;
@@ -37,6 +38,82 @@ impl Hasher for CellHasher {
 /// Integer cell of a point on a lattice of `cell` metres.
 pub fn cell_of(p: Vec3, cell: f32) -> IVec3 {
     (p / cell).round().as_ivec3()
+}
+
+/// Each point's features (all levels) averaged over the points within `radius` voxels per axis
+/// (itself included), every vector scaled to unit length first when `unit_length`: a
+/// per-voxel feature field scatters around the value its rendered rays were trained to, and
+/// the neighbourhood mean removes most of that scatter (on ycb_clutter at 1,000 steps the
+/// within-object spread of unit mid features is 0.4-0.7 against centroid distances of 1.0-1.5).
+///
+/// Edge-preserving (bilateral): per level, a neighbour counts only when its vector lies within
+/// `max_distance` of the point's own, so the contact face of two objects does not become a
+/// strip of blended features that clusters on its own.
+pub fn smooth_features(
+    points: &SurfacePoints,
+    radius: u32,
+    max_distance: f32,
+    unit_length: bool,
+) -> Vec<f32> {
+    let d = points.dim;
+    let vectors = 3; // levels
+    let mut source = points.features.clone();
+    if unit_length {
+        for f in source.chunks_exact_mut(d.max(1)) {
+            let len = f.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+            f.iter_mut().for_each(|x| *x /= len);
+        }
+    }
+    if radius == 0 {
+        return source;
+    }
+    let mut cells: CellMap<Vec<u32>> = CellMap::default();
+    for (i, &p) in points.positions.iter().enumerate() {
+        cells
+            .entry(cell_of(p, points.voxel_size))
+            .or_default()
+            .push(i as u32);
+    }
+    let r = radius as i32;
+    let width = vectors * d;
+    let mut out = vec![0.0f32; source.len()];
+    out.par_chunks_mut(width).enumerate().for_each(|(i, acc)| {
+        let c = cell_of(points.positions[i], points.voxel_size);
+        let own = &source[i * width..(i + 1) * width];
+        let mut n = [0u32; 3];
+        for dz in -r..=r {
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    for &j in cells
+                        .get(&(c + IVec3::new(dx, dy, dz)))
+                        .into_iter()
+                        .flatten()
+                    {
+                        let other = &source[j as usize * width..(j as usize + 1) * width];
+                        for (level, count) in n.iter_mut().enumerate() {
+                            let span = level * d..(level + 1) * d;
+                            let dist2: f32 = own[span.clone()]
+                                .iter()
+                                .zip(&other[span.clone()])
+                                .map(|(a, b)| (a - b) * (a - b))
+                                .sum();
+                            if dist2 <= max_distance * max_distance {
+                                acc[span.clone()]
+                                    .iter_mut()
+                                    .zip(&other[span])
+                                    .for_each(|(a, x)| *a += x);
+                                *count += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for (level, chunk) in acc.chunks_mut(d.max(1)).enumerate() {
+            chunk.iter_mut().for_each(|a| *a /= n[level].max(1) as f32);
+        }
+    });
+    out
 }
 
 /// `labels` with every cluster cut into its connected pieces (points at most
