@@ -14,4 +14,5 @@ pub mod rng;
 pub mod settings;
 pub mod tree;
 pub mod union_find;
+pub mod visibility;
 pub mod world;

@@ -504,3 +504,43 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
         "the kernel resets the gradients it consumed"
     );
 }
+
+#[test]
+fn visibility_matches_cpu_twin_on_random_grids() {
+    use ingrid::visibility::{VisibilityKernel, visibility_cpu};
+    use std::sync::atomic::AtomicU32;
+    let ctx = common::gpu();
+    let kernel = VisibilityKernel::new(&ctx).unwrap();
+    let mut rng = Rng::new(7);
+    let params = GridParams::covering(Vec3::ZERO, Vec3::new(0.2, 0.16, 0.12), 0.005);
+    let density = random_density(&mut rng, params);
+    let rays = random_rays(&mut rng, params, 4000);
+    let march = MarchSettings::for_voxel(params.voxel_size);
+    let gpu = kernel
+        .run(&ctx, &density, &rays, &march, &mut |_, _| {})
+        .unwrap();
+    let acc: Vec<AtomicU32> = (0..params.voxel_count())
+        .map(|_| AtomicU32::new(0))
+        .collect();
+    visibility_cpu(&density, &rays, &march, &acc);
+    let cpu: Vec<f32> = acc
+        .into_iter()
+        .map(|a| f32::from_bits(a.into_inner()))
+        .collect();
+    let reached = cpu.iter().filter(|&&u| u > 0.01).count();
+    assert!(
+        reached > 1000,
+        "only {reached} voxels seen: the test would prove little"
+    );
+    let agreement = compare(
+        "visibility",
+        &gpu,
+        &cpu,
+        Tolerance {
+            abs: 1e-5,
+            rel: 1e-4,
+        },
+    )
+    .unwrap();
+    eprintln!("visibility: {agreement:?}, {reached} voxels seen");
+}

@@ -131,6 +131,18 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// Compute the visibility field (paper Eq. 3) of a fitted run from the dataset's training
+    /// rays: writes RUN/visibility.safetensors, RUN/visibility.json and PNG renders in
+    /// RUN/visibility/ (yellow: unseen surface).
+    Visibility {
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long)]
+        data: PathBuf,
+        /// Frame indices to render [default: four eval frames spread around the rig].
+        #[arg(long, value_delimiter = ',')]
+        frames: Vec<usize>,
+    },
     /// Validate a dataset folder and summarise it.
     CheckData {
         dir: PathBuf,
@@ -299,6 +311,37 @@ fn run(cli: Cli) -> Result<()> {
             c.min_samples = min_samples.unwrap_or(c.min_samples);
             c.selection_epsilon = selection_epsilon.unwrap_or(c.selection_epsilon);
             tree_command(&run, data.as_deref(), &settings)
+        }
+        Command::Visibility { run, data, frames } => {
+            let data = Dataset::open(&data)?;
+            let ctx = GpuContext::new()?;
+            let mut last = 0;
+            let (_, summary) = ingrid::pipeline::run_visibility_stage(
+                &ctx,
+                &run,
+                &data,
+                &frames,
+                &mut |done, total| {
+                    let percent = 100 * done / total.max(1);
+                    if percent >= last + 10 || done == total {
+                        eprintln!("visibility: {done} / {total} rays ({percent}%)");
+                        last = percent;
+                    }
+                },
+            )?;
+            println!(
+                "visibility of {} object voxels from {} training rays in {:.2} s on {}: mean {:.3}, {} voxels ({:.1}%) below {} -> {}",
+                summary.object_voxels,
+                summary.rays,
+                summary.seconds,
+                summary.device,
+                summary.mean_visibility,
+                summary.low_voxels,
+                100.0 * summary.low_fraction,
+                summary.low_threshold,
+                run.join("visibility.safetensors").display()
+            );
+            Ok(())
         }
         Command::CheckData { dir, json } => {
             let summary = data::check::check(&dir)?;

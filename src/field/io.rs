@@ -78,6 +78,34 @@ pub fn save_field(
     crate::atomic::write(path, &bytes).map_err(|e| err(path, "(file)", e.to_string()))
 }
 
+/// Writes named tensors (dtype, shape, little-endian bytes) and `metadata` (string values)
+/// as one safetensors file, atomically.
+pub fn write_tensors(
+    path: &Path,
+    tensors: &[(&str, &str, Vec<usize>, Vec<u8>)],
+    metadata: Value,
+) -> Result<(), FieldFileError> {
+    let mut header = BTreeMap::new();
+    let mut offset = 0;
+    for (name, dtype, shape, data) in tensors {
+        header.insert(
+            name.to_string(),
+            json!({"dtype": dtype, "shape": shape, "data_offsets": [offset, offset + data.len()]}),
+        );
+        offset += data.len();
+    }
+    header.insert("__metadata__".into(), metadata);
+    let mut text =
+        serde_json::to_string(&header).map_err(|e| err(path, "header", e.to_string()))?;
+    while text.len() % 8 != 0 {
+        text.push(' ');
+    }
+    let mut bytes = (text.len() as u64).to_le_bytes().to_vec();
+    bytes.extend(text.into_bytes());
+    tensors.iter().for_each(|t| bytes.extend(&t.3));
+    crate::atomic::write(path, &bytes).map_err(|e| err(path, "(file)", e.to_string()))
+}
+
 /// A safetensors file read whole: its JSON header and its data section.
 pub struct SafeTensors {
     path: std::path::PathBuf,

@@ -6,7 +6,6 @@
 //! f_mid_0.., f_fine_0..) and `RUN/points.safetensors` (`positions` [N, 3], `normals` [N, 3],
 //! `features` [N, 3, D], `voxels` [N] as U32 voxel indices).
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use glam::Vec3;
@@ -14,7 +13,7 @@ use serde_json::json;
 
 use super::feature_step::FeatureField;
 use super::geometry_step::GeometryField;
-use super::io::{FieldFileError, SafeTensors};
+use super::io::{FieldFileError, SafeTensors, write_tensors};
 use super::ray::{GpuRay, softplus};
 use super::raymarch::{MarchSettings, raymarch_cpu};
 
@@ -225,27 +224,11 @@ pub fn write_safetensors(path: &Path, p: &SurfacePoints) -> Result<(), FieldFile
             p.features.iter().flat_map(|v| v.to_le_bytes()).collect(),
         ));
     }
-    let mut header = BTreeMap::new();
-    let mut offset = 0;
-    for (name, dtype, shape, data) in &tensors {
-        header.insert(
-            name.to_string(),
-            json!({"dtype": dtype, "shape": shape, "data_offsets": [offset, offset + data.len()]}),
-        );
-        offset += data.len();
-    }
-    header.insert(
-        "__metadata__".into(),
+    write_tensors(
+        path,
+        &tensors,
         json!({"format": "ingrid points v1", "units": "metres", "voxel_size": p.voxel_size.to_string()}),
-    );
-    let mut text = serde_json::to_string(&header).unwrap_or_default();
-    while text.len() % 8 != 0 {
-        text.push(' ');
-    }
-    let mut bytes = (text.len() as u64).to_le_bytes().to_vec();
-    bytes.extend(text.into_bytes());
-    tensors.iter().for_each(|t| bytes.extend(&t.3));
-    write_atomic(path, &bytes)
+    )
 }
 
 /// Reads a file written by `write_safetensors`.

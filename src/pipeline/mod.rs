@@ -2,10 +2,12 @@
 //! stages before it and writes its own, so every CLI step can resume from files.
 
 mod tree_stage;
+mod visibility_stage;
 
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,
 };
+pub use visibility_stage::{LOW_VISIBILITY, VisibilitySummary, run_visibility_stage};
 
 use std::path::PathBuf;
 
@@ -19,6 +21,8 @@ pub enum StageError {
     TreeFile(#[from] crate::tree::TreeFileError),
     #[error(transparent)]
     Data(#[from] crate::data::DataError),
+    #[error(transparent)]
+    Field(#[from] crate::field::FieldError),
     #[error("{0}")]
     Settings(String),
     #[error("{}: {message}", path.display())]

@@ -1,0 +1,218 @@
+//! The visibility field (paper Eq. 3): how well each object voxel was seen by the training
+//! rays. For every training ray and every sample along it, the nearest voxel's visibility is
+//! raised to T, the transmittance before the sample; voxels whose alpha over one voxel length
+//! is below the surface threshold are not object voxels and get `NOT_OBJECT` (-1). This reads
+//! the paper's max T * sigma with sigma thresholded ("defined on object voxels, obtained by
+//! thresholding sigma"): U lies in [0, 1], 1 for a surface seen with nothing in front of it.
+//! (T times the sample's own alpha would rate a surface seen head-on at about 0.6, since the
+//! trilinear density ramps up across the surface voxel.)
+//! Owns `shaders/visibility.wgsl`; `visibility_cpu` is its twin.
+
+mod file;
+mod pictures;
+
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::field::FieldError;
+use crate::field::geometry_step::GeometryField;
+use crate::field::grid::{DenseGrid, GridParams};
+use crate::field::ray::{GpuRay, clip_to_box, softplus};
+use crate::field::raymarch::MarchSettings;
+use crate::gpu::kernel::Kernel;
+use crate::gpu::{GpuContext, buffers};
+
+pub use file::{VisibilityFileError, load_visibility, save_visibility};
+pub use pictures::render_visibility;
+
+/// Voxels that are not object voxels carry this visibility.
+pub const NOT_OBJECT: f32 = -1.0;
+
+/// Rays per dispatch (16 MiB of rays): bounded memory and a progress step.
+pub const RAYS_PER_DISPATCH: usize = 1 << 19;
+
+/// Keep in sync with `VisibilityParams` in shaders/visibility.wgsl (64 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct VisibilityParams {
+    grid: GridParams,
+    n_rays: u32,
+    step: f32,
+    shift: f32,
+    t_stop: f32,
+    max_samples: u32,
+    _pad: [u32; 3],
+}
+const _: () = assert!(std::mem::size_of::<VisibilityParams>() == 64);
+
+/// The visibility of every voxel of a grid (`NOT_OBJECT` off the objects).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisibilityField {
+    pub grid: GridParams,
+    pub values: Vec<f32>,
+}
+
+impl VisibilityField {
+    pub fn is_object(&self, v: usize) -> bool {
+        self.values[v] >= 0.0
+    }
+
+    /// Object voxels below `threshold`: the unseen surface the action sweep wants revealed.
+    pub fn low_count(&self, threshold: f32) -> usize {
+        self.values
+            .iter()
+            .filter(|&&u| (0.0..threshold).contains(&u))
+            .count()
+    }
+}
+
+/// Nearest voxel of `p` (floor(x + 0.5) per axis, clamped): the same on both sides.
+pub fn nearest_voxel(g: &GridParams, p: Vec3) -> usize {
+    let top = Vec3::new(g.dims[0] as f32, g.dims[1] as f32, g.dims[2] as f32) - 1.0;
+    let q = ((p - g.min()) / g.voxel_size + 0.5)
+        .floor()
+        .clamp(Vec3::ZERO, top);
+    g.index(q.x as u32, q.y as u32, q.z as u32)
+}
+
+/// Raw per-voxel maxima of T over `rays` (no object mask), accumulated into `acc`.
+pub fn visibility_cpu(density: &DenseGrid, rays: &[GpuRay], s: &MarchSettings, acc: &[AtomicU32]) {
+    let g = &density.params;
+    let interval = s.step / g.voxel_size;
+    rays.par_iter().for_each(|ray| {
+        let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
+        let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
+        let t1 = far.min(ray.t_max);
+        let mut transmittance = 1.0f32;
+        let mut samples = 0;
+        let mut t = near.max(ray.t_min) + 0.5 * s.step;
+        while t < t1 && samples < s.max_samples {
+            let p = origin + t * dir;
+            let (index, weight) = g.trilinear_corners(p);
+            let mut raw = 0.0;
+            for k in 0..8 {
+                raw += weight[k] * density.data[index[k]];
+            }
+            let sigma = softplus(raw + s.shift);
+            acc[nearest_voxel(g, p)].fetch_max(transmittance.to_bits(), Ordering::Relaxed);
+            transmittance *= (-sigma * interval).exp();
+            samples += 1;
+            t += s.step;
+            if transmittance < s.t_stop {
+                break;
+            }
+        }
+    });
+}
+
+/// The GPU kernel.
+pub struct VisibilityKernel {
+    kernel: Kernel,
+}
+
+impl VisibilityKernel {
+    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
+        Ok(Self {
+            kernel: Kernel::new(ctx, "visibility")?,
+        })
+    }
+
+    /// Raw per-voxel maxima over all `rays` (no object mask), `progress(done, total)` after
+    /// each dispatch of `RAYS_PER_DISPATCH` rays.
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        density: &DenseGrid,
+        rays: &[GpuRay],
+        s: &MarchSettings,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<Vec<f32>, FieldError> {
+        let v = density.params.voxel_count();
+        let density_buf = buffers::upload(ctx, "density", &density.data)?;
+        let acc = buffers::zeroed(ctx, "visibility", v as u64 * 4)?;
+        for (k, chunk) in rays.chunks(RAYS_PER_DISPATCH).enumerate() {
+            let n_rays = chunk.len() as u32;
+            let params = VisibilityParams {
+                grid: density.params,
+                n_rays,
+                step: s.step,
+                shift: s.shift,
+                t_stop: s.t_stop,
+                max_samples: s.max_samples,
+                _pad: [0; 3],
+            };
+            let params = buffers::uniform(ctx, "visibility params", &params);
+            let rays_buf = buffers::upload(ctx, "rays", chunk)?;
+            let group = self
+                .kernel
+                .bind(ctx, 0, &[&params, &density_buf, &rays_buf, &acc]);
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            self.kernel
+                .dispatch_1d(&mut encoder, &[&group], n_rays, None);
+            ctx.queue.submit([encoder.finish()]);
+            ctx.wait()?;
+            progress(
+                (k * RAYS_PER_DISPATCH + chunk.len()).min(rays.len()),
+                rays.len(),
+            );
+        }
+        let bits: Vec<u32> = buffers::read_back(ctx, &acc, v)?;
+        Ok(bits.into_iter().map(f32::from_bits).collect())
+    }
+}
+
+/// The visibility field of `field` from `rays`: raw maxima (GPU), masked to object voxels.
+pub fn visibility_field(
+    ctx: &GpuContext,
+    field: &GeometryField,
+    shift: f32,
+    surface_alpha: f32,
+    rays: &[GpuRay],
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<VisibilityField, FieldError> {
+    let march = MarchSettings {
+        shift,
+        ..MarchSettings::for_voxel(field.grid.voxel_size)
+    };
+    let raw =
+        VisibilityKernel::new(ctx)?.run(ctx, &field.density_grid(), rays, &march, progress)?;
+    Ok(mask_to_objects(field, shift, surface_alpha, raw))
+}
+
+/// `raw` with every voxel below the surface threshold set to `NOT_OBJECT`.
+pub fn mask_to_objects(
+    field: &GeometryField,
+    shift: f32,
+    surface_alpha: f32,
+    raw: Vec<f32>,
+) -> VisibilityField {
+    let values = raw
+        .into_iter()
+        .zip(field.density())
+        .map(|(u, &d)| {
+            let alpha = 1.0 - (-softplus(d + shift)).exp();
+            if alpha >= surface_alpha {
+                u
+            } else {
+                NOT_OBJECT
+            }
+        })
+        .collect();
+    VisibilityField {
+        grid: field.grid,
+        values,
+    }
+}
+
+/// Every pixel ray of the dataset's training frames.
+pub fn training_pixel_rays(data: &crate::data::Dataset) -> Vec<GpuRay> {
+    data.frames_in(crate::data::Split::Train)
+        .flat_map(crate::field::training_rays::frame_rays)
+        .map(|(o, d, _)| GpuRay::new(o, d))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests;
