@@ -9,11 +9,15 @@ use glam::IVec3;
 
 use super::masks::Groupings;
 use super::scene::{Scene, surface_samples};
+use crate::field::geometry_step::GeometryField;
+use crate::field::grid::GridParams;
 use crate::field::points::SurfacePoints;
 use crate::rng::Rng;
+use crate::visibility::nearest_voxel;
 
 /// Surface points of `scene` on a `voxel` lattice with `dim` feature channels per level and
 /// uniform feature noise of amplitude `noise`; also the ground-truth object id of each point.
+/// `voxels` index the grid of `oracle_grid(scene, voxel)`.
 pub fn oracle_points(
     scene: &Scene,
     voxel: f32,
@@ -31,6 +35,7 @@ pub fn oracle_points(
         ..Default::default()
     };
     let mut ids = Vec::new();
+    let grid = oracle_grid(scene, voxel);
     for object in &scene.objects {
         let id = object.spec.id;
         let mesh = &object.mesh;
@@ -54,12 +59,14 @@ pub fn oracle_points(
                 ];
                 out.positions.push(cell.as_vec3() * voxel);
                 out.normals.push(normal);
-                out.voxels.push(out.voxels.len() as u32);
+                out.voxels
+                    .push(nearest_voxel(&grid, cell.as_vec3() * voxel) as u32);
                 for (level, &label) in labels.iter().enumerate() {
-                    let mean = means.entry((level, label)).or_insert_with(|| {
-                        let mut r = Rng::fork(seed, ((level as u64) << 32) | label as u64);
-                        (0..dim).map(|_| 2.0 * r.f32() - 1.0).collect()
-                    });
+                    if !means.contains_key(&(level, label)) {
+                        let mean = distinct_mean(&means, level, dim, seed, label);
+                        means.insert((level, label), mean);
+                    }
+                    let mean = &means[&(level, label)];
                     out.features
                         .extend(mean.iter().map(|m| m + noise * (2.0 * rng.f32() - 1.0)));
                 }
@@ -68,4 +75,80 @@ pub fn oracle_points(
         }
     }
     (out, ids)
+}
+
+/// A random mean for a new label of `level` whose direction lies at least 1.2 (unit-vector
+/// distance) from the level's other means where 100 tries allow: labels a perfect field
+/// would tell apart.
+fn distinct_mean(
+    means: &HashMap<(usize, u32), Vec<f32>>,
+    level: usize,
+    dim: usize,
+    seed: u64,
+    label: u32,
+) -> Vec<f32> {
+    let unit = |v: &[f32]| {
+        let len = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+        v.iter().map(|x| x / len).collect::<Vec<f32>>()
+    };
+    let mut r = Rng::fork(seed, ((level as u64) << 32) | label as u64);
+    let mut best = Vec::new();
+    let mut best_gap = -1.0f32;
+    for _ in 0..100 {
+        let candidate: Vec<f32> = (0..dim).map(|_| 2.0 * r.f32() - 1.0).collect();
+        let c = unit(&candidate);
+        let gap = means
+            .iter()
+            .filter(|((l, _), _)| *l == level)
+            .map(|(_, m)| {
+                unit(m)
+                    .iter()
+                    .zip(&c)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f32>()
+                    .sqrt()
+            })
+            .fold(f32::INFINITY, f32::min);
+        if gap > best_gap {
+            (best, best_gap) = (candidate, gap);
+        }
+        if gap >= 1.2 {
+            break;
+        }
+    }
+    best
+}
+
+/// The field grid over the scene's workspace at `voxel`.
+pub fn oracle_grid(scene: &Scene, voxel: f32) -> GridParams {
+    let (min, max) = scene.workspace();
+    GridParams::covering(min, max, voxel)
+}
+
+/// A density field of the scene: voxels within one voxel of a mesh surface are solid (raw
+/// density 10), the rest empty (-10); normals unset. Thin walls stay closed at any voxel size.
+pub fn oracle_field(scene: &Scene, voxel: f32) -> GeometryField {
+    let grid = oracle_grid(scene, voxel);
+    let mut field = GeometryField::new(grid, -10.0);
+    let [nx, ny, nz] = grid.dims.map(|d| d as i64);
+    for object in &scene.objects {
+        for p in surface_samples(&object.mesh, 0.5 * voxel) {
+            let q = ((p - grid.min()) / voxel).round().as_ivec3();
+            for (dx, dy, dz) in [
+                (0, 0, 0),
+                (-1, 0, 0),
+                (1, 0, 0),
+                (0, -1, 0),
+                (0, 1, 0),
+                (0, 0, -1),
+                (0, 0, 1),
+            ] {
+                let (x, y, z) = (q.x as i64 + dx, q.y as i64 + dy, q.z as i64 + dz);
+                if (0..nx).contains(&x) && (0..ny).contains(&y) && (0..nz).contains(&z) {
+                    field.values[grid.index(x as u32, y as u32, z as u32)] = 10.0;
+                }
+            }
+        }
+    }
+    field
 }

@@ -1,0 +1,296 @@
+//! The sweep over all actions and the choice per connected component -> `RUN/actions.json`.
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::Vec3;
+use serde::Serialize;
+
+use super::ActionSettings;
+use super::collision::CollisionMaps;
+use super::scene::SweepScene;
+use super::sweep::{
+    GpuView, SweepKernel, SweepRender, WorkItem, base_items, screen_rect, sweep_cpu,
+};
+use crate::field::FieldError;
+use crate::gpu::GpuContext;
+use crate::tree::Tree;
+use crate::world::Camera;
+use crate::world::camera::RigSettings;
+
+/// The chosen action of one connected component of the tree.
+#[derive(Debug, Clone, Serialize)]
+pub struct ComponentAction {
+    /// The roots of the component.
+    pub roots: Vec<usize>,
+    pub feasible: bool,
+    /// The leaf to move (tree node id); null when no action is feasible.
+    pub node: Option<usize>,
+    pub direction_deg: Option<f32>,
+    pub distance_m: Option<f32>,
+    /// [dx, dy, 0], metres.
+    pub displacement: Option<[f32; 3]>,
+    pub q: Option<f32>,
+    /// q minus the value of the unmoved scene.
+    pub gain: Option<f32>,
+    /// Why nothing was chosen.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// `RUN/actions.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ActionPlan {
+    pub components: Vec<ComponentAction>,
+    /// Tree node ids of the leaves, in `q_table` order.
+    pub leaves: Vec<usize>,
+    pub directions_deg: Vec<f32>,
+    pub distances_m: Vec<f32>,
+    /// Q per leaf x direction x distance; null = -infinity (collision or outside the workspace).
+    pub q_table: Vec<Vec<Vec<Option<f32>>>>,
+    /// Why each infeasible action is, in the same layout (null where feasible).
+    pub infeasible: Vec<Vec<Vec<Option<&'static str>>>>,
+    /// Q of the unmoved scene (the same sum with no leaf displaced).
+    pub baseline_q: f32,
+    pub actions: usize,
+    pub feasible_actions: usize,
+    /// Pixels rendered by the sweep (the screen rectangles of all feasible actions).
+    pub work_pixels: usize,
+    pub seconds: f64,
+    /// Of which rendering (base images + actions), GPU or CPU twin.
+    pub render_seconds: f64,
+    pub device: String,
+    pub settings: ActionSettings,
+    pub formula: &'static str,
+}
+
+pub const FORMULA: &str = "Q(a) = sum over scoring views and pixels of sum over samples i along \
+    the pixel ray (coarse-cell steps) of T_i * alpha_i * (1 - U~_i), with the leaf's density and \
+    visibility moved by the displacement, its former cells emptied, U~ the density-weighted \
+    visibility of a cell (non-object density counts as seen); -infinity (null) if the moved leaf \
+    leaves the workspace or collides";
+
+/// The scoring cameras: `views` on the `elevation_deg` circle around the workspace centre.
+pub fn scoring_cameras(workspace: (Vec3, Vec3), s: &ActionSettings) -> Vec<Camera> {
+    let rig = RigSettings {
+        size: s.view_size,
+        train_views: s.views,
+        train_elevation_deg: s.elevation_deg,
+        ..RigSettings::around(workspace.0, workspace.1)
+    };
+    rig.train_cameras()
+}
+
+/// Scores every action of every leaf (on the GPU when `ctx` is given, else with the CPU twin)
+/// and picks the best per component.
+pub fn plan_actions(
+    ctx: Option<&GpuContext>,
+    scene: &SweepScene,
+    tree: &Tree,
+    workspace: (Vec3, Vec3),
+    s: &ActionSettings,
+) -> Result<ActionPlan, FieldError> {
+    let start = Instant::now();
+    let cameras = scoring_cameras(workspace, s);
+    let views: Vec<GpuView> = cameras.iter().map(GpuView::new).collect();
+    let render = SweepRender {
+        step: scene.grid.voxel_size,
+        t_stop: s.t_stop,
+        view_w: s.view_size,
+        view_h: s.view_size,
+    };
+    let collisions = CollisionMaps::new(scene, s);
+    let per_leaf = s.actions_per_leaf();
+    let n_actions = scene.leaves.len() * per_leaf;
+    let mut infeasible = vec![None; n_actions];
+    let mut items = Vec::new();
+    let mut item_action = Vec::new();
+    for (k, leaf) in scene.leaves.iter().enumerate() {
+        for i in 0..s.directions {
+            for j in 0..s.distances {
+                let a = k * per_leaf + (i * s.distances + j) as usize;
+                let d = s.displacement(i, j);
+                if leaf.voxels.is_empty() {
+                    infeasible[a] = Some("the leaf has no voxels");
+                    continue;
+                }
+                if let Err(why) = collisions.check(scene, k, d, s) {
+                    infeasible[a] = Some(why.reason());
+                    continue;
+                }
+                let bbox = scene.group_bbox(k);
+                let moved = (bbox.0 + d, bbox.1 + d);
+                for (v, camera) in cameras.iter().enumerate() {
+                    if let Some((x0, y0, w, h)) = screen_rect(camera, &[bbox, moved]) {
+                        items.push(WorkItem {
+                            view: v as u32,
+                            leaf: k as u32,
+                            x0,
+                            y0,
+                            w,
+                            h,
+                            dx: d.x,
+                            dy: d.y,
+                            ..Default::default()
+                        });
+                        item_action.push(a);
+                    }
+                }
+            }
+        }
+    }
+    let render_start = Instant::now();
+    let base_work = base_items(views.len(), s.view_size, s.view_size);
+    let (base, deltas, device) = match ctx {
+        Some(ctx) => {
+            let kernel = SweepKernel::new(ctx)?;
+            let base = kernel.run(ctx, scene, &views, &base_work, None, &render)?;
+            let deltas = kernel.run(ctx, scene, &views, &items, Some(&base), &render)?;
+            (base, deltas, ctx.summary.name.clone())
+        }
+        None => {
+            let base = sweep_cpu(scene, &views, &base_work, None, &render);
+            let deltas = sweep_cpu(scene, &views, &items, Some(&base), &render);
+            (base, deltas, "CPU twin".to_string())
+        }
+    };
+    let render_seconds = render_start.elapsed().as_secs_f64();
+    let baseline: f32 = base.iter().sum();
+    let mut q: Vec<Option<f32>> = infeasible
+        .iter()
+        .map(|r| r.is_none().then_some(baseline))
+        .collect();
+    let mut offset = 0;
+    for (item, &a) in items.iter().zip(&item_action) {
+        let n = (item.w * item.h) as usize;
+        let sum: f32 = deltas[offset..offset + n].iter().sum();
+        if let Some(v) = q[a].as_mut() {
+            *v += sum;
+        }
+        offset += n;
+    }
+    let layout = |k: usize| -> Vec<Vec<usize>> {
+        (0..s.directions)
+            .map(|i| {
+                (0..s.distances)
+                    .map(|j| k * per_leaf + (i * s.distances + j) as usize)
+                    .collect()
+            })
+            .collect()
+    };
+    let q_table = (0..scene.leaves.len())
+        .map(|k| {
+            layout(k)
+                .into_iter()
+                .map(|row| row.into_iter().map(|a| q[a]).collect())
+                .collect()
+        })
+        .collect();
+    let infeasible_table = (0..scene.leaves.len())
+        .map(|k| {
+            layout(k)
+                .into_iter()
+                .map(|row| row.into_iter().map(|a| infeasible[a]).collect())
+                .collect()
+        })
+        .collect();
+    let components = choose(scene, tree, s, &q, &infeasible, baseline);
+    Ok(ActionPlan {
+        components,
+        leaves: scene.leaves.iter().map(|l| l.node).collect(),
+        directions_deg: (0..s.directions).map(|i| s.direction_deg(i)).collect(),
+        distances_m: (0..s.distances).map(|j| s.distance_m(j)).collect(),
+        q_table,
+        infeasible: infeasible_table,
+        baseline_q: baseline,
+        actions: n_actions,
+        feasible_actions: infeasible.iter().filter(|r| r.is_none()).count(),
+        work_pixels: deltas.len(),
+        seconds: start.elapsed().as_secs_f64(),
+        render_seconds,
+        device,
+        settings: *s,
+        formula: FORMULA,
+    })
+}
+
+/// The best feasible action among the leaves under each component's roots.
+fn choose(
+    scene: &SweepScene,
+    tree: &Tree,
+    s: &ActionSettings,
+    q: &[Option<f32>],
+    infeasible: &[Option<&'static str>],
+    baseline: f32,
+) -> Vec<ComponentAction> {
+    let per_leaf = s.actions_per_leaf();
+    tree.components
+        .iter()
+        .map(|roots| {
+            let under = |node: usize| {
+                let mut n = node;
+                while let Some(p) = tree.nodes[n].parent {
+                    n = p;
+                }
+                roots.contains(&n)
+            };
+            let leaves: Vec<usize> = (0..scene.leaves.len()).filter(|&k| under(scene.leaves[k].node)).collect();
+            let best = leaves
+                .iter()
+                .flat_map(|&k| (0..per_leaf).map(move |r| k * per_leaf + r))
+                .filter_map(|a| q[a].map(|v| (a, v)))
+                .max_by(|x, y| x.1.total_cmp(&y.1));
+            match best {
+                Some((a, v)) => {
+                    let (k, r) = (a / per_leaf, (a % per_leaf) as u32);
+                    let (i, j) = (r / s.distances, r % s.distances);
+                    let d = s.displacement(i, j);
+                    ComponentAction {
+                        roots: roots.clone(),
+                        feasible: true,
+                        node: Some(scene.leaves[k].node),
+                        direction_deg: Some(s.direction_deg(i)),
+                        distance_m: Some(s.distance_m(j)),
+                        displacement: Some([d.x, d.y, 0.0]),
+                        q: Some(v),
+                        gain: Some(v - baseline),
+                        reason: None,
+                    }
+                }
+                None => {
+                    let reason = if leaves.is_empty() {
+                        "no feasible action: the component has no leaf".to_string()
+                    } else {
+                        let why: Vec<&str> = leaves
+                            .iter()
+                            .flat_map(|&k| (0..per_leaf).filter_map(move |r| infeasible[k * per_leaf + r]))
+                            .collect();
+                        let collide = why.iter().filter(|w| w.contains("collides")).count();
+                        format!(
+                            "no feasible action: of {} actions, {collide} collide and {} leave the workspace or have no voxels",
+                            why.len(),
+                            why.len() - collide
+                        )
+                    };
+                    ComponentAction {
+                        roots: roots.clone(),
+                        feasible: false,
+                        node: None,
+                        direction_deg: None,
+                        distance_m: None,
+                        displacement: None,
+                        q: None,
+                        gain: None,
+                        reason: Some(reason),
+                    }
+                }
+            }
+        })
+        .collect()
+}
+
+/// Writes the plan to `path` atomically.
+pub fn write_plan(path: &Path, plan: &ActionPlan) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(plan).map_err(std::io::Error::other)?;
+    crate::atomic::write(path, text.as_bytes())
+}
