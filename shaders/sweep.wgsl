@@ -1,7 +1,7 @@
 // Action sweep (paper Eq. 4): the value of moving one leaf by (dx, dy, 0), rendered from a
 // scoring view. One invocation per pixel of a work item (an action seen from one view, on the
-// screen rectangle where the leaf's box is before or after the move; elsewhere the image is
-// the unmoved scene's). Along the pixel's ray, per coarse-cell step:
+// screen rectangles of the moving boxes before and after the move, as two items, the second
+// skipping the first's pixels; elsewhere the image is the unmoved scene's). Along the pixel's ray, per coarse-cell step:
 //   static part: the cell's density, without the owner's share when the owner moves (the
 //                leaf, or a leaf resting on it: its group);
 //   moved part:  the owner's share of the cell at x - d when the owner moves;
@@ -46,7 +46,7 @@ struct View {
     cy: f32,
 }
 
-// Keep in sync with action::sweep::WorkItem (48 bytes).
+// Keep in sync with action::sweep::WorkItem (80 bytes).
 struct Item {
     offset: u32,         // first work pixel of the item
     view: u32,
@@ -55,11 +55,15 @@ struct Item {
     y0: u32,
     w: u32,
     h: u32,
+    skip_x0: u32,        // pixels in this rectangle belong to another item: value 0
+    skip_y0: u32,
+    skip_w: u32,
+    skip_h: u32,
     _pad0: u32,
+    lo: vec3<f32>,       // rays are marched inside this box only: all density lies in it
     dx: f32,
+    hi: vec3<f32>,
     dy: f32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: SweepParams;
@@ -114,17 +118,30 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let local = i - item.offset;
     let px = item.x0 + local % item.w;
     let py = item.y0 + local / item.w;
+    let skip = px >= item.skip_x0 && px < item.skip_x0 + item.skip_w
+        && py >= item.skip_y0 && py < item.skip_y0 + item.skip_h;
+    if (skip) {
+        out[i] = 0.0;
+        return;
+    }
     let view = views[item.view];
     let d_cam = vec3<f32>((f32(px) + 0.5 - view.cx) / view.fl_x, -(f32(py) + 0.5 - view.cy) / view.fl_y, -1.0);
     let origin = view.world_from_camera[3].xyz;
     let dir = normalize((view.world_from_camera * vec4<f32>(d_cam, 0.0)).xyz);
     let g = params.grid;
-    let span = clip_to_box(origin, dir, grid_min(g), grid_max(g));
+    // samples sit at t_grid + (k + 0.5) step whatever the clip box, so clipping to the box
+    // that holds all density skips empty samples without moving the others
+    let t_grid = max(clip_to_box(origin, dir, grid_min(g), grid_max(g)).x, 0.0);
+    let span = clip_to_box(origin, dir, max(grid_min(g), item.lo), min(grid_max(g), item.hi));
     let shift = vec3<f32>(item.dx, item.dy, 0.0);
     var transmittance = 1.0;
     var value = 0.0;
-    var t = max(span.x, 0.0) + 0.5 * params.step;
-    while (t < span.y) {
+    var k = max(floor((max(span.x, 0.0) - t_grid) / params.step), 0.0);
+    loop {
+        let t = t_grid + (k + 0.5) * params.step;
+        if (t >= span.y) {
+            break;
+        }
         let x = origin + t * dir;
         let c = cells[nearest_cell(g, x)];
         let move_a = moves(item.leaf, c.owner_a);
@@ -159,7 +176,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             value += transmittance * alpha * ((unseen_s + unseen_m) / sigma);
             transmittance *= 1.0 - alpha;
         }
-        t += params.step;
+        k += 1.0;
         if (transmittance < params.t_stop) {
             break;
         }

@@ -100,6 +100,7 @@ pub fn plan_actions(
         view_h: s.view_size,
     };
     let collisions = CollisionMaps::new(scene, s);
+    let occupied = scene.occupied();
     let per_leaf = s.actions_per_leaf();
     let n_actions = scene.leaves.len() * per_leaf;
     let mut infeasible = vec![None; n_actions];
@@ -120,18 +121,37 @@ pub fn plan_actions(
                 }
                 let bbox = scene.group_bbox(k);
                 let moved = (bbox.0 + d, bbox.1 + d);
+                // all density, moved or not, lies in this box: rays are marched inside it
+                let (lo, hi) = (occupied.0.min(moved.0), occupied.1.max(moved.1));
                 for (v, camera) in cameras.iter().enumerate() {
-                    if let Some((x0, y0, w, h)) = screen_rect(camera, &[bbox, moved]) {
+                    let item = |(x0, y0, w, h)| WorkItem {
+                        view: v as u32,
+                        leaf: k as u32,
+                        x0,
+                        y0,
+                        w,
+                        h,
+                        lo: lo.to_array(),
+                        hi: hi.to_array(),
+                        dx: d.x,
+                        dy: d.y,
+                        ..Default::default()
+                    };
+                    // the rectangle of the boxes before the move, then after it without the
+                    // pixels of the first (cheaper than one rectangle around both)
+                    let before = screen_rect(camera, &[bbox]);
+                    if let Some(r) = before {
+                        items.push(item(r));
+                        item_action.push(a);
+                    }
+                    if let Some(r) = screen_rect(camera, &[moved]) {
+                        let (skip_x0, skip_y0, skip_w, skip_h) = before.unwrap_or((0, 0, 0, 0));
                         items.push(WorkItem {
-                            view: v as u32,
-                            leaf: k as u32,
-                            x0,
-                            y0,
-                            w,
-                            h,
-                            dx: d.x,
-                            dy: d.y,
-                            ..Default::default()
+                            skip_x0,
+                            skip_y0,
+                            skip_w,
+                            skip_h,
+                            ..item(r)
                         });
                         item_action.push(a);
                     }
@@ -140,7 +160,10 @@ pub fn plan_actions(
         }
     }
     let render_start = Instant::now();
-    let base_work = base_items(views.len(), s.view_size, s.view_size);
+    let mut base_work = base_items(views.len(), s.view_size, s.view_size);
+    for item in &mut base_work {
+        (item.lo, item.hi) = (occupied.0.to_array(), occupied.1.to_array());
+    }
     let (base, deltas, device) = match ctx {
         Some(ctx) => {
             let kernel = SweepKernel::new(ctx)?;

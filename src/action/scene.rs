@@ -86,6 +86,27 @@ impl SweepScene {
         (owner as usize) < self.leaves.len() && self.groups[k].contains(&(owner as usize))
     }
 
+    /// World box of every cell with density (half a cell around the cell centres).
+    pub fn occupied(&self) -> (Vec3, Vec3) {
+        let g = &self.grid;
+        let [nx, ny, _] = g.dims;
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for (i, c) in self.cells.iter().enumerate() {
+            if c.sigma_a + c.sigma_b + c.sigma_rest > 0.0 {
+                let i = i as u32;
+                let p = Vec3::new(
+                    (i % nx) as f32,
+                    ((i / nx) % ny) as f32,
+                    (i / (nx * ny)) as f32,
+                );
+                let p = g.min() + p * g.voxel_size;
+                (lo, hi) = (lo.min(p), hi.max(p));
+            }
+        }
+        let half = Vec3::splat(0.5 * g.voxel_size);
+        (lo - half, hi + half)
+    }
+
     /// World box of the voxels moving with leaf `k`.
     pub fn group_bbox(&self, k: usize) -> (Vec3, Vec3) {
         self.groups[k].iter().fold(

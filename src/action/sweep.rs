@@ -57,9 +57,9 @@ impl GpuView {
     }
 }
 
-/// Keep in sync with `Item` in shaders/sweep.wgsl (48 bytes).
+/// Keep in sync with `Item` in shaders/sweep.wgsl (80 bytes).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct WorkItem {
     pub offset: u32,
     pub view: u32,
@@ -68,12 +68,42 @@ pub struct WorkItem {
     pub y0: u32,
     pub w: u32,
     pub h: u32,
+    /// Pixels of this rectangle are another item's: they count 0 here.
+    pub skip_x0: u32,
+    pub skip_y0: u32,
+    pub skip_w: u32,
+    pub skip_h: u32,
     pub _pad0: u32,
+    /// Rays are marched inside this box only (all density, moved or not, lies in it).
+    pub lo: [f32; 3],
     pub dx: f32,
+    pub hi: [f32; 3],
     pub dy: f32,
-    pub _pad1: [u32; 2],
 }
-const _: () = assert!(std::mem::size_of::<WorkItem>() == 48);
+const _: () = assert!(std::mem::size_of::<WorkItem>() == 80);
+
+impl Default for WorkItem {
+    fn default() -> Self {
+        Self {
+            offset: 0,
+            view: 0,
+            leaf: NO_LEAF,
+            x0: 0,
+            y0: 0,
+            w: 0,
+            h: 0,
+            skip_x0: 0,
+            skip_y0: 0,
+            skip_w: 0,
+            skip_h: 0,
+            _pad0: 0,
+            lo: [-1e9; 3],
+            dx: 0.0,
+            hi: [1e9; 3],
+            dy: 0.0,
+        }
+    }
+}
 
 /// How the sweep renders: sample step and early termination.
 #[derive(Debug, Clone, Copy)]
@@ -172,9 +202,16 @@ fn pixel_value(
     item: &WorkItem,
     local: u32,
     r: &SweepRender,
-) -> (f32, u32, u32) {
+) -> (f32, u32, u32, bool) {
     let px = item.x0 + local % item.w;
     let py = item.y0 + local / item.w;
+    let skip = px >= item.skip_x0
+        && px < item.skip_x0 + item.skip_w
+        && py >= item.skip_y0
+        && py < item.skip_y0 + item.skip_h;
+    if skip {
+        return (0.0, px, py, true);
+    }
     let d_cam = Vec3::new(
         (px as f32 + 0.5 - view.cx) / view.fl_x,
         -(py as f32 + 0.5 - view.cy) / view.fl_y,
@@ -183,11 +220,19 @@ fn pixel_value(
     let m = Mat4::from_cols_array_2d(&view.world_from_camera);
     let origin = m.w_axis.truncate();
     let dir = m.transform_vector3(d_cam).normalize();
-    let (near, far) = clip_to_box(origin, dir, grid.min(), grid.max());
+    let lo = grid.min().max(Vec3::from(item.lo));
+    let hi = grid.max().min(Vec3::from(item.hi));
+    // samples on the grid's lattice along the ray, whatever the clip box (see the kernel)
+    let t_grid = clip_to_box(origin, dir, grid.min(), grid.max()).0.max(0.0);
+    let (near, far) = clip_to_box(origin, dir, lo, hi);
     let shift = Vec3::new(item.dx, item.dy, 0.0);
     let (mut transmittance, mut value) = (1.0f32, 0.0f32);
-    let mut t = near.max(0.0) + 0.5 * r.step;
-    while t < far {
+    let mut k = ((near.max(0.0) - t_grid) / r.step).floor().max(0.0);
+    loop {
+        let t = t_grid + (k + 0.5) * r.step;
+        if t >= far {
+            break;
+        }
         let x = origin + t * dir;
         let c = &cells[nearest_cell(grid, x)];
         let move_a = moves(bits, words, item.leaf, c.owner_a);
@@ -221,12 +266,12 @@ fn pixel_value(
             value += transmittance * alpha * ((unseen_s + unseen_m) / sigma);
             transmittance *= 1.0 - alpha;
         }
-        t += r.step;
+        k += 1.0;
         if transmittance < r.t_stop {
             break;
         }
     }
-    (value, px, py)
+    (value, px, py, false)
 }
 
 /// CPU twin: the value of every work pixel of `items` (mode 0 with `base` None, else the
@@ -245,9 +290,10 @@ pub fn sweep_cpu(
         .flat_map_iter(|item| {
             (0..item.w * item.h).map(move |local| {
                 let view = &views[item.view as usize];
-                let (v, px, py) =
+                let (v, px, py, skipped) =
                     pixel_value(&scene.grid, &scene.cells, bits, words, view, item, local, r);
                 match base {
+                    _ if skipped => 0.0,
                     None => v,
                     Some(b) => v - b[((item.view * r.view_h + py) * r.view_w + px) as usize],
                 }

@@ -143,6 +143,22 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         frames: Vec<usize>,
     },
+    /// Score every action (each target of the tree x 12 directions x 20 distances) by the
+    /// unseen surface it reveals and choose one per connected component: writes
+    /// RUN/actions.json (computing RUN/visibility.* and RUN/tree.json first when absent).
+    Plan {
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long)]
+        data: PathBuf,
+        /// Score with the CPU twin instead of the GPU kernel.
+        #[arg(long)]
+        cpu: bool,
+        /// Any action setting as KEY=VALUE (`views=16`, `view_size=96`, `max_distance_m=0.3`);
+        /// the keys are those of actions.json's `settings`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Validate a dataset folder and summarise it.
     CheckData {
         dir: PathBuf,
@@ -341,6 +357,34 @@ fn run(cli: Cli) -> Result<()> {
                 summary.low_threshold,
                 run.join("visibility.safetensors").display()
             );
+            Ok(())
+        }
+        Command::Plan {
+            run,
+            data,
+            cpu,
+            overrides,
+        } => {
+            let settings = ingrid::settings::with_overrides(
+                &ingrid::action::ActionSettings::default(),
+                &overrides,
+            )
+            .map_err(anyhow::Error::msg)?;
+            let data = Dataset::open(&data)?;
+            let ctx = GpuContext::new()?;
+            let (plan, inputs) =
+                ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings)?;
+            if inputs.computed_visibility {
+                eprintln!(
+                    "computed the visibility field first ({})",
+                    run.join("visibility.safetensors").display()
+                );
+            }
+            if inputs.computed_tree {
+                eprintln!("built the tree first ({})", run.join("tree.json").display());
+            }
+            print_plan(&plan);
+            println!("-> {}", run.join("actions.json").display());
             Ok(())
         }
         Command::CheckData { dir, json } => {
@@ -638,6 +682,42 @@ fn tree_command(
         );
     }
     Ok(())
+}
+
+fn print_plan(plan: &ingrid::action::ActionPlan) {
+    println!(
+        "{} actions over {} targets, {} feasible; {} pixels rendered in {:.3} s on {} ({:.0} actions/s; {:.2} s in all)",
+        plan.actions,
+        plan.leaves.len(),
+        plan.feasible_actions,
+        plan.work_pixels,
+        plan.render_seconds,
+        plan.device,
+        plan.feasible_actions as f64 / plan.render_seconds.max(1e-9),
+        plan.seconds
+    );
+    if plan.components.is_empty() {
+        println!("no feasible action: the tree has no nodes to move");
+    }
+    for c in &plan.components {
+        match (c.node, c.displacement) {
+            (Some(node), Some(d)) => println!(
+                "component {:?}: move node #{node} by {:.0} cm at {:.0} deg (dx {:+.3}, dy {:+.3} m): Q {:.1} (gain {:+.1} over the unmoved scene)",
+                c.roots,
+                100.0 * c.distance_m.unwrap_or(0.0),
+                c.direction_deg.unwrap_or(0.0),
+                d[0],
+                d[1],
+                c.q.unwrap_or(0.0),
+                c.gain.unwrap_or(0.0)
+            ),
+            _ => println!(
+                "component {:?}: {}",
+                c.roots,
+                c.reason.as_deref().unwrap_or("no feasible action")
+            ),
+        }
+    }
 }
 
 fn info(json: bool) -> Result<()> {

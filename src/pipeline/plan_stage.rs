@@ -1,0 +1,78 @@
+//! The planning stage: RUN/field.safetensors, RUN/visibility.safetensors, RUN/points and
+//! RUN/tree.json (each computed first when absent) -> RUN/actions.json.
+
+use std::path::Path;
+
+use super::{
+    StageError, TreeStageSettings, load_or_extract_points, run_tree_stage, run_visibility_stage,
+};
+use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions, write_plan};
+use crate::data::Dataset;
+use crate::field::io::load_field;
+use crate::field::points::DEFAULT_ALPHA;
+use crate::gpu::GpuContext;
+use crate::tree::read_tree;
+use crate::visibility::load_visibility;
+
+/// What the stage had to compute before planning.
+#[derive(Debug, Default)]
+pub struct PlanInputs {
+    pub computed_visibility: bool,
+    pub computed_tree: bool,
+}
+
+/// Scores every action (GPU when `ctx` is given, else the CPU twin) and writes RUN/actions.json.
+pub fn run_plan_stage(
+    ctx: &GpuContext,
+    use_gpu: bool,
+    run: &Path,
+    data: &Dataset,
+    settings: &ActionSettings,
+) -> Result<(ActionPlan, PlanInputs), StageError> {
+    if let Some(message) = settings.problem() {
+        return Err(StageError::Settings(format!("action settings: {message}")));
+    }
+    let mut inputs = PlanInputs::default();
+    let file = load_field(&run.join("field.safetensors"))?;
+    let vis_path = run.join("visibility.safetensors");
+    let vis = if vis_path.exists() {
+        load_visibility(&vis_path)?
+    } else {
+        inputs.computed_visibility = true;
+        run_visibility_stage(ctx, run, data, &[], &mut |_, _| {})?.0
+    };
+    if vis.grid != file.geometry.grid {
+        return Err(StageError::Run {
+            path: vis_path,
+            message: "its grid is not the field's: recompute it with `ingrid-gpu visibility`"
+                .into(),
+        });
+    }
+    let tree_path = run.join("tree.json");
+    let (points, tree) = if tree_path.exists() {
+        let (points, _) = load_or_extract_points(run)?;
+        let tree = read_tree(&tree_path, points.positions.len())?;
+        (points, tree)
+    } else {
+        inputs.computed_tree = true;
+        let stage = run_tree_stage(run, &TreeStageSettings::default())?;
+        (stage.points, stage.tree)
+    };
+    let scene = SweepScene::build(
+        &file.geometry,
+        file.shift,
+        DEFAULT_ALPHA,
+        &vis,
+        &points,
+        &tree,
+        settings.cell_voxels,
+    );
+    let workspace = (data.workspace_min, data.workspace_max);
+    let plan = plan_actions(use_gpu.then_some(ctx), &scene, &tree, workspace, settings)?;
+    let path = run.join("actions.json");
+    write_plan(&path, &plan).map_err(|e| StageError::Run {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    Ok((plan, inputs))
+}
