@@ -27,6 +27,7 @@ fn tiny_dataset(dir: &Path, scene: &str, train: u32, eval: u32) -> std::path::Pa
 fn tiny_settings() -> FitSettings {
     let features = FeatureSettings {
         pairs_per_level: 64,
+        start_fraction: 0.3,
         ..FeatureSettings::default()
     };
     FitSettings {
@@ -168,6 +169,67 @@ fn a_tiny_fit_learns_the_mug() {
         .map(|m| m["method"].as_str().unwrap())
         .collect();
     assert_eq!(methods, ["coarse", "mid", "fine", "leaves"]);
+
+    // `visibility` and `plan` on the trained run (64 x 64 views, 1 cm voxels)
+    common::ingrid_ok(&[
+        "visibility",
+        "--run",
+        trained.to_str().unwrap(),
+        "--data",
+        data_dir.to_str().unwrap(),
+    ]);
+    let vis = ingrid::visibility::load_visibility(&trained.join("visibility.safetensors")).unwrap();
+    let seen = vis.values.iter().filter(|&&u| u > 0.5).count();
+    assert!(seen > 20, "{seen} well-seen object voxels");
+    assert!(trained.join("visibility").join("frame_0016.png").exists());
+    let out = common::ingrid_ok(&[
+        "plan",
+        "--run",
+        trained.to_str().unwrap(),
+        "--data",
+        data_dir.to_str().unwrap(),
+        "--set",
+        "view_size=32",
+    ]);
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("actions.json")).unwrap()).unwrap();
+    let table = plan["q_table"].as_array().unwrap();
+    assert!(!table.is_empty() && table.iter().all(|t| t.as_array().unwrap().len() == 12));
+    assert_eq!(table[0][0].as_array().unwrap().len(), 20);
+    let chosen = &plan["components"][0];
+    assert!(
+        chosen["feasible"].as_bool().unwrap(),
+        "{}",
+        common::text(&out)
+    );
+    assert_eq!(chosen["displacement"][2].as_f64(), Some(0.0));
+    // a tree with no nodes: an explicit empty result, not a crash
+    let empty = tmp.path().join("empty_tree");
+    std::fs::create_dir_all(&empty).unwrap();
+    for f in [
+        "field.safetensors",
+        "points.safetensors",
+        "visibility.safetensors",
+    ] {
+        std::fs::copy(trained.join(f), empty.join(f)).unwrap();
+    }
+    std::fs::write(
+        empty.join("tree.json"),
+        r#"{"nodes": [], "roots": [], "components": [], "settings": {}}"#,
+    )
+    .unwrap();
+    let out = common::ingrid_ok(&[
+        "plan",
+        "--run",
+        empty.to_str().unwrap(),
+        "--data",
+        data_dir.to_str().unwrap(),
+    ]);
+    assert!(
+        common::text(&out).contains("no feasible action"),
+        "{}",
+        common::text(&out)
+    );
 
     // `render-field`: six pictures per chosen frame, at the frame's size.
     let pictures = tmp.path().join("pictures");

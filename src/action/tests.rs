@@ -1,65 +1,15 @@
 use std::path::Path;
-use std::sync::atomic::AtomicU32;
 
 use glam::Vec3;
 
 use super::plan::plan_actions;
 use super::*;
-use crate::cluster::{ClusterSettings, cluster_points};
-use crate::field::ray::GpuRay;
-use crate::field::raymarch::MarchSettings;
-use crate::tree::{Tree, TreeSettings, build_tree};
-use crate::visibility::{mask_to_objects, visibility_cpu};
-use crate::world::Scene;
-use crate::world::camera::RigSettings;
-use crate::world::oracle::{oracle_field, oracle_points};
 
-pub(crate) struct Oracle {
-    pub scene: Scene,
-    pub sweep: SweepScene,
-    pub tree: Tree,
-    /// Ground-truth object id of each surface point.
-    pub ids: Vec<u16>,
-}
+use crate::bench::{OracleSweep as Oracle, oracle_sweep};
 
-/// A scene's oracle field, visibility from a 24-view training circle (64 x 64), oracle tree.
-pub(crate) fn oracle(name: &str, cell_voxels: u32) -> Oracle {
+fn oracle(name: &str, cell_voxels: u32) -> Oracle {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("assets/scenes/{name}.json"));
-    let scene = Scene::load(&path).unwrap();
-    let voxel = 0.005;
-    let field = oracle_field(&scene, voxel);
-    let (ws_min, ws_max) = scene.workspace();
-    let rig = RigSettings {
-        size: 64,
-        train_views: 24,
-        ..RigSettings::around(ws_min, ws_max)
-    };
-    let rays: Vec<GpuRay> = rig
-        .train_cameras()
-        .iter()
-        .flat_map(|c| (0..64 * 64).map(move |p| c.pixel_ray(p % 64, p / 64)))
-        .map(|(o, d)| GpuRay::new(o, d))
-        .collect();
-    let march = MarchSettings::for_voxel(voxel);
-    let acc: Vec<AtomicU32> = (0..field.grid.voxel_count())
-        .map(|_| AtomicU32::new(0))
-        .collect();
-    visibility_cpu(&field.density_grid(), &rays, &march, &acc);
-    let raw = acc
-        .into_iter()
-        .map(|a| f32::from_bits(a.into_inner()))
-        .collect();
-    let vis = mask_to_objects(&field, march.shift, 0.5, raw);
-    let (points, ids) = oracle_points(&scene, voxel, 8, 0.05, 1);
-    let levels = cluster_points(&points, &ClusterSettings::default()).unwrap();
-    let tree = build_tree(&points, &levels, &TreeSettings::default());
-    let sweep = SweepScene::build(&field, march.shift, 0.5, &vis, &points, &tree, cell_voxels);
-    Oracle {
-        scene,
-        sweep,
-        tree,
-        ids,
-    }
+    oracle_sweep(&path, cell_voxels).unwrap()
 }
 
 /// The ground-truth object most of a node's points belong to.

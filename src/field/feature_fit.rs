@@ -36,7 +36,7 @@ impl Default for FeatureSettings {
             margin: 1.0,
             weight: 1.0,
             lr: 0.1,
-            start_fraction: 0.3,
+            start_fraction: 0.75,
         }
     }
 }

@@ -107,7 +107,7 @@ pub struct FitSettings {
 impl Default for FitSettings {
     fn default() -> Self {
         Self {
-            iters: 1000,
+            iters: 6000,
             voxel: 0.005,
             rays_per_step: 8192,
             labelled_fraction: 0.0,
