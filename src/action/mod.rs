@@ -16,7 +16,7 @@ pub mod sweep;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-pub use plan::{ActionPlan, ComponentAction, plan_actions, write_plan};
+pub use plan::{ActionPlan, ComponentAction, plan_actions};
 pub use scene::SweepScene;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,6 +1,5 @@
 //! The sweep over all actions and the choice per connected component -> `RUN/actions.json`.
 
-use std::path::Path;
 use std::time::Instant;
 
 use glam::Vec3;
@@ -310,10 +309,4 @@ fn choose(
             }
         })
         .collect()
-}
-
-/// Writes the plan to `path` atomically.
-pub fn write_plan(path: &Path, plan: &ActionPlan) -> std::io::Result<()> {
-    let text = serde_json::to_string_pretty(plan).map_err(std::io::Error::other)?;
-    crate::atomic::write(path, text.as_bytes())
 }

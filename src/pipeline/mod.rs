@@ -30,3 +30,16 @@ pub enum StageError {
     #[error("{}: {message}", path.display())]
     Run { path: PathBuf, message: String },
 }
+
+/// Writes `value` as pretty JSON to `path` atomically.
+pub(crate) fn write_json<T: serde::Serialize>(
+    path: &std::path::Path,
+    value: &T,
+) -> Result<(), StageError> {
+    let fail = |message: String| StageError::Run {
+        path: path.into(),
+        message,
+    };
+    let text = serde_json::to_string_pretty(value).map_err(|e| fail(e.to_string()))?;
+    crate::atomic::write(path, text.as_bytes()).map_err(|e| fail(e.to_string()))
+}

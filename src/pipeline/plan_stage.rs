@@ -6,7 +6,7 @@ use std::path::Path;
 use super::{
     StageError, TreeStageSettings, load_or_extract_points, run_tree_stage, run_visibility_stage,
 };
-use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions, write_plan};
+use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions};
 use crate::data::Dataset;
 use crate::field::io::load_field;
 use crate::field::points::DEFAULT_ALPHA;
@@ -69,10 +69,6 @@ pub fn run_plan_stage(
     );
     let workspace = (data.workspace_min, data.workspace_max);
     let plan = plan_actions(use_gpu.then_some(ctx), &scene, &tree, workspace, settings)?;
-    let path = run.join("actions.json");
-    write_plan(&path, &plan).map_err(|e| StageError::Run {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
+    super::write_json(&run.join("actions.json"), &plan)?;
     Ok((plan, inputs))
 }

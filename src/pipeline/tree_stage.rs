@@ -91,11 +91,6 @@ pub fn write_tree_eval(
     stage: &TreeStage,
 ) -> Result<TreeEval, StageError> {
     let eval = evaluate_tree(data, &stage.points, &stage.levels, &stage.tree)?;
-    let path = run.join("tree_eval.json");
-    let text = serde_json::to_string_pretty(&eval).unwrap_or_default();
-    crate::atomic::write(&path, text.as_bytes()).map_err(|e| StageError::Run {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
+    super::write_json(&run.join("tree_eval.json"), &eval)?;
     Ok(eval)
 }

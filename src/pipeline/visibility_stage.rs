@@ -99,12 +99,7 @@ pub fn run_visibility_stage(
                      before the sample; object voxels only (alpha over one voxel >= surface_alpha), \
                      -1 elsewhere",
     };
-    let path = run.join("visibility.json");
-    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-    crate::atomic::write(&path, text.as_bytes()).map_err(|e| StageError::Run {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
+    super::write_json(&run.join("visibility.json"), &summary)?;
     Ok((field, summary))
 }
 
