@@ -12,6 +12,7 @@ pub mod field;
 pub mod gpu;
 pub mod pipeline;
 pub mod rng;
+pub mod robot;
 pub mod settings;
 pub mod tree;
 pub mod union_find;
