@@ -64,3 +64,110 @@ fn unreachable_poses_fail_with_the_residual() {
     assert!(err.position_m > 0.5, "{err}");
     assert!(err.to_string().contains("no joint configuration"));
 }
+
+mod motion {
+    use glam::{DMat3, DMat4, DQuat, DVec3};
+
+    use super::super::collision::{Obstacles, arm_is_free, capsules};
+    use super::super::default_base;
+    use super::super::ik::{IkSettings, solve};
+    use super::super::panda::*;
+    use super::super::planner::*;
+
+    /// base_from_tcp for a top-down grasp at world point `p`.
+    fn top_down(p: DVec3) -> DMat4 {
+        let world_from_tcp = DMat4::from_rotation_translation(
+            DQuat::from_mat3(&DMat3::from_cols(DVec3::X, -DVec3::Y, -DVec3::Z)),
+            p,
+        );
+        default_base().inverse() * world_from_tcp
+    }
+
+    fn wall() -> Obstacles {
+        let mut points = Vec::new();
+        for iy in -20..=20 {
+            for iz in 0..=40 {
+                points.push(DVec3::new(0.0, iy as f64 * 0.01, iz as f64 * 0.005));
+            }
+        }
+        Obstacles::new(points, 0.02)
+    }
+
+    #[test]
+    fn the_table_and_obstacles_are_seen_by_the_capsules() {
+        let base = default_base();
+        let empty = Obstacles::new([], 0.02);
+        assert!(arm_is_free(&base, &READY, &empty));
+        // TCP 5 cm into the table
+        let q = solve(
+            &top_down(DVec3::new(-0.1, 0.0, -0.05)),
+            &READY,
+            &IkSettings::default(),
+            0,
+        )
+        .unwrap();
+        assert!(
+            !arm_is_free(&base, &q, &empty),
+            "the hand is below the table"
+        );
+        // a point on the forearm
+        let caps = capsules(&base, &READY);
+        let on_arm = 0.5 * (caps[4].a + caps[4].b);
+        assert!(!arm_is_free(&base, &READY, &Obstacles::new([on_arm], 0.02)));
+    }
+
+    #[test]
+    fn rrt_connect_goes_over_a_wall_and_the_timed_path_is_tracked() {
+        let base = default_base();
+        let obstacles = wall();
+        let free = |q: &Joints| arm_is_free(&base, q, &obstacles);
+        let ik = IkSettings::default();
+        let start = solve(&top_down(DVec3::new(-0.15, 0.0, 0.1)), &READY, &ik, 1).unwrap();
+        let goal = solve(&top_down(DVec3::new(0.15, 0.0, 0.1)), &start, &ik, 2).unwrap();
+        assert!(free(&start) && free(&goal));
+        assert!(
+            !edge_is_free(&start, &goal, 0.02, &free),
+            "the straight move must hit the wall"
+        );
+        let path =
+            plan(&start, &goal, &free, &PlanSettings::default()).expect("a path over the wall");
+        assert_eq!((path[0], *path.last().unwrap()), (start, goal));
+        // independent dense check, 4x finer than the planner's
+        for w in path.windows(2) {
+            assert!(
+                edge_is_free(&w[0], &w[1], 0.005, &free),
+                "a planned edge collides"
+            );
+        }
+        let traj = time_parameterise(&path, 0.5, 0.01, 0.0);
+        for p in &traj {
+            for (i, (qd, max)) in p.qd.iter().zip(QD_MAX).enumerate() {
+                assert!(qd.abs() <= 0.5 * max + 1e-9, "joint {i} at {qd} rad/s");
+            }
+        }
+        assert_eq!(traj.last().unwrap().q, goal);
+        let (worst, rms) = track_pd(&traj, 2500.0, 100.0, 0.001);
+        assert!(
+            worst < 0.01 && rms < worst + 1e-12,
+            "PD tracking error {worst} rad (rms {rms})"
+        );
+        assert!(path_length(&path) > 0.0);
+    }
+
+    #[test]
+    fn planning_from_a_colliding_start_is_refused() {
+        let base = default_base();
+        let q = solve(
+            &top_down(DVec3::new(0.0, 0.0, 0.1)),
+            &READY,
+            &IkSettings::default(),
+            3,
+        )
+        .unwrap();
+        let free = |q: &Joints| arm_is_free(&base, q, &wall());
+        assert_eq!(
+            plan(&q, &READY, &free, &PlanSettings::default()),
+            Err(PlanError::StartInCollision)
+        );
+    }
+}
