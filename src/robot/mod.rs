@@ -1,9 +1,10 @@
 //! The robot (paper IV-B): a Franka Panda that grasps the chosen target and applies the
 //! action's displacement. Kinematics (`panda`, `ik`), a capsule collision model (`collision`),
-//! joint-space planning, timing and PD tracking (`planner`) so far; grasps, pick and place
-//! and the simulated world update follow (issue "The robot").
+//! joint-space planning, timing and PD tracking (`planner`) and antipodal grasps (`grasp`)
+//! so far; pick and place and the simulated world update follow (issue "The robot").
 
 pub mod collision;
+pub mod grasp;
 pub mod ik;
 pub mod panda;
 pub mod planner;

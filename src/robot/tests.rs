@@ -171,3 +171,79 @@ mod motion {
         );
     }
 }
+
+mod grasping {
+    use glam::DVec3;
+
+    use super::super::collision::Obstacles;
+    use super::super::default_base;
+    use super::super::grasp::{GraspSettings, grasps};
+
+    /// Surface points (5 mm apart) and outward normals of an axis-aligned cube on the table.
+    fn cube(centre_xy: (f64, f64), size: f64) -> (Vec<DVec3>, Vec<DVec3>) {
+        let n = (size / 0.005).round() as i32;
+        let (mut p, mut nrm) = (Vec::new(), Vec::new());
+        let c = DVec3::new(centre_xy.0, centre_xy.1, size / 2.0);
+        for axis in 0..3 {
+            for side in [-1.0, 1.0] {
+                for i in 0..=n {
+                    for j in 0..=n {
+                        let (u, v) = (i as f64 / n as f64 - 0.5, j as f64 / n as f64 - 0.5);
+                        let mut q = [u * size, v * size, 0.0];
+                        q.rotate_right(axis);
+                        let mut o = [0.0, 0.0, side * size / 2.0];
+                        o.rotate_right(axis);
+                        let mut normal = [0.0, 0.0, side];
+                        normal.rotate_right(axis);
+                        p.push(c + DVec3::from(q) + DVec3::from(o));
+                        nrm.push(DVec3::from(normal));
+                    }
+                }
+            }
+        }
+        (p, nrm)
+    }
+
+    #[test]
+    fn a_small_box_is_grasped_from_above_across_two_faces() {
+        let (points, normals) = cube((0.05, 0.0), 0.05);
+        let others = Obstacles::new([], 0.02);
+        let found = grasps(
+            &points,
+            &normals,
+            &others,
+            &default_base(),
+            &GraspSettings::default(),
+        );
+        let best = found.first().expect("a grasp");
+        assert!((best.width - 0.06).abs() < 0.006, "width {}", best.width);
+        assert!(
+            best.approach().dot(-DVec3::Z) > 0.99,
+            "approach {}",
+            best.approach()
+        );
+        let closing = best.world_from_tcp.y_axis.truncate();
+        assert!(
+            closing.z.abs() < 0.05,
+            "closing axis {closing} is horizontal"
+        );
+        assert!((best.position() - DVec3::new(0.05, 0.0, 0.025)).length() < 0.03);
+        assert!(found.len() > 1, "fallbacks are kept");
+    }
+
+    #[test]
+    fn a_box_wider_than_the_gripper_has_no_grasp() {
+        let (points, normals) = cube((0.05, 0.0), 0.12);
+        let others = Obstacles::new([], 0.02);
+        assert!(
+            grasps(
+                &points,
+                &normals,
+                &others,
+                &default_base(),
+                &GraspSettings::default()
+            )
+            .is_empty()
+        );
+    }
+}

@@ -1,0 +1,148 @@
+//! Grasps in place of AnyGrasp: antipodal pairs of the target's surface points (normals
+//! roughly opposite and along the line between them, closer than the gripper's opening), a
+//! hand approach perpendicular to the closing axis and as close to straight down as it allows,
+//! scored by antipodality, approach, closeness to the target's centroid (deep on the object,
+//! not on an edge) and clearance from the points of other objects, then checked for
+//! reachability. The best comes first; the rest are fallbacks.
+
+use glam::{DMat3, DMat4, DQuat, DVec3};
+
+use super::collision::{Obstacles, arm_is_free, capsules};
+use super::ik::{IkSettings, solve};
+use super::panda::{GRIPPER_MAX, Joints, READY};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspSettings {
+    /// Largest object width between the contacts (the opening minus a margin), metres.
+    pub max_width: f64,
+    pub min_width: f64,
+    /// Both normals within acos(this) of the closing axis.
+    pub min_antipodality: f64,
+    /// Candidates kept for scoring (the best by antipodality and approach).
+    pub max_candidates: usize,
+    /// Points of the target sampled as first contacts.
+    pub max_first_contacts: usize,
+}
+
+impl Default for GraspSettings {
+    fn default() -> Self {
+        Self {
+            max_width: GRIPPER_MAX - 0.01,
+            min_width: 0.005,
+            min_antipodality: 0.8,
+            max_candidates: 60,
+            max_first_contacts: 400,
+        }
+    }
+}
+
+/// A grasp: the TCP pose (world frame; hand z = approach, y = closing axis), the opening, its
+/// score and the joints that reach it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasp {
+    pub world_from_tcp: DMat4,
+    pub width: f64,
+    pub score: f64,
+    pub q: Joints,
+}
+
+impl Grasp {
+    pub fn position(&self) -> DVec3 {
+        self.world_from_tcp.w_axis.truncate()
+    }
+    pub fn orientation(&self) -> DQuat {
+        DQuat::from_mat3(&DMat3::from_mat4(self.world_from_tcp))
+    }
+    pub fn approach(&self) -> DVec3 {
+        self.world_from_tcp.z_axis.truncate()
+    }
+}
+
+/// Ranked reachable grasps of the target (`points`, `normals`, world frame); `others` are
+/// the points of everything else (clearance and collision).
+pub fn grasps(
+    points: &[DVec3],
+    normals: &[DVec3],
+    others: &Obstacles,
+    world_from_base: &DMat4,
+    s: &GraspSettings,
+) -> Vec<Grasp> {
+    let stride = (points.len() / s.max_first_contacts.max(1)).max(1);
+    let centroid = points.iter().copied().sum::<DVec3>() / points.len().max(1) as f64;
+    let mut candidates: Vec<(f64, DMat4, f64)> = Vec::new();
+    for i in (0..points.len()).step_by(stride) {
+        let (p, n) = (points[i], normals[i]);
+        for j in 0..points.len() {
+            let axis = points[j] - p;
+            let width = axis.length();
+            if !(s.min_width..=s.max_width).contains(&width) {
+                continue;
+            }
+            let u = axis / width;
+            // outward normals: at p it points away from q, at q away from p
+            let antipodal = (-u.dot(n)).min(u.dot(normals[j]));
+            if antipodal < s.min_antipodality {
+                continue;
+            }
+            let centre = 0.5 * (p + points[j]);
+            let down = -DVec3::Z - u * (-DVec3::Z).dot(u);
+            if down.length() < 0.3 {
+                continue; // the closing axis is nearly vertical: no approach from above
+            }
+            let approach = down.normalize();
+            let x = u.cross(approach);
+            let pose = DMat4::from_cols(
+                x.extend(0.0),
+                u.extend(0.0),
+                approach.extend(0.0),
+                centre.extend(1.0),
+            );
+            // fingers deep on the object, not on an edge: near its centroid
+            let centred = 1.0 - ((centre - centroid).length() / 0.05).min(1.0);
+            let score = antipodal + 0.5 * approach.dot(-DVec3::Z) + 0.5 * centred;
+            candidates.push((score, pose, width));
+        }
+    }
+    candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+    candidates.truncate(s.max_candidates);
+    let ik = IkSettings::default();
+    let base_from_world = world_from_base.inverse();
+    let mut out: Vec<Grasp> = candidates
+        .into_iter()
+        .enumerate()
+        .filter_map(|(k, (score, pose, width))| {
+            let q = solve(&(base_from_world * pose), &READY, &ik, k as u64).ok()?;
+            // the hand at the grasp must clear the other objects and the table
+            if !arm_is_free(world_from_base, &q, others) {
+                return None;
+            }
+            let clearance = clearance(world_from_base, &q, others);
+            Some(Grasp {
+                world_from_tcp: pose,
+                width: (width + 0.01).min(GRIPPER_MAX),
+                score: score + 0.2 * (clearance / 0.05).min(1.0),
+                q,
+            })
+        })
+        .collect();
+    out.sort_by(|a, b| b.score.total_cmp(&a.score));
+    out
+}
+
+/// The smallest radius margin (up to 5 cm) by which the hand's capsules clear `others`.
+fn clearance(world_from_base: &DMat4, q: &Joints, others: &Obstacles) -> f64 {
+    let caps = capsules(world_from_base, q);
+    let hand = &caps[caps.len() - 2..];
+    (0..=10)
+        .map(|k| k as f64 * 0.005)
+        .take_while(|&m| {
+            hand.iter().all(|c| {
+                !others.hits(&super::collision::Capsule {
+                    radius: c.radius + m,
+                    ..*c
+                })
+            })
+        })
+        .last()
+        .unwrap_or(0.0)
+}
