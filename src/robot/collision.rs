@@ -98,6 +98,23 @@ impl Obstacles {
         self.cells.is_empty()
     }
 
+    /// Whether an obstacle point lies within `r` of `p` (the table does not count).
+    pub fn near(&self, p: DVec3, r: f64) -> bool {
+        let (lo, hi) = (
+            ((p - r) / self.cell).floor().as_ivec3(),
+            ((p + r) / self.cell).floor().as_ivec3(),
+        );
+        (lo.z..=hi.z).any(|z| {
+            (lo.y..=hi.y).any(|y| {
+                (lo.x..=hi.x).any(|x| {
+                    self.cells
+                        .get(&IVec3::new(x, y, z))
+                        .is_some_and(|ps| ps.iter().any(|q| q.distance(p) < r))
+                })
+            })
+        })
+    }
+
     /// Whether the capsule touches an obstacle point or reaches below the table.
     pub fn hits(&self, c: &Capsule) -> bool {
         if c.a.z.min(c.b.z) - c.radius < self.table_z {

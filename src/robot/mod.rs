@@ -7,6 +7,7 @@ pub mod collision;
 pub mod grasp;
 pub mod ik;
 pub mod panda;
+pub mod pick_place;
 pub mod planner;
 
 use glam::{DMat4, DVec3};

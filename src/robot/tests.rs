@@ -180,7 +180,7 @@ mod grasping {
     use super::super::grasp::{GraspSettings, grasps};
 
     /// Surface points (5 mm apart) and outward normals of an axis-aligned cube on the table.
-    fn cube(centre_xy: (f64, f64), size: f64) -> (Vec<DVec3>, Vec<DVec3>) {
+    pub(super) fn cube(centre_xy: (f64, f64), size: f64) -> (Vec<DVec3>, Vec<DVec3>) {
         let n = (size / 0.005).round() as i32;
         let (mut p, mut nrm) = (Vec::new(), Vec::new());
         let c = DVec3::new(centre_xy.0, centre_xy.1, size / 2.0);
@@ -245,5 +245,43 @@ mod grasping {
             )
             .is_empty()
         );
+    }
+}
+
+mod pick_and_place_tests {
+    use glam::DVec3;
+
+    use super::super::collision::{Obstacles, arm_is_free};
+    use super::super::default_base;
+    use super::super::pick_place::{PickPlaceSettings, pick_and_place};
+    use super::grasping::cube;
+
+    #[test]
+    fn a_box_is_picked_moved_15_cm_and_placed() {
+        let (points, normals) = cube((0.05, 0.0), 0.05);
+        let (other, _) = cube((0.05, -0.15), 0.05);
+        let others = Obstacles::new(other.iter().copied(), 0.02);
+        let d = DVec3::new(0.0, 0.15, 0.0);
+        let s = PickPlaceSettings::default();
+        let done = pick_and_place(&points, &normals, &others, d, &default_base(), &s)
+            .expect("a pick and place");
+        let t = &done.trajectory;
+        assert!(t.len() > 100 && t.windows(2).all(|w| w[1].point.t > w[0].point.t));
+        // every commanded configuration clears the other box (an independent check per sample)
+        assert!(
+            t.iter()
+                .all(|p| arm_is_free(&default_base(), &p.point.q, &others))
+        );
+        let closed = t.iter().filter(|p| p.gripper_m < 0.07).count();
+        assert!(
+            closed > 0 && closed < t.len(),
+            "the gripper closes and opens again"
+        );
+        assert!(
+            done.tracking_error_max_rad < 0.01,
+            "{}",
+            done.tracking_error_max_rad
+        );
+        assert!(done.path_length_rad > 0.0);
     }
 }

@@ -1,0 +1,220 @@
+//! Pick and place (paper IV-B): approach, grasp, lift, apply the action's displacement,
+//! descend, release, retreat, back to the ready pose. Free-space moves are planned with
+//! RRT-Connect; the short moves along the approach and up and down are straight joint-space
+//! edges, checked like every planned edge. While carrying, the object's points (translated
+//! with the TCP; the hand's orientation changes little along these moves) must stay clear of
+//! the other objects and above the table.
+
+use std::time::Instant;
+
+use glam::{DMat4, DVec3};
+
+use super::collision::{Obstacles, arm_is_free};
+use super::grasp::{Grasp, GraspSettings, grasps};
+use super::ik::{IkSettings, solve};
+use super::panda::{GRIPPER_MAX, Joints, READY, tcp};
+use super::planner::{
+    PlanSettings, TrajectoryPoint, edge_is_free, path_length, plan, time_parameterise, track_pd,
+};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PickPlaceSettings {
+    pub lift_m: f64,
+    /// Pre-grasp and retreat distance along the approach, metres.
+    pub approach_m: f64,
+    /// Fraction of the joint velocity limits used.
+    pub speed: f64,
+    pub dt: f64,
+    /// Carried points closer than this to another object's point collide, metres.
+    pub carry_clearance_m: f64,
+    /// PD gains of the simulated joint controller (unit inertia).
+    pub kp: f64,
+    pub kd: f64,
+    pub plan: PlanSettings,
+    pub grasp: GraspSettings,
+}
+
+impl Default for PickPlaceSettings {
+    fn default() -> Self {
+        Self {
+            lift_m: 0.2,
+            approach_m: 0.1,
+            speed: 0.5,
+            dt: 0.01,
+            carry_clearance_m: 0.005,
+            kp: 2500.0,
+            kd: 100.0,
+            plan: PlanSettings::default(),
+            grasp: GraspSettings::default(),
+        }
+    }
+}
+
+/// One sample of the executed trajectory with the gripper's opening.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub point: TrajectoryPoint,
+    pub gripper_m: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct PickPlace {
+    pub grasp: Grasp,
+    /// How many grasps were tried before this one worked.
+    pub grasps_tried: usize,
+    pub trajectory: Vec<Sample>,
+    pub planning_seconds: f64,
+    pub path_length_rad: f64,
+    pub tracking_error_max_rad: f64,
+    pub tracking_error_rms_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PickPlaceError {
+    #[error("no antipodal grasp of the target within the gripper's opening is reachable")]
+    NoGrasp,
+    #[error("{tried} grasps tried; the last failed: {last}")]
+    AllFailed { tried: usize, last: String },
+}
+
+/// Plans the whole pick and place of the target (`points`, `normals`) by `displacement`,
+/// among `others` (the points of everything else), with the robot base at `world_from_base`.
+pub fn pick_and_place(
+    points: &[DVec3],
+    normals: &[DVec3],
+    others: &Obstacles,
+    displacement: DVec3,
+    world_from_base: &DMat4,
+    s: &PickPlaceSettings,
+) -> Result<PickPlace, PickPlaceError> {
+    let start = Instant::now();
+    let candidates = grasps(points, normals, others, world_from_base, &s.grasp);
+    if candidates.is_empty() {
+        return Err(PickPlaceError::NoGrasp);
+    }
+    let mut last = String::new();
+    for (k, grasp) in candidates.iter().enumerate().take(8) {
+        match attempt(points, others, displacement, world_from_base, grasp, s) {
+            Ok((trajectory, length)) => {
+                let reference: Vec<TrajectoryPoint> = trajectory.iter().map(|t| t.point).collect();
+                let (worst, rms) = track_pd(&reference, s.kp, s.kd, 0.001);
+                return Ok(PickPlace {
+                    grasp: grasp.clone(),
+                    grasps_tried: k + 1,
+                    trajectory,
+                    planning_seconds: start.elapsed().as_secs_f64(),
+                    path_length_rad: length,
+                    tracking_error_max_rad: worst,
+                    tracking_error_rms_rad: rms,
+                });
+            }
+            Err(e) => last = e,
+        }
+    }
+    Err(PickPlaceError::AllFailed {
+        tried: candidates.len().min(8),
+        last,
+    })
+}
+
+/// TCP pose `world_from_tcp` translated by `offset`, as joints (seeded by `seed`).
+fn joints_at(
+    world_from_base: &DMat4,
+    pose: &DMat4,
+    offset: DVec3,
+    seed: &Joints,
+    what: &str,
+) -> Result<Joints, String> {
+    let target = world_from_base.inverse() * DMat4::from_translation(offset) * *pose;
+    solve(&target, seed, &IkSettings::default(), 0).map_err(|e| format!("{what}: {e}"))
+}
+
+fn attempt(
+    points: &[DVec3],
+    others: &Obstacles,
+    d: DVec3,
+    base: &DMat4,
+    grasp: &Grasp,
+    s: &PickPlaceSettings,
+) -> Result<(Vec<Sample>, f64), String> {
+    let pose = &grasp.world_from_tcp;
+    let back = -grasp.approach() * s.approach_m;
+    let up = DVec3::Z * s.lift_m;
+    let q_grasp = grasp.q;
+    let q_pre = joints_at(base, pose, back, &q_grasp, "pre-grasp")?;
+    let q_lift = joints_at(base, pose, up, &q_grasp, "lift")?;
+    let q_moved = joints_at(base, pose, up + d, &q_lift, "carry")?;
+    let q_place = joints_at(base, pose, d, &q_moved, "place")?;
+    let q_retreat = joints_at(base, pose, d + back, &q_place, "retreat")?;
+
+    let target = Obstacles::new(points.iter().copied(), 0.02);
+    let moved_target = Obstacles::new(points.iter().map(|&p| p + d), 0.02);
+    let tcp_of = |q: &Joints| base.transform_point3(tcp(q).w_axis.truncate());
+    let grasp_tcp = tcp_of(&q_grasp);
+    let step = (points.len() / 200).max(1);
+    let carried: Vec<DVec3> = points.iter().step_by(step).copied().collect();
+    let carry_free = |q: &Joints| {
+        let offset = tcp_of(q) - grasp_tcp;
+        arm_is_free(base, q, others)
+            && carried.iter().all(|&p| {
+                let c = p + offset;
+                c.z > others.table_z - s.carry_clearance_m && !others.near(c, s.carry_clearance_m)
+            })
+    };
+    let free_all = |q: &Joints| arm_is_free(base, q, others) && arm_is_free(base, q, &target);
+    let free_after =
+        |q: &Joints| arm_is_free(base, q, others) && arm_is_free(base, q, &moved_target);
+    let free_hand = |q: &Joints| arm_is_free(base, q, others);
+    let straight = |a: &Joints, b: &Joints, free: &dyn Fn(&Joints) -> bool, what: &str| {
+        if edge_is_free(a, b, s.plan.resolution, free) {
+            Ok(vec![*a, *b])
+        } else {
+            Err(format!("the straight {what} move collides"))
+        }
+    };
+    let planned = |a: &Joints, b: &Joints, free: &dyn Fn(&Joints) -> bool, what: &str| {
+        plan(a, b, free, &s.plan).map_err(|e| format!("{what}: {e}"))
+    };
+    let segments: Vec<(Vec<Joints>, f64)> = vec![
+        (
+            planned(&READY, &q_pre, &free_all, "to the pre-grasp")?,
+            GRIPPER_MAX,
+        ),
+        (
+            straight(&q_pre, &q_grasp, &free_hand, "approach")?,
+            GRIPPER_MAX,
+        ),
+        (
+            straight(&q_grasp, &q_lift, &carry_free, "lift")?,
+            grasp.width - 0.01,
+        ),
+        (
+            planned(&q_lift, &q_moved, &carry_free, "carrying")?,
+            grasp.width - 0.01,
+        ),
+        (
+            straight(&q_moved, &q_place, &carry_free, "descent")?,
+            grasp.width - 0.01,
+        ),
+        (
+            straight(&q_place, &q_retreat, &free_hand, "retreat")?,
+            GRIPPER_MAX,
+        ),
+        (
+            planned(&q_retreat, &READY, &free_after, "back to ready")?,
+            GRIPPER_MAX,
+        ),
+    ];
+    let mut out: Vec<Sample> = Vec::new();
+    let mut length = 0.0;
+    for (path, gripper_m) in segments {
+        length += path_length(&path);
+        let t0 = out.last().map_or(0.0, |p| p.point.t + s.dt);
+        out.extend(
+            time_parameterise(&path, s.speed, s.dt, t0)
+                .into_iter()
+                .map(|point| Sample { point, gripper_m }),
+        );
+    }
+    Ok((out, length))
+}
