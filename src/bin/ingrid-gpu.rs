@@ -159,6 +159,23 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// Execute the best feasible action of RUN/actions.json with the simulated Franka Panda:
+    /// grasp, plan and track the pick and place, write RUN/execution.json and
+    /// RUN/trajectory.csv; with --scene, move the grasped object (and what rests on it) in the
+    /// simulated world and render the after-dataset into --out. Falls back to the next-best
+    /// action when one has no reachable grasp or plan.
+    Execute {
+        #[arg(long)]
+        run: PathBuf,
+        /// The scene the run was captured from (simulation); without it, only plan.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Where to render the after-dataset (with --scene).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Validate a dataset folder and summarise it.
     CheckData {
         dir: PathBuf,
@@ -385,6 +402,62 @@ fn run(cli: Cli) -> Result<()> {
             }
             print_plan(&plan);
             println!("-> {}", run.join("actions.json").display());
+            Ok(())
+        }
+        Command::Execute {
+            run,
+            scene,
+            out,
+            seed,
+        } => {
+            if out.is_some() && scene.is_none() {
+                bail!("--out needs --scene: without a simulated world there is nothing to render");
+            }
+            if let Some(out) = out.as_ref().filter(|o| o.exists()) {
+                bail!(
+                    "{}: already exists; choose a new folder for the after-dataset",
+                    out.display()
+                );
+            }
+            let settings = ingrid::robot::pick_place::PickPlaceSettings::default();
+            let e = ingrid::pipeline::run_execute_stage(
+                &run,
+                scene.as_deref(),
+                out.as_deref(),
+                seed,
+                &settings,
+            )?;
+            let j = &e.json;
+            if !e.success {
+                bail!(
+                    "execution failed: {} (see {})",
+                    j["failure"].as_str().unwrap_or("unknown"),
+                    run.join("execution.json").display()
+                );
+            }
+            println!(
+                "moved node #{} by {:.0} cm at {:.0} deg: grasp at {} (width {:.3} m), {:.1} s of motion planned in {:.2} s, PD tracking error max {:.4} rad{}{} -> {}",
+                j["node"],
+                100.0 * j["distance_m"].as_f64().unwrap_or(0.0),
+                j["direction_deg"].as_f64().unwrap_or(0.0),
+                j["grasp"]["position"],
+                j["grasp"]["width"].as_f64().unwrap_or(0.0),
+                j["duration_s"].as_f64().unwrap_or(0.0),
+                j["planning_seconds"].as_f64().unwrap_or(0.0),
+                j["tracking_error_max_rad"].as_f64().unwrap_or(0.0),
+                if j["fallbacks"].as_array().is_some_and(|f| !f.is_empty()) {
+                    format!(
+                        ", after {} fallbacks",
+                        j["fallbacks"].as_array().map_or(0, |f| f.len())
+                    )
+                } else {
+                    String::new()
+                },
+                j.get("moved_object_ids")
+                    .map(|m| format!(", moved objects {m}"))
+                    .unwrap_or_default(),
+                run.join("execution.json").display()
+            );
             Ok(())
         }
         Command::CheckData { dir, json } => {

@@ -1,10 +1,12 @@
 //! Stages run from and to a run folder (docs/run-folder.md): each reads the artifacts of the
 //! stages before it and writes its own, so every CLI step can resume from files.
 
+mod execute_stage;
 mod plan_stage;
 mod tree_stage;
 mod visibility_stage;
 
+pub use execute_stage::{Execution, MAX_ACTIONS_TRIED, run_execute_stage};
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,

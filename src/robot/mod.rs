@@ -9,6 +9,7 @@ pub mod ik;
 pub mod panda;
 pub mod pick_place;
 pub mod planner;
+pub mod world_update;
 
 use glam::{DMat4, DVec3};
 

@@ -153,14 +153,28 @@ fn attempt(
     let grasp_tcp = tcp_of(&q_grasp);
     let step = (points.len() / 200).max(1);
     let carried: Vec<DVec3> = points.iter().step_by(step).copied().collect();
-    let carry_free = |q: &Joints| {
+    // points touching something where they are picked up or put down are exempt on the way
+    // up (lift) and down (descent): they leave or make that contact
+    let touching_at = |shift: DVec3| -> Vec<bool> {
+        carried
+            .iter()
+            .map(|&p| others.near(p + shift, s.carry_clearance_m))
+            .collect()
+    };
+    let (at_pick, at_place) = (touching_at(DVec3::ZERO), touching_at(d));
+    let none = vec![false; carried.len()];
+    let carry_free_except = |exempt: &[bool], q: &Joints| {
         let offset = tcp_of(q) - grasp_tcp;
         arm_is_free(base, q, others)
-            && carried.iter().all(|&p| {
+            && carried.iter().zip(exempt).all(|(&p, &skip)| {
                 let c = p + offset;
-                c.z > others.table_z - s.carry_clearance_m && !others.near(c, s.carry_clearance_m)
+                skip || (c.z > others.table_z - s.carry_clearance_m
+                    && !others.near(c, s.carry_clearance_m))
             })
     };
+    let lift_free = |q: &Joints| carry_free_except(&at_pick, q);
+    let carry_free = |q: &Joints| carry_free_except(&none, q);
+    let descent_free = |q: &Joints| carry_free_except(&at_place, q);
     let free_all = |q: &Joints| arm_is_free(base, q, others) && arm_is_free(base, q, &target);
     let free_after =
         |q: &Joints| arm_is_free(base, q, others) && arm_is_free(base, q, &moved_target);
@@ -185,7 +199,7 @@ fn attempt(
             GRIPPER_MAX,
         ),
         (
-            straight(&q_grasp, &q_lift, &carry_free, "lift")?,
+            straight(&q_grasp, &q_lift, &lift_free, "lift")?,
             grasp.width - 0.01,
         ),
         (
@@ -193,7 +207,7 @@ fn attempt(
             grasp.width - 0.01,
         ),
         (
-            straight(&q_moved, &q_place, &carry_free, "descent")?,
+            straight(&q_moved, &q_place, &descent_free, "descent")?,
             grasp.width - 0.01,
         ),
         (

@@ -285,3 +285,46 @@ mod pick_and_place_tests {
         assert!(done.path_length_rad > 0.0);
     }
 }
+
+mod world {
+    use std::path::Path;
+
+    use glam::Vec3;
+
+    use super::super::world_update::{apply_displacement, moved_objects};
+    use crate::world::Scene;
+
+    fn stacked_cups() -> Scene {
+        Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/stacked_cups.json"))
+            .unwrap()
+    }
+
+    #[test]
+    fn moving_the_top_cup_moves_only_the_top_cup() {
+        let mut scene = stacked_cups();
+        let names = |s: &Scene, ids: &[usize]| {
+            ids.iter()
+                .map(|&i| s.objects[i].spec.name.clone())
+                .collect::<Vec<_>>()
+        };
+        // a grasp on the upper cup's rim
+        let top = moved_objects(&scene, Vec3::new(0.045, 0.0, 0.112), 0.03).unwrap();
+        assert_eq!(names(&scene, &top), ["upper_cup"]);
+        // a grasp low on the lower cup carries the upper one resting in it
+        let both = moved_objects(&scene, Vec3::new(0.04, 0.0, 0.01), 0.03).unwrap();
+        assert_eq!(names(&scene, &both), ["lower_cup", "upper_cup"]);
+        let before: Vec<Vec3> = scene.objects.iter().map(|o| o.bbox_min).collect();
+        apply_displacement(&mut scene, &top, Vec3::new(0.2, 0.0, 0.0));
+        for (i, o) in scene.objects.iter().enumerate() {
+            let expected = if top.contains(&i) {
+                before[i] + Vec3::new(0.2, 0.0, 0.0)
+            } else {
+                before[i]
+            };
+            assert!((o.bbox_min - expected).length() < 1e-6, "{}", o.spec.name);
+        }
+        // a grasp in empty space: the scene disagrees with the run
+        let err = moved_objects(&scene, Vec3::new(-0.2, -0.25, 0.05), 0.03).unwrap_err();
+        assert!(err.contains("disagrees"), "{err}");
+    }
+}

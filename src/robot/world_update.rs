@@ -1,0 +1,73 @@
+//! The simulated world after a pick and place: the ground-truth object between the fingers
+//! moves rigidly by the displacement, and so does everything resting on it (transitively);
+//! nothing else moves.
+
+use glam::{Mat4, Vec3};
+
+use crate::world::Scene;
+use crate::world::scene::surface_samples;
+
+/// Indices of the objects that move when the hand closes at `grasp_centre` (world): the
+/// object whose surface comes nearest (within `max_distance_m`, else the scene disagrees with
+/// the run) and those resting on it.
+pub fn moved_objects(
+    scene: &Scene,
+    grasp_centre: Vec3,
+    max_distance_m: f32,
+) -> Result<Vec<usize>, String> {
+    let nearest = scene
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let d = surface_samples(&o.mesh, 0.005)
+                .iter()
+                .map(|p| p.distance(grasp_centre))
+                .fold(f32::INFINITY, f32::min);
+            (i, d)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    let Some((grasped, d)) = nearest.filter(|n| n.1 <= max_distance_m) else {
+        return Err(format!(
+            "no object of the scene lies within {:.0} mm of the grasp at {grasp_centre} (nearest: {}): the scene file disagrees with the run",
+            1000.0 * max_distance_m,
+            nearest.map_or("none".to_string(), |n| format!("{:.0} mm", 1000.0 * n.1))
+        ));
+    };
+    let _ = d;
+    let touching = scene.touching_pairs();
+    let mut moved = vec![grasped];
+    let mut i = 0;
+    while i < moved.len() {
+        let base = moved[i];
+        for &(a, b) in &touching {
+            let other = if a == base {
+                b
+            } else if b == base {
+                a
+            } else {
+                continue;
+            };
+            let rests = scene.objects[other].bbox_min.z > scene.objects[base].bbox_min.z + 0.005;
+            if rests && !moved.contains(&other) {
+                moved.push(other);
+            }
+        }
+        i += 1;
+    }
+    Ok(moved)
+}
+
+/// Moves `objects` of `scene` by `d` (meshes, boxes, poses).
+pub fn apply_displacement(scene: &mut Scene, objects: &[usize], d: Vec3) {
+    for &i in objects {
+        let o = &mut scene.objects[i];
+        o.mesh.positions.iter_mut().for_each(|p| *p += d);
+        o.bbox_min += d;
+        o.bbox_max += d;
+        o.world_from_object = Mat4::from_translation(d) * o.world_from_object;
+        for (k, v) in o.spec.position.iter_mut().enumerate() {
+            *v += d[k];
+        }
+    }
+}
