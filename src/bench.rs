@@ -504,3 +504,94 @@ pub fn sweep(ctx: &GpuContext, scene: &Path, repeats: usize) -> Result<Vec<Bench
     }
     Ok(rows)
 }
+
+/// Panda IK solves/s on random reachable poses, and RRT-Connect planning time per query past
+/// a 20 cm wall (`repeats` queries), both on the CPU.
+pub fn robot(repeats: usize) -> Vec<BenchRow> {
+    use crate::robot::collision::{Obstacles, arm_is_free};
+    use crate::robot::default_base;
+    use crate::robot::ik::{IkSettings, solve};
+    use crate::robot::panda::{Joints, Q_MAX, Q_MIN, READY, tcp};
+    use crate::robot::planner::{PlanSettings, plan};
+    use glam::{DMat3, DMat4, DQuat, DVec3};
+    let mut rng = Rng::new(5);
+    let targets: Vec<DMat4> = (0..200)
+        .map(|_| {
+            let q: Joints =
+                std::array::from_fn(|i| Q_MIN[i] + (Q_MAX[i] - Q_MIN[i]) * rng.f32() as f64);
+            tcp(&q)
+        })
+        .collect();
+    let start = Instant::now();
+    let solved = targets
+        .iter()
+        .enumerate()
+        .filter(|(k, t)| solve(t, &READY, &IkSettings::default(), *k as u64).is_ok())
+        .count();
+    let ik = BenchRow::new(
+        &format!(
+            "Panda IK (damped least squares, up to 12 seeds), {solved} of 200 random reachable poses solved"
+        ),
+        "CPU, 1 thread",
+        200,
+        "solves",
+        vec![start.elapsed().as_secs_f64()],
+    );
+    let base = default_base();
+    let wall: Vec<DVec3> = (-20..=20)
+        .flat_map(|y| (0..=40).map(move |z| DVec3::new(0.0, y as f64 * 0.01, z as f64 * 0.005)))
+        .collect();
+    let obstacles = Obstacles::new(wall, 0.02);
+    let down = |p: DVec3| {
+        base.inverse()
+            * DMat4::from_rotation_translation(
+                DQuat::from_mat3(&DMat3::from_cols(DVec3::X, -DVec3::Y, -DVec3::Z)),
+                p,
+            )
+    };
+    let a = solve(
+        &down(DVec3::new(-0.15, 0.0, 0.1)),
+        &READY,
+        &IkSettings::default(),
+        1,
+    )
+    .ok();
+    let b = a.and_then(|a| {
+        solve(
+            &down(DVec3::new(0.15, 0.0, 0.1)),
+            &a,
+            &IkSettings::default(),
+            2,
+        )
+        .ok()
+    });
+    let mut times = Vec::new();
+    if let (Some(a), Some(b)) = (a, b) {
+        let free = |q: &Joints| arm_is_free(&base, q, &obstacles);
+        for k in 0..repeats.max(1) {
+            let t = Instant::now();
+            let _ = plan(
+                &a,
+                &b,
+                &free,
+                &PlanSettings {
+                    seed: k as u64,
+                    ..Default::default()
+                },
+            );
+            times.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let rrt = BenchRow::new(
+        "RRT-Connect + shortcuts past a 20 cm wall (1,681 obstacle points, capsule checks every 0.02 rad)",
+        "CPU, 1 thread",
+        1,
+        "queries",
+        if times.is_empty() {
+            vec![f64::NAN]
+        } else {
+            times
+        },
+    );
+    vec![ik, rrt]
+}

@@ -203,6 +203,22 @@ fn a_tiny_fit_learns_the_mug() {
         common::text(&out)
     );
     assert_eq!(chosen["displacement"][2].as_f64(), Some(0.0));
+    // `execute` without a scene only plans: execution.json either way, the trajectory on success
+    let out = common::ingrid(&["execute", "--run", trained.to_str().unwrap()]);
+    let execution: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("execution.json")).unwrap()).unwrap();
+    let success = execution["success"].as_bool().unwrap();
+    assert_eq!(out.status.success(), success, "{}", common::text(&out));
+    if success {
+        let csv = std::fs::read_to_string(trained.join("trajectory.csv")).unwrap();
+        assert!(csv.starts_with("t,q1,") && csv.lines().count() > 10);
+        assert_eq!(
+            execution["grasp"]["orientation"].as_array().unwrap().len(),
+            4
+        );
+    } else {
+        assert!(execution["failure"].is_string());
+    }
     // a tree with no nodes: an explicit empty result, not a crash
     let empty = tmp.path().join("empty_tree");
     std::fs::create_dir_all(&empty).unwrap();
