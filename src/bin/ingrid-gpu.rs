@@ -175,6 +175,12 @@ enum Command {
         out: Option<PathBuf>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Lift height before the move and descent after it, metres.
+        #[arg(long, default_value_t = 0.2)]
+        lift_m: f64,
+        /// Fraction of the joint velocity limits the trajectory uses.
+        #[arg(long, default_value_t = 0.5)]
+        speed: f64,
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
@@ -409,7 +415,14 @@ fn run(cli: Cli) -> Result<()> {
             scene,
             out,
             seed,
+            lift_m,
+            speed,
         } => {
+            if !((0.0..=0.5).contains(&lift_m) && lift_m > 0.0 && speed > 0.0 && speed <= 1.0) {
+                bail!(
+                    "--lift-m must lie in (0, 0.5] m and --speed in (0, 1], got {lift_m} and {speed}"
+                );
+            }
             if out.is_some() && scene.is_none() {
                 bail!("--out needs --scene: without a simulated world there is nothing to render");
             }
@@ -419,7 +432,11 @@ fn run(cli: Cli) -> Result<()> {
                     out.display()
                 );
             }
-            let settings = ingrid::robot::pick_place::PickPlaceSettings::default();
+            let settings = ingrid::robot::pick_place::PickPlaceSettings {
+                lift_m,
+                speed,
+                ..Default::default()
+            };
             let e = ingrid::pipeline::run_execute_stage(
                 &run,
                 scene.as_deref(),

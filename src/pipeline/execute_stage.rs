@@ -12,7 +12,7 @@ use super::{StageError, load_or_extract_points};
 use crate::field::points::SurfacePoints;
 use crate::robot::collision::Obstacles;
 use crate::robot::default_base;
-use crate::robot::pick_place::{PickPlace, PickPlaceSettings, pick_and_place};
+use crate::robot::pick_place::{PickPlace, PickPlaceError, PickPlaceSettings, pick_and_place};
 use crate::robot::world_update::{apply_displacement, moved_objects};
 use crate::tree::{Tree, read_tree};
 use crate::world::Scene;
@@ -139,7 +139,15 @@ pub fn run_execute_stage(
     let base = default_base();
     let mut tried = Vec::new();
     let mut done: Option<(Candidate, PickPlace)> = None;
-    for c in candidates(&plan).into_iter().take(MAX_ACTIONS_TRIED) {
+    // a target without a reachable grasp has none for any displacement: skip its other actions
+    let mut ungraspable = std::collections::HashSet::new();
+    for c in candidates(&plan) {
+        if ungraspable.contains(&c.node) {
+            continue;
+        }
+        if tried.len() >= MAX_ACTIONS_TRIED {
+            break;
+        }
         if c.node >= tree.nodes.len() {
             return Err(StageError::Run {
                 path: actions_path,
@@ -154,7 +162,12 @@ pub fn run_execute_stage(
                 done = Some((c, p));
                 break;
             }
-            Err(e) => tried.push(json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": e.to_string()})),
+            Err(e) => {
+                if e == PickPlaceError::NoGrasp {
+                    ungraspable.insert(c.node);
+                }
+                tried.push(json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": e.to_string()}))
+            }
         }
     }
     let mut json = json!({
