@@ -69,14 +69,15 @@ fn candidates(plan: &Value) -> Vec<Candidate> {
     firsts.into_iter().chain(rest).collect()
 }
 
-/// The target's points and normals, and the obstacles: every other point, except points of
+/// The target's points and normals; the arm's obstacles: every other point, except points of
 /// the same root within 1 cm of the target's box (the rest of the same physical object when
-/// the target is one of its parts, like a can's lid; the hand may touch them).
+/// the target is one of its parts, like a can's lid; the hand may touch them); and what the
+/// carried object must clear: the points of the other roots (a part's object moves with it).
 fn target_points(
     points: &SurfacePoints,
     tree: &Tree,
     node: usize,
-) -> (Vec<DVec3>, Vec<DVec3>, Obstacles) {
+) -> (Vec<DVec3>, Vec<DVec3>, Obstacles, Obstacles) {
     let mut inside = vec![false; points.positions.len()];
     let mut stack = vec![node];
     while let Some(n) = stack.pop() {
@@ -95,7 +96,16 @@ fn target_points(
     for &p in &tree.nodes[root].points {
         same_object[p as usize] = near_target(points.positions[p as usize]);
     }
+    let mut in_root = vec![false; points.positions.len()];
+    let mut stack = vec![root];
+    while let Some(n) = stack.pop() {
+        for &p in &tree.nodes[n].points {
+            in_root[p as usize] = true;
+        }
+        stack.extend(&tree.nodes[n].children);
+    }
     let (mut pos, mut nrm, mut other) = (Vec::new(), Vec::new(), Vec::new());
+    let mut other_roots = Vec::new();
     for (i, (&p, &n)) in points.positions.iter().zip(&points.normals).enumerate() {
         if inside[i] {
             pos.push(p.as_dvec3());
@@ -103,8 +113,16 @@ fn target_points(
         } else if !same_object[i] {
             other.push(p.as_dvec3());
         }
+        if !in_root[i] {
+            other_roots.push(p.as_dvec3());
+        }
     }
-    (pos, nrm, Obstacles::new(other, 0.02))
+    (
+        pos,
+        nrm,
+        Obstacles::new(other, 0.02),
+        Obstacles::new(other_roots, 0.02),
+    )
 }
 
 /// What the stage reports (also written as RUN/execution.json).
@@ -156,8 +174,8 @@ pub fn run_execute_stage(
         }
         let a = c.direction_deg.to_radians();
         let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
-        let (pos, nrm, others) = target_points(&points, &tree, c.node);
-        match pick_and_place(&pos, &nrm, &others, d, &base, settings) {
+        let (pos, nrm, others, other_roots) = target_points(&points, &tree, c.node);
+        match pick_and_place(&pos, &nrm, &others, &other_roots, d, &base, settings) {
             Ok(p) => {
                 done = Some((c, p));
                 break;

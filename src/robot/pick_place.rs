@@ -1,7 +1,7 @@
 //! Pick and place (paper IV-B): approach, grasp, lift, apply the action's displacement,
 //! descend, release, retreat, back to the ready pose. Free-space moves are planned with
-//! RRT-Connect; the short moves along the approach and up and down are straight joint-space
-//! edges, checked like every planned edge. While carrying, the object's points (translated
+//! RRT-Connect; the short moves along the approach and up and down are straight (a joint-space
+//! edge, else a Cartesian line of the TCP), checked like every planned edge. While carrying, the object's points (translated
 //! with the TCP; the hand's orientation changes little along these moves) must stay clear of
 //! the other objects and above the table.
 
@@ -78,11 +78,14 @@ pub enum PickPlaceError {
 }
 
 /// Plans the whole pick and place of the target (`points`, `normals`) by `displacement`,
-/// among `others` (the points of everything else), with the robot base at `world_from_base`.
+/// among `others` (the points of everything else, which the arm must clear), with the robot
+/// base at `world_from_base`. The carried object must clear `carried_clear_of`: `others`
+/// without what may belong to the same object (its other parts, which move with it).
 pub fn pick_and_place(
     points: &[DVec3],
     normals: &[DVec3],
     others: &Obstacles,
+    carried_clear_of: &Obstacles,
     displacement: DVec3,
     world_from_base: &DMat4,
     s: &PickPlaceSettings,
@@ -94,7 +97,14 @@ pub fn pick_and_place(
     }
     let mut last = String::new();
     for (k, grasp) in candidates.iter().enumerate().take(8) {
-        match attempt(points, others, displacement, world_from_base, grasp, s) {
+        match attempt(
+            points,
+            (others, carried_clear_of),
+            displacement,
+            world_from_base,
+            grasp,
+            s,
+        ) {
             Ok((trajectory, length)) => {
                 let reference: Vec<TrajectoryPoint> = trajectory.iter().map(|t| t.point).collect();
                 let (worst, rms) = track_pd(&reference, s.kp, s.kd, 0.001);
@@ -131,7 +141,7 @@ fn joints_at(
 
 fn attempt(
     points: &[DVec3],
-    others: &Obstacles,
+    (others, carried_clear_of): (&Obstacles, &Obstacles),
     d: DVec3,
     base: &DMat4,
     grasp: &Grasp,
@@ -158,7 +168,7 @@ fn attempt(
     let touching_at = |shift: DVec3| -> Vec<bool> {
         carried
             .iter()
-            .map(|&p| others.near(p + shift, s.carry_clearance_m))
+            .map(|&p| carried_clear_of.near(p + shift, s.carry_clearance_m))
             .collect()
     };
     let (at_pick, at_place) = (touching_at(DVec3::ZERO), touching_at(d));
@@ -169,7 +179,7 @@ fn attempt(
             && carried.iter().zip(exempt).all(|(&p, &skip)| {
                 let c = p + offset;
                 skip || (c.z > others.table_z - s.carry_clearance_m
-                    && !others.near(c, s.carry_clearance_m))
+                    && !carried_clear_of.near(c, s.carry_clearance_m))
             })
     };
     let lift_free = |q: &Joints| carry_free_except(&at_pick, q);
@@ -179,9 +189,30 @@ fn attempt(
     let free_after =
         |q: &Joints| arm_is_free(base, q, others) && arm_is_free(base, q, &moved_target);
     let free_hand = |q: &Joints| arm_is_free(base, q, others);
+    // a straight joint-space edge, else straight in Cartesian space: the TCP on the line
+    // between the two poses (1 cm steps, IK seeded by the previous step), along which a
+    // carried object does not swing sideways
     let straight = |a: &Joints, b: &Joints, free: &dyn Fn(&Joints) -> bool, what: &str| {
         if edge_is_free(a, b, s.plan.resolution, free) {
-            Ok(vec![*a, *b])
+            return Ok(vec![*a, *b]);
+        }
+        let (pa, pb) = (*base * tcp(a), *base * tcp(b));
+        let (ta, tb) = (pa.w_axis.truncate(), pb.w_axis.truncate());
+        let steps = ((tb - ta).length() / 0.01).ceil().max(1.0) as usize;
+        let mut path = vec![*a];
+        for k in 1..steps {
+            let pose =
+                DMat4::from_translation(ta + (tb - ta) * (k as f64 / steps as f64) - ta) * pa;
+            let seed = *path.last().unwrap_or(a);
+            let q = joints_at(base, &pose, DVec3::ZERO, &seed, what)?;
+            path.push(q);
+        }
+        path.push(*b);
+        if path
+            .windows(2)
+            .all(|w| edge_is_free(&w[0], &w[1], s.plan.resolution, free))
+        {
+            Ok(path)
         } else {
             Err(format!("the straight {what} move collides"))
         }

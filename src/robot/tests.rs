@@ -263,7 +263,7 @@ mod pick_and_place_tests {
         let others = Obstacles::new(other.iter().copied(), 0.02);
         let d = DVec3::new(0.0, 0.15, 0.0);
         let s = PickPlaceSettings::default();
-        let done = pick_and_place(&points, &normals, &others, d, &default_base(), &s)
+        let done = pick_and_place(&points, &normals, &others, &others, d, &default_base(), &s)
             .expect("a pick and place");
         let t = &done.trajectory;
         assert!(t.len() > 100 && t.windows(2).all(|w| w[1].point.t > w[0].point.t));
