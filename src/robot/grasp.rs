@@ -1,9 +1,9 @@
 //! Grasps in place of AnyGrasp: antipodal pairs of the target's surface points (normals
 //! roughly opposite and along the line between them, closer than the gripper's opening), a
 //! hand approach perpendicular to the closing axis and as close to straight down as it allows,
-//! scored by antipodality, approach, closeness to the target's centroid (deep on the object,
-//! not on an edge) and clearance from the points of other objects, then checked for
-//! reachability. The best comes first; the rest are fallbacks.
+//! no deeper below the target's surface than the fingers reach, scored by antipodality,
+//! approach, lateral closeness to the target's centroid (across the object, not on an edge)
+//! and clearance from the points of other objects, then checked for reachability. The best comes first; the rest are fallbacks.
 
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
@@ -35,6 +35,9 @@ impl Default for GraspSettings {
         }
     }
 }
+
+/// How far the fingers reach below the surface they close around, metres.
+pub const FINGER_DEPTH_M: f64 = 0.04;
 
 /// A grasp: the TCP pose (world frame; hand z = approach, y = closing axis), the opening, its
 /// score and the joints that reach it.
@@ -98,7 +101,23 @@ pub fn grasps(
                 centre.extend(1.0),
             );
             // fingers deep on the object, not on an edge: near its centroid
-            let centred = 1.0 - ((centre - centroid).length() / 0.05).min(1.0);
+            // the fingers are FINGER_DEPTH_M long: the TCP may lie at most that far below the
+            // target's surface around the grasp (seen along the approach)
+            let depth = points
+                .iter()
+                .filter(|&&q| {
+                    let r = q - centre;
+                    (r - approach * r.dot(approach)).length() < 0.04
+                })
+                .map(|&q| (centre - q).dot(approach))
+                .fold(0.0f64, f64::max);
+            if depth > FINGER_DEPTH_M {
+                continue;
+            }
+            // centred across the object (perpendicular to the approach), not on an edge
+            let off = centre - centroid;
+            let lateral = (off - approach * off.dot(approach)).length();
+            let centred = 1.0 - (lateral / 0.05).min(1.0);
             let score = antipodal + 0.5 * approach.dot(-DVec3::Z) + 0.5 * centred;
             candidates.push((score, pose, width));
         }

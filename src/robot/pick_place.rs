@@ -17,6 +17,10 @@ use super::planner::{
     PlanSettings, TrajectoryPoint, edge_is_free, path_length, plan, time_parameterise, track_pd,
 };
 
+/// Carried points within this many clearances of another object where they are picked up or
+/// put down count as touching it.
+pub const CONTACT_REACH: f64 = 3.0;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PickPlaceSettings {
     pub lift_m: f64,
@@ -163,12 +167,13 @@ fn attempt(
     let grasp_tcp = tcp_of(&q_grasp);
     let step = (points.len() / 200).max(1);
     let carried: Vec<DVec3> = points.iter().step_by(step).copied().collect();
-    // points touching something where they are picked up or put down are exempt on the way
-    // up (lift) and down (descent): they leave or make that contact
+    // points touching something (within CONTACT_REACH clearances: a field's surfaces are a
+    // voxel or two thick) where they are picked up or put down are exempt on the way up
+    // (lift) and down (descent): they slide along that contact, leaving or making it
     let touching_at = |shift: DVec3| -> Vec<bool> {
         carried
             .iter()
-            .map(|&p| carried_clear_of.near(p + shift, s.carry_clearance_m))
+            .map(|&p| carried_clear_of.near(p + shift, CONTACT_REACH * s.carry_clearance_m))
             .collect()
     };
     let (at_pick, at_place) = (touching_at(DVec3::ZERO), touching_at(d));
