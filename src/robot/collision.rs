@@ -1,19 +1,33 @@
-//! The arm's collision model: one capsule per link between consecutive joint-frame origins
-//! (radii from the Panda's collision meshes' cross-sections, rounded up), the hand as a capsule
-//! across the fingers and one along the approach, against obstacle points (occupied voxels)
-//! kept in a spatial hash, and the table plane z = 0 in the world frame.
+//! The arm's collision model: one capsule per link, fitted to the Franka Panda's collision
+//! meshes (pybullet's, Apache-2.0, in assets/robots/franka_panda) in the link's frame (the
+//! principal axis of the mesh vertices, grown until it encloses them all); the fingers fully
+//! open. Tested against obstacle points kept in a spatial hash and the table plane z = 0.
 
 use std::collections::HashMap;
+use std::sync::OnceLock;
 
-use glam::{DMat4, DVec3, IVec3};
+use glam::{DMat3, DMat4, DVec3, IVec3};
 
 use super::panda::{JOINTS, Joints, frames};
 
-/// Capsule radii, metres: links 1-7 (between joint origins), the flange-to-hand segment, the
-/// finger span (across the approach) and the fingers (along it).
-pub const LINK_RADII: [f64; JOINTS] = [0.08, 0.08, 0.07, 0.07, 0.065, 0.06, 0.055];
-pub const HAND_RADIUS: f64 = 0.04;
-pub const FINGER_RADIUS: f64 = 0.012;
+/// The collision meshes: link0 (the base) .. link7, the hand, a finger.
+const MESHES: [&str; 10] = [
+    include_str!("../../assets/robots/franka_panda/collision/link0.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link1.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link2.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link3.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link4.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link5.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link6.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/link7.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/hand.obj"),
+    include_str!("../../assets/robots/franka_panda/collision/finger.obj"),
+];
+
+/// Where each finger's frame sits in the hand frame (URDF: 5.84 cm along z, 4 cm to each
+/// side fully open; the second finger turned half a turn about z).
+const FINGER_Z: f64 = 0.0584;
+pub const FINGER_OPEN: f64 = 0.04;
 
 /// A segment with a radius, world frame.
 #[derive(Debug, Clone, Copy)]
@@ -23,46 +37,104 @@ pub struct Capsule {
     pub radius: f64,
 }
 
-/// The capsules of the arm at `q` with the robot base at `world_from_base`; the last three
-/// are the hand's (palm, finger span, finger length), which may touch what is grasped.
-pub fn capsules(world_from_base: &DMat4, q: &Joints) -> Vec<Capsule> {
-    let f = frames(q);
-    let p = |m: &DMat4| world_from_base.transform_point3(m.w_axis.truncate());
-    let mut out = Vec::with_capacity(JOINTS + 3);
-    let mut prev = world_from_base.transform_point3(DVec3::ZERO);
-    for i in 0..JOINTS {
-        let here = p(&f[i]);
-        out.push(Capsule {
-            a: prev,
-            b: here,
-            radius: LINK_RADII[i],
-        });
-        prev = here;
+impl Capsule {
+    fn transformed(&self, m: &DMat4) -> Capsule {
+        Capsule {
+            a: m.transform_point3(self.a),
+            b: m.transform_point3(self.b),
+            radius: self.radius,
+        }
     }
-    let (flange, hand, tcp) = (p(&f[JOINTS]), &f[JOINTS + 1], p(&f[JOINTS + 2]));
-    out.push(Capsule {
-        a: prev,
-        b: flange,
-        radius: LINK_RADII[JOINTS - 1],
-    });
-    // palm: from the flange to 6 cm before the TCP
-    let approach = world_from_base
-        .transform_vector3(hand.z_axis.truncate())
-        .normalize();
-    let across = world_from_base
-        .transform_vector3(hand.y_axis.truncate())
-        .normalize();
-    let palm_end = tcp - approach * 0.045;
-    out.push(Capsule {
-        a: flange,
-        b: palm_end,
-        radius: HAND_RADIUS,
-    });
-    out.push(Capsule {
-        a: palm_end - across * 0.045,
-        b: palm_end + across * 0.045,
-        radius: FINGER_RADIUS,
-    });
+}
+
+/// The vertices of collision mesh `i` (link0..link7, hand, finger), link frame.
+pub fn mesh_vertices(i: usize) -> Vec<DVec3> {
+    obj_vertices(MESHES[i])
+}
+
+fn obj_vertices(text: &str) -> Vec<DVec3> {
+    text.lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .filter_map(|rest| {
+            let v: Vec<f64> = rest
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            (v.len() >= 3).then(|| DVec3::new(v[0], v[1], v[2]))
+        })
+        .collect()
+}
+
+/// The capsule along the vertices' principal axis that encloses every vertex.
+pub fn fit_capsule(vertices: &[DVec3]) -> Capsule {
+    let n = vertices.len().max(1) as f64;
+    let mean = vertices.iter().copied().sum::<DVec3>() / n;
+    let mut cov = DMat3::ZERO;
+    for &v in vertices {
+        let d = v - mean;
+        cov += DMat3::from_cols(d * d.x, d * d.y, d * d.z);
+    }
+    // power iteration for the largest eigenvector
+    let mut axis = DVec3::new(1.0, 0.7, 0.3).normalize();
+    for _ in 0..100 {
+        axis = (cov * axis).normalize_or(DVec3::Z);
+    }
+    let (lo, hi) = vertices
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            let t = (v - mean).dot(axis);
+            (lo.min(t), hi.max(t))
+        });
+    let radial = vertices
+        .iter()
+        .map(|&v| {
+            let d = v - mean;
+            (d - axis * d.dot(axis)).length()
+        })
+        .fold(0.0f64, f64::max);
+    // shorten the segment by the radius at each end, then grow the radius until it encloses
+    let (t0, t1) = if hi - lo > 2.0 * radial {
+        (lo + radial, hi - radial)
+    } else {
+        (0.5 * (lo + hi), 0.5 * (lo + hi))
+    };
+    let (a, b) = (mean + axis * t0, mean + axis * t1);
+    let radius = vertices
+        .iter()
+        .map(|&v| segment_distance(v, a, b))
+        .fold(0.0f64, f64::max);
+    Capsule { a, b, radius }
+}
+
+/// The fitted capsules of the meshes in their own frames (computed once).
+pub fn link_capsules() -> &'static [Capsule; 10] {
+    static CAPSULES: OnceLock<[Capsule; 10]> = OnceLock::new();
+    CAPSULES.get_or_init(|| std::array::from_fn(|i| fit_capsule(&obj_vertices(MESHES[i]))))
+}
+
+/// The capsules of the arm at `q` with the robot base at `world_from_base`: the base, links
+/// 1-7, the hand and the two fingers (the last three may touch what is grasped).
+pub fn capsules(world_from_base: &DMat4, q: &Joints) -> Vec<Capsule> {
+    capsules_opened(world_from_base, q, FINGER_OPEN)
+}
+
+/// `capsules` with each finger `half_opening` metres from the hand's centre line.
+pub fn capsules_opened(world_from_base: &DMat4, q: &Joints, half_opening: f64) -> Vec<Capsule> {
+    let f = frames(q);
+    let fit = link_capsules();
+    let mut out = Vec::with_capacity(11);
+    out.push(fit[0].transformed(world_from_base));
+    for i in 0..JOINTS {
+        out.push(fit[i + 1].transformed(&(*world_from_base * f[i])));
+    }
+    let hand = *world_from_base * f[JOINTS + 1];
+    out.push(fit[8].transformed(&hand));
+    let left = hand * DMat4::from_translation(DVec3::new(0.0, half_opening, FINGER_Z));
+    let right = hand
+        * DMat4::from_translation(DVec3::new(0.0, -half_opening, FINGER_Z))
+        * DMat4::from_rotation_z(std::f64::consts::PI);
+    out.push(fit[9].transformed(&left));
+    out.push(fit[9].transformed(&right));
     out
 }
 
@@ -117,9 +189,11 @@ impl Obstacles {
 
     /// Whether the capsule touches an obstacle point or reaches below the table.
     pub fn hits(&self, c: &Capsule) -> bool {
-        if c.a.z.min(c.b.z) - c.radius < self.table_z {
-            return true;
-        }
+        c.a.z.min(c.b.z) - c.radius < self.table_z || self.touches_points(c)
+    }
+
+    /// Whether the capsule touches an obstacle point (the table does not count).
+    pub fn touches_points(&self, c: &Capsule) -> bool {
         let lo = (c.a.min(c.b) - c.radius) / self.cell;
         let hi = (c.a.max(c.b) + c.radius) / self.cell;
         let (lo, hi) = (lo.floor().as_ivec3(), hi.floor().as_ivec3());
@@ -155,17 +229,23 @@ pub fn segment_distance(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 
 /// Whether the arm at `q` is clear of `obstacles` (and of itself: non-adjacent links apart).
 pub fn arm_is_free(world_from_base: &DMat4, q: &Joints, obstacles: &Obstacles) -> bool {
-    let caps = capsules(world_from_base, q);
+    arm_is_free_opened(world_from_base, q, obstacles, FINGER_OPEN)
+}
+
+/// `arm_is_free` with the gripper opened to 2 x `half_opening` (the fingers open only as far
+/// as a grasp needs).
+pub fn arm_is_free_opened(
+    world_from_base: &DMat4,
+    q: &Joints,
+    obstacles: &Obstacles,
+    half_opening: f64,
+) -> bool {
+    let caps = capsules_opened(world_from_base, q, half_opening);
     // the base link stands on the table: skip its table test
     if caps.iter().skip(1).any(|c| obstacles.hits(c)) {
         return false;
     }
-    let first = &caps[0];
-    let tall = Capsule {
-        a: first.a + DVec3::Z * (first.radius + 0.01),
-        ..*first
-    };
-    if obstacles.hits(&tall) {
+    if obstacles.touches_points(&caps[0]) {
         return false;
     }
     // self-collision between links at least three apart (the hand against the upper arm)

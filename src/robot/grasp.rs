@@ -7,7 +7,7 @@
 
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
-use super::collision::{Obstacles, arm_is_free, capsules};
+use super::collision::{Obstacles, arm_is_free_opened, capsules_opened};
 use super::ik::{IkSettings, solve};
 use super::panda::{GRIPPER_MAX, Joints, READY};
 
@@ -132,10 +132,11 @@ pub fn grasps(
         .filter_map(|(k, (score, pose, width))| {
             let q = solve(&(base_from_world * pose), &READY, &ik, k as u64).ok()?;
             // the hand at the grasp must clear the other objects and the table
-            if !arm_is_free(world_from_base, &q, others) {
+            let half = (0.5 * (width + 0.01)).min(0.5 * GRIPPER_MAX);
+            if !arm_is_free_opened(world_from_base, &q, others, half) {
                 return None;
             }
-            let clearance = clearance(world_from_base, &q, others);
+            let clearance = clearance(world_from_base, &q, others, half);
             Some(Grasp {
                 world_from_tcp: pose,
                 width: (width + 0.01).min(GRIPPER_MAX),
@@ -148,10 +149,11 @@ pub fn grasps(
     out
 }
 
-/// The smallest radius margin (up to 5 cm) by which the hand's capsules clear `others`.
-fn clearance(world_from_base: &DMat4, q: &Joints, others: &Obstacles) -> f64 {
-    let caps = capsules(world_from_base, q);
-    let hand = &caps[caps.len() - 2..];
+/// The smallest radius margin (up to 5 cm) by which the hand's and fingers' capsules clear
+/// `others`.
+fn clearance(world_from_base: &DMat4, q: &Joints, others: &Obstacles, half: f64) -> f64 {
+    let caps = capsules_opened(world_from_base, q, half);
+    let hand = &caps[caps.len() - 3..];
     (0..=10)
         .map(|k| k as f64 * 0.005)
         .take_while(|&m| {

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use glam::{DMat4, DVec3};
 
-use super::collision::{Obstacles, arm_is_free};
+use super::collision::{Obstacles, arm_is_free_opened};
 use super::grasp::{Grasp, GraspSettings, grasps};
 use super::ik::{IkSettings, solve};
 use super::panda::{GRIPPER_MAX, Joints, READY, tcp};
@@ -161,6 +161,11 @@ fn attempt(
     let q_place = joints_at(base, pose, d, &q_moved, "place")?;
     let q_retreat = joints_at(base, pose, d + back, &q_place, "retreat")?;
 
+    // the gripper opens only as far as the grasp needs (1 cm more than the grasp width)
+    let half = (0.5 * (grasp.width + 0.01)).min(0.5 * GRIPPER_MAX);
+    let arm_is_free = |base: &DMat4, q: &Joints, obstacles: &Obstacles| {
+        arm_is_free_opened(base, q, obstacles, half)
+    };
     let target = Obstacles::new(points.iter().copied(), 0.02);
     let moved_target = Obstacles::new(points.iter().map(|&p| p + d), 0.02);
     let tcp_of = |q: &Joints| base.transform_point3(tcp(q).w_axis.truncate());

@@ -328,3 +328,30 @@ mod world {
         assert!(err.contains("disagrees"), "{err}");
     }
 }
+
+#[test]
+fn capsules_enclose_the_collision_meshes() {
+    let caps = super::collision::link_capsules();
+    for (i, c) in caps.iter().enumerate() {
+        assert!(
+            c.radius > 0.01 && c.radius < 0.15,
+            "capsule {i}: radius {}",
+            c.radius
+        );
+        let vertices = super::collision::mesh_vertices(i);
+        assert!(
+            vertices.len() > 50,
+            "mesh {i} has {} vertices",
+            vertices.len()
+        );
+        let outside = vertices
+            .iter()
+            .filter(|&&v| super::collision::segment_distance(v, c.a, c.b) > c.radius + 1e-9)
+            .count();
+        assert_eq!(outside, 0, "capsule {i} leaves {outside} vertices out");
+    }
+    // the base capsule stands on the table and is about 14 cm tall
+    let base = &caps[0];
+    let top = base.a.z.max(base.b.z) + base.radius;
+    assert!((0.1..0.25).contains(&top), "base top {top}");
+}
