@@ -323,6 +323,13 @@ mod world {
             };
             assert!((o.bbox_min - expected).length() < 1e-6, "{}", o.spec.name);
         }
+        // the cube in the bowl (on its 4 mm floor) goes with the bowl
+        let bowl = Scene::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/bowl_with_cube.json"),
+        )
+        .unwrap();
+        let both = moved_objects(&bowl, Vec3::new(0.079, 0.0, 0.045), 0.03).unwrap();
+        assert_eq!(names(&bowl, &both), ["bowl", "cube"]);
         // a grasp in empty space: the scene disagrees with the run
         let err = moved_objects(&scene, Vec3::new(-0.2, -0.25, 0.05), 0.03).unwrap_err();
         assert!(err.contains("disagrees"), "{err}");

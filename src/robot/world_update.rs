@@ -48,7 +48,9 @@ pub fn moved_objects(
             } else {
                 continue;
             };
-            let rests = scene.objects[other].bbox_min.z > scene.objects[base].bbox_min.z + 0.005;
+            // higher than the carrier's bottom by more than 2 mm (a bowl's 4 mm floor carries
+            // the cube in it; two objects side by side on the table both start at z = 0)
+            let rests = scene.objects[other].bbox_min.z > scene.objects[base].bbox_min.z + 0.002;
             if rests && !moved.contains(&other) {
                 moved.push(other);
             }
