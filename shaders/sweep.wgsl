@@ -82,12 +82,6 @@ fn moves(k: u32, owner: u32) -> bool {
     return ((groups[k * params.words + owner / 32u] >> (owner % 32u)) & 1u) == 1u;
 }
 
-fn nearest_cell(g: GridParams, p: vec3<f32>) -> u32 {
-    let top = vec3<f32>(g.dims - vec3<u32>(1u));
-    let q = clamp(floor((p - g.origin) / g.voxel_size + vec3<f32>(0.5)), vec3<f32>(0.0), top);
-    return voxel_index(g, u32(q.x), u32(q.y), u32(q.z));
-}
-
 fn inside(g: GridParams, p: vec3<f32>) -> bool {
     let q = (p - g.origin) / g.voxel_size + vec3<f32>(0.5);
     return all(q >= vec3<f32>(0.0)) && all(q < vec3<f32>(g.dims));
@@ -143,7 +137,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             break;
         }
         let x = origin + t * dir;
-        let c = cells[nearest_cell(g, x)];
+        let c = cells[nearest_voxel(g, x)];
         let move_a = moves(item.leaf, c.owner_a);
         let move_b = moves(item.leaf, c.owner_b);
         var sigma_s = c.sigma_rest;
@@ -160,7 +154,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         var unseen_m = 0.0;
         let y = x - shift;
         if (item.leaf != 0xffffffffu && inside(g, y)) {
-            let m = cells[nearest_cell(g, y)];
+            let m = cells[nearest_voxel(g, y)];
             if (moves(item.leaf, m.owner_a)) {
                 sigma_m += m.sigma_a;
                 unseen_m += m.sigma_a * (1.0 - m.u_a);

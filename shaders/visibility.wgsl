@@ -25,13 +25,6 @@ struct VisibilityParams {
 @group(0) @binding(2) var<storage, read> rays: array<Ray>;
 @group(0) @binding(3) var<storage, read_write> visibility: array<atomic<u32>>;
 
-fn nearest_voxel(g: GridParams, p: vec3<f32>) -> u32 {
-    let top = vec3<f32>(g.dims - vec3<u32>(1u));
-    // floor(x + 0.5), not round(): WGSL rounds halves to even, Rust away from zero
-    let q = clamp(floor((p - g.origin) / g.voxel_size + vec3<f32>(0.5)), vec3<f32>(0.0), top);
-    return voxel_index(g, u32(q.x), u32(q.y), u32(q.z));
-}
-
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = flat_index(gid, groups);

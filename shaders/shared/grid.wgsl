@@ -20,6 +20,15 @@ fn voxel_index(g: GridParams, x: u32, y: u32, z: u32) -> u32 {
     return x + g.dims.x * (y + g.dims.y * z);
 }
 
+// The voxel whose centre is nearest to p, clamped to the grid. CPU twin:
+// GridParams::nearest_index.
+fn nearest_voxel(g: GridParams, p: vec3<f32>) -> u32 {
+    let top = vec3<f32>(g.dims - vec3<u32>(1u));
+    // floor(x + 0.5), not round(): WGSL rounds halves to even, Rust away from zero
+    let q = clamp(floor((p - g.origin) / g.voxel_size + vec3<f32>(0.5)), vec3<f32>(0.0), top);
+    return voxel_index(g, u32(q.x), u32(q.y), u32(q.z));
+}
+
 // Points outside the grid clamp to its border.
 fn trilinear_corners(g: GridParams, p: vec3<f32>) -> Corners {
     let top = vec3<f32>(g.dims - vec3<u32>(1u));

@@ -130,11 +130,7 @@ impl SweepScene {
         cell_voxels: u32,
     ) -> Self {
         let fine = field.grid;
-        let solid: Vec<bool> = field
-            .density()
-            .iter()
-            .map(|&d| 1.0 - (-softplus(d + shift)).exp() >= surface_alpha)
-            .collect();
+        let solid = field.solid(shift, surface_alpha);
         let leaf_nodes = action_targets(tree);
         let owner = grow_owners(&fine, &solid, points, tree, &leaf_nodes);
         let mut leaves: Vec<SweepLeaf> = leaf_nodes

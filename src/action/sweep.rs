@@ -169,14 +169,6 @@ pub fn base_items(views: usize, w: u32, h: u32) -> Vec<WorkItem> {
     items
 }
 
-fn nearest_cell(g: &GridParams, p: Vec3) -> usize {
-    let top = Vec3::new(g.dims[0] as f32, g.dims[1] as f32, g.dims[2] as f32) - 1.0;
-    let q = ((p - g.min()) / g.voxel_size + 0.5)
-        .floor()
-        .clamp(Vec3::ZERO, top);
-    g.index(q.x as u32, q.y as u32, q.z as u32)
-}
-
 fn inside(g: &GridParams, p: Vec3) -> bool {
     let q = (p - g.min()) / g.voxel_size + 0.5;
     let dims = Vec3::new(g.dims[0] as f32, g.dims[1] as f32, g.dims[2] as f32);
@@ -234,7 +226,7 @@ fn pixel_value(
             break;
         }
         let x = origin + t * dir;
-        let c = &cells[nearest_cell(grid, x)];
+        let c = &cells[grid.nearest_index(x)];
         let move_a = moves(bits, words, item.leaf, c.owner_a);
         let move_b = moves(bits, words, item.leaf, c.owner_b);
         let mut sigma_s = c.sigma_rest;
@@ -250,7 +242,7 @@ fn pixel_value(
         let (mut sigma_m, mut unseen_m) = (0.0f32, 0.0f32);
         let y = x - shift;
         if item.leaf != NO_LEAF && inside(grid, y) {
-            let m = &cells[nearest_cell(grid, y)];
+            let m = &cells[grid.nearest_index(y)];
             if moves(bits, words, item.leaf, m.owner_a) {
                 sigma_m += m.sigma_a;
                 unseen_m += m.sigma_a * (1.0 - m.u_a);

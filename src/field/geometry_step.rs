@@ -36,6 +36,15 @@ impl GeometryField {
         &self.values[..self.grid.voxel_count()]
     }
 
+    /// Per voxel: whether its alpha over one voxel length, 1 - exp(-softplus(d + shift)),
+    /// reaches `alpha` (the object voxels of `points`, `visibility` and the action sweep).
+    pub fn solid(&self, shift: f32, alpha: f32) -> Vec<bool> {
+        self.density()
+            .iter()
+            .map(|&d| 1.0 - (-super::ray::softplus(d + shift)).exp() >= alpha)
+            .collect()
+    }
+
     /// The raw density as a one-channel grid, as the ray marcher takes it.
     pub fn density_grid(&self) -> super::grid::DenseGrid {
         super::grid::DenseGrid {

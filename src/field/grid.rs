@@ -47,6 +47,16 @@ impl GridParams {
         self.min() + (UVec3::from(self.dims) - UVec3::ONE).as_vec3() * self.voxel_size
     }
 
+    /// The voxel whose centre is nearest to `p` (floor(x + 0.5) per axis, clamped to the
+    /// grid). Twin of `nearest_voxel` in shaders/shared/grid.wgsl.
+    pub fn nearest_index(&self, p: Vec3) -> usize {
+        let top = UVec3::from(self.dims).as_vec3() - 1.0;
+        let q = ((p - self.min()) / self.voxel_size + 0.5)
+            .floor()
+            .clamp(Vec3::ZERO, top);
+        self.index(q.x as u32, q.y as u32, q.z as u32)
+    }
+
     /// The 8 corner indices and weights of a trilinear lookup at `p`; points outside clamp to
     /// the border. Same operations, in the same order, as `trilinear_corners` in WGSL.
     pub fn trilinear_corners(&self, p: Vec3) -> ([usize; 8], [f32; 8]) {

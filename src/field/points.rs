@@ -14,7 +14,7 @@ use serde_json::json;
 use super::feature_step::FeatureField;
 use super::geometry_step::GeometryField;
 use super::io::{FieldFileError, SafeTensors, write_tensors};
-use super::ray::{GpuRay, softplus};
+use super::ray::GpuRay;
 use super::raymarch::{MarchSettings, raymarch_cpu};
 
 /// Surface points with their attributes (features empty when the fit had none).
@@ -43,11 +43,7 @@ pub fn surface_points(
     let g = &field.grid;
     let [nx, ny, nz] = g.dims;
     let v_count = g.voxel_count();
-    let solid: Vec<bool> = field
-        .density()
-        .iter()
-        .map(|&d| 1.0 - (-softplus(d + shift)).exp() >= alpha)
-        .collect();
+    let solid = field.solid(shift, alpha);
     let mut out = SurfacePoints {
         dim: features.map_or(0, |f| f.dim),
         voxel_size: g.voxel_size,

@@ -68,15 +68,6 @@ impl VisibilityField {
     }
 }
 
-/// Nearest voxel of `p` (floor(x + 0.5) per axis, clamped): the same on both sides.
-pub fn nearest_voxel(g: &GridParams, p: Vec3) -> usize {
-    let top = Vec3::new(g.dims[0] as f32, g.dims[1] as f32, g.dims[2] as f32) - 1.0;
-    let q = ((p - g.min()) / g.voxel_size + 0.5)
-        .floor()
-        .clamp(Vec3::ZERO, top);
-    g.index(q.x as u32, q.y as u32, q.z as u32)
-}
-
 /// Raw per-voxel maxima of T over `rays` (no object mask), accumulated into `acc`.
 pub fn visibility_cpu(density: &DenseGrid, rays: &[GpuRay], s: &MarchSettings, acc: &[AtomicU32]) {
     let g = &density.params;
@@ -96,7 +87,7 @@ pub fn visibility_cpu(density: &DenseGrid, rays: &[GpuRay], s: &MarchSettings, a
                 raw += weight[k] * density.data[index[k]];
             }
             let sigma = softplus(raw + s.shift);
-            acc[nearest_voxel(g, p)].fetch_max(transmittance.to_bits(), Ordering::Relaxed);
+            acc[g.nearest_index(p)].fetch_max(transmittance.to_bits(), Ordering::Relaxed);
             transmittance *= (-sigma * interval).exp();
             samples += 1;
             t += s.step;
@@ -190,15 +181,8 @@ pub fn mask_to_objects(
 ) -> VisibilityField {
     let values = raw
         .into_iter()
-        .zip(field.density())
-        .map(|(u, &d)| {
-            let alpha = 1.0 - (-softplus(d + shift)).exp();
-            if alpha >= surface_alpha {
-                u
-            } else {
-                NOT_OBJECT
-            }
-        })
+        .zip(field.solid(shift, surface_alpha))
+        .map(|(u, solid)| if solid { u } else { NOT_OBJECT })
         .collect();
     VisibilityField {
         grid: field.grid,

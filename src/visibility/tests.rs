@@ -51,7 +51,7 @@ fn visibility_of(field: &GeometryField, rays: &[GpuRay]) -> VisibilityField {
 fn the_top_surface_is_seen_and_what_lies_under_it_is_not() {
     let field = two_slabs();
     let vis = visibility_of(&field, &rays_from_above());
-    let at = |x: f32, y: f32, z: f32| vis.values[nearest_voxel(&field.grid, Vec3::new(x, y, z))];
+    let at = |x: f32, y: f32, z: f32| vis.values[field.grid.nearest_index(Vec3::new(x, y, z))];
     assert!(
         at(0.05, 0.05, 0.055) > 0.9,
         "top face {}",
@@ -74,7 +74,7 @@ fn the_top_surface_is_seen_and_what_lies_under_it_is_not() {
         .map(|k| GpuRay::new(Vec3::new(-0.2, 0.05, 0.011 + k as f32 * 0.0008), Vec3::X))
         .collect();
     let both = visibility_of(&field, &[rays_from_above(), side].concat());
-    let flank = both.values[nearest_voxel(&field.grid, Vec3::new(0.02, 0.05, 0.02))];
+    let flank = both.values[field.grid.nearest_index(Vec3::new(0.02, 0.05, 0.02))];
     assert!(flank > 0.9, "flank {flank}");
     assert!(both.low_count(0.1) < vis.low_count(0.1));
 }

@@ -13,7 +13,6 @@ use crate::field::geometry_step::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::points::SurfacePoints;
 use crate::rng::Rng;
-use crate::visibility::nearest_voxel;
 
 /// Surface points of `scene` on a `voxel` lattice with `dim` feature channels per level and
 /// uniform feature noise of amplitude `noise`; also the ground-truth object id of each point.
@@ -60,7 +59,7 @@ pub fn oracle_points(
                 out.positions.push(cell.as_vec3() * voxel);
                 out.normals.push(normal);
                 out.voxels
-                    .push(nearest_voxel(&grid, cell.as_vec3() * voxel) as u32);
+                    .push(grid.nearest_index(cell.as_vec3() * voxel) as u32);
                 for (level, &label) in labels.iter().enumerate() {
                     if !means.contains_key(&(level, label)) {
                         let mean = distinct_mean(&means, level, dim, seed, label);
