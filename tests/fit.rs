@@ -219,6 +219,17 @@ fn a_tiny_fit_learns_the_mug() {
     } else {
         assert!(execution["failure"].is_string());
     }
+    // a hand-edited plan whose displacements leave the workspace: a clear failure, exit non-zero
+    let mut far = plan.clone();
+    far["distances_m"] = serde_json::json!(vec![3.0; 20]);
+    std::fs::write(trained.join("actions.json"), far.to_string()).unwrap();
+    let out = common::ingrid(&["execute", "--run", trained.to_str().unwrap()]);
+    assert!(!out.status.success(), "{}", common::text(&out));
+    let execution: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("execution.json")).unwrap()).unwrap();
+    let why = execution["fallbacks"][0]["failure"].as_str().unwrap();
+    assert!(why.contains("leaves the workspace"), "{why}");
+    std::fs::write(trained.join("actions.json"), plan.to_string()).unwrap();
     // a tree with no nodes: an explicit empty result, not a crash
     let empty = tmp.path().join("empty_tree");
     std::fs::create_dir_all(&empty).unwrap();

@@ -61,6 +61,9 @@ pub struct ActionPlan {
     pub device: String,
     pub settings: ActionSettings,
     pub formula: &'static str,
+    /// The workspace box (world, metres) that moved targets must stay in.
+    pub workspace_min: [f32; 3],
+    pub workspace_max: [f32; 3],
 }
 
 pub const FORMULA: &str = "Q(a) = sum over scoring views and pixels of sum over samples i along \
@@ -233,6 +236,8 @@ pub fn plan_actions(
         device,
         settings: *s,
         formula: FORMULA,
+        workspace_min: workspace.0.to_array(),
+        workspace_max: workspace.1.to_array(),
     })
 }
 

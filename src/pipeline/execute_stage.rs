@@ -69,10 +69,31 @@ fn candidates(plan: &Value) -> Vec<Candidate> {
     firsts.into_iter().chain(rest).collect()
 }
 
+/// Why the target's points moved by `d` leave the plan's workspace (horizontally), if they do.
+/// The sweep already rules such actions out; this guards hand-edited or foreign plans.
+fn outside_workspace(plan: &Value, points: &[DVec3], d: DVec3) -> Option<String> {
+    let corner = |key: &str| -> Option<DVec3> {
+        let a = plan[key].as_array()?;
+        Some(DVec3::new(a.first()?.as_f64()?, a.get(1)?.as_f64()?, 0.0))
+    };
+    let (lo, hi) = (corner("workspace_min")?, corner("workspace_max")?);
+    let margin = 0.01;
+    points.iter().map(|&p| p + d).find_map(|p| {
+        (p.x < lo.x - margin || p.y < lo.y - margin || p.x > hi.x + margin || p.y > hi.y + margin)
+            .then(|| {
+                format!(
+                    "the displacement leaves the workspace: a target point would be at ({:.3}, {:.3}) m, outside [{:.3}, {:.3}] x [{:.3}, {:.3}]",
+                    p.x, p.y, lo.x, hi.x, lo.y, hi.y
+                )
+            })
+    })
+}
+
 /// The target's points and normals; the arm's obstacles: every other point, except points of
 /// the same root within 1 cm of the target's box (the rest of the same physical object when
 /// the target is one of its parts, like a can's lid; the hand may touch them); and what the
-/// carried object must clear: the points of the other roots (a part's object moves with it).
+/// carried object must clear: the points of the other roots (a part's object moves with it),
+/// without the points no node holds near the target's box.
 fn target_points(
     points: &SurfacePoints,
     tree: &Tree,
@@ -104,6 +125,12 @@ fn target_points(
         }
         stack.extend(&tree.nodes[n].children);
     }
+    let mut assigned = vec![false; points.positions.len()];
+    for n in &tree.nodes {
+        for &p in &n.points {
+            assigned[p as usize] = true;
+        }
+    }
     let (mut pos, mut nrm, mut other) = (Vec::new(), Vec::new(), Vec::new());
     let mut other_roots = Vec::new();
     for (i, (&p, &n)) in points.positions.iter().zip(&points.normals).enumerate() {
@@ -113,7 +140,9 @@ fn target_points(
         } else if !same_object[i] {
             other.push(p.as_dvec3());
         }
-        if !in_root[i] {
+        // a point no node holds (clustering noise) near the target probably belongs to it
+        let stray_of_target = !assigned[i] && near_target(p);
+        if !in_root[i] && !stray_of_target {
             other_roots.push(p.as_dvec3());
         }
     }
@@ -175,6 +204,10 @@ pub fn run_execute_stage(
         let a = c.direction_deg.to_radians();
         let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
         let (pos, nrm, others, other_roots) = target_points(&points, &tree, c.node);
+        if let Some(why) = outside_workspace(&plan, &pos, d) {
+            tried.push(json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": why}));
+            continue;
+        }
         match pick_and_place(&pos, &nrm, &others, &other_roots, d, &base, settings) {
             Ok(p) => {
                 done = Some((c, p));

@@ -1,9 +1,12 @@
 //! Grasps in place of AnyGrasp: antipodal pairs of the target's surface points (normals
 //! roughly opposite and along the line between them, closer than the gripper's opening), a
-//! hand approach perpendicular to the closing axis and as close to straight down as it allows,
-//! no deeper below the target's surface than the fingers reach, scored by antipodality,
-//! approach, lateral closeness to the target's centroid (across the object, not on an edge)
-//! and clearance from the points of other objects, then checked for reachability. The best comes first; the rest are fallbacks.
+//! hand approach perpendicular to the closing axis (as close to straight down as it allows, or
+//! tilted about the closing axis by up to 90 degrees: side grasps for an object with a
+//! neighbour too close for a hand from above), no deeper below the target's surface than the
+//! fingers reach, scored by antipodality, approach (from above scores best), lateral closeness
+//! to the target's centroid (across the object, not on an edge) and clearance from the points
+//! of other objects, then checked for reachability. The best comes first; the rest are
+//! fallbacks.
 
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
@@ -18,8 +21,11 @@ pub struct GraspSettings {
     pub min_width: f64,
     /// Both normals within acos(this) of the closing axis.
     pub min_antipodality: f64,
-    /// Candidates kept for scoring (the best by antipodality and approach).
+    /// Candidates kept for the reachability check, per approach tilt (the best by
+    /// antipodality, approach and centring).
     pub max_candidates: usize,
+    /// Approach tilts about the closing axis away from the most downward approach, radians.
+    pub approach_tilts: [f64; 5],
     /// Points of the target sampled as first contacts.
     pub max_first_contacts: usize,
 }
@@ -31,10 +37,13 @@ impl Default for GraspSettings {
             min_width: 0.005,
             min_antipodality: 0.8,
             max_candidates: 60,
+            approach_tilts: [0.0, TILT, -TILT, 2.0 * TILT, -2.0 * TILT],
             max_first_contacts: 400,
         }
     }
 }
+
+const TILT: f64 = std::f64::consts::FRAC_PI_4;
 
 /// How far the fingers reach below the surface they close around, metres.
 pub const FINGER_DEPTH_M: f64 = 0.04;
@@ -72,7 +81,8 @@ pub fn grasps(
 ) -> Vec<Grasp> {
     let stride = (points.len() / s.max_first_contacts.max(1)).max(1);
     let centroid = points.iter().copied().sum::<DVec3>() / points.len().max(1) as f64;
-    let mut candidates: Vec<(f64, DMat4, f64)> = Vec::new();
+    let tilts = s.approach_tilts.len();
+    let mut candidates: Vec<Vec<(f64, DMat4, f64)>> = vec![Vec::new(); tilts];
     for i in (0..points.len()).step_by(stride) {
         let (p, n) = (points[i], normals[i]);
         for j in 0..points.len() {
@@ -87,46 +97,28 @@ pub fn grasps(
             if antipodal < s.min_antipodality {
                 continue;
             }
-            let centre = 0.5 * (p + points[j]);
             let down = -DVec3::Z - u * (-DVec3::Z).dot(u);
             if down.length() < 0.3 {
                 continue; // the closing axis is nearly vertical: no approach from above
             }
-            let approach = down.normalize();
-            let x = u.cross(approach);
-            let pose = DMat4::from_cols(
-                x.extend(0.0),
-                u.extend(0.0),
-                approach.extend(0.0),
-                centre.extend(1.0),
-            );
-            // fingers deep on the object, not on an edge: near its centroid
-            // the fingers are FINGER_DEPTH_M long: the TCP may lie at most that far below the
-            // target's surface around the grasp (seen along the approach)
-            let depth = points
-                .iter()
-                .filter(|&&q| {
-                    let r = q - centre;
-                    (r - approach * r.dot(approach)).length() < 0.04
-                })
-                .map(|&q| (centre - q).dot(approach))
-                .fold(0.0f64, f64::max);
-            if depth > FINGER_DEPTH_M {
-                continue;
+            let (down, side) = (down.normalize(), u.cross(down.normalize()));
+            for (t, &tilt) in s.approach_tilts.iter().enumerate() {
+                let approach = down * tilt.cos() + side * tilt.sin();
+                if let Some(c) = candidate(points, centroid, p, points[j], u, approach) {
+                    candidates[t].push((antipodal + c.0, c.1, width));
+                }
             }
-            // centred across the object (perpendicular to the approach), not on an edge
-            let off = centre - centroid;
-            let lateral = (off - approach * off.dot(approach)).length();
-            let centred = 1.0 - (lateral / 0.05).min(1.0);
-            let score = antipodal + 0.5 * approach.dot(-DVec3::Z) + 0.5 * centred;
-            candidates.push((score, pose, width));
         }
     }
-    candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
-    candidates.truncate(s.max_candidates);
+    let mut kept = Vec::new();
+    for mut per_tilt in candidates {
+        per_tilt.sort_by(|a, b| b.0.total_cmp(&a.0));
+        per_tilt.truncate(s.max_candidates);
+        kept.extend(per_tilt);
+    }
     let ik = IkSettings::default();
     let base_from_world = world_from_base.inverse();
-    let mut out: Vec<Grasp> = candidates
+    let mut out: Vec<Grasp> = kept
         .into_iter()
         .enumerate()
         .filter_map(|(k, (score, pose, width))| {
@@ -147,6 +139,44 @@ pub fn grasps(
         .collect();
     out.sort_by(|a, b| b.score.total_cmp(&a.score));
     out
+}
+
+/// The pose and the approach + centring part of the score of closing on `a` and `b` along `u`
+/// with the hand coming in along `approach`, or None when the fingers would not reach.
+fn candidate(
+    points: &[DVec3],
+    centroid: DVec3,
+    a: DVec3,
+    b: DVec3,
+    u: DVec3,
+    approach: DVec3,
+) -> Option<(f64, DMat4)> {
+    let centre = 0.5 * (a + b);
+    let x = u.cross(approach);
+    let pose = DMat4::from_cols(
+        x.extend(0.0),
+        u.extend(0.0),
+        approach.extend(0.0),
+        centre.extend(1.0),
+    );
+    // the fingers are FINGER_DEPTH_M long: the TCP may lie at most that far below the
+    // target's surface around the grasp (seen along the approach)
+    let depth = points
+        .iter()
+        .filter(|&&q| {
+            let r = q - centre;
+            (r - approach * r.dot(approach)).length() < 0.04
+        })
+        .map(|&q| (centre - q).dot(approach))
+        .fold(0.0f64, f64::max);
+    if depth > FINGER_DEPTH_M {
+        return None;
+    }
+    // centred across the object (perpendicular to the approach), not on an edge
+    let off = centre - centroid;
+    let lateral = (off - approach * off.dot(approach)).length();
+    let centred = 1.0 - (lateral / 0.05).min(1.0);
+    Some((0.5 * approach.dot(-DVec3::Z) + 0.5 * centred, pose))
 }
 
 /// The smallest radius margin (up to 5 cm) by which the hand's and fingers' capsules clear

@@ -8,8 +8,8 @@ use crate::world::Scene;
 use crate::world::scene::surface_samples;
 
 /// Indices of the objects that move when the hand closes at `grasp_centre` (world): the
-/// object whose surface comes nearest (within `max_distance_m`, else the scene disagrees with
-/// the run) and those resting on it.
+/// object whose surface comes nearest (within `max_distance_m` or with the centre inside its
+/// box, else the scene disagrees with the run) and those resting on it.
 pub fn moved_objects(
     scene: &Scene,
     grasp_centre: Vec3,
@@ -27,7 +27,13 @@ pub fn moved_objects(
             (i, d)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1));
-    let Some((grasped, d)) = nearest.filter(|n| n.1 <= max_distance_m) else {
+    // a side grasp across a wide object puts the TCP on its axis, farther than
+    // `max_distance_m` from every surface but inside its box
+    let inside = |i: usize| {
+        let o = &scene.objects[i];
+        grasp_centre.cmpge(o.bbox_min).all() && grasp_centre.cmple(o.bbox_max).all()
+    };
+    let Some((grasped, d)) = nearest.filter(|n| n.1 <= max_distance_m || inside(n.0)) else {
         return Err(format!(
             "no object of the scene lies within {:.0} mm of the grasp at {grasp_centre} (nearest: {}): the scene file disagrees with the run",
             1000.0 * max_distance_m,
