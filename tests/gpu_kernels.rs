@@ -647,3 +647,34 @@ fn sweep_matches_cpu_twin_on_random_scenes() {
     );
     eprintln!("sweep: {agreement:?}");
 }
+
+#[test]
+fn freeze_matches_cpu_twin_on_random_masks() {
+    use ingrid::field::freeze::{Freeze, freeze_cpu};
+    use ingrid::gpu::buffers;
+    let ctx = common::gpu();
+    let mut rng = Rng::new(11);
+    let voxels = 3001;
+    let trainable: Vec<u32> = (0..voxels).map(|_| (rng.f32() < 0.3) as u32).collect();
+    let mut grads = random_vec(&mut rng, 4 * voxels, -1.0, 1.0);
+    let grads_buf = buffers::upload(&ctx, "grads", &grads).unwrap();
+    let freeze = Freeze::new(&ctx, &trainable, &grads_buf).unwrap();
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    freeze.encode(&mut encoder);
+    ctx.queue.submit([encoder.finish()]);
+    freeze_cpu(&trainable, &mut grads);
+    let gpu: Vec<f32> = buffers::read_back(&ctx, &grads_buf, 4 * voxels).unwrap();
+    compare_exact(
+        "frozen grads",
+        &gpu.iter().map(|g| g.to_bits()).collect::<Vec<_>>(),
+        &grads.iter().map(|g| g.to_bits()).collect::<Vec<_>>(),
+    )
+    .unwrap();
+    // the trainable voxels keep their gradients, the others have none, in all four channels
+    let frozen = (0..voxels).find(|&v| trainable[v] == 0).unwrap();
+    let kept = (0..voxels).find(|&v| trainable[v] == 1).unwrap();
+    assert_eq!(gpu[frozen], 0.0);
+    assert_eq!(gpu[voxels + 3 * frozen + 2], 0.0);
+    assert_ne!(gpu[kept], 0.0);
+    assert_ne!(gpu[voxels + 3 * kept + 1], 0.0);
+}

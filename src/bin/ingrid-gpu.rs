@@ -15,6 +15,9 @@ use ingrid::world::Scene;
 use ingrid::world::masks::MaskNoise;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 
+#[path = "cli/interaction.rs"]
+mod interaction;
+
 #[derive(Parser)]
 #[command(
     name = "ingrid-gpu",
@@ -143,6 +146,12 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         frames: Vec<usize>,
     },
+    /// Identify the instances in new views of the changed scene (RUN/instances.json) and
+    /// update the geometry by cut and paste and finetuning (RUN/update/).
+    Update(interaction::UpdateArgs),
+    /// The paper's Tables I and II for a run and its after-dataset: RUN/eval.json and
+    /// RUN/report.md.
+    Eval(interaction::EvalArgs),
     /// Score every action (each target of the tree x 12 directions x 20 distances) by the
     /// unseen surface it reveals and choose one per connected component: writes
     /// RUN/actions.json (computing RUN/visibility.* and RUN/tree.json first when absent).
@@ -242,6 +251,8 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { json } => info(json),
+        Command::Update(args) => interaction::update(args),
+        Command::Eval(args) => interaction::eval(args),
         Command::Render(args) => render(args),
         Command::Bench {
             size,

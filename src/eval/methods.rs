@@ -33,6 +33,37 @@ pub struct TreeEval {
     pub gt_objects: usize,
 }
 
+/// Box precision / recall and mask recall of `instances` (point index lists) against the
+/// dataset's objects, and the number of (view, object) pairs the mask recall counted.
+pub fn score_instances(
+    data: &Dataset,
+    points: &SurfacePoints,
+    method: &str,
+    instances: &[Vec<u32>],
+) -> Result<(MethodScores, usize), DataError> {
+    let gt: Vec<(Vec3, Vec3)> = data
+        .gt_objects
+        .iter()
+        .map(|o| (Vec3::from(o.bbox_min), Vec3::from(o.bbox_max)))
+        .collect();
+    let boxes: Vec<(Vec3, Vec3)> = instances.iter().map(|m| bbox(points, m)).collect();
+    let b = box_scores(&boxes, &gt);
+    let m = mask_recall(data, points, instances)?;
+    Ok((
+        MethodScores {
+            method: method.to_string(),
+            instances: instances.len(),
+            precision: b.precision,
+            recall: b.recall,
+            mask_recall: m.recall,
+            precision_one_to_one: b.precision_one_to_one,
+            recall_one_to_one: b.recall_one_to_one,
+            mask_mean_best_iou: m.mean_best_iou,
+        },
+        m.total,
+    ))
+}
+
 /// Scores the instances of each level alone and the tree's leaves.
 pub fn evaluate_tree(
     data: &Dataset,
@@ -56,20 +87,9 @@ pub fn evaluate_tree(
     let mut methods = Vec::new();
     let mut pairs = 0;
     for (method, instances) in sets {
-        let boxes: Vec<(Vec3, Vec3)> = instances.iter().map(|m| bbox(points, m)).collect();
-        let b = box_scores(&boxes, &gt);
-        let m = mask_recall(data, points, &instances)?;
-        pairs = m.total;
-        methods.push(MethodScores {
-            method,
-            instances: instances.len(),
-            precision: b.precision,
-            recall: b.recall,
-            mask_recall: m.recall,
-            precision_one_to_one: b.precision_one_to_one,
-            recall_one_to_one: b.recall_one_to_one,
-            mask_mean_best_iou: m.mean_best_iou,
-        });
+        let (scores, counted) = score_instances(data, points, &method, &instances)?;
+        pairs = counted;
+        methods.push(scores);
     }
     Ok(TreeEval {
         methods,

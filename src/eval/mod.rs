@@ -1,10 +1,13 @@
 //! The paper's metrics: 3D-box precision and recall and mask recall of instance sets
-//! (Table II, Fig. 7). The geometry metrics of the fit are in `field::fit::evaluate`.
+//! (Table II, Fig. 7), and the geometry of an updated field on novel views (Table I,
+//! `geometry.rs`). The fit's own figures are in `field::fit::evaluate`.
 
 mod boxes;
+mod geometry;
 mod masks;
 mod methods;
 
 pub use boxes::{BoxScores, box_iou, box_scores, hungarian_max};
+pub use geometry::{GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, score_geometry};
 pub use masks::{MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, mask_recall, splat_points};
-pub use methods::{MethodScores, TreeEval, evaluate_tree};
+pub use methods::{MethodScores, TreeEval, evaluate_tree, score_instances};

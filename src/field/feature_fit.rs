@@ -16,6 +16,7 @@ use crate::rng::Rng;
 
 /// Contrastive settings (GARField's margin; INGRID's 256 pairs per level per step).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct FeatureSettings {
     /// Channels per level; 0 turns the feature fields off.
     pub dim: usize,

@@ -65,6 +65,7 @@ const CARVED_DENSITY: f32 = -8.0;
 
 /// Everything a fit is configured by; defaults are the predecessors' (see method notes).
 #[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
+#[serde(default)] // fit.json from older versions lacks newer keys
 pub struct FitSettings {
     pub iters: u32,
     /// Metres per voxel.
@@ -295,6 +296,8 @@ pub struct Fitter<'a> {
     batch: Vec<TrainRay>,
     rng: Rng,
     step: u32,
+    /// Voxels kept fixed (selective finetuning), when set.
+    freeze: Option<super::freeze::Freeze>,
 }
 
 impl<'a> Fitter<'a> {
@@ -430,6 +433,7 @@ impl<'a> Fitter<'a> {
             batch: Vec::with_capacity(n),
             rng: Rng::new(settings.seed),
             step: 0,
+            freeze: None,
         })
     }
 
@@ -455,6 +459,24 @@ impl<'a> Fitter<'a> {
 
     pub fn grid(&self) -> GridParams {
         self.grid
+    }
+
+    /// From now on only voxels whose `trainable` entry is non-zero change (one per voxel);
+    /// Adam must be masked (the default) for the rest to stay exactly as they are.
+    pub fn set_trainable(&mut self, trainable: &[u32]) -> Result<(), FitError> {
+        if trainable.len() != self.grid.voxel_count() {
+            return Err(FitError::Settings(format!(
+                "the trainable mask has {} voxels, the grid {}",
+                trainable.len(),
+                self.grid.voxel_count()
+            )));
+        }
+        self.freeze = Some(super::freeze::Freeze::new(
+            self.ctx,
+            trainable,
+            &self.grads,
+        )?);
+        Ok(())
     }
 
     /// One optimisation step on a fresh random batch; `timer` gets the three passes.
@@ -505,6 +527,9 @@ impl<'a> Fitter<'a> {
                 v as u32,
                 timer.as_mut().and_then(|t| t.next_pass()),
             );
+        }
+        if let Some(freeze) = &self.freeze {
+            freeze.encode(&mut encoder);
         }
         for (group, (_, count, _)) in self.adam_groups.iter().zip(ranges) {
             self.adam.encode(

@@ -5,6 +5,7 @@ pub mod adam;
 pub mod feature_fit;
 pub mod feature_step;
 pub mod fit;
+pub mod freeze;
 pub mod geometry_step;
 pub mod grid;
 pub mod io;

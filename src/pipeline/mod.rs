@@ -1,15 +1,25 @@
 //! Stages run from and to a run folder (docs/run-folder.md): each reads the artifacts of the
 //! stages before it and writes its own, so every CLI step can resume from files.
 
+mod eval_stage;
 mod execute_stage;
 mod plan_stage;
+mod report;
 mod tree_stage;
+mod update_stage;
 mod visibility_stage;
 
+pub use eval_stage::{
+    EvalReport, EvalSettings, Table1Row, Table2Row, run_eval_and_report, run_eval_stage,
+};
 pub use execute_stage::{Execution, MAX_ACTIONS_TRIED, run_execute_stage};
 pub use plan_stage::{PlanInputs, run_plan_stage};
+pub use report::palette;
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,
+};
+pub use update_stage::{
+    RunState, UpdateResult, UpdateSettings, UpdateTimes, run_update_stage, update,
 };
 pub use visibility_stage::{LOW_VISIBILITY, VisibilitySummary, run_visibility_stage};
 
@@ -27,6 +37,9 @@ pub enum StageError {
     Data(#[from] crate::data::DataError),
     #[error(transparent)]
     Field(#[from] crate::field::FieldError),
+    #[error(transparent)]
+    Fit(#[from] crate::field::fit::FitError),
+
     #[error("{0}")]
     Settings(String),
     #[error("{}: {message}", path.display())]

@@ -34,6 +34,8 @@ pub struct VisibilitySummary {
     pub surface_alpha: f32,
     pub pictures: Vec<String>,
     pub definition: &'static str,
+    /// The dataset the visibility was computed from (eval finds the before-dataset here).
+    pub data: String,
 }
 
 /// Computes the visibility of the run's field from every training pixel of `data` and writes
@@ -98,6 +100,10 @@ pub fn run_visibility_stage(
         definition: "U = max over training-ray samples nearest the voxel of the transmittance \
                      before the sample; object voxels only (alpha over one voxel >= surface_alpha), \
                      -1 elsewhere",
+        data: std::fs::canonicalize(&data.root)
+            .unwrap_or_else(|_| data.root.clone())
+            .display()
+            .to_string(),
     };
     super::write_json(&run.join("visibility.json"), &summary)?;
     Ok((field, summary))

@@ -1,0 +1,182 @@
+//! The commands after the interaction: `update` (identification, cut and paste, finetuning)
+//! and `eval` (Tables I and II, the report).
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args;
+use ingrid::finetune::{FinetuneSettings, Method};
+use ingrid::gpu::GpuContext;
+use ingrid::identify::IdentifySettings;
+use ingrid::pipeline::{
+    EvalReport, EvalSettings, UpdateSettings, run_eval_and_report, run_update_stage,
+};
+
+#[derive(Args)]
+pub struct UpdateArgs {
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The dataset of the changed scene (e.g. `execute --out`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// New training views used, chosen by farthest-point sampling on the training circle.
+    #[arg(long, default_value_t = 2)]
+    pub views: usize,
+    /// The training frame (0-based among training frames) the sampling starts from.
+    #[arg(long, default_value_t = 0)]
+    pub first_view: usize,
+    /// update | update+finetune | update+finetune+visibility | scratch.
+    #[arg(long, default_value = "update+finetune+visibility")]
+    pub method: String,
+    /// Any setting as KEY=VALUE (`identify.threshold_px=2`, `finetune.iters=100`); keys as in
+    /// RUN/update/update.json's `settings`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+pub fn method(name: &str) -> Result<Method> {
+    match Method::parse(name) {
+        Some(m) => Ok(m),
+        None => bail!(
+            "--method {name}: expected one of {}",
+            Method::ALL.map(|m| m.name()).join(", ")
+        ),
+    }
+}
+
+pub fn update_settings(method: Method, overrides: &[String]) -> Result<UpdateSettings> {
+    let base = UpdateSettings {
+        method,
+        identify: IdentifySettings::default(),
+        finetune: FinetuneSettings::default(),
+    };
+    ingrid::settings::with_overrides(&base, overrides).map_err(anyhow::Error::msg)
+}
+
+pub fn update(a: UpdateArgs) -> Result<()> {
+    if a.views == 0 {
+        bail!("--views must be at least 1");
+    }
+    let s = update_settings(method(&a.method)?, &a.overrides)?;
+    let ctx = GpuContext::new()?;
+    eprintln!(
+        "update: {} from {} new view(s) of {}",
+        s.method.name(),
+        a.views,
+        a.data.display()
+    );
+    let r = run_update_stage(&ctx, &a.run, &a.data, a.views, a.first_view, &s)?;
+    if let Some(id) = &r.identification {
+        for step in &id.history {
+            eprintln!(
+                "identify: instances {:?}, errors {:?} px{}",
+                step.instances,
+                step.errors_px
+                    .iter()
+                    .map(|e| (e * 100.0).round() / 100.0)
+                    .collect::<Vec<_>>(),
+                step.split
+                    .map_or(String::new(), |n| format!(" -> split node {n}"))
+            );
+        }
+        for i in &id.instances {
+            let (_, rot, t) = i.new_from_old.to_scale_rotation_translation();
+            println!(
+                "instance node {}: moved {:.3} m, {:.1} deg, error {:.2} px",
+                i.node,
+                t.length(),
+                rot.to_axis_angle().1.to_degrees(),
+                i.error_px
+            );
+        }
+    }
+    let t = &r.times;
+    println!(
+        "{} in {:.2} s (views {:.2}, identify {:.2}, paste {:.2}, new visibility {:.2}, finetune {:.2}); finetuned nodes {:?}, {} trainable voxels -> {}",
+        r.method.name(),
+        t.total_s,
+        t.load_views_s,
+        t.identify_s,
+        t.paste_s,
+        t.new_visibility_s,
+        t.finetune_s,
+        r.finetuned,
+        r.trainable_voxels,
+        a.run.join("update").display()
+    );
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The dataset of the changed scene; its eval views (with depth and instance images) are
+    /// scored.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The dataset before the interaction, for Table II [default: the one visibility.json names].
+    #[arg(long)]
+    pub before: Option<PathBuf>,
+    /// Numbers of new training views (Table I's columns).
+    #[arg(long, value_delimiter = ',', default_value = "2,4,8,16")]
+    pub views: Vec<usize>,
+    /// Trials per number of views, each from a different first view.
+    #[arg(long, default_value_t = 3)]
+    pub trials: usize,
+    /// Methods compared [default: all four].
+    #[arg(long, value_delimiter = ',')]
+    pub methods: Vec<String>,
+    /// Update settings as KEY=VALUE, as `update --set`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+pub fn eval_settings(a: &EvalArgs) -> Result<EvalSettings> {
+    if a.views.is_empty() || a.views.contains(&0) || a.trials == 0 {
+        bail!("--views needs numbers of at least 1 and --trials at least 1");
+    }
+    let methods = if a.methods.is_empty() {
+        Method::ALL.to_vec()
+    } else {
+        a.methods.iter().map(|m| method(m)).collect::<Result<_>>()?
+    };
+    Ok(EvalSettings {
+        views: a.views.clone(),
+        trials: a.trials,
+        methods,
+        update: update_settings(Method::UpdateFinetuneVisibility, &a.overrides)?,
+    })
+}
+
+pub fn eval(a: EvalArgs) -> Result<()> {
+    let s = eval_settings(&a)?;
+    let ctx = GpuContext::new()?;
+    let (report, md) = run_eval_and_report(
+        &ctx,
+        &a.run,
+        &a.data,
+        a.before.as_deref(),
+        &s,
+        &mut |line| eprintln!("{line}"),
+    )?;
+    print_headline(&report);
+    println!("report: {}", md.display());
+    Ok(())
+}
+
+/// Table I's means and Table II, one line each.
+pub fn print_headline(r: &EvalReport) {
+    for m in &r.table1_means {
+        println!(
+            "table1 {:<28} {:>2} views: VSD {:.4}  depth {:.4} m  IoU {:.3}  {:.1} s",
+            m.method, m.views, m.vsd_bop, m.depth_l1_m, m.mask_iou, m.seconds
+        );
+    }
+    for m in &r.table2 {
+        println!(
+            "table2 {:<8} precision {:.3}  recall {:.3}  mask recall {:.3}  ({} instances)",
+            m.method, m.precision, m.recall, m.mask_recall, m.instances
+        );
+    }
+}

@@ -1,0 +1,186 @@
+//! The geometry update after an interaction (paper IV-D): cut and paste of the identified
+//! instances (`paste.rs`), then finetuning with the few new images. Four methods, as in the
+//! paper's Table I:
+//! - `update`: cut and paste only;
+//! - `update+finetune`: then every voxel finetuned with the field's losses;
+//! - `update+finetune+visibility` (INGRID): only instances showing surface that was unseen
+//!   before (visibility < `keep_visibility`) and is seen now from the new views are finetuned,
+//!   and within them only the low-visibility voxels and the empty space around; their
+//!   well-seen voxels and every other instance stay exactly as pasted (the `freeze` kernel);
+//! - `scratch`: a new field trained on the new images alone.
+
+pub mod paste;
+
+use serde::{Deserialize, Serialize};
+
+use crate::field::fit::{FitError, FitSettings, Fitter};
+use crate::field::geometry_step::GeometryField;
+use crate::field::training_rays::TrainingRays;
+use crate::gpu::GpuContext;
+use crate::visibility::VisibilityField;
+use paste::{NO_INSTANCE, Pasted};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Method {
+    #[serde(rename = "update")]
+    Update,
+    #[serde(rename = "update+finetune")]
+    UpdateFinetune,
+    #[serde(rename = "update+finetune+visibility")]
+    UpdateFinetuneVisibility,
+    #[serde(rename = "scratch")]
+    Scratch,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [
+        Method::UpdateFinetuneVisibility,
+        Method::UpdateFinetune,
+        Method::Update,
+        Method::Scratch,
+    ];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Update => "update",
+            Method::UpdateFinetune => "update+finetune",
+            Method::UpdateFinetuneVisibility => "update+finetune+visibility",
+            Method::Scratch => "scratch",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == s)
+    }
+
+    pub fn uses_identification(&self) -> bool {
+        *self != Method::Scratch
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FinetuneSettings {
+    /// Finetuning steps (both finetune methods).
+    pub iters: u32,
+    pub rays_per_step: u32,
+    pub lr: f32,
+    /// Voxels seen at least this well before (visibility) are kept as pasted.
+    pub keep_visibility: f32,
+    /// An instance is finetuned when at least this many of its voxels were unseen before and
+    /// are seen from the new views.
+    pub min_newly_visible: usize,
+    /// Empty space this far around a finetuned instance may fill in, metres.
+    pub region_pad_m: f32,
+    /// Steps of the `scratch` baseline.
+    pub scratch_iters: u32,
+}
+
+impl Default for FinetuneSettings {
+    fn default() -> Self {
+        Self {
+            iters: 60,
+            rays_per_step: 4096,
+            lr: 0.05,
+            keep_visibility: 0.5,
+            min_newly_visible: 10,
+            region_pad_m: 0.02,
+            scratch_iters: 400,
+        }
+    }
+}
+
+/// Per instance: how many of its voxels were unseen before and are seen from the new views.
+pub fn newly_visible(
+    pasted: &Pasted,
+    new_views: &VisibilityField,
+    instances: usize,
+    s: &FinetuneSettings,
+) -> Vec<usize> {
+    let mut count = vec![0; instances];
+    for (v, &o) in pasted.owner.iter().enumerate() {
+        let before = pasted.visibility.values[v];
+        if o != NO_INSTANCE
+            && (0.0..s.keep_visibility).contains(&before)
+            && new_views.values[v] >= s.keep_visibility
+        {
+            count[o as usize] += 1;
+        }
+    }
+    count
+}
+
+/// Per voxel, 1 where finetuning may change it: inside the padded box of a `targets` instance,
+/// not owned by another instance, and not seen well before.
+pub fn trainable_voxels(pasted: &Pasted, targets: &[bool], s: &FinetuneSettings) -> Vec<u32> {
+    let grid = pasted.geometry.grid;
+    let [nx, ny, _] = grid.dims.map(|d| d as usize);
+    let pad = (s.region_pad_m / grid.voxel_size).ceil() as i64;
+    let mut boxes = vec![([i64::MAX; 3], [i64::MIN; 3]); targets.len()];
+    for (v, &o) in pasted.owner.iter().enumerate() {
+        if o != NO_INSTANCE && targets[o as usize] {
+            let p = [
+                (v % nx) as i64,
+                ((v / nx) % ny) as i64,
+                (v / (nx * ny)) as i64,
+            ];
+            let b = &mut boxes[o as usize];
+            for (a, &x) in p.iter().enumerate() {
+                b.0[a] = b.0[a].min(x - pad);
+                b.1[a] = b.1[a].max(x + pad);
+            }
+        }
+    }
+    (0..grid.voxel_count())
+        .map(|v| {
+            let p = [
+                (v % nx) as i64,
+                ((v / nx) % ny) as i64,
+                (v / (nx * ny)) as i64,
+            ];
+            let o = pasted.owner[v];
+            let in_region = (0..targets.len()).any(|i| {
+                targets[i]
+                    && (o == NO_INSTANCE || o == i as u32)
+                    && (0..3).all(|a| (boxes[i].0[a]..=boxes[i].1[a]).contains(&p[a]))
+            });
+            let seen = pasted.visibility.values[v] >= s.keep_visibility;
+            (in_region && !seen) as u32
+        })
+        .collect()
+}
+
+/// Finetunes `init` with `rays` (the new images) for `s.iters` steps, only the `trainable`
+/// voxels when given. `fit` supplies the losses and the sampling (its features are off here:
+/// the feature grids keep their pasted values).
+pub fn finetune(
+    ctx: &GpuContext,
+    workspace: (glam::Vec3, glam::Vec3),
+    init: &GeometryField,
+    rays: &TrainingRays,
+    fit: &FitSettings,
+    trainable: Option<&[u32]>,
+    s: &FinetuneSettings,
+) -> Result<GeometryField, FitError> {
+    let settings = finetune_fit_settings(fit, s);
+    let mut fitter = Fitter::new(ctx, workspace, settings, Some(init))?;
+    if let Some(t) = trainable {
+        fitter.set_trainable(t)?;
+    }
+    for _ in 0..settings.iters {
+        fitter.step(rays, None);
+    }
+    fitter.field()
+}
+
+/// The fit settings of a finetuning run: the run's own losses, fewer rays, a lower rate, no
+/// features, the consistency term on from the start (the surface already exists).
+pub fn finetune_fit_settings(fit: &FitSettings, s: &FinetuneSettings) -> FitSettings {
+    let mut f = *fit;
+    f.iters = s.iters.max(1);
+    f.rays_per_step = s.rays_per_step;
+    f.lr_density = s.lr;
+    f.lr_normal = s.lr;
+    f.consistency_start_fraction = 0.0;
+    f.features.dim = 0;
+    f
+}

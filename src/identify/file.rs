@@ -1,0 +1,125 @@
+//! `RUN/instances.json`: the identified instances (tree node, 4x4 `new_from_old` rows, error),
+//! the split history and the settings. Read back by `update` resumes and by the inspector.
+
+use std::path::Path;
+
+use glam::Mat4;
+use serde::{Deserialize, Serialize};
+
+use super::{Identification, Instance};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct InstanceJson {
+    pub node: usize,
+    /// Row-major 4x4 mapping the node's points before the interaction to after it (metres).
+    pub transform: [[f32; 4]; 4],
+    pub translation_m: [f32; 3],
+    pub rotation_deg: f32,
+    pub moved: bool,
+    pub error_px: f32,
+    pub forward_px: f32,
+    pub backward_px: f32,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct InstancesFile {
+    pub instances: Vec<InstanceJson>,
+    pub history: Vec<serde_json::Value>,
+    pub converged: bool,
+    pub chamfer_px: f32,
+    /// Frame indices of the new views used.
+    pub views: Vec<usize>,
+    pub data: String,
+    pub seconds: f64,
+    pub settings: serde_json::Value,
+    pub objective: String,
+}
+
+pub const OBJECTIVE: &str = "per view: mean distance (pixels at settings.image_size, capped at \
+    cap_px) from each instance point's projection to the nearest foreground pixel of the new \
+    masks, plus the mean distance from each foreground pixel to the nearest projected point; \
+    averaged over views. An instance's error_px is the mean of the distances charged to it.";
+
+fn rows(m: &Mat4) -> [[f32; 4]; 4] {
+    let c = m.to_cols_array_2d();
+    std::array::from_fn(|r| std::array::from_fn(|k| c[k][r]))
+}
+
+impl InstanceJson {
+    pub fn of(i: &Instance) -> Self {
+        let (_, r, t) = i.new_from_old.to_scale_rotation_translation();
+        Self {
+            node: i.node,
+            transform: rows(&i.new_from_old),
+            translation_m: t.to_array(),
+            rotation_deg: r.to_axis_angle().1.to_degrees(),
+            moved: i.moved(),
+            error_px: i.error_px,
+            forward_px: i.forward_px,
+            backward_px: i.backward_px,
+        }
+    }
+
+    pub fn new_from_old(&self) -> Mat4 {
+        let r = &self.transform;
+        Mat4::from_cols_array_2d(&std::array::from_fn(|c| std::array::from_fn(|k| r[k][c])))
+    }
+}
+
+impl InstancesFile {
+    pub fn of(id: &Identification, data: &Path) -> Self {
+        Self {
+            instances: id.instances.iter().map(InstanceJson::of).collect(),
+            history: id
+                .history
+                .iter()
+                .map(|h| serde_json::to_value(h).unwrap_or_default())
+                .collect(),
+            converged: id.converged,
+            chamfer_px: id.chamfer_px,
+            views: id.views.clone(),
+            data: data.display().to_string(),
+            seconds: id.seconds,
+            settings: serde_json::to_value(id.settings).unwrap_or_default(),
+            objective: OBJECTIVE.into(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {message}", path.display())]
+pub struct InstancesFileError {
+    pub path: std::path::PathBuf,
+    pub message: String,
+}
+
+pub fn write_instances(path: &Path, f: &InstancesFile) -> Result<(), InstancesFileError> {
+    let fail = |message: String| InstancesFileError {
+        path: path.into(),
+        message,
+    };
+    let text = serde_json::to_string_pretty(f).map_err(|e| fail(e.to_string()))?;
+    crate::atomic::write(path, text.as_bytes()).map_err(|e| fail(e.to_string()))
+}
+
+/// Reads instances.json and checks each node against a tree of `nodes` nodes.
+pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, InstancesFileError> {
+    let fail = |message: String| InstancesFileError {
+        path: path.into(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let f: InstancesFile = serde_json::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    if let Some((k, i)) = f
+        .instances
+        .iter()
+        .enumerate()
+        .find(|(_, i)| i.node >= nodes)
+    {
+        return Err(fail(format!(
+            "instances[{k}].node: {} is not a node of tree.json ({nodes} nodes)",
+            i.node
+        )));
+    }
+    Ok(f)
+}

@@ -1,0 +1,323 @@
+//! Instance identification (paper IV-C, Eq. 5): which tree nodes are the real instances and
+//! how each moved. Starting from the roots, every instance's SE(3) motion is fitted by
+//! Levenberg-Marquardt to the 2D Chamfer objective against the new views' foreground
+//! (`chamfer.rs`); while some instance's error stays above the threshold, a node is replaced
+//! by its children and the set solved again: of all nodes with children, the one whose split
+//! lowers the whole objective most (by at least `min_split_gain`); it stops when every error
+//! is below the threshold or no split helps. Each instance starts
+//! from the better of identity and the executed displacement (the paper starts the acted-on
+//! node from the displacement and the rest at identity; trying both also catches what rode
+//! along on the moved object), split children also from their parent's motion.
+
+pub mod chamfer;
+pub mod distance;
+mod file;
+mod views;
+
+pub use file::{InstanceJson, InstancesFile, InstancesFileError, read_instances, write_instances};
+pub use views::{farthest_point_views, load_views};
+
+use glam::{Mat4, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::field::points::SurfacePoints;
+use crate::tree::Tree;
+use chamfer::{ObservedView, objective, perturb};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IdentifySettings {
+    /// Working resolution: the new masks are max-pooled to this width, pixels.
+    pub image_size: u32,
+    /// Points per instance used by the objective (evenly subsampled).
+    pub max_points: usize,
+    /// Levenberg-Marquardt iterations per solve.
+    pub iterations: u32,
+    /// An instance whose mean Chamfer error (pixels at `image_size`) is above this is split.
+    pub threshold_px: f32,
+    /// Above this after splitting down to the leaves, identification has not converged: an
+    /// error, and nothing is updated.
+    pub fail_px: f32,
+    /// Distances are capped here (outliers stop pulling), pixels.
+    pub cap_px: f32,
+    pub max_splits: usize,
+    /// A split is kept only when it lowers the whole Chamfer distance by this fraction.
+    pub min_split_gain: f32,
+    /// A fitted motion within these of identity is set to identity, and any motion's rotation
+    /// is dropped (about the instance's centroid), when that explains the views nearly as
+    /// well (10% + 0.05 px).
+    pub snap_m: f32,
+    pub snap_deg: f32,
+}
+
+impl Default for IdentifySettings {
+    fn default() -> Self {
+        Self {
+            image_size: 128,
+            max_points: 600,
+            iterations: 30,
+            threshold_px: 1.5,
+            fail_px: 6.0,
+            cap_px: 20.0,
+            max_splits: 16,
+            min_split_gain: 0.05,
+            snap_m: 0.02,
+            snap_deg: 10.0,
+        }
+    }
+}
+
+/// One identified instance: a tree node and its motion (`new_from_old` maps the node's points
+/// before the interaction to where they are after it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Instance {
+    pub node: usize,
+    pub new_from_old: Mat4,
+    pub error_px: f32,
+    pub forward_px: f32,
+    pub backward_px: f32,
+}
+
+impl Instance {
+    /// Whether the motion is more than 5 mm or 2 degrees.
+    pub fn moved(&self) -> bool {
+        let (_, r, t) = self.new_from_old.to_scale_rotation_translation();
+        t.length() > 0.005 || r.to_axis_angle().1.abs() > 2f32.to_radians()
+    }
+}
+
+/// One solve of the split history.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SplitStep {
+    pub instances: Vec<usize>,
+    pub errors_px: Vec<f32>,
+    pub chamfer_px: f32,
+    /// The node replaced by its children after this solve.
+    pub split: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identification {
+    pub instances: Vec<Instance>,
+    pub history: Vec<SplitStep>,
+    /// Every instance ended below `threshold_px`.
+    pub converged: bool,
+    pub chamfer_px: f32,
+    pub views: Vec<usize>,
+    pub settings: IdentifySettings,
+    pub seconds: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyError {
+    #[error("no new views to identify from")]
+    NoViews,
+    #[error("the tree has no nodes: nothing to identify")]
+    EmptyTree,
+    #[error(
+        "identification did not converge: after splitting down to the leaves the worst instance (node {node}) is off by {error_px:.2} px (limit {limit_px} px); the new views may not show this scene"
+    )]
+    NotConverged {
+        node: usize,
+        error_px: f32,
+        limit_px: f32,
+    },
+}
+
+/// The points of every node (the node's own member list), evenly subsampled.
+fn node_points(points: &SurfacePoints, tree: &Tree, node: usize, max: usize) -> Vec<Vec3> {
+    let members = &tree.nodes[node].points;
+    let stride = members.len().div_ceil(max.max(1)).max(1);
+    members
+        .iter()
+        .step_by(stride)
+        .map(|&i| points.positions[i as usize])
+        .collect()
+}
+
+/// Fits every instance's motion from its candidate starts; returns the motions and the
+/// objective at the end.
+fn solve(
+    points: &[Vec<Vec3>],
+    starts: &[Vec<Mat4>],
+    views: &[ObservedView],
+    s: &IdentifySettings,
+) -> (Vec<Mat4>, chamfer::Objective) {
+    // each instance takes its best start, the others held at theirs (greedy, in order)
+    let mut t: Vec<Mat4> = starts.iter().map(|c| c[0]).collect();
+    for i in 0..t.len() {
+        let mut best = (f64::INFINITY, t[i]);
+        for &c in &starts[i] {
+            t[i] = c;
+            let o = objective(points, &t, views, s.cap_px, false);
+            if o.instances[i].squared < best.0 {
+                best = (o.instances[i].squared, c);
+            }
+        }
+        t[i] = best.1;
+    }
+    let mut lambda = 1e-3;
+    let mut current = objective(points, &t, views, s.cap_px, true);
+    for _ in 0..s.iterations {
+        let proposal: Vec<Mat4> = t
+            .iter()
+            .enumerate()
+            .map(|(i, ti)| {
+                let c = points[i]
+                    .iter()
+                    .map(|&x| ti.transform_point3(x))
+                    .sum::<Vec3>()
+                    / points[i].len().max(1) as f32;
+                match chamfer::damped_step(&current.systems[i], lambda) {
+                    Some(d) => perturb(ti, &d, c),
+                    None => *ti,
+                }
+            })
+            .collect();
+        let next = objective(points, &proposal, views, s.cap_px, true);
+        if next.squared < current.squared {
+            t = proposal;
+            let done = current.squared - next.squared < 1e-6 * current.squared;
+            current = next;
+            lambda = (lambda * 0.3).max(1e-7);
+            if done {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e6 {
+                break;
+            }
+        }
+    }
+    // A rotation that explains the views hardly better than none is none (a symmetric
+    // object's spin about its axis is invisible), and so is a small motion: few views leave
+    // them loosely pinned, and a pasted copy would blur the object.
+    for i in 0..t.len() {
+        let c = points[i].iter().copied().sum::<Vec3>() / points[i].len().max(1) as f32;
+        let shift = Mat4::from_translation(t[i].transform_point3(c) - c);
+        let (_, r, tr) = t[i].to_scale_rotation_translation();
+        let small = tr.length() <= s.snap_m && r.to_axis_angle().1.abs() <= s.snap_deg.to_radians();
+        let simpler = [Some(shift), small.then_some(Mat4::IDENTITY)];
+        for candidate in simpler.into_iter().flatten() {
+            let mut trial = t.clone();
+            trial[i] = candidate;
+            let o = objective(points, &trial, views, s.cap_px, false);
+            let now = objective(points, &t, views, s.cap_px, false);
+            if o.instances[i].error_px() <= now.instances[i].error_px() * 1.1 + 0.05 {
+                t = trial;
+            }
+        }
+    }
+    let _ = current;
+    (t.clone(), objective(points, &t, views, s.cap_px, false))
+}
+
+/// Identifies the instances of `tree` in `views`; `executed` is the executed displacement
+/// (world, metres) when known.
+pub fn identify(
+    points: &SurfacePoints,
+    tree: &Tree,
+    views: &[ObservedView],
+    executed: Option<Vec3>,
+    s: &IdentifySettings,
+) -> Result<Identification, IdentifyError> {
+    let start = std::time::Instant::now();
+    if views.is_empty() {
+        return Err(IdentifyError::NoViews);
+    }
+    if tree.nodes.is_empty() {
+        return Err(IdentifyError::EmptyTree);
+    }
+    let base_starts = |extra: Option<Mat4>| {
+        let mut c = vec![Mat4::IDENTITY];
+        c.extend(executed.map(Mat4::from_translation));
+        c.extend(extra);
+        c
+    };
+    let solve_set = |set: &[usize], starts: &[Vec<Mat4>]| {
+        let pts: Vec<Vec<Vec3>> = set
+            .iter()
+            .map(|&n| node_points(points, tree, n, s.max_points))
+            .collect();
+        solve(&pts, starts, views, s)
+    };
+    // the set with node `i` replaced by its children, which start also from its motion
+    let split_at = |set: &[usize], t: &[Mat4], i: usize| {
+        let mut next = set.to_vec();
+        let node = next.remove(i);
+        let mut starts: Vec<Vec<Mat4>> = t.iter().map(|&m| vec![m]).collect();
+        starts.remove(i);
+        for &c in &tree.nodes[node].children {
+            next.push(c);
+            starts.push(base_starts(Some(t[i])));
+        }
+        (next, starts)
+    };
+    let mut set: Vec<usize> = tree.roots.clone();
+    let starts: Vec<Vec<Mat4>> = set.iter().map(|_| base_starts(None)).collect();
+    let (mut t, mut o) = solve_set(&set, &starts);
+    let mut history = Vec::new();
+    loop {
+        let errors: Vec<f32> = o.instances.iter().map(|c| c.error_px() as f32).collect();
+        let over = errors.iter().any(|&e| e > s.threshold_px);
+        // the paper splits "one of the nodes": every node that has children is tried and the
+        // split that lowers the whole Chamfer distance most is kept (an error charged to one
+        // instance may come from a neighbour that moved)
+        let mut best: Option<(usize, Vec<usize>, Vec<Mat4>, chamfer::Objective)> = None;
+        if over && history.len() < s.max_splits {
+            for i in (0..set.len()).filter(|&i| !tree.nodes[set[i]].children.is_empty()) {
+                let (next, starts) = split_at(&set, &t, i);
+                let (nt, no) = solve_set(&next, &starts);
+                let better = best.as_ref().is_none_or(|b| no.chamfer_px < b.3.chamfer_px);
+                if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 && better {
+                    best = Some((i, next, nt, no));
+                }
+            }
+        }
+        history.push(SplitStep {
+            instances: set.clone(),
+            errors_px: errors.clone(),
+            chamfer_px: o.chamfer_px as f32,
+            split: best.as_ref().map(|b| set[b.0]),
+        });
+        if let Some((_, next, nt, no)) = best {
+            (set, t, o) = (next, nt, no);
+            continue;
+        }
+        let instances: Vec<Instance> = set
+            .iter()
+            .zip(&t)
+            .zip(&o.instances)
+            .map(|((&node, &new_from_old), c)| Instance {
+                node,
+                new_from_old,
+                error_px: c.error_px() as f32,
+                forward_px: (c.forward_sum / c.forward_n.max(1) as f64) as f32,
+                backward_px: (c.backward_sum / c.backward_n.max(1) as f64) as f32,
+            })
+            .collect();
+        if let Some(worst) = instances
+            .iter()
+            .max_by(|a, b| a.error_px.total_cmp(&b.error_px))
+            .filter(|w| w.error_px > s.fail_px)
+        {
+            return Err(IdentifyError::NotConverged {
+                node: worst.node,
+                error_px: worst.error_px,
+                limit_px: s.fail_px,
+            });
+        }
+        return Ok(Identification {
+            converged: !over,
+            instances,
+            history,
+            chamfer_px: o.chamfer_px as f32,
+            views: views.iter().map(|v| v.frame).collect(),
+            settings: *s,
+            seconds: start.elapsed().as_secs_f64(),
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,308 @@
+//! The evaluation stage (paper Tables I and II): RUN + the after-dataset -> RUN/eval.json and
+//! RUN/report.md with pictures in RUN/report/.
+//! - Table I: for every number of new views V and trial (a different first view of the
+//!   farthest-point sampling), every method's updated field rendered at the after-dataset's
+//!   eval views: VSD, depth error, mask IoU and the update's seconds.
+//! - Table II: 3D-box precision / recall and mask recall of the identified instances (V = the
+//!   first of `views`, trial 0) against the single-level passive baselines (the tree's nodes of
+//!   one level) and the tree's leaves, on the dataset before the interaction.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::{RunState, StageError, UpdateSettings, update};
+use crate::data::{Dataset, Split};
+use crate::eval::{GeometryScores, MethodScores, score_geometry, score_instances};
+use crate::field::raymarch::{MarchSettings, RayMarcher};
+use crate::finetune::Method;
+use crate::gpu::GpuContext;
+use crate::identify::{Identification, farthest_point_views};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalSettings {
+    pub views: Vec<usize>,
+    pub trials: usize,
+    pub methods: Vec<Method>,
+    pub update: UpdateSettings,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Table1Row {
+    pub method: String,
+    pub views: usize,
+    pub trial: usize,
+    pub vsd_bop: f64,
+    pub depth_l1_m: f64,
+    pub mask_iou: f64,
+    pub seconds: f64,
+    /// The new training frames used.
+    pub frames: Vec<usize>,
+    pub finetuned_nodes: Vec<usize>,
+    pub times: super::UpdateTimes,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Table2Row {
+    pub method: String,
+    pub precision: f32,
+    pub recall: f32,
+    pub mask_recall: f32,
+    pub instances: usize,
+    pub precision_one_to_one: f32,
+    pub recall_one_to_one: f32,
+}
+
+impl Table2Row {
+    fn of(m: MethodScores) -> Self {
+        Self {
+            method: m.method,
+            precision: m.precision,
+            recall: m.recall,
+            mask_recall: m.mask_recall,
+            instances: m.instances,
+            precision_one_to_one: m.precision_one_to_one,
+            recall_one_to_one: m.recall_one_to_one,
+        }
+    }
+}
+
+/// `RUN/eval.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub table1: Vec<Table1Row>,
+    pub table2: Vec<Table2Row>,
+    /// Means of table1 per (method, views) over trials.
+    pub table1_means: Vec<Table1Row>,
+    /// The run's field before any update, on the after-dataset's eval views.
+    pub stale: GeometryScores,
+    pub vsd_tau_m: f32,
+    pub vsd_delta_m: f32,
+    pub definitions: serde_json::Value,
+    pub data: String,
+    pub before_data: Option<String>,
+    pub device: String,
+    pub seconds: f64,
+    /// INGRID's updated field (the first number of views, trial 0), for the report.
+    #[serde(skip)]
+    pub ingrid_field: Option<crate::field::geometry_step::GeometryField>,
+}
+
+/// The first view of trial `trial`: trials start evenly spread over one sampling gap.
+fn first_view(train_frames: usize, views: usize, trial: usize, trials: usize) -> usize {
+    let gap = (train_frames / views.max(1)).max(1);
+    trial * gap / trials.max(1)
+}
+
+/// The before-interaction dataset: `before` when given, else the one visibility.json names.
+fn before_dataset(run: &Path, before: Option<&Path>) -> Result<Option<Dataset>, StageError> {
+    let dir: Option<PathBuf> = match before {
+        Some(b) => Some(b.into()),
+        None => std::fs::read_to_string(run.join("visibility.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["data"].as_str().map(PathBuf::from))
+            .filter(|p| p.join("transforms.json").exists()),
+    };
+    dir.map(|d| Dataset::open(&d))
+        .transpose()
+        .map_err(Into::into)
+}
+
+/// Table II rows: the identified instances, then each level's nodes, then the leaves.
+fn table2(
+    state: &RunState,
+    before: &Dataset,
+    id: Option<&Identification>,
+) -> Result<Vec<Table2Row>, StageError> {
+    let tree = &state.tree;
+    let members = |pick: &dyn Fn(&crate::tree::Node) -> bool| -> Vec<Vec<u32>> {
+        tree.nodes
+            .iter()
+            .filter(|n| pick(n))
+            .map(|n| n.points.clone())
+            .collect()
+    };
+    let mut sets: Vec<(String, Vec<Vec<u32>>)> = Vec::new();
+    if let Some(id) = id {
+        sets.push((
+            "ingrid".into(),
+            id.instances
+                .iter()
+                .map(|i| tree.nodes[i.node].points.clone())
+                .collect(),
+        ));
+    }
+    for level in crate::world::masks::LEVELS {
+        sets.push((
+            level.into(),
+            members(&|n| n.level == level || n.also_levels.iter().any(|l| l == level)),
+        ));
+    }
+    sets.push(("leaves".into(), members(&|n| n.is_leaf())));
+    sets.into_iter()
+        .map(|(name, instances)| {
+            let (scores, _) = score_instances(before, &state.points, &name, &instances)?;
+            Ok(Table2Row::of(scores))
+        })
+        .collect()
+}
+
+/// Runs every (views, trial, method) update of `s` and scores it; `progress` gets one line
+/// per update.
+pub fn run_eval_stage(
+    ctx: &GpuContext,
+    run: &Path,
+    after_dir: &Path,
+    before: Option<&Path>,
+    s: &EvalSettings,
+    progress: &mut dyn FnMut(&str),
+) -> Result<EvalReport, StageError> {
+    let start = std::time::Instant::now();
+    let state = RunState::load(run)?;
+    let after = Dataset::open(after_dir)?;
+    if !after
+        .frames_in(Split::Eval)
+        .any(|f| f.depth.is_some() && f.instance.is_some())
+    {
+        return Err(StageError::Run {
+            path: after_dir.join("transforms.json"),
+            message: "no eval frame has depth and instance images: Table I needs ground truth"
+                .into(),
+        });
+    }
+    let before = before_dataset(run, before)?;
+    let marcher = RayMarcher::new(ctx)?;
+    let march = MarchSettings {
+        shift: state.field.shift,
+        ..MarchSettings::for_voxel(state.field.geometry.grid.voxel_size)
+    };
+    let stale = score_geometry(ctx, &marcher, &after, &state.field.geometry, &march)
+        .map_err(|e| StageError::Settings(e.to_string()))?;
+    let train = after.frames_in(Split::Train).count();
+    let mut table1 = Vec::new();
+    let (mut table2_id, mut ingrid_field) = (None, None);
+    let total = s.views.len() * s.trials * s.methods.len();
+    for &v in &s.views {
+        for trial in 0..s.trials {
+            let frames = farthest_point_views(&after, v, first_view(train, v, trial, s.trials));
+            for &method in &s.methods {
+                let settings = UpdateSettings { method, ..s.update };
+                let r = update(ctx, &state, &after, &frames, &settings)?;
+                let g = score_geometry(ctx, &marcher, &after, &r.geometry, &march)
+                    .map_err(|e| StageError::Settings(e.to_string()))?;
+                progress(&format!(
+                    "eval {}/{total}: {} from {v} view(s), trial {trial}: VSD {:.4}, depth {:.4} m, IoU {:.3}, {:.1} s",
+                    table1.len() + 1,
+                    method.name(),
+                    g.vsd_bop,
+                    g.depth_l1_m,
+                    g.mask_iou,
+                    r.times.total_s
+                ));
+                if trial == 0 && v == s.views[0] && method.uses_identification() {
+                    if table2_id.is_none() {
+                        table2_id = r.identification.clone();
+                    }
+                    if method == Method::UpdateFinetuneVisibility {
+                        ingrid_field = Some(r.geometry.clone());
+                    }
+                }
+                table1.push(Table1Row {
+                    method: method.name().into(),
+                    views: v,
+                    trial,
+                    vsd_bop: g.vsd_bop,
+                    depth_l1_m: g.depth_l1_m,
+                    mask_iou: g.mask_iou,
+                    seconds: r.times.total_s,
+                    frames: frames.clone(),
+                    finetuned_nodes: r.finetuned,
+                    times: r.times,
+                });
+            }
+        }
+    }
+    let table2 = match &before {
+        Some(b) => table2(&state, b, table2_id.as_ref())?,
+        None => Vec::new(),
+    };
+    Ok(EvalReport {
+        table1_means: means(&table1),
+        table1,
+        table2,
+        stale,
+        vsd_tau_m: crate::eval::VSD_TAU_M,
+        vsd_delta_m: crate::eval::VSD_DELTA_M,
+        definitions: serde_json::json!({
+            "vsd_bop": "scene-level BOP VSD: per eval view, the fraction of (estimated visible ∪ true object) pixels not covered by both with |depth difference| < tau; the estimate is visible where opacity > 0.5 and its depth is at most delta behind the true depth; mean over views, lower is better",
+            "depth_l1_m": "mean |rendered - true planar depth| over ground-truth object pixels",
+            "mask_iou": "IoU of rendered opacity > 0.5 with the ground-truth object pixels, over all eval views",
+            "seconds": "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)",
+            "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = the instances identified from the first number of views, trial 0; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves",
+        }),
+        data: after_dir.display().to_string(),
+        before_data: before.map(|b| b.root.display().to_string()),
+        device: ctx.summary.name.clone(),
+        seconds: start.elapsed().as_secs_f64(),
+        ingrid_field,
+    })
+}
+
+/// `ingrid-gpu eval`: the evaluation, then RUN/eval.json and RUN/report.md (+ RUN/report/).
+pub fn run_eval_and_report(
+    ctx: &GpuContext,
+    run: &Path,
+    after_dir: &Path,
+    before: Option<&Path>,
+    s: &EvalSettings,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(EvalReport, PathBuf), StageError> {
+    let report = run_eval_stage(ctx, run, after_dir, before, s, progress)?;
+    let state = RunState::load(run)?;
+    let after = Dataset::open(after_dir)?;
+    let before = before_dataset(run, before)?;
+    super::write_json(&run.join("eval.json"), &report)?;
+    let md = super::report::write_report(
+        ctx,
+        &state,
+        &after,
+        before.as_ref(),
+        &report,
+        report.ingrid_field.as_ref(),
+    )?;
+    Ok((report, md))
+}
+
+/// Means over trials per (method, views), in first-seen order; `trial` holds the number of
+/// trials averaged.
+fn means(rows: &[Table1Row]) -> Vec<Table1Row> {
+    let mut out: Vec<(Table1Row, usize)> = Vec::new();
+    for r in rows {
+        match out
+            .iter_mut()
+            .find(|(m, _)| m.method == r.method && m.views == r.views)
+        {
+            Some((m, n)) => {
+                m.vsd_bop += r.vsd_bop;
+                m.depth_l1_m += r.depth_l1_m;
+                m.mask_iou += r.mask_iou;
+                m.seconds += r.seconds;
+                *n += 1;
+            }
+            None => out.push((r.clone(), 1)),
+        }
+    }
+    out.into_iter()
+        .map(|(mut m, n)| {
+            let k = n as f64;
+            m.vsd_bop /= k;
+            m.depth_l1_m /= k;
+            m.mask_iou /= k;
+            m.seconds /= k;
+            m.trial = n;
+            m.frames.clear();
+            m
+        })
+        .collect()
+}

@@ -1,0 +1,285 @@
+//! RUN/report.md and its pictures in RUN/report/: before and after (RGB of one eval view),
+//! the tree's leaves in colour, the visibility (unseen surface in yellow), the chosen action
+//! seen from above, and the updated field's depth; then Tables I and II.
+
+use std::fmt::Write as _;
+
+use glam::Vec3;
+
+use super::eval_stage::EvalReport;
+use super::{RunState, StageError};
+use crate::data::{Dataset, DatasetWriter, Split};
+use crate::field::geometry_step::GeometryField;
+use crate::field::raymarch::{MarchSettings, RayMarcher};
+use crate::field::render_field::render_frame;
+use crate::gpu::GpuContext;
+use crate::visibility::render_visibility;
+
+/// A distinct colour per index (golden-ratio hues).
+pub fn palette(i: usize) -> [u8; 3] {
+    let h = (i as f32 * 0.618_034).fract() * 6.0;
+    let x = 1.0 - (h % 2.0 - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    [r, g, b].map(|c| (40.0 + 200.0 * c) as u8)
+}
+
+/// The surface points seen from above (orthographic over the workspace), the target's points
+/// in red and an arrow of the displacement.
+fn action_picture(state: &RunState, node: Option<usize>, d: Vec3, size: usize) -> Vec<[u8; 3]> {
+    let grid = state.field.geometry.grid;
+    let (lo, hi) = (grid.min(), grid.max());
+    let scale = size as f32 / (hi.x - lo.x).max(hi.y - lo.y);
+    let to_px = |p: Vec3| -> (i64, i64) {
+        (
+            ((p.x - lo.x) * scale) as i64,
+            (size as f32 - (p.y - lo.y) * scale) as i64,
+        )
+    };
+    let mut img = vec![[255u8; 3]; size * size];
+    let mut put = |(x, y): (i64, i64), c: [u8; 3]| {
+        if (0..size as i64).contains(&x) && (0..size as i64).contains(&y) {
+            img[y as usize * size + x as usize] = c;
+        }
+    };
+    let target: Vec<bool> = {
+        let mut t = vec![false; state.points.positions.len()];
+        if let Some(n) = node.filter(|&n| n < state.tree.nodes.len()) {
+            for &p in &state.tree.nodes[n].points {
+                t[p as usize] = true;
+            }
+        }
+        t
+    };
+    for (i, &p) in state.points.positions.iter().enumerate() {
+        let shade = (120.0 + 400.0 * p.z).min(220.0) as u8;
+        put(to_px(p), if target[i] { [220, 30, 30] } else { [shade; 3] });
+    }
+    let members: Vec<Vec3> = (0..target.len())
+        .filter(|&i| target[i])
+        .map(|i| state.points.positions[i])
+        .collect();
+    if !members.is_empty() {
+        let c = members.iter().copied().sum::<Vec3>() / members.len() as f32;
+        for k in 0..=200 {
+            let p = c + d * (k as f32 / 200.0);
+            put(to_px(p), [20, 90, 220]);
+            put((to_px(p).0 + 1, to_px(p).1), [20, 90, 220]);
+        }
+        for &p in &members {
+            put(to_px(p + d), [240, 150, 150]);
+        }
+    }
+    img
+}
+
+fn table1_markdown(r: &EvalReport) -> String {
+    let mut views: Vec<usize> = r.table1_means.iter().map(|m| m.views).collect();
+    views.dedup();
+    let mut methods: Vec<&str> = Vec::new();
+    for m in &r.table1_means {
+        if !methods.contains(&m.method.as_str()) {
+            methods.push(&m.method);
+        }
+    }
+    let mut s = String::from("| method |");
+    for metric in ["VSD ↓", "depth L1 (m) ↓", "IoU ↑"] {
+        for v in &views {
+            let _ = write!(s, " {metric} {v} img |");
+        }
+    }
+    s += " seconds (mean) |\n|---|";
+    s += &"---|".repeat(3 * views.len() + 1);
+    s += "\n";
+    for method in methods {
+        let rows: Vec<_> = r
+            .table1_means
+            .iter()
+            .filter(|m| m.method == method)
+            .collect();
+        let _ = write!(s, "| {method} |");
+        for pick in [0, 1, 2] {
+            for v in &views {
+                match rows.iter().find(|m| m.views == *v) {
+                    Some(m) => {
+                        let x = [m.vsd_bop, m.depth_l1_m, m.mask_iou][pick];
+                        let _ = write!(s, " {x:.4} |");
+                    }
+                    None => s += " |",
+                }
+            }
+        }
+        let secs = rows.iter().map(|m| m.seconds).sum::<f64>() / rows.len().max(1) as f64;
+        let _ = writeln!(s, " {secs:.1} |");
+    }
+    s
+}
+
+fn table2_markdown(r: &EvalReport) -> String {
+    let mut s = String::from(
+        "| method | instances | precision | recall | precision (1:1) | recall (1:1) | mask recall |\n|---|---|---|---|---|---|---|\n",
+    );
+    for m in &r.table2 {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            m.method,
+            m.instances,
+            m.precision,
+            m.recall,
+            m.precision_one_to_one,
+            m.recall_one_to_one,
+            m.mask_recall
+        );
+    }
+    s
+}
+
+/// Writes RUN/report.md and RUN/report/ (pictures) for `report`; `updated` is INGRID's
+/// updated field (the first number of views, trial 0) when it was run.
+pub fn write_report(
+    ctx: &GpuContext,
+    state: &RunState,
+    after: &Dataset,
+    before: Option<&Dataset>,
+    report: &EvalReport,
+    updated: Option<&GeometryField>,
+) -> Result<std::path::PathBuf, StageError> {
+    let run = &state.run;
+    let writer = DatasetWriter::create(&run.join("report"), true)?;
+    let marcher = RayMarcher::new(ctx)?;
+    let march = MarchSettings {
+        shift: state.field.shift,
+        ..MarchSettings::for_voxel(state.field.geometry.grid.voxel_size)
+    };
+    let pick = |d: &Dataset| {
+        d.frames_in(Split::Eval)
+            .nth(4)
+            .or(d.frames.first())
+            .cloned()
+    };
+    let mut pictures: Vec<(&str, String)> = Vec::new();
+    if let (Some(b), Some(frame)) = (before, before.and_then(pick)) {
+        let k = frame.camera.intrinsics;
+        let images = b.load_images(&frame)?;
+        writer.write_rgb("before.png", k.w, k.h, &images.rgb)?;
+        pictures.push(("before the interaction", "report/before.png".into()));
+        let leaves: Vec<&crate::tree::Node> = state.tree.leaves().collect();
+        let mut colour = vec![None; state.points.positions.len()];
+        for (i, n) in leaves.iter().enumerate() {
+            for &p in &n.points {
+                colour[p as usize] = Some(palette(i));
+            }
+        }
+        let front = crate::eval::splat_points(&frame.camera, &state.points);
+        let img: Vec<[u8; 3]> = front
+            .iter()
+            .map(|&p| match p {
+                u32::MAX => [255; 3],
+                p => colour[p as usize].unwrap_or([200; 3]),
+            })
+            .collect();
+        writer.write_rgb("leaves.png", k.w, k.h, &img)?;
+        pictures.push((
+            "the tree's leaves, one colour each",
+            "report/leaves.png".into(),
+        ));
+        let vis = render_visibility(
+            ctx,
+            &marcher,
+            &state.field.geometry,
+            &state.visibility,
+            &march,
+            &frame,
+        )?;
+        writer.write_rgb("visibility.png", k.w, k.h, &vis)?;
+        pictures.push((
+            "visibility (yellow: never seen)",
+            "report/visibility.png".into(),
+        ));
+    }
+    let execution: Option<serde_json::Value> = std::fs::read_to_string(run.join("execution.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let node = execution
+        .as_ref()
+        .and_then(|e| e["node"].as_u64())
+        .map(|n| n as usize);
+    let action = action_picture(state, node, state.executed.unwrap_or(Vec3::ZERO), 256);
+    writer.write_rgb("action.png", 256, 256, &action)?;
+    pictures.push((
+        "the executed action from above (target in red, its destination in pink)",
+        "report/action.png".into(),
+    ));
+    if let Some(frame) = pick(after) {
+        let k = frame.camera.intrinsics;
+        let images = after.load_images(&frame)?;
+        writer.write_rgb("after.png", k.w, k.h, &images.rgb)?;
+        pictures.push(("after the interaction", "report/after.png".into()));
+        if let Some(g) = updated {
+            let p = render_frame(ctx, &marcher, g, None, &march, &frame)?;
+            if let Some((_, depth)) = p.images.iter().find(|(n, _)| *n == "depth") {
+                writer.write_rgb("updated_depth.png", k.w, k.h, depth)?;
+                pictures.push((
+                    "INGRID's updated field, depth, same view",
+                    "report/updated_depth.png".into(),
+                ));
+            }
+        }
+    }
+    writer.finish()?;
+    let mut md = String::from("# INGRID run report\n\n");
+    let _ = writeln!(
+        md,
+        "Run `{}`, after-dataset `{}`, device {}, evaluation took {:.0} s.\n",
+        run.display(),
+        report.data,
+        report.device,
+        report.seconds
+    );
+    if let Some(e) = &execution {
+        let _ = writeln!(
+            md,
+            "Executed action: node {} moved {:.3} m at {:.0} degrees (ground-truth objects {}).\n",
+            e["node"],
+            e["distance_m"].as_f64().unwrap_or(0.0),
+            e["direction_deg"].as_f64().unwrap_or(0.0),
+            e["moved_object_ids"]
+        );
+    }
+    for (caption, path) in &pictures {
+        let _ = writeln!(md, "![{caption}]({path})  \n*{caption}*\n");
+    }
+    let _ = writeln!(
+        md,
+        "## Table I: geometry on the {} eval views (mean over trials)\n\nVSD with tau = {} m, delta = {} m. Unupdated field: VSD {:.4}, depth {:.4} m, IoU {:.3}.\n\n{}",
+        report.stale.views,
+        report.vsd_tau_m,
+        report.vsd_delta_m,
+        report.stale.vsd_bop,
+        report.stale.depth_l1_m,
+        report.stale.mask_iou,
+        table1_markdown(report)
+    );
+    let _ = writeln!(
+        md,
+        "## Table II: instances (before the interaction)\n\n{}",
+        if report.table2.is_empty() {
+            "No before-dataset was found (pass `--before`).\n".to_string()
+        } else {
+            table2_markdown(report)
+        }
+    );
+    let path = run.join("report.md");
+    crate::atomic::write(&path, md.as_bytes()).map_err(|e| StageError::Run {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    Ok(path)
+}

@@ -1,0 +1,373 @@
+//! The update stage: the run's field, points, tree and visibility + a few new views of the
+//! changed scene -> RUN/instances.json (identification) and RUN/update/ (the updated
+//! field.safetensors, visibility.safetensors and update.json), by one of the four methods of
+//! `finetune`. Nothing in the run changes unless the whole update succeeds.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use glam::Vec3;
+use serde::Serialize;
+
+use super::StageError;
+use crate::data::{Dataset, Split};
+use crate::field::fit::{FitSettings, Fitter};
+use crate::field::geometry_step::GeometryField;
+use crate::field::grid::GridParams;
+use crate::field::io::{FieldFile, load_field, save_field};
+use crate::field::points::{DEFAULT_ALPHA, SurfacePoints};
+use crate::field::training_rays::TrainingRays;
+use crate::finetune::paste::{cut_and_paste, instance_voxels};
+use crate::finetune::{FinetuneSettings, Method, finetune, newly_visible, trainable_voxels};
+use crate::gpu::GpuContext;
+use crate::identify::{
+    Identification, IdentifySettings, InstancesFile, identify, load_views, write_instances,
+};
+use crate::tree::Tree;
+use crate::tree::read_tree;
+use crate::visibility::{
+    VisibilityField, load_visibility, save_visibility, training_pixel_rays, visibility_field,
+};
+
+/// What an update reads from the run, loaded once (eval runs many updates on it).
+pub struct RunState {
+    pub run: PathBuf,
+    pub field: FieldFile,
+    pub points: SurfacePoints,
+    pub tree: Tree,
+    pub visibility: VisibilityField,
+    /// The executed displacement from execution.json, when it succeeded.
+    pub executed: Option<Vec3>,
+    pub fit: FitSettings,
+}
+
+fn run_error(path: &Path, message: impl Into<String>) -> StageError {
+    StageError::Run {
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
+impl RunState {
+    pub fn load(run: &Path) -> Result<Self, StageError> {
+        let field = load_field(&run.join("field.safetensors"))?;
+        let (points, _) = super::load_or_extract_points(run)?;
+        let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
+        let vis_path = run.join("visibility.safetensors");
+        if !vis_path.exists() {
+            return Err(run_error(
+                &vis_path,
+                "missing: run `ingrid-gpu visibility` first",
+            ));
+        }
+        let visibility = load_visibility(&vis_path)?;
+        if visibility.grid != field.geometry.grid {
+            return Err(run_error(
+                &vis_path,
+                "its grid differs from field.safetensors",
+            ));
+        }
+        let executed = std::fs::read_to_string(run.join("execution.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .filter(|e| e["success"].as_bool() == Some(true))
+            .and_then(|e| {
+                let d = e["displacement"].as_array()?;
+                Some(Vec3::new(
+                    d.first()?.as_f64()? as f32,
+                    d.get(1)?.as_f64()? as f32,
+                    d.get(2)?.as_f64()? as f32,
+                ))
+            });
+        let fit_path = run.join("fit.json");
+        let fit = match std::fs::read_to_string(&fit_path) {
+            Ok(text) => {
+                let v: serde_json::Value =
+                    serde_json::from_str(&text).map_err(|e| run_error(&fit_path, e.to_string()))?;
+                serde_json::from_value(v["settings"].clone())
+                    .map_err(|e| run_error(&fit_path, format!("settings: {e}")))?
+            }
+            Err(_) => FitSettings {
+                voxel: field.geometry.grid.voxel_size,
+                ..FitSettings::default()
+            },
+        };
+        Ok(Self {
+            run: run.into(),
+            field,
+            points,
+            tree,
+            visibility,
+            executed,
+            fit,
+        })
+    }
+
+    /// The workspace of `data`, checked to give this run's grid.
+    pub fn workspace_of(&self, data: &Dataset) -> Result<(Vec3, Vec3), StageError> {
+        let ws = (data.workspace_min, data.workspace_max);
+        let grid = GridParams::covering(ws.0, ws.1, self.field.geometry.grid.voxel_size);
+        if grid != self.field.geometry.grid {
+            return Err(run_error(
+                &data.root.join("transforms.json"),
+                format!(
+                    "ingrid.workspace_min/max {:?} .. {:?} disagree with the run's field grid ({:?} .. {:?}): the new views are of another workspace",
+                    ws.0,
+                    ws.1,
+                    self.field.geometry.grid.min(),
+                    self.field.geometry.grid.max()
+                ),
+            ));
+        }
+        Ok(ws)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct UpdateSettings {
+    pub method: Method,
+    pub identify: IdentifySettings,
+    pub finetune: FinetuneSettings,
+}
+
+/// Seconds per stage of one update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct UpdateTimes {
+    pub load_views_s: f64,
+    pub identify_s: f64,
+    pub paste_s: f64,
+    pub new_visibility_s: f64,
+    pub finetune_s: f64,
+    pub total_s: f64,
+}
+
+pub struct UpdateResult {
+    pub method: Method,
+    pub views: Vec<usize>,
+    pub identification: Option<Identification>,
+    pub geometry: GeometryField,
+    pub features: Option<crate::field::feature_step::FeatureField>,
+    pub visibility: Option<VisibilityField>,
+    /// Tree nodes of the finetuned instances.
+    pub finetuned: Vec<usize>,
+    pub trainable_voxels: usize,
+    pub times: UpdateTimes,
+}
+
+/// `data` restricted to the training frames `views` (and its eval frames).
+fn with_views(data: &Dataset, views: &[usize]) -> Dataset {
+    let mut sub = data.clone();
+    sub.frames
+        .retain(|f| f.split == Split::Eval || views.contains(&f.index));
+    sub
+}
+
+/// One update of the run from the new training frames `views` of `after`.
+pub fn update(
+    ctx: &GpuContext,
+    state: &RunState,
+    after: &Dataset,
+    views: &[usize],
+    s: &UpdateSettings,
+) -> Result<UpdateResult, StageError> {
+    let start = Instant::now();
+    let mut times = UpdateTimes::default();
+    let workspace = state.workspace_of(after)?;
+    if views.is_empty() {
+        return Err(run_error(
+            &after.root.join("transforms.json"),
+            "no new views: the dataset has no training frames to update from",
+        ));
+    }
+    let sub = with_views(after, views);
+    let rays = TrainingRays::from_dataset(&sub)?;
+    times.load_views_s = start.elapsed().as_secs_f64();
+    if s.method == Method::Scratch {
+        let mut fit = state.fit;
+        fit.iters = s.finetune.scratch_iters;
+        fit.features.dim = 0;
+        let t = Instant::now();
+        let mut fitter = Fitter::for_dataset(ctx, &sub, &rays, fit)?;
+        for _ in 0..fit.iters {
+            fitter.step(&rays, None);
+        }
+        let geometry = fitter.field()?;
+        times.finetune_s = t.elapsed().as_secs_f64();
+        times.total_s = start.elapsed().as_secs_f64();
+        return Ok(UpdateResult {
+            method: s.method,
+            views: views.to_vec(),
+            identification: None,
+            geometry,
+            features: None,
+            visibility: None,
+            finetuned: Vec::new(),
+            trainable_voxels: 0,
+            times,
+        });
+    }
+    let t = Instant::now();
+    let observed = load_views(after, views, s.identify.image_size, workspace)?;
+    let id = identify(
+        &state.points,
+        &state.tree,
+        &observed,
+        state.executed,
+        &s.identify,
+    )
+    .map_err(|e| run_error(&after.root, e.to_string()))?;
+    times.identify_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let field = &state.field;
+    let solid = field.geometry.solid(field.shift, DEFAULT_ALPHA);
+    let owner = instance_voxels(
+        &field.geometry.grid,
+        &solid,
+        &state.points,
+        &state.tree,
+        &id.instances,
+    );
+    let pasted = cut_and_paste(
+        &field.geometry,
+        field.features.as_ref(),
+        &state.visibility,
+        &owner,
+        &id.instances,
+    );
+    times.paste_s = t.elapsed().as_secs_f64();
+
+    let (mut geometry, mut finetuned, mut trainable_count) = (pasted.geometry.clone(), vec![], 0);
+    match s.method {
+        Method::UpdateFinetune => {
+            let t = Instant::now();
+            geometry = finetune(
+                ctx,
+                workspace,
+                &pasted.geometry,
+                &rays,
+                &state.fit,
+                None,
+                &s.finetune,
+            )?;
+            times.finetune_s = t.elapsed().as_secs_f64();
+            finetuned = id.instances.iter().map(|i| i.node).collect();
+            trainable_count = geometry.grid.voxel_count();
+        }
+        Method::UpdateFinetuneVisibility => {
+            let t = Instant::now();
+            let new_rays = training_pixel_rays(&sub);
+            let seen_now = visibility_field(
+                ctx,
+                &pasted.geometry,
+                field.shift,
+                DEFAULT_ALPHA,
+                &new_rays,
+                &mut |_, _| {},
+            )?;
+            let counts = newly_visible(&pasted, &seen_now, id.instances.len(), &s.finetune);
+            let targets: Vec<bool> = counts
+                .iter()
+                .map(|&c| c >= s.finetune.min_newly_visible)
+                .collect();
+            times.new_visibility_s = t.elapsed().as_secs_f64();
+            if targets.iter().any(|&x| x) {
+                let t = Instant::now();
+                let trainable = trainable_voxels(&pasted, &targets, &s.finetune);
+                trainable_count = trainable.iter().filter(|&&x| x != 0).count();
+                geometry = finetune(
+                    ctx,
+                    workspace,
+                    &pasted.geometry,
+                    &rays,
+                    &state.fit,
+                    Some(&trainable),
+                    &s.finetune,
+                )?;
+                times.finetune_s = t.elapsed().as_secs_f64();
+                finetuned = id
+                    .instances
+                    .iter()
+                    .zip(&targets)
+                    .filter(|(_, t)| **t)
+                    .map(|(i, _)| i.node)
+                    .collect();
+            }
+        }
+        Method::Update | Method::Scratch => {}
+    }
+    times.total_s = start.elapsed().as_secs_f64();
+    Ok(UpdateResult {
+        method: s.method,
+        views: views.to_vec(),
+        identification: Some(id),
+        geometry,
+        features: pasted.features,
+        visibility: Some(pasted.visibility),
+        finetuned,
+        trainable_voxels: trainable_count,
+        times,
+    })
+}
+
+/// `ingrid-gpu update`: one update from `views` new training views (farthest-point sampled
+/// from `first_view`), written to RUN/instances.json and RUN/update/ atomically.
+pub fn run_update_stage(
+    ctx: &GpuContext,
+    run: &Path,
+    after_dir: &Path,
+    views: usize,
+    first_view: usize,
+    s: &UpdateSettings,
+) -> Result<UpdateResult, StageError> {
+    let state = RunState::load(run)?;
+    let after = Dataset::open(after_dir)?;
+    let frames = crate::identify::farthest_point_views(&after, views, first_view);
+    let result = update(ctx, &state, &after, &frames, s)?;
+    // everything is written into a staging folder first, then moved into place
+    let out = run.join("update");
+    let staging = run.join(".update.partial");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| run_error(&staging, e.to_string()))?;
+    }
+    std::fs::create_dir_all(&staging).map_err(|e| run_error(&staging, e.to_string()))?;
+    save_field(
+        &staging.join("field.safetensors"),
+        &result.geometry,
+        result.features.as_ref(),
+        state.field.shift,
+    )?;
+    if let Some(v) = &result.visibility {
+        save_visibility(&staging.join("visibility.safetensors"), v)?;
+    }
+    let summary = serde_json::json!({
+        "method": result.method.name(),
+        "views": result.views,
+        "data": after_dir.display().to_string(),
+        "finetuned_nodes": result.finetuned,
+        "trainable_voxels": result.trainable_voxels,
+        "times": result.times,
+        "settings": s,
+        "device": ctx.summary.name,
+    });
+    super::write_json(&staging.join("update.json"), &summary)?;
+    if let Some(id) = &result.identification {
+        write_instances(
+            &staging.join("instances.json"),
+            &InstancesFile::of(id, after_dir),
+        )
+        .map_err(|e| run_error(&e.path, e.message))?;
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(&out).map_err(|e| run_error(&out, e.to_string()))?;
+    }
+    std::fs::rename(&staging, &out).map_err(|e| run_error(&out, e.to_string()))?;
+    if let Some(id) = &result.identification {
+        write_instances(
+            &run.join("instances.json"),
+            &InstancesFile::of(id, after_dir),
+        )
+        .map_err(|e| run_error(&e.path, e.message))?;
+    }
+    Ok(result)
+}
