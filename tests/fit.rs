@@ -230,6 +230,88 @@ fn a_tiny_fit_learns_the_mug() {
     let why = execution["fallbacks"][0]["failure"].as_str().unwrap();
     assert!(why.contains("leaves the workspace"), "{why}");
     std::fs::write(trained.join("actions.json"), plan.to_string()).unwrap();
+    // `update` and `eval` from new views of the mug moved 6 cm (a tiny after-dataset)
+    let after_dir = tmp.path().join("after");
+    let mut scene = Scene::load(&common::scene_path("single_mug")).unwrap();
+    ingrid::robot::world_update::apply_displacement(
+        &mut scene,
+        &[0],
+        glam::Vec3::new(0.0, 0.06, 0.0),
+    );
+    let mut synth = SynthSettings::for_scene(&scene);
+    synth.rig.size = 64;
+    synth.rig.train_views = 8;
+    synth.rig.eval_views = 3;
+    synth.mask_noise.level = 0.0;
+    render_dataset(&scene, &synth, &after_dir, false, &|_, _| {}).unwrap();
+    let (run_s, after_s) = (trained.to_str().unwrap(), after_dir.to_str().unwrap());
+    let quick = [
+        "--set",
+        "finetune.iters=5",
+        "--set",
+        "finetune.scratch_iters=10",
+    ];
+    let out = common::ingrid_ok(
+        &[
+            &["update", "--run", run_s, "--data", after_s, "--views", "2"][..],
+            &quick,
+        ]
+        .concat(),
+    );
+    let instances: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("instances.json")).unwrap()).unwrap();
+    let moved: Vec<f64> = instances["instances"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["translation_m"][1].as_f64().unwrap())
+        .collect();
+    assert!(
+        moved.iter().any(|&y| (y - 0.06).abs() < 0.02),
+        "instances moved by {moved:?} in y (truth 0.06)\n{}",
+        common::text(&out)
+    );
+    assert!(trained.join("update").join("field.safetensors").exists());
+    let bad = common::ingrid(&["update", "--run", run_s, "--data", after_s, "--views", "0"]);
+    assert!(!bad.status.success());
+    common::ingrid_ok(
+        &[
+            &[
+                "eval", "--run", run_s, "--data", after_s, "--views", "2", "--trials", "1",
+            ][..],
+            &["--methods", "update,update+finetune+visibility,scratch"],
+            &quick,
+        ]
+        .concat(),
+    );
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("eval.json")).unwrap()).unwrap();
+    let rows = eval["table1"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for key in [
+        "method",
+        "views",
+        "trial",
+        "vsd_bop",
+        "depth_l1_m",
+        "mask_iou",
+        "seconds",
+    ] {
+        assert!(rows.iter().all(|r| !r[key].is_null()), "table1 lacks {key}");
+    }
+    let table2: Vec<&str> = eval["table2"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(table2, ["ingrid", "coarse", "mid", "fine", "leaves"]);
+    assert!(
+        std::fs::read_to_string(trained.join("report.md"))
+            .unwrap()
+            .contains("Table II")
+    );
+
     // a tree with no nodes: an explicit empty result, not a crash
     let empty = tmp.path().join("empty_tree");
     std::fs::create_dir_all(&empty).unwrap();

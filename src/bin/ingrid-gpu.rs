@@ -15,6 +15,8 @@ use ingrid::world::Scene;
 use ingrid::world::masks::MaskNoise;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 
+#[path = "cli/demo.rs"]
+mod demo;
 #[path = "cli/interaction.rs"]
 mod interaction;
 
@@ -149,6 +151,9 @@ enum Command {
     /// Identify the instances in new views of the changed scene (RUN/instances.json) and
     /// update the geometry by cut and paste and finetuning (RUN/update/).
     Update(interaction::UpdateArgs),
+    /// The whole loop on a built-in scene: render, fit, tree, visibility, plan, execute,
+    /// update and eval, ending with the report's path and headline numbers.
+    Demo(demo::DemoArgs),
     /// The paper's Tables I and II for a run and its after-dataset: RUN/eval.json and
     /// RUN/report.md.
     Eval(interaction::EvalArgs),
@@ -252,6 +257,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { json } => info(json),
         Command::Update(args) => interaction::update(args),
+        Command::Demo(args) => demo::demo(args),
         Command::Eval(args) => interaction::eval(args),
         Command::Render(args) => render(args),
         Command::Bench {

@@ -184,3 +184,6 @@ pub fn finetune_fit_settings(fit: &FitSettings, s: &FinetuneSettings) -> FitSett
     f.features.dim = 0;
     f
 }
+
+#[cfg(test)]
+mod tests;

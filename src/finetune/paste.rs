@@ -134,7 +134,7 @@ pub fn cut_and_paste(
     let centre = |v: usize| {
         let [nx, ny, _] = grid.dims;
         let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-        grid.min() + (UVec3::new(x, y, z).as_vec3() + 0.5) * grid.voxel_size
+        grid.min() + UVec3::new(x, y, z).as_vec3() * grid.voxel_size
     };
     let mut pasted = 0;
     for (i, inst) in instances.iter().enumerate().filter(|(i, _)| moved[*i]) {
@@ -157,7 +157,8 @@ pub fn cut_and_paste(
                 continue;
             }
             let src = old_from_new.transform_point3(p);
-            if src.cmplt(grid.min()).any() || src.cmpge(grid.max()).any() {
+            let half = 0.5 * grid.voxel_size;
+            if src.cmplt(grid.min() - half).any() || src.cmpge(grid.max() + half).any() {
                 continue;
             }
             let s = grid.nearest_index(src);

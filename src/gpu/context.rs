@@ -41,6 +41,9 @@ pub struct AdapterSummary {
 
 /// The device every stage runs on.
 pub struct GpuContext {
+    /// Kept so that a window (the inspector) can share this device: its surfaces must come
+    /// from the same instance.
+    pub instance: wgpu::Instance,
     pub adapter: wgpu::Adapter,
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
@@ -121,6 +124,7 @@ impl GpuContext {
             max_subgroup_size: info.subgroup_max_size,
         };
         Ok(Self {
+            instance,
             adapter,
             device,
             queue,

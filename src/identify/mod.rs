@@ -43,8 +43,8 @@ pub struct IdentifySettings {
     /// A split is kept only when it lowers the whole Chamfer distance by this fraction.
     pub min_split_gain: f32,
     /// A fitted motion within these of identity is set to identity, and any motion's rotation
-    /// is dropped (about the instance's centroid), when that explains the views nearly as
-    /// well (10% + 0.05 px).
+    /// (about the instance's centroid) and then its vertical part are dropped, when that
+    /// explains the views nearly as well (10% + 0.05 px).
     pub snap_m: f32,
     pub snap_deg: f32,
 }
@@ -197,7 +197,13 @@ fn solve(
         let shift = Mat4::from_translation(t[i].transform_point3(c) - c);
         let (_, r, tr) = t[i].to_scale_rotation_translation();
         let small = tr.length() <= s.snap_m && r.to_axis_angle().1.abs() <= s.snap_deg.to_radians();
-        let simpler = [Some(shift), small.then_some(Mat4::IDENTITY)];
+        // the same without the vertical part: objects are carried level, and few views
+        // pin the height loosely
+        let level = {
+            let t = shift.w_axis.truncate();
+            Mat4::from_translation(Vec3::new(t.x, t.y, 0.0))
+        };
+        let simpler = [Some(shift), Some(level), small.then_some(Mat4::IDENTITY)];
         for candidate in simpler.into_iter().flatten() {
             let mut trial = t.clone();
             trial[i] = candidate;

@@ -278,6 +278,12 @@ pub fn run_execute_stage(
                 .collect::<Vec<_>>()
         );
         apply_displacement(&mut scene, &moved, Vec3::new(d.x as f32, d.y as f32, 0.0));
+        // the changed scene as a scene file, so that a next interaction can start from it
+        super::write_json(
+            &run.join("after_scene.json"),
+            &scene.file_with_absolute_paths(),
+        )?;
+        json["after_scene"] = json!(run.join("after_scene.json").display().to_string());
         if let Some(out) = out {
             let synth = SynthSettings {
                 seed,

@@ -25,7 +25,7 @@ use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};
 
 pub use file::{VisibilityFileError, load_visibility, save_visibility};
-pub use pictures::render_visibility;
+pub use pictures::{render_visibility, visibility_color};
 
 /// Voxels that are not object voxels carry this visibility.
 pub const NOT_OBJECT: f32 = -1.0;

@@ -264,6 +264,24 @@ impl Scene {
         })
     }
 
+    /// The scene file as it stands now (objects where they are), mesh file paths made
+    /// absolute so that the file can live anywhere.
+    pub fn file_with_absolute_paths(&self) -> SceneFile {
+        let mut file = self.file.clone();
+        file.objects = self.objects.iter().map(|o| o.spec.clone()).collect();
+        let dir = self.source.parent().unwrap_or(Path::new("."));
+        for o in &mut file.objects {
+            if let crate::world::mesh::MeshSpec::File { path, .. } = &mut o.mesh {
+                let full = dir.join(&*path);
+                *path = std::fs::canonicalize(&full)
+                    .unwrap_or(full)
+                    .display()
+                    .to_string();
+            }
+        }
+        file
+    }
+
     pub fn workspace(&self) -> (Vec3, Vec3) {
         (
             Vec3::from(self.file.workspace_min),

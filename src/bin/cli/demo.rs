@@ -1,0 +1,199 @@
+//! `ingrid-gpu demo`: the whole loop on a built-in scene, as the CLI steps a user would run
+//! (render, fit, tree, visibility, plan, execute, update, eval), each resumable from its
+//! files; `--steps K` acts K times, each time from the previous update.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser};
+
+/// The scene the demo uses by default: two touching blocks (one node until one is moved) and
+/// a mug.
+pub const DEFAULT_SCENE: &str = "touching_blocks";
+
+#[derive(Args)]
+pub struct DemoArgs {
+    /// A built-in scene (assets/scenes/NAME.json) or a scene file.
+    #[arg(long, default_value = DEFAULT_SCENE)]
+    pub scene: String,
+    /// Everything goes here: data/, run/ (with eval.json and report.md), after/.
+    #[arg(long, default_value = "demo_out")]
+    pub out: PathBuf,
+    /// Interactions (plan, execute, update, eval), each from the previous update.
+    #[arg(long, default_value_t = 1)]
+    pub steps: usize,
+    /// Training steps of the first fit (the full default is `fit`'s 6000).
+    #[arg(long, default_value_t = 1000)]
+    pub fit_iters: u32,
+    /// Trials per number of views in the evaluation.
+    #[arg(long, default_value_t = 1)]
+    pub trials: usize,
+    /// Numbers of new views evaluated.
+    #[arg(long, default_value = "2,4,8,16")]
+    pub views: String,
+}
+
+fn scene_path(name: &str) -> Result<PathBuf> {
+    let as_file = PathBuf::from(name);
+    if as_file.is_file() {
+        return Ok(as_file);
+    }
+    for root in [
+        PathBuf::from("."),
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")),
+    ] {
+        let p = root.join("assets/scenes").join(format!("{name}.json"));
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    bail!("--scene {name}: neither a scene file nor a built-in scene (assets/scenes/{name}.json)")
+}
+
+/// Runs one CLI command given as its words.
+fn step(k: usize, total: usize, what: &str, words: &[&str]) -> Result<()> {
+    eprintln!(
+        "\n== demo {k}/{total}: {what}: ingrid-gpu {}",
+        words.join(" ")
+    );
+    let cli =
+        super::Cli::try_parse_from(std::iter::once("ingrid-gpu").chain(words.iter().copied()))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    super::run(cli).with_context(|| format!("demo step `{what}`"))
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+pub fn demo(a: DemoArgs) -> Result<()> {
+    if a.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let scene = scene_path(&a.scene)?;
+    std::fs::create_dir_all(&a.out).with_context(|| s(&a.out))?;
+    let data = a.out.join("data");
+    let total = 2 + 6 * a.steps;
+    let mut k = 1;
+    if data.join("transforms.json").exists() {
+        eprintln!(
+            "== demo {k}/{total}: {} exists, not rendered again",
+            s(&data)
+        );
+    } else {
+        step(
+            k,
+            total,
+            "render the scene",
+            &["render", "--scene", &s(&scene), "--out", &s(&data)],
+        )?;
+    }
+    k += 1;
+    let mut run = a.out.join("run");
+    if run.join("field.safetensors").exists() {
+        eprintln!("== demo {k}/{total}: {} exists, not fitted again", s(&run));
+    } else {
+        let iters = a.fit_iters.to_string();
+        step(
+            k,
+            total,
+            "fit the fields",
+            &[
+                "fit",
+                "--data",
+                &s(&data),
+                "--out",
+                &s(&run),
+                "--iters",
+                &iters,
+            ],
+        )?;
+    }
+    k += 1;
+    let (mut before, mut scene_file) = (data.clone(), scene.clone());
+    for interaction in 1..=a.steps {
+        let after = if interaction == 1 {
+            a.out.join("after")
+        } else {
+            a.out.join(format!("after_{interaction}"))
+        };
+        let r = s(&run);
+        step(
+            k,
+            total,
+            "cluster the instance tree",
+            &["tree", "--run", &r, "--data", &s(&before)],
+        )?;
+        step(
+            k + 1,
+            total,
+            "visibility",
+            &["visibility", "--run", &r, "--data", &s(&before)],
+        )?;
+        step(
+            k + 2,
+            total,
+            "choose the action",
+            &["plan", "--run", &r, "--data", &s(&before)],
+        )?;
+        if after.exists() {
+            std::fs::remove_dir_all(&after).with_context(|| s(&after))?;
+        }
+        step(
+            k + 3,
+            total,
+            "pick and place in the simulated world",
+            &[
+                "execute",
+                "--run",
+                &r,
+                "--scene",
+                &s(&scene_file),
+                "--out",
+                &s(&after),
+            ],
+        )?;
+        step(
+            k + 4,
+            total,
+            "identify and update",
+            &["update", "--run", &r, "--data", &s(&after)],
+        )?;
+        let trials = a.trials.to_string();
+        step(
+            k + 5,
+            total,
+            "evaluate",
+            &[
+                "eval",
+                "--run",
+                &r,
+                "--data",
+                &s(&after),
+                "--before",
+                &s(&before),
+                "--views",
+                &a.views,
+                "--trials",
+                &trials,
+            ],
+        )?;
+        k += 6;
+        if interaction < a.steps {
+            // the next interaction starts from the updated field, seen in the after-dataset
+            let next = a.out.join(format!("run_{}", interaction + 1));
+            std::fs::create_dir_all(&next).with_context(|| s(&next))?;
+            for (from, to) in [
+                ("update/field.safetensors", "field.safetensors"),
+                ("fit.json", "fit.json"),
+            ] {
+                std::fs::copy(run.join(from), next.join(to)).with_context(|| s(&run.join(from)))?;
+            }
+            scene_file = run.join("after_scene.json");
+            before = after;
+            run = next;
+        }
+    }
+    println!("\ndemo done: report {}", s(&run.join("report.md")));
+    Ok(())
+}

@@ -1,0 +1,967 @@
+//! The inspector's window: a side panel (frames, tree, instances, fit) and tabs for every
+//! stage of a run; missing artifacts grey their tab out; files are reloaded when they change.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender};
+use std::time::{Duration, Instant};
+
+use eframe::egui::{self, Color32, ColorImage, Pos2, Stroke, TextureHandle, TextureOptions, Vec2};
+use glam::Vec3;
+use ingrid::data::{Dataset, Split};
+use ingrid::field::fit::FitSettings;
+use ingrid::gpu::GpuContext;
+use ingrid::pipeline::palette;
+use ingrid::world::camera::{Camera, Intrinsics};
+
+use super::files::RunFiles;
+use super::worker::{Layer, Message, RenderRequest, Request};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tab {
+    Frames,
+    Field,
+    Points,
+    Action,
+    BeforeAfter,
+    Instances,
+    Eval,
+}
+
+impl Tab {
+    pub const ALL: [Tab; 7] = [
+        Tab::Frames,
+        Tab::Field,
+        Tab::Points,
+        Tab::Action,
+        Tab::BeforeAfter,
+        Tab::Instances,
+        Tab::Eval,
+    ];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Tab::Frames => "frames",
+            Tab::Field => "field",
+            Tab::Points => "points",
+            Tab::Action => "action",
+            Tab::BeforeAfter => "before / after",
+            Tab::Instances => "instances",
+            Tab::Eval => "eval",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Tab> {
+        Tab::ALL
+            .into_iter()
+            .find(|t| t.name().split(' ').next() == Some(s))
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum CameraChoice {
+    Frame(usize),
+    Orbit {
+        azimuth: f32,
+        elevation: f32,
+        radius: f32,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PointColour {
+    Node,
+    Level,
+    Visibility,
+}
+
+/// Options from the command line.
+pub struct Launch {
+    pub dataset: PathBuf,
+    pub run: Option<PathBuf>,
+    pub tab: Tab,
+    /// Save a screenshot here once everything requested has been drawn, then quit.
+    pub screenshot: Option<PathBuf>,
+}
+
+pub struct Inspector {
+    launch: Launch,
+    files: RunFiles,
+    ctx: Arc<GpuContext>,
+    requests: Sender<Request>,
+    messages: Receiver<Message>,
+    tab: Tab,
+    frame: usize,
+    frame_textures: HashMap<usize, Vec<(String, TextureHandle)>>,
+    camera: CameraChoice,
+    layer: Layer,
+    pictures: HashMap<&'static str, (TextureHandle, f64)>,
+    /// Slots whose picture is out of date and must be requested again.
+    stale: Vec<&'static str>,
+    waiting: usize,
+    colour: PointColour,
+    selected: Option<usize>,
+    leaf: usize,
+    fit_iters: u32,
+    fit_status: Option<String>,
+    status: String,
+    last_check: Instant,
+    frames_drawn: u32,
+    screenshot_sent: bool,
+}
+
+fn to_image(size: [usize; 2], rgb: &[u8]) -> ColorImage {
+    ColorImage::from_rgb(size, rgb)
+}
+
+fn labels_image(w: usize, h: usize, labels: &[u16]) -> ColorImage {
+    let rgb: Vec<u8> = labels
+        .iter()
+        .flat_map(|&l| {
+            if l == 0 {
+                [20, 20, 20]
+            } else {
+                palette(l as usize)
+            }
+        })
+        .collect();
+    to_image([w, h], &rgb)
+}
+
+impl Inspector {
+    pub fn new(ctx: Arc<GpuContext>, launch: Launch, egui_ctx: &egui::Context) -> Self {
+        let wake = {
+            let c = egui_ctx.clone();
+            move || c.request_repaint()
+        };
+        let (requests, messages) = super::worker::spawn(ctx.clone(), wake);
+        let files = RunFiles::load(&launch.dataset, launch.run.as_deref());
+        let tab = launch.tab;
+        let mut me = Self {
+            launch,
+            files,
+            ctx,
+            requests,
+            messages,
+            tab,
+            frame: 0,
+            frame_textures: HashMap::new(),
+            camera: CameraChoice::Orbit {
+                azimuth: 30.0,
+                elevation: 45.0,
+                radius: 0.6,
+            },
+            layer: Layer::Depth,
+            pictures: HashMap::new(),
+            stale: vec!["field", "before", "after"],
+            waiting: 0,
+            colour: PointColour::Node,
+            selected: None,
+            leaf: 0,
+            fit_iters: 1000,
+            fit_status: None,
+            status: String::new(),
+            last_check: Instant::now(),
+            frames_drawn: 0,
+            screenshot_sent: false,
+        };
+        if let Some(d) = &me.files.dataset
+            && let Some(f) = d.frames_in(Split::Eval).next()
+        {
+            me.camera = CameraChoice::Frame(f.index);
+            me.frame = f.index;
+        }
+        me
+    }
+
+    fn available(&self, tab: Tab) -> bool {
+        let f = &self.files;
+        match tab {
+            Tab::Frames => f.dataset.is_some(),
+            Tab::Field => f.field.is_some(),
+            Tab::Points => f.points.is_some(),
+            Tab::Action => f.actions.is_some(),
+            Tab::BeforeAfter => f.field.is_some() && f.updated.is_some(),
+            Tab::Instances => f.instances.is_some(),
+            Tab::Eval => f.eval.is_some(),
+        }
+    }
+
+    fn current_camera(&self) -> Option<Camera> {
+        let d = self.files.dataset.as_ref()?;
+        match self.camera {
+            CameraChoice::Frame(i) => d.frames.iter().find(|f| f.index == i).map(|f| f.camera),
+            CameraChoice::Orbit {
+                azimuth,
+                elevation,
+                radius,
+            } => {
+                let target = 0.5 * (d.workspace_min + d.workspace_max);
+                let (a, e) = (azimuth.to_radians(), elevation.to_radians());
+                let eye =
+                    target + radius * Vec3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin());
+                Some(Camera::look_at(
+                    Intrinsics::from_fov(256, 256, 50.0),
+                    eye,
+                    target,
+                ))
+            }
+        }
+    }
+
+    fn request(&mut self, slot: &'static str) {
+        let (Some(camera), field) = (
+            self.current_camera(),
+            match slot {
+                "after" => self.files.updated.clone(),
+                _ => self.files.field.clone(),
+            },
+        ) else {
+            return;
+        };
+        let Some(field) = field else { return };
+        let visibility = self.files.visibility.clone();
+        if self
+            .requests
+            .send(Request::Render(RenderRequest {
+                slot,
+                field,
+                visibility,
+                camera,
+                layer: self.layer,
+            }))
+            .is_ok()
+        {
+            self.waiting += 1;
+        }
+    }
+
+    fn poll(&mut self, ctx: &egui::Context) {
+        while let Ok(m) = self.messages.try_recv() {
+            match m {
+                Message::Image {
+                    slot,
+                    size,
+                    rgb,
+                    seconds,
+                } => {
+                    self.waiting = self.waiting.saturating_sub(1);
+                    let t = ctx.load_texture(slot, to_image(size, &rgb), TextureOptions::LINEAR);
+                    self.pictures.insert(slot, (t, seconds));
+                }
+                Message::FitProgress {
+                    step,
+                    total,
+                    losses,
+                    steps_per_second,
+                } => {
+                    self.fit_status = Some(format!(
+                        "fit {step}/{total} ({steps_per_second:.1} steps/s): mask {:.4}, normal {:.4}, contrastive {:.4}",
+                        losses.mask, losses.normal, losses.contrastive
+                    ));
+                }
+                Message::FitDone(r) => {
+                    self.fit_status = Some(match r {
+                        Ok(p) => format!("fit done -> {}", p.display()),
+                        Err(e) => format!("fit failed: {e}"),
+                    });
+                }
+                Message::Error(e) => {
+                    self.waiting = self.waiting.saturating_sub(1);
+                    self.status = e;
+                }
+            }
+        }
+        // reload when the run's files change (a fit or a CLI stage writing them)
+        if self.last_check.elapsed() > Duration::from_secs(1) {
+            self.last_check = Instant::now();
+            if self.files.changed() {
+                self.files = RunFiles::load(&self.launch.dataset, self.launch.run.as_deref());
+                self.stale = vec!["field", "before", "after"];
+            }
+        }
+        for slot in std::mem::take(&mut self.stale) {
+            self.request(slot);
+        }
+    }
+
+    fn side_panel(&mut self, ui: &mut egui::Ui) {
+        ui.heading("ingrid inspector");
+        ui.label(format!("data: {}", self.launch.dataset.display()));
+        if let Some(r) = &self.launch.run {
+            ui.label(format!("run: {}", r.display()));
+        }
+        ui.label(format!("device: {}", self.ctx.summary.name));
+        for p in &self.files.problems {
+            ui.colored_label(Color32::LIGHT_RED, p);
+        }
+        ui.separator();
+        ui.collapsing("frames", |ui| {
+            let Some(d) = self.files.dataset.clone() else {
+                ui.weak("no dataset");
+                return;
+            };
+            egui::ScrollArea::vertical()
+                .max_height(160.0)
+                .id_salt("frames")
+                .show(ui, |ui| {
+                    for f in &d.frames {
+                        let label = format!("{:04} {:?}", f.index, f.split);
+                        if ui.selectable_label(self.frame == f.index, label).clicked() {
+                            self.frame = f.index;
+                            self.camera = CameraChoice::Frame(f.index);
+                            self.stale = vec!["field", "before", "after"];
+                        }
+                    }
+                });
+        });
+        ui.collapsing("instance tree", |ui| match &self.files.tree {
+            None => {
+                ui.weak("no tree.json");
+            }
+            Some(tree) => {
+                let roots = tree.roots.clone();
+                let tree = tree.clone();
+                egui::ScrollArea::vertical()
+                    .max_height(220.0)
+                    .id_salt("tree")
+                    .show(ui, |ui| {
+                        for r in roots {
+                            self.tree_node(ui, &tree, r);
+                        }
+                    });
+            }
+        });
+        ui.collapsing("fit from here", |ui| {
+            ui.add(egui::Slider::new(&mut self.fit_iters, 50..=6000).text("steps"));
+            let can = self.files.dataset.is_some() && self.launch.run.is_some();
+            if ui
+                .add_enabled(can, egui::Button::new("start fit"))
+                .clicked()
+                && let (Some(d), Some(run)) = (self.files.dataset.clone(), self.launch.run.clone())
+            {
+                let settings = FitSettings {
+                    iters: self.fit_iters,
+                    ..FitSettings::default()
+                };
+                let _ = self.requests.send(Request::Fit {
+                    data: d,
+                    out: run,
+                    settings,
+                });
+                self.fit_status = Some("fit starting".into());
+            }
+            if let Some(s) = &self.fit_status {
+                ui.label(s);
+            }
+        });
+        if !self.status.is_empty() {
+            ui.separator();
+            ui.colored_label(Color32::YELLOW, &self.status);
+        }
+    }
+
+    fn tree_node(&mut self, ui: &mut egui::Ui, tree: &ingrid::tree::Tree, id: usize) {
+        let n = &tree.nodes[id];
+        let text = format!("#{} {} ({} points)", n.id, n.level, n.point_count);
+        if n.children.is_empty() {
+            if ui
+                .selectable_label(self.selected == Some(id), text)
+                .clicked()
+            {
+                self.selected = Some(id);
+            }
+            return;
+        }
+        let r = egui::CollapsingHeader::new(text)
+            .id_salt(("node", id))
+            .default_open(true)
+            .show(ui, |ui| {
+                for &c in &n.children {
+                    self.tree_node(ui, tree, c);
+                }
+            });
+        if r.header_response.clicked() {
+            self.selected = Some(id);
+        }
+    }
+
+    fn frames_tab(&mut self, ui: &mut egui::Ui) {
+        let Some(d) = self.files.dataset.clone() else {
+            return;
+        };
+        let index = self.frame;
+        if let std::collections::hash_map::Entry::Vacant(slot) = self.frame_textures.entry(index) {
+            match load_frame(ui.ctx(), &d, index) {
+                Ok(t) => {
+                    slot.insert(t);
+                }
+                Err(e) => {
+                    ui.colored_label(Color32::LIGHT_RED, e);
+                    return;
+                }
+            }
+        }
+        ui.horizontal_wrapped(|ui| {
+            for (name, t) in &self.frame_textures[&index] {
+                ui.vertical(|ui| {
+                    ui.label(name);
+                    ui.image((t.id(), Vec2::splat(256.0)));
+                });
+            }
+        });
+    }
+
+    fn camera_controls(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            let mut changed = false;
+            let orbit = matches!(self.camera, CameraChoice::Orbit { .. });
+            if ui.selectable_label(orbit, "orbit").clicked() && !orbit {
+                self.camera = CameraChoice::Orbit {
+                    azimuth: 30.0,
+                    elevation: 45.0,
+                    radius: 0.6,
+                };
+                changed = true;
+            }
+            if ui
+                .selectable_label(!orbit, format!("frame {}", self.frame))
+                .clicked()
+            {
+                self.camera = CameraChoice::Frame(self.frame);
+                changed = true;
+            }
+            if let CameraChoice::Orbit {
+                azimuth,
+                elevation,
+                radius,
+            } = &mut self.camera
+            {
+                changed |= ui
+                    .add(egui::Slider::new(azimuth, -180.0..=180.0).text("azimuth"))
+                    .changed();
+                changed |= ui
+                    .add(egui::Slider::new(elevation, 5.0..=89.0).text("elevation"))
+                    .changed();
+                changed |= ui
+                    .add(egui::Slider::new(radius, 0.3..=1.5).text("radius m"))
+                    .changed();
+            }
+            egui::ComboBox::from_label("layer")
+                .selected_text(self.layer.name())
+                .show_ui(ui, |ui| {
+                    for l in Layer::ALL {
+                        changed |= ui.selectable_value(&mut self.layer, l, l.name()).changed();
+                    }
+                });
+            if changed {
+                self.stale = vec!["field", "before", "after"];
+            }
+        });
+    }
+
+    fn picture(&self, ui: &mut egui::Ui, slot: &str) -> Option<egui::Rect> {
+        match self.pictures.get(slot) {
+            Some((t, secs)) => {
+                let r = ui.image((t.id(), Vec2::splat(384.0))).rect;
+                ui.weak(format!("rendered on the GPU in {:.2} s", secs));
+                Some(r)
+            }
+            None => {
+                ui.weak("rendering ...");
+                None
+            }
+        }
+    }
+
+    fn points_tab(&mut self, ui: &mut egui::Ui) {
+        self.camera_controls(ui);
+        ui.horizontal(|ui| {
+            for (c, name) in [
+                (PointColour::Node, "by tree leaf"),
+                (PointColour::Level, "by level"),
+                (PointColour::Visibility, "by visibility"),
+            ] {
+                ui.selectable_value(&mut self.colour, c, name);
+            }
+        });
+        let (Some(points), Some(camera)) = (self.files.points.clone(), self.current_camera())
+        else {
+            return;
+        };
+        let image = points_image(&self.files, &points, &camera, self.colour, self.selected);
+        let t = ui
+            .ctx()
+            .load_texture("points", image, TextureOptions::NEAREST);
+        let rect = ui.image((t.id(), Vec2::splat(512.0))).rect;
+        let scale = 512.0 / camera.intrinsics.w as f32;
+        let to_screen = |p: Vec3| -> Option<Pos2> {
+            let (u, v, z) = camera.project(p);
+            (z > 0.0).then(|| rect.min + Vec2::new(u, v) * scale)
+        };
+        let painter = ui.painter_at(rect);
+        if let (Some(id), Some(tree)) = (self.selected, &self.files.tree) {
+            let (lo, hi) = tree.nodes[id].bbox();
+            draw_box(&painter, lo, hi, &to_screen, Color32::YELLOW);
+            ui.label(format!(
+                "node {id}: box {:.3?} .. {:.3?} m",
+                lo.to_array(),
+                hi.to_array()
+            ));
+        }
+        // the chosen action of each component, as an arrow from the target's centroid
+        if let (Some(a), Some(tree)) = (&self.files.actions, &self.files.tree) {
+            for c in a["components"].as_array().into_iter().flatten() {
+                let (Some(node), Some(d)) = (c["node"].as_u64(), c["displacement"].as_array())
+                else {
+                    continue;
+                };
+                let Some(n) = tree.nodes.get(node as usize) else {
+                    continue;
+                };
+                let from = Vec3::from(n.centroid);
+                let to = from
+                    + Vec3::new(
+                        d.first().and_then(|x| x.as_f64()).unwrap_or(0.0) as f32,
+                        d.get(1).and_then(|x| x.as_f64()).unwrap_or(0.0) as f32,
+                        0.0,
+                    );
+                if let (Some(p), Some(q)) = (to_screen(from), to_screen(to)) {
+                    painter.arrow(p, q - p, Stroke::new(3.0, Color32::from_rgb(40, 120, 255)));
+                }
+            }
+        }
+    }
+
+    fn action_tab(&mut self, ui: &mut egui::Ui) {
+        let Some(a) = self.files.actions.clone() else {
+            return;
+        };
+        let leaves: Vec<u64> = a["leaves"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|x| x.as_u64())
+            .collect();
+        if leaves.is_empty() {
+            ui.label("actions.json has no targets");
+            return;
+        }
+        self.leaf = self.leaf.min(leaves.len() - 1);
+        ui.horizontal(|ui| {
+            ui.label("target:");
+            for (k, n) in leaves.iter().enumerate() {
+                if ui
+                    .selectable_label(self.leaf == k, format!("#{n}"))
+                    .clicked()
+                {
+                    self.leaf = k;
+                    self.selected = Some(*n as usize);
+                }
+            }
+        });
+        let table = &a["q_table"][self.leaf];
+        let dirs: Vec<f64> = a["directions_deg"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|x| x.as_f64())
+            .collect();
+        let dists: Vec<f64> = a["distances_m"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|x| x.as_f64())
+            .collect();
+        let values: Vec<f64> = table
+            .as_array()
+            .into_iter()
+            .flatten()
+            .flat_map(|r| {
+                r.as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|q| q.as_f64())
+            })
+            .collect();
+        let (lo, hi) = values
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &q| {
+                (a.min(q), b.max(q))
+            });
+        let (rect, _) = ui.allocate_exact_size(Vec2::splat(420.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        let centre = rect.center();
+        let max_r = 200.0;
+        let max_d = dists.iter().copied().fold(0.0, f64::max).max(1e-6);
+        let step = 360.0 / dirs.len().max(1) as f64;
+        for (i, &dir) in dirs.iter().enumerate() {
+            for (j, &dist) in dists.iter().enumerate() {
+                let q = table[i][j].as_f64();
+                let colour = match q {
+                    Some(q) => heat(((q - lo) / (hi - lo).max(1e-9)) as f32),
+                    None => Color32::from_gray(60),
+                };
+                let r0 = if j == 0 {
+                    0.0
+                } else {
+                    0.5 * (dists[j - 1] + dist)
+                } / max_d
+                    * max_r;
+                let r1 = if j + 1 < dists.len() {
+                    0.5 * (dist + dists[j + 1])
+                } else {
+                    dist
+                } / max_d
+                    * max_r;
+                let (a0, a1) = (
+                    (dir - 0.5 * step).to_radians(),
+                    (dir + 0.5 * step).to_radians(),
+                );
+                let at = |r: f64, a: f64| {
+                    centre + Vec2::new((r * a.cos()) as f32, -(r * a.sin()) as f32)
+                };
+                painter.add(egui::Shape::convex_polygon(
+                    vec![at(r0, a0), at(r1, a0), at(r1, a1), at(r0, a1)],
+                    colour,
+                    Stroke::NONE,
+                ));
+            }
+        }
+        // the chosen action of this target's component
+        for c in a["components"].as_array().into_iter().flatten() {
+            if c["node"].as_u64() == Some(leaves[self.leaf]) {
+                let (dir, dist) = (
+                    c["direction_deg"].as_f64().unwrap_or(0.0),
+                    c["distance_m"].as_f64().unwrap_or(0.0),
+                );
+                let r = dist / max_d * max_r;
+                let p = centre
+                    + Vec2::new(
+                        (r * dir.to_radians().cos()) as f32,
+                        -(r * dir.to_radians().sin()) as f32,
+                    );
+                painter.circle_stroke(p, 7.0, Stroke::new(3.0, Color32::WHITE));
+                ui.label(format!(
+                    "chosen: {dist:.3} m at {dir:.0} deg, Q {:.1}",
+                    c["q"].as_f64().unwrap_or(0.0)
+                ));
+            }
+        }
+        ui.label(format!("Q from {lo:.1} (blue) to {hi:.1} (yellow); grey: collides or leaves the workspace; angle = direction, radius = distance"));
+    }
+
+    fn before_after_tab(&mut self, ui: &mut egui::Ui) {
+        self.camera_controls(ui);
+        ui.horizontal(|ui| {
+            ui.vertical(|ui| {
+                ui.label("before (field.safetensors)");
+                self.picture(ui, "before");
+            });
+            ui.vertical(|ui| {
+                ui.label("after (update/field.safetensors)");
+                self.picture(ui, "after");
+            });
+        });
+    }
+
+    fn instances_tab(&self, ui: &mut egui::Ui) {
+        let Some(i) = &self.files.instances else {
+            return;
+        };
+        ui.label(format!(
+            "converged: {}, Chamfer {:.2} px, views {:?}",
+            i.converged, i.chamfer_px, i.views
+        ));
+        egui::Grid::new("instances").striped(true).show(ui, |ui| {
+            for h in ["node", "moved", "translation m", "rotation deg", "error px"] {
+                ui.strong(h);
+            }
+            ui.end_row();
+            for x in &i.instances {
+                ui.label(x.node.to_string());
+                ui.label(x.moved.to_string());
+                ui.label(format!("{:.3?}", x.translation_m));
+                ui.label(format!("{:.1}", x.rotation_deg));
+                ui.label(format!("{:.2}", x.error_px));
+                ui.end_row();
+            }
+        });
+        ui.separator();
+        ui.label("split history");
+        for h in &i.history {
+            ui.label(h.to_string());
+        }
+    }
+
+    fn eval_tab(&self, ui: &mut egui::Ui) {
+        let Some(e) = &self.files.eval else { return };
+        ui.strong("Table I (means over trials)");
+        egui::Grid::new("table1").striped(true).show(ui, |ui| {
+            for h in [
+                "method",
+                "views",
+                "VSD",
+                "depth L1 m",
+                "mask IoU",
+                "seconds",
+            ] {
+                ui.strong(h);
+            }
+            ui.end_row();
+            for r in e["table1_means"].as_array().into_iter().flatten() {
+                ui.label(r["method"].as_str().unwrap_or(""));
+                ui.label(r["views"].to_string());
+                for k in ["vsd_bop", "depth_l1_m", "mask_iou", "seconds"] {
+                    ui.label(format!("{:.4}", r[k].as_f64().unwrap_or(f64::NAN)));
+                }
+                ui.end_row();
+            }
+        });
+        ui.separator();
+        ui.strong("Table II");
+        egui::Grid::new("table2").striped(true).show(ui, |ui| {
+            for h in ["method", "precision", "recall", "mask recall"] {
+                ui.strong(h);
+            }
+            ui.end_row();
+            for r in e["table2"].as_array().into_iter().flatten() {
+                ui.label(r["method"].as_str().unwrap_or(""));
+                for k in ["precision", "recall", "mask_recall"] {
+                    ui.label(format!("{:.3}", r[k].as_f64().unwrap_or(f64::NAN)));
+                }
+                ui.end_row();
+            }
+        });
+    }
+
+    fn maybe_screenshot(&mut self, ctx: &egui::Context) {
+        let Some(path) = self.launch.screenshot.clone() else {
+            return;
+        };
+        self.frames_drawn += 1;
+        let ready = self.waiting == 0 && self.frames_drawn > 5;
+        if ready && !self.screenshot_sent {
+            self.screenshot_sent = true;
+            let c = ctx.clone();
+            ctx.send_viewport_cmd(egui::ViewportCommand::Screenshot(
+                egui::ScreenshotCallback::new(move |image| {
+                    let [w, h] = image.size;
+                    let rgba: Vec<u8> = image.pixels.iter().flat_map(|p| p.to_array()).collect();
+                    if let Err(e) = image::save_buffer(
+                        &path,
+                        &rgba,
+                        w as u32,
+                        h as u32,
+                        image::ColorType::Rgba8,
+                    ) {
+                        eprintln!("error: {}: {e}", path.display());
+                    }
+                    c.send_viewport_cmd(egui::ViewportCommand::Close);
+                }),
+            ));
+        }
+        ctx.request_repaint();
+    }
+}
+
+impl eframe::App for Inspector {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        self.poll(&ctx);
+        egui::Panel::left("side")
+            .default_size(300.0)
+            .show(ui, |ui| self.side_panel(ui));
+        egui::CentralPanel::default_margins().show(ui, |ui| {
+            ui.horizontal(|ui| {
+                for t in Tab::ALL {
+                    let on = self.available(t);
+                    if ui
+                        .add_enabled(on, egui::Button::selectable(self.tab == t, t.name()))
+                        .clicked()
+                    {
+                        self.tab = t;
+                        self.stale = vec!["field", "before", "after"];
+                    }
+                }
+            });
+            ui.separator();
+            if !self.available(self.tab) {
+                ui.weak(format!(
+                    "nothing to show for {} yet: the run has no such file",
+                    self.tab.name()
+                ));
+                return;
+            }
+            egui::ScrollArea::both().show(ui, |ui| match self.tab {
+                Tab::Frames => self.frames_tab(ui),
+                Tab::Field => {
+                    self.camera_controls(ui);
+                    self.picture(ui, "field");
+                }
+                Tab::Points => self.points_tab(ui),
+                Tab::Action => self.action_tab(ui),
+                Tab::BeforeAfter => self.before_after_tab(ui),
+                Tab::Instances => self.instances_tab(ui),
+                Tab::Eval => self.eval_tab(ui),
+            });
+        });
+        self.maybe_screenshot(&ctx);
+    }
+}
+
+/// Blue to yellow.
+fn heat(t: f32) -> Color32 {
+    let t = t.clamp(0.0, 1.0);
+    Color32::from_rgb(
+        (40.0 + 215.0 * t) as u8,
+        (60.0 + 170.0 * t) as u8,
+        (200.0 - 170.0 * t) as u8,
+    )
+}
+
+fn load_frame(
+    ctx: &egui::Context,
+    d: &Dataset,
+    index: usize,
+) -> Result<Vec<(String, TextureHandle)>, String> {
+    let frame = d
+        .frames
+        .iter()
+        .find(|f| f.index == index)
+        .ok_or("no such frame")?;
+    let images = d.load_images(frame).map_err(|e| e.to_string())?;
+    let k = frame.camera.intrinsics;
+    let (w, h) = (k.w as usize, k.h as usize);
+    let rgb: Vec<u8> = images.rgb.iter().flatten().copied().collect();
+    let normals: Vec<u8> = images
+        .normal
+        .iter()
+        .flat_map(|n| {
+            if *n == Vec3::ZERO {
+                [0; 3]
+            } else {
+                ((*n + 1.0) * 127.5).to_array().map(|c| c as u8)
+            }
+        })
+        .collect();
+    let mut out = vec![(
+        "RGB".to_string(),
+        ctx.load_texture(
+            format!("rgb{index}"),
+            to_image([w, h], &rgb),
+            TextureOptions::NEAREST,
+        ),
+    )];
+    for (level, labels) in ["coarse", "mid", "fine"].iter().zip(&images.masks) {
+        out.push((
+            format!("{level} masks"),
+            ctx.load_texture(
+                format!("{level}{index}"),
+                labels_image(w, h, labels),
+                TextureOptions::NEAREST,
+            ),
+        ));
+    }
+    out.push((
+        "normals".into(),
+        ctx.load_texture(
+            format!("normals{index}"),
+            to_image([w, h], &normals),
+            TextureOptions::NEAREST,
+        ),
+    ));
+    Ok(out)
+}
+
+/// The surface points splatted into `camera` (nearest point per pixel), coloured by mode;
+/// with a selected node, everything else is dimmed.
+fn points_image(
+    files: &RunFiles,
+    points: &ingrid::field::points::SurfacePoints,
+    camera: &Camera,
+    colour: PointColour,
+    selected: Option<usize>,
+) -> ColorImage {
+    let k = camera.intrinsics;
+    let n = points.positions.len();
+    let mut leaf = vec![None; n];
+    let mut level = vec![None; n];
+    let mut in_selected = vec![selected.is_none(); n];
+    if let Some(tree) = &files.tree {
+        for (i, node) in tree.leaves().enumerate() {
+            for &p in &node.points {
+                leaf[p as usize] = Some(i);
+            }
+        }
+        for node in &tree.nodes {
+            let l = ["coarse", "mid", "fine"]
+                .iter()
+                .position(|x| *x == node.level)
+                .unwrap_or(0);
+            for &p in &node.points {
+                level[p as usize] = Some(level[p as usize].map_or(l, |o: usize| o.max(l)));
+            }
+        }
+        if let Some(s) = selected.filter(|&s| s < tree.nodes.len()) {
+            for &p in &tree.nodes[s].points {
+                in_selected[p as usize] = true;
+            }
+        }
+    }
+    let vis = files.visibility.as_ref();
+    let front = ingrid::eval::splat_points(camera, points);
+    let rgb: Vec<u8> = front
+        .iter()
+        .flat_map(|&p| {
+            if p == u32::MAX {
+                return [255u8; 3];
+            }
+            let i = p as usize;
+            let c = match colour {
+                PointColour::Node => leaf[i].map_or([170; 3], palette),
+                PointColour::Level => level[i].map_or([170; 3], |l| {
+                    [[230, 80, 60], [60, 170, 80], [60, 110, 230]][l]
+                }),
+                PointColour::Visibility => vis
+                    .map(|v| v.values[v.grid.nearest_index(points.positions[i])])
+                    .map_or([170; 3], |u| {
+                        ingrid::visibility::visibility_color(u.max(0.0), 1.0)
+                    }),
+            };
+            if in_selected[i] {
+                c
+            } else {
+                c.map(|x| 200 + x / 5)
+            }
+        })
+        .collect();
+    to_image([k.w as usize, k.h as usize], &rgb)
+}
+
+fn draw_box(
+    painter: &egui::Painter,
+    lo: Vec3,
+    hi: Vec3,
+    to_screen: &dyn Fn(Vec3) -> Option<Pos2>,
+    colour: Color32,
+) {
+    let corner = |i: usize| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    };
+    for a in 0..8 {
+        for bit in [1, 2, 4] {
+            let b = a | bit;
+            if b != a
+                && let (Some(p), Some(q)) = (to_screen(corner(a)), to_screen(corner(b)))
+            {
+                painter.line_segment([p, q], Stroke::new(2.0, colour));
+            }
+        }
+    }
+}
