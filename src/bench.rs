@@ -595,3 +595,105 @@ pub fn robot(repeats: usize) -> Vec<BenchRow> {
     );
     vec![ik, rrt]
 }
+
+/// Identification (CPU) on oracle points of `touching_blocks` with the left block moved 15 cm,
+/// from V synthetic new views at 128 px, and the finetuning freeze kernel (GPU and CPU twin)
+/// on a grid of `voxels`.
+pub fn update(ctx: &GpuContext, voxels: usize, repeats: usize) -> Result<Vec<BenchRow>, String> {
+    use crate::cluster::{ClusterSettings, cluster_points};
+    use crate::field::freeze::{Freeze, freeze_cpu};
+    use crate::identify::chamfer::ObservedView;
+    use crate::identify::{IdentifySettings, identify};
+    use crate::tree::{TreeSettings, build::build_tree};
+    use crate::world::oracle::oracle_points;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/touching_blocks.json");
+    let scene = Scene::load(&path).map_err(|e| e.to_string())?;
+    let (points, ids) = oracle_points(&scene, 0.005, 8, 0.05, 1);
+    let levels = cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
+    let tree = build_tree(&points, &levels, &TreeSettings::default());
+    let d = Vec3::new(0.0, -0.15, 0.0);
+    let after: Vec<Vec3> = points
+        .positions
+        .iter()
+        .zip(&ids)
+        .map(|(&p, &id)| if id == 1 { p + d } else { p })
+        .collect();
+    let (lo, hi) = scene.workspace();
+    let rig = RigSettings {
+        size: 128,
+        ..RigSettings::around(lo, hi)
+    };
+    let cameras = rig.train_cameras();
+    let mut rows = Vec::new();
+    for v in [2usize, 16] {
+        let views: Vec<ObservedView> = (0..v)
+            .map(|k| ObservedView::of_points(k, cameras[k * cameras.len() / v], &after))
+            .collect();
+        let mut times = Vec::new();
+        let mut last = None;
+        for _ in 0..repeats.max(1) {
+            let start = Instant::now();
+            let id = identify(
+                &points,
+                &tree,
+                &views,
+                Some(d),
+                &IdentifySettings::default(),
+            )
+            .map_err(|e| e.to_string())?;
+            times.push(start.elapsed().as_secs_f64());
+            last = Some(id);
+        }
+        let id = last.expect("one repeat");
+        rows.push(BenchRow::new(
+            &format!(
+                "identify touching_blocks: {v} views at 128 px, {} split(s), {} instances",
+                id.history.len() - 1,
+                id.instances.len()
+            ),
+            "CPU",
+            1,
+            "identifications",
+            times,
+        ));
+    }
+    let mut rng = Rng::new(1);
+    let trainable: Vec<u32> = (0..voxels).map(|_| (rng.f32() < 0.1) as u32).collect();
+    let grads = vec![1.0f32; 4 * voxels];
+    let buf = crate::gpu::buffers::upload(ctx, "grads", &grads).map_err(|e| e.to_string())?;
+    let freeze = Freeze::new(ctx, &trainable, &buf).map_err(|e| e.to_string())?;
+    let mut gpu_times = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        freeze.encode(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+        ctx.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| e.to_string())?;
+        gpu_times.push(start.elapsed().as_secs_f64());
+    }
+    let mut cpu_times = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let mut g = grads.clone();
+        let start = Instant::now();
+        freeze_cpu(&trainable, &mut g);
+        cpu_times.push(start.elapsed().as_secs_f64());
+    }
+    let what = format!("freeze kernel: {voxels} voxels x 4 channels, 10% trainable");
+    rows.push(BenchRow::new(
+        &what,
+        &ctx.summary.name,
+        voxels as u64,
+        "voxels",
+        gpu_times,
+    ));
+    rows.push(BenchRow::new(
+        &what,
+        "CPU twin",
+        voxels as u64,
+        "voxels",
+        cpu_times,
+    ));
+    Ok(rows)
+}

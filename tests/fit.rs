@@ -274,6 +274,38 @@ fn a_tiny_fit_learns_the_mug() {
     assert!(trained.join("update").join("field.safetensors").exists());
     let bad = common::ingrid(&["update", "--run", run_s, "--data", after_s, "--views", "0"]);
     assert!(!bad.status.success());
+    // new views without any foreground, or of another workspace: refused, the update untouched
+    let updated = trained.join("update").join("field.safetensors");
+    let before_bad = std::fs::read(&updated).unwrap();
+    let blank = tmp.path().join("after_blank");
+    copy_dir(&after_dir, &blank);
+    for level in ["coarse", "mid", "fine"] {
+        for entry in std::fs::read_dir(blank.join("masks").join(level)).unwrap() {
+            let path = entry.unwrap().path();
+            image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(64, 64)
+                .save(&path)
+                .unwrap();
+        }
+    }
+    let out = common::ingrid(&["update", "--run", run_s, "--data", blank.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && common::text(&out).contains("is labelled"),
+        "{}",
+        common::text(&out)
+    );
+    let moved = tmp.path().join("after_elsewhere");
+    copy_dir(&after_dir, &moved);
+    let json = std::fs::read_to_string(moved.join("transforms.json")).unwrap();
+    let mut t: serde_json::Value = serde_json::from_str(&json).unwrap();
+    t["ingrid"]["workspace_min"][0] = serde_json::json!(-0.5);
+    std::fs::write(moved.join("transforms.json"), t.to_string()).unwrap();
+    let out = common::ingrid(&["update", "--run", run_s, "--data", moved.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && common::text(&out).contains("another workspace"),
+        "{}",
+        common::text(&out)
+    );
+    assert_eq!(std::fs::read(&updated).unwrap(), before_bad);
     common::ingrid_ok(
         &[
             &[
@@ -548,4 +580,17 @@ fn carving_empties_air_and_keeps_objects() {
         air_carved as f32 > 0.7 * air as f32,
         "{air_carved} of {air} air voxels carved"
     );
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
 }

@@ -42,6 +42,23 @@ impl ObservedView {
     }
 }
 
+impl ObservedView {
+    /// A view whose foreground is the projection of `points` (synthetic views for tests and
+    /// benchmarks, or observations that come as point clouds).
+    pub fn of_points(frame: usize, camera: Camera, points: &[Vec3]) -> Self {
+        let k = camera.intrinsics;
+        let (w, h) = (k.w as usize, k.h as usize);
+        let mut fg = vec![false; w * h];
+        for &p in points {
+            let (u, v, z) = camera.project(p);
+            if z > 0.0 && u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h {
+                fg[v as usize * w + u as usize] = true;
+            }
+        }
+        Self::new(frame, camera, fg)
+    }
+}
+
 /// Errors (pixel distances, capped) charged to one instance, summed.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct InstanceCost {

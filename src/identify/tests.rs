@@ -174,7 +174,7 @@ fn the_moved_block_is_split_off_and_found_where_it_went() {
     let views: Vec<ObservedView> = cameras(96, 4)
         .into_iter()
         .enumerate()
-        .map(|(i, c)| view_of(i, c, &after, (0, 0), 0))
+        .map(|(i, c)| ObservedView::of_points(i, c, &after))
         .collect();
     let id = identify(
         &points,
@@ -227,7 +227,7 @@ fn a_still_scene_stays_put_and_no_views_is_an_error() {
     let views: Vec<ObservedView> = cameras(64, 2)
         .into_iter()
         .enumerate()
-        .map(|(i, c)| view_of(i, c, &points.positions, (0, 0), 0))
+        .map(|(i, c)| ObservedView::of_points(i, c, &points.positions))
         .collect();
     let id = identify(&points, &tree, &views, None, &IdentifySettings::default()).unwrap();
     assert!(

@@ -134,11 +134,36 @@ fn render(ctx: &GpuContext, marcher: &RayMarcher, r: &RenderRequest) -> Result<V
     Ok(pixels.into_iter().flatten().collect())
 }
 
+/// Trains a field on `data` into `out`/field.safetensors, reporting progress through `send`.
+fn run_fit(
+    ctx: &GpuContext,
+    data: &Dataset,
+    out: &std::path::Path,
+    settings: FitSettings,
+    send: &dyn Fn(Message),
+) -> Result<PathBuf, String> {
+    let rays = TrainingRays::from_dataset(data).map_err(|e| e.to_string())?;
+    let (field, features, _) = fit(ctx, data, &rays, settings, 25, &mut |step, losses, sps| {
+        send(Message::FitProgress {
+            step,
+            total: settings.iters,
+            losses: *losses,
+            steps_per_second: sps,
+        })
+    })
+    .map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    let path = out.join("field.safetensors");
+    save_field(&path, &field, features.as_ref(), settings.march().shift)
+        .map_err(|e| e.to_string())?;
+    Ok(path)
+}
+
 /// Starts the worker thread; requests go in, messages come out (`wake` is called after each,
-/// to repaint the UI).
+/// to repaint the UI). A fit runs on a thread of its own.
 pub fn spawn(
     ctx: Arc<GpuContext>,
-    wake: impl Fn() + Send + 'static,
+    wake: impl Fn() + Send + Clone + 'static,
 ) -> (Sender<Request>, Receiver<Message>) {
     let (req_tx, req_rx) = channel::<Request>();
     let (msg_tx, msg_rx) = channel::<Message>();
@@ -175,31 +200,16 @@ pub fn spawn(
                     out,
                     settings,
                 } => {
-                    let result = (|| -> Result<PathBuf, String> {
-                        let rays = TrainingRays::from_dataset(&data).map_err(|e| e.to_string())?;
-                        let (field, features, _) = fit(
-                            &ctx,
-                            &data,
-                            &rays,
-                            settings,
-                            25,
-                            &mut |step, losses, sps| {
-                                send(Message::FitProgress {
-                                    step,
-                                    total: settings.iters,
-                                    losses: *losses,
-                                    steps_per_second: sps,
-                                })
-                            },
-                        )
-                        .map_err(|e| e.to_string())?;
-                        std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
-                        let path = out.join("field.safetensors");
-                        save_field(&path, &field, features.as_ref(), settings.march().shift)
-                            .map_err(|e| e.to_string())?;
-                        Ok(path)
-                    })();
-                    send(Message::FitDone(result));
+                    // its own thread: renders go on while it trains
+                    let (ctx, tx, wake) = (ctx.clone(), msg_tx.clone(), wake.clone());
+                    std::thread::spawn(move || {
+                        let send = |m: Message| {
+                            let _ = tx.send(m);
+                            wake();
+                        };
+                        let result = run_fit(&ctx, &data, &out, settings, &send);
+                        send(Message::FitDone(result));
+                    });
                 }
             }
         }
