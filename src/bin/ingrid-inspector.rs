@@ -14,6 +14,10 @@ use ingrid::gpu::GpuContext;
 mod app;
 #[path = "inspector/files.rs"]
 mod files;
+#[path = "inspector/panels.rs"]
+mod panels;
+#[path = "inspector/pictures.rs"]
+mod pictures;
 #[path = "inspector/worker.rs"]
 mod worker;
 

@@ -7,15 +7,15 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
 
-use eframe::egui::{self, Color32, ColorImage, Pos2, Stroke, TextureHandle, TextureOptions, Vec2};
+use eframe::egui::{self, Color32, Pos2, Stroke, TextureHandle, TextureOptions, Vec2};
 use glam::Vec3;
-use ingrid::data::{Dataset, Split};
+use ingrid::data::Split;
 use ingrid::field::fit::FitSettings;
 use ingrid::gpu::GpuContext;
-use ingrid::pipeline::palette;
 use ingrid::world::camera::{Camera, Intrinsics};
 
 use super::files::RunFiles;
+use super::pictures::{draw_box, load_frame, points_image, to_image};
 use super::worker::{Layer, Message, RenderRequest, Request};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,7 +60,7 @@ impl Tab {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum CameraChoice {
+pub enum CameraChoice {
     Frame(usize),
     Orbit {
         azimuth: f32,
@@ -70,7 +70,7 @@ enum CameraChoice {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum PointColour {
+pub enum PointColour {
     Node,
     Level,
     Visibility,
@@ -86,47 +86,29 @@ pub struct Launch {
 }
 
 pub struct Inspector {
-    launch: Launch,
-    files: RunFiles,
-    ctx: Arc<GpuContext>,
-    requests: Sender<Request>,
-    messages: Receiver<Message>,
-    tab: Tab,
-    frame: usize,
-    frame_textures: HashMap<usize, Vec<(String, TextureHandle)>>,
-    camera: CameraChoice,
-    layer: Layer,
-    pictures: HashMap<&'static str, (TextureHandle, f64)>,
+    pub(super) launch: Launch,
+    pub(super) files: RunFiles,
+    pub(super) ctx: Arc<GpuContext>,
+    pub(super) requests: Sender<Request>,
+    pub(super) messages: Receiver<Message>,
+    pub(super) tab: Tab,
+    pub(super) frame: usize,
+    pub(super) frame_textures: HashMap<usize, Vec<(String, TextureHandle)>>,
+    pub(super) camera: CameraChoice,
+    pub(super) layer: Layer,
+    pub(super) pictures: HashMap<&'static str, (TextureHandle, f64)>,
     /// Slots whose picture is out of date and must be requested again.
-    stale: Vec<&'static str>,
-    waiting: usize,
-    colour: PointColour,
-    selected: Option<usize>,
-    leaf: usize,
-    fit_iters: u32,
-    fit_status: Option<String>,
-    status: String,
-    last_check: Instant,
-    frames_drawn: u32,
-    screenshot_sent: bool,
-}
-
-fn to_image(size: [usize; 2], rgb: &[u8]) -> ColorImage {
-    ColorImage::from_rgb(size, rgb)
-}
-
-fn labels_image(w: usize, h: usize, labels: &[u16]) -> ColorImage {
-    let rgb: Vec<u8> = labels
-        .iter()
-        .flat_map(|&l| {
-            if l == 0 {
-                [20, 20, 20]
-            } else {
-                palette(l as usize)
-            }
-        })
-        .collect();
-    to_image([w, h], &rgb)
+    pub(super) stale: Vec<&'static str>,
+    pub(super) waiting: usize,
+    pub(super) colour: PointColour,
+    pub(super) selected: Option<usize>,
+    pub(super) leaf: usize,
+    pub(super) fit_iters: u32,
+    pub(super) fit_status: Option<String>,
+    pub(super) status: String,
+    pub(super) last_check: Instant,
+    pub(super) frames_drawn: u32,
+    pub(super) screenshot_sent: bool,
 }
 
 impl Inspector {
@@ -534,124 +516,6 @@ impl Inspector {
         }
     }
 
-    fn action_tab(&mut self, ui: &mut egui::Ui) {
-        let Some(a) = self.files.actions.clone() else {
-            return;
-        };
-        let leaves: Vec<u64> = a["leaves"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|x| x.as_u64())
-            .collect();
-        if leaves.is_empty() {
-            ui.label("actions.json has no targets");
-            return;
-        }
-        self.leaf = self.leaf.min(leaves.len() - 1);
-        ui.horizontal(|ui| {
-            ui.label("target:");
-            for (k, n) in leaves.iter().enumerate() {
-                if ui
-                    .selectable_label(self.leaf == k, format!("#{n}"))
-                    .clicked()
-                {
-                    self.leaf = k;
-                    self.selected = Some(*n as usize);
-                }
-            }
-        });
-        let table = &a["q_table"][self.leaf];
-        let dirs: Vec<f64> = a["directions_deg"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|x| x.as_f64())
-            .collect();
-        let dists: Vec<f64> = a["distances_m"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|x| x.as_f64())
-            .collect();
-        let values: Vec<f64> = table
-            .as_array()
-            .into_iter()
-            .flatten()
-            .flat_map(|r| {
-                r.as_array()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|q| q.as_f64())
-            })
-            .collect();
-        let (lo, hi) = values
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &q| {
-                (a.min(q), b.max(q))
-            });
-        let (rect, _) = ui.allocate_exact_size(Vec2::splat(420.0), egui::Sense::hover());
-        let painter = ui.painter_at(rect);
-        let centre = rect.center();
-        let max_r = 200.0;
-        let max_d = dists.iter().copied().fold(0.0, f64::max).max(1e-6);
-        let step = 360.0 / dirs.len().max(1) as f64;
-        for (i, &dir) in dirs.iter().enumerate() {
-            for (j, &dist) in dists.iter().enumerate() {
-                let q = table[i][j].as_f64();
-                let colour = match q {
-                    Some(q) => heat(((q - lo) / (hi - lo).max(1e-9)) as f32),
-                    None => Color32::from_gray(60),
-                };
-                let r0 = if j == 0 {
-                    0.0
-                } else {
-                    0.5 * (dists[j - 1] + dist)
-                } / max_d
-                    * max_r;
-                let r1 = if j + 1 < dists.len() {
-                    0.5 * (dist + dists[j + 1])
-                } else {
-                    dist
-                } / max_d
-                    * max_r;
-                let (a0, a1) = (
-                    (dir - 0.5 * step).to_radians(),
-                    (dir + 0.5 * step).to_radians(),
-                );
-                let at = |r: f64, a: f64| {
-                    centre + Vec2::new((r * a.cos()) as f32, -(r * a.sin()) as f32)
-                };
-                painter.add(egui::Shape::convex_polygon(
-                    vec![at(r0, a0), at(r1, a0), at(r1, a1), at(r0, a1)],
-                    colour,
-                    Stroke::NONE,
-                ));
-            }
-        }
-        // the chosen action of this target's component
-        for c in a["components"].as_array().into_iter().flatten() {
-            if c["node"].as_u64() == Some(leaves[self.leaf]) {
-                let (dir, dist) = (
-                    c["direction_deg"].as_f64().unwrap_or(0.0),
-                    c["distance_m"].as_f64().unwrap_or(0.0),
-                );
-                let r = dist / max_d * max_r;
-                let p = centre
-                    + Vec2::new(
-                        (r * dir.to_radians().cos()) as f32,
-                        -(r * dir.to_radians().sin()) as f32,
-                    );
-                painter.circle_stroke(p, 7.0, Stroke::new(3.0, Color32::WHITE));
-                ui.label(format!(
-                    "chosen: {dist:.3} m at {dir:.0} deg, Q {:.1}",
-                    c["q"].as_f64().unwrap_or(0.0)
-                ));
-            }
-        }
-        ui.label(format!("Q from {lo:.1} (blue) to {hi:.1} (yellow); grey: collides or leaves the workspace; angle = direction, radius = distance"));
-    }
-
     fn before_after_tab(&mut self, ui: &mut egui::Ui) {
         self.camera_controls(ui);
         ui.horizontal(|ui| {
@@ -663,76 +527,6 @@ impl Inspector {
                 ui.label("after (update/field.safetensors)");
                 self.picture(ui, "after");
             });
-        });
-    }
-
-    fn instances_tab(&self, ui: &mut egui::Ui) {
-        let Some(i) = &self.files.instances else {
-            return;
-        };
-        ui.label(format!(
-            "converged: {}, Chamfer {:.2} px, views {:?}",
-            i.converged, i.chamfer_px, i.views
-        ));
-        egui::Grid::new("instances").striped(true).show(ui, |ui| {
-            for h in ["node", "moved", "translation m", "rotation deg", "error px"] {
-                ui.strong(h);
-            }
-            ui.end_row();
-            for x in &i.instances {
-                ui.label(x.node.to_string());
-                ui.label(x.moved.to_string());
-                ui.label(format!("{:.3?}", x.translation_m));
-                ui.label(format!("{:.1}", x.rotation_deg));
-                ui.label(format!("{:.2}", x.error_px));
-                ui.end_row();
-            }
-        });
-        ui.separator();
-        ui.label("split history");
-        for h in &i.history {
-            ui.label(h.to_string());
-        }
-    }
-
-    fn eval_tab(&self, ui: &mut egui::Ui) {
-        let Some(e) = &self.files.eval else { return };
-        ui.strong("Table I (means over trials)");
-        egui::Grid::new("table1").striped(true).show(ui, |ui| {
-            for h in [
-                "method",
-                "views",
-                "VSD",
-                "depth L1 m",
-                "mask IoU",
-                "seconds",
-            ] {
-                ui.strong(h);
-            }
-            ui.end_row();
-            for r in e["table1_means"].as_array().into_iter().flatten() {
-                ui.label(r["method"].as_str().unwrap_or(""));
-                ui.label(r["views"].to_string());
-                for k in ["vsd_bop", "depth_l1_m", "mask_iou", "seconds"] {
-                    ui.label(format!("{:.4}", r[k].as_f64().unwrap_or(f64::NAN)));
-                }
-                ui.end_row();
-            }
-        });
-        ui.separator();
-        ui.strong("Table II");
-        egui::Grid::new("table2").striped(true).show(ui, |ui| {
-            for h in ["method", "precision", "recall", "mask recall"] {
-                ui.strong(h);
-            }
-            ui.end_row();
-            for r in e["table2"].as_array().into_iter().flatten() {
-                ui.label(r["method"].as_str().unwrap_or(""));
-                for k in ["precision", "recall", "mask_recall"] {
-                    ui.label(format!("{:.3}", r[k].as_f64().unwrap_or(f64::NAN)));
-                }
-                ui.end_row();
-            }
         });
     }
 
@@ -808,160 +602,5 @@ impl eframe::App for Inspector {
             });
         });
         self.maybe_screenshot(&ctx);
-    }
-}
-
-/// Blue to yellow.
-fn heat(t: f32) -> Color32 {
-    let t = t.clamp(0.0, 1.0);
-    Color32::from_rgb(
-        (40.0 + 215.0 * t) as u8,
-        (60.0 + 170.0 * t) as u8,
-        (200.0 - 170.0 * t) as u8,
-    )
-}
-
-fn load_frame(
-    ctx: &egui::Context,
-    d: &Dataset,
-    index: usize,
-) -> Result<Vec<(String, TextureHandle)>, String> {
-    let frame = d
-        .frames
-        .iter()
-        .find(|f| f.index == index)
-        .ok_or("no such frame")?;
-    let images = d.load_images(frame).map_err(|e| e.to_string())?;
-    let k = frame.camera.intrinsics;
-    let (w, h) = (k.w as usize, k.h as usize);
-    let rgb: Vec<u8> = images.rgb.iter().flatten().copied().collect();
-    let normals: Vec<u8> = images
-        .normal
-        .iter()
-        .flat_map(|n| {
-            if *n == Vec3::ZERO {
-                [0; 3]
-            } else {
-                ((*n + 1.0) * 127.5).to_array().map(|c| c as u8)
-            }
-        })
-        .collect();
-    let mut out = vec![(
-        "RGB".to_string(),
-        ctx.load_texture(
-            format!("rgb{index}"),
-            to_image([w, h], &rgb),
-            TextureOptions::NEAREST,
-        ),
-    )];
-    for (level, labels) in ["coarse", "mid", "fine"].iter().zip(&images.masks) {
-        out.push((
-            format!("{level} masks"),
-            ctx.load_texture(
-                format!("{level}{index}"),
-                labels_image(w, h, labels),
-                TextureOptions::NEAREST,
-            ),
-        ));
-    }
-    out.push((
-        "normals".into(),
-        ctx.load_texture(
-            format!("normals{index}"),
-            to_image([w, h], &normals),
-            TextureOptions::NEAREST,
-        ),
-    ));
-    Ok(out)
-}
-
-/// The surface points splatted into `camera` (nearest point per pixel), coloured by mode;
-/// with a selected node, everything else is dimmed.
-fn points_image(
-    files: &RunFiles,
-    points: &ingrid::field::points::SurfacePoints,
-    camera: &Camera,
-    colour: PointColour,
-    selected: Option<usize>,
-) -> ColorImage {
-    let k = camera.intrinsics;
-    let n = points.positions.len();
-    let mut leaf = vec![None; n];
-    let mut level = vec![None; n];
-    let mut in_selected = vec![selected.is_none(); n];
-    if let Some(tree) = &files.tree {
-        for (i, node) in tree.leaves().enumerate() {
-            for &p in &node.points {
-                leaf[p as usize] = Some(i);
-            }
-        }
-        for node in &tree.nodes {
-            let l = ["coarse", "mid", "fine"]
-                .iter()
-                .position(|x| *x == node.level)
-                .unwrap_or(0);
-            for &p in &node.points {
-                level[p as usize] = Some(level[p as usize].map_or(l, |o: usize| o.max(l)));
-            }
-        }
-        if let Some(s) = selected.filter(|&s| s < tree.nodes.len()) {
-            for &p in &tree.nodes[s].points {
-                in_selected[p as usize] = true;
-            }
-        }
-    }
-    let vis = files.visibility.as_ref();
-    let front = ingrid::eval::splat_points(camera, points);
-    let rgb: Vec<u8> = front
-        .iter()
-        .flat_map(|&p| {
-            if p == u32::MAX {
-                return [255u8; 3];
-            }
-            let i = p as usize;
-            let c = match colour {
-                PointColour::Node => leaf[i].map_or([170; 3], palette),
-                PointColour::Level => level[i].map_or([170; 3], |l| {
-                    [[230, 80, 60], [60, 170, 80], [60, 110, 230]][l]
-                }),
-                PointColour::Visibility => vis
-                    .map(|v| v.values[v.grid.nearest_index(points.positions[i])])
-                    .map_or([170; 3], |u| {
-                        ingrid::visibility::visibility_color(u.max(0.0), 1.0)
-                    }),
-            };
-            if in_selected[i] {
-                c
-            } else {
-                c.map(|x| 200 + x / 5)
-            }
-        })
-        .collect();
-    to_image([k.w as usize, k.h as usize], &rgb)
-}
-
-fn draw_box(
-    painter: &egui::Painter,
-    lo: Vec3,
-    hi: Vec3,
-    to_screen: &dyn Fn(Vec3) -> Option<Pos2>,
-    colour: Color32,
-) {
-    let corner = |i: usize| {
-        Vec3::new(
-            if i & 1 == 0 { lo.x } else { hi.x },
-            if i & 2 == 0 { lo.y } else { hi.y },
-            if i & 4 == 0 { lo.z } else { hi.z },
-        )
-    };
-    for a in 0..8 {
-        for bit in [1, 2, 4] {
-            let b = a | bit;
-            if b != a
-                && let (Some(p), Some(q)) = (to_screen(corner(a)), to_screen(corner(b)))
-            {
-                painter.line_segment([p, q], Stroke::new(2.0, colour));
-            }
-        }
     }
 }
