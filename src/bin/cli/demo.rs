@@ -19,8 +19,10 @@ pub struct DemoArgs {
     /// Everything goes here: data/, run/ (with eval.json and report.md), after/.
     #[arg(long, default_value = "demo_out")]
     pub out: PathBuf,
-    /// Interactions (plan, execute, update, eval), each from the previous update.
-    #[arg(long, default_value_t = 1)]
+    /// Interactions (plan, execute, update, eval), each from the previous update. Two by
+    /// default: the paper acts once per connected component, and the default scene has two
+    /// whose best actions score within 1% of each other.
+    #[arg(long, default_value_t = 2)]
     pub steps: usize,
     /// Training steps of the first fit (the full default is `fit`'s 6000).
     #[arg(long, default_value_t = 1000)]
@@ -28,8 +30,8 @@ pub struct DemoArgs {
     /// Trials per number of views in the evaluation.
     #[arg(long, default_value_t = 1)]
     pub trials: usize,
-    /// Numbers of new views evaluated.
-    #[arg(long, default_value = "2,4,8,16")]
+    /// Numbers of new views evaluated (`eval` alone defaults to 2,4,8,16).
+    #[arg(long, default_value = "2,16")]
     pub views: String,
 }
 
