@@ -158,9 +158,23 @@ pub fn run_eval_stage(
     s: &EvalSettings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<EvalReport, StageError> {
-    let start = std::time::Instant::now();
     let state = RunState::load(run)?;
     let after = Dataset::open(after_dir)?;
+    let before = before_dataset(run, before)?;
+    evaluate_run(ctx, &state, &after, before.as_ref(), s, progress)
+}
+
+/// The evaluation of a loaded run against a loaded after-dataset (and before-dataset).
+fn evaluate_run(
+    ctx: &GpuContext,
+    state: &RunState,
+    after: &Dataset,
+    before: Option<&Dataset>,
+    s: &EvalSettings,
+    progress: &mut dyn FnMut(&str),
+) -> Result<EvalReport, StageError> {
+    let start = std::time::Instant::now();
+    let after_dir = after.root.as_path();
     if !after
         .frames_in(Split::Eval)
         .any(|f| f.depth.is_some() && f.instance.is_some())
@@ -171,13 +185,12 @@ pub fn run_eval_stage(
                 .into(),
         });
     }
-    let before = before_dataset(run, before)?;
     let marcher = RayMarcher::new(ctx)?;
     let march = MarchSettings {
         shift: state.field.shift,
         ..MarchSettings::for_voxel(state.field.geometry.grid.voxel_size)
     };
-    let stale = score_geometry(ctx, &marcher, &after, &state.field.geometry, &march)
+    let stale = score_geometry(ctx, &marcher, after, &state.field.geometry, &march)
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let train = after.frames_in(Split::Train).count();
     let mut table1 = Vec::new();
@@ -185,11 +198,11 @@ pub fn run_eval_stage(
     let total = s.views.len() * s.trials * s.methods.len();
     for &v in &s.views {
         for trial in 0..s.trials {
-            let frames = farthest_point_views(&after, v, first_view(train, v, trial, s.trials));
+            let frames = farthest_point_views(after, v, first_view(train, v, trial, s.trials));
             for &method in &s.methods {
                 let settings = UpdateSettings { method, ..s.update };
-                let r = update(ctx, &state, &after, &frames, &settings)?;
-                let g = score_geometry(ctx, &marcher, &after, &r.geometry, &march)
+                let r = update(ctx, state, after, &frames, &settings)?;
+                let g = score_geometry(ctx, &marcher, after, &r.geometry, &march)
                     .map_err(|e| StageError::Settings(e.to_string()))?;
                 progress(&format!(
                     "eval {}/{total}: {} from {v} view(s), trial {trial}: VSD {:.4}, depth {:.4} m, IoU {:.3}, {:.1} s",
@@ -223,8 +236,8 @@ pub fn run_eval_stage(
             }
         }
     }
-    let table2 = match &before {
-        Some(b) => table2(&state, b, table2_id.as_ref())?,
+    let table2 = match before {
+        Some(b) => table2(state, b, table2_id.as_ref())?,
         None => Vec::new(),
     };
     Ok(EvalReport {
@@ -258,10 +271,10 @@ pub fn run_eval_and_report(
     s: &EvalSettings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(EvalReport, PathBuf), StageError> {
-    let report = run_eval_stage(ctx, run, after_dir, before, s, progress)?;
     let state = RunState::load(run)?;
     let after = Dataset::open(after_dir)?;
     let before = before_dataset(run, before)?;
+    let report = evaluate_run(ctx, &state, &after, before.as_ref(), s, progress)?;
     super::write_json(&run.join("eval.json"), &report)?;
     let md = super::report::write_report(
         ctx,
