@@ -1,15 +1,18 @@
 //! Table II for a tree: the instances of each level alone (passive baselines) and the tree's
-//! leaves, scored by box precision / recall and mask recall against the dataset's objects.
+//! leaves, scored by box precision / recall and mask recall against the dataset's objects,
+//! beside the perfect grouping of the same points (`perfect.rs`), the bound of any grouping.
 
 use glam::Vec3;
 use serde::Serialize;
 
-use super::{box_scores, mask_recall};
+use super::{box_scores, ground_truth_labels, instance_box, mask_recall, perfect_grouping};
 use crate::cluster::LevelClusters;
 use crate::data::{DataError, Dataset};
 use crate::field::points::SurfacePoints;
 use crate::tree::Tree;
-use crate::tree::build::bbox;
+
+/// The method name of the perfect-grouping bound in Table II.
+pub const PERFECT_GROUPING: &str = "perfect_grouping";
 
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodScores {
@@ -34,10 +37,12 @@ pub struct TreeEval {
 }
 
 /// Box precision / recall and mask recall of `instances` (point index lists) against the
-/// dataset's objects, and the number of (view, object) pairs the mask recall counted.
+/// dataset's objects, and the number of (view, object) pairs the mask recall counted. Boxes
+/// are `instance_box`es: of the seen points (`seen`, when known), down to their support.
 pub fn score_instances(
     data: &Dataset,
     points: &SurfacePoints,
+    seen: Option<&[bool]>,
     method: &str,
     instances: &[Vec<u32>],
 ) -> Result<(MethodScores, usize), DataError> {
@@ -46,7 +51,10 @@ pub fn score_instances(
         .iter()
         .map(|o| (Vec3::from(o.bbox_min), Vec3::from(o.bbox_max)))
         .collect();
-    let boxes: Vec<(Vec3, Vec3)> = instances.iter().map(|m| bbox(points, m)).collect();
+    let boxes: Vec<(Vec3, Vec3)> = instances
+        .iter()
+        .map(|m| instance_box(points, seen, m).unwrap_or((Vec3::ZERO, Vec3::ZERO)))
+        .collect();
     let b = box_scores(&boxes, &gt);
     let m = mask_recall(data, points, instances)?;
     Ok((
@@ -64,10 +72,20 @@ pub fn score_instances(
     ))
 }
 
-/// Scores the instances of each level alone and the tree's leaves.
+/// The perfect grouping of `points` by `data`'s training views, when they have instance and
+/// depth images.
+pub fn perfect_grouping_of(
+    data: &Dataset,
+    points: &SurfacePoints,
+) -> Result<Option<Vec<Vec<u32>>>, DataError> {
+    Ok(ground_truth_labels(data, points)?.map(|labels| perfect_grouping(&labels)))
+}
+
+/// Scores the instances of each level alone and the tree's leaves, and the perfect grouping.
 pub fn evaluate_tree(
     data: &Dataset,
     points: &SurfacePoints,
+    seen: Option<&[bool]>,
     levels: &[LevelClusters],
     tree: &Tree,
 ) -> Result<TreeEval, DataError> {
@@ -84,10 +102,13 @@ pub fn evaluate_tree(
         "leaves".into(),
         tree.leaves().map(|n| n.points.clone()).collect(),
     ));
+    if let Some(groups) = perfect_grouping_of(data, points)? {
+        sets.push((PERFECT_GROUPING.into(), groups));
+    }
     let mut methods = Vec::new();
     let mut pairs = 0;
     for (method, instances) in sets {
-        let (scores, counted) = score_instances(data, points, &method, &instances)?;
+        let (scores, counted) = score_instances(data, points, seen, &method, &instances)?;
         pairs = counted;
         methods.push(scores);
     }
@@ -95,8 +116,11 @@ pub fn evaluate_tree(
         methods,
         matching: "precision / recall: best-IoU match per predicted box / per ground-truth box \
                    (matches may repeat); *_one_to_one: Hungarian assignment maximising the summed \
-                   IoU, unmatched boxes count 0. Boxes: axis-aligned, instance boxes from their \
-                   surface voxels."
+                   IoU, unmatched boxes count 0. Boxes: axis-aligned, an instance's box spans its \
+                   seen surface points (visibility >= 0.5, when the run has visibility) and \
+                   reaches down to what it rests on (other points under it, or the table); \
+                   perfect_grouping: the run's points grouped by the ground-truth object the \
+                   training views see at them, the bound of any grouping."
             .into(),
         mask_iou_threshold: super::MASK_IOU_THRESHOLD,
         mask_pairs: pairs,

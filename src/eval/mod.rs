@@ -4,10 +4,16 @@
 
 mod boxes;
 mod geometry;
+mod instance_box;
 mod masks;
 mod methods;
+mod perfect;
 
 pub use boxes::{BoxScores, box_iou, box_scores, hungarian_max};
 pub use geometry::{GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, score_geometry};
+pub use instance_box::{MIN_SEEN_POINTS, instance_box};
 pub use masks::{MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, mask_recall, splat_points};
-pub use methods::{MethodScores, TreeEval, evaluate_tree, score_instances};
+pub use methods::{
+    MethodScores, PERFECT_GROUPING, TreeEval, evaluate_tree, perfect_grouping_of, score_instances,
+};
+pub use perfect::{DEPTH_TOLERANCE_VOXELS, ground_truth_labels, perfect_grouping};

@@ -1,6 +1,9 @@
 //! Surface points of a trained field, for the clustering stage and for point-cloud tools:
 //! voxels whose density is above a threshold with at least one of their 6 neighbours below it
-//! (the shell of each object), each with its normal and the three feature vectors.
+//! (the shell of each object), each with its normal and the three feature vectors. Each point
+//! sits where the interpolated density crosses the threshold along the outward density
+//! gradient (`refine_to_surface`), not at its voxel's centre up to a voxel inside the surface;
+//! `voxels` keeps the shell voxel it came from.
 //!
 //! Written as `RUN/points.ply` (binary little-endian PLY: x y z nx ny nz, then f_coarse_0..,
 //! f_mid_0.., f_fine_0..) and `RUN/points.safetensors` (`positions` [N, 3], `normals` [N, 3],
@@ -13,6 +16,7 @@ use serde_json::json;
 
 use super::feature_step::FeatureField;
 use super::geometry_step::GeometryField;
+use super::grid::DenseGrid;
 use super::io::{FieldFileError, SafeTensors, write_tensors};
 use super::ray::GpuRay;
 use super::raymarch::{MarchSettings, raymarch_cpu};
@@ -44,6 +48,8 @@ pub fn surface_points(
     let [nx, ny, nz] = g.dims;
     let v_count = g.voxel_count();
     let solid = field.solid(shift, alpha);
+    let density = field.density_grid();
+    let threshold = raw_density_at_alpha(alpha, shift);
     let mut out = SurfacePoints {
         dim: features.map_or(0, |f| f.dim),
         voxel_size: g.voxel_size,
@@ -81,8 +87,9 @@ pub fn surface_points(
                     field.values[v_count + 3 * v + 2],
                 );
                 let decoded = Vec3::new(sigmoid(k.x), sigmoid(k.y), sigmoid(k.z)) * 2.0 - 1.0;
+                let centre = g.min() + Vec3::new(x as f32, y as f32, z as f32) * g.voxel_size;
                 out.positions
-                    .push(g.min() + Vec3::new(x as f32, y as f32, z as f32) * g.voxel_size);
+                    .push(refine_to_surface(&density, centre, threshold));
                 out.normals.push(decoded.normalize_or_zero());
                 out.voxels.push(v as u32);
             }
@@ -92,6 +99,49 @@ pub fn surface_points(
         out.features = probe_features(field, f, shift, &out);
     }
     out
+}
+
+/// The raw density whose alpha over one voxel length is `alpha` (the inverse of
+/// `1 - exp(-softplus(d + shift))`).
+pub fn raw_density_at_alpha(alpha: f32, shift: f32) -> f32 {
+    let softplus = -(1.0 - alpha.clamp(1e-6, 1.0 - 1e-6)).ln();
+    // softplus^-1(y) = ln(e^y - 1)
+    softplus.exp_m1().ln() - shift
+}
+
+/// Steps per voxel of the search for the crossing.
+const SURFACE_SEARCH_STEPS: u32 = 8;
+
+/// Where the trilinear raw density, walked from `centre` (a voxel at or above `threshold`)
+/// along the outward direction (minus its gradient), first falls below `threshold`, within
+/// 1.5 voxels; the crossing is linearly interpolated between the two samples around it. A
+/// voxel with no gradient or no crossing in reach keeps its centre.
+pub fn refine_to_surface(density: &DenseGrid, centre: Vec3, threshold: f32) -> Vec3 {
+    let vs = density.params.voxel_size;
+    let h = 0.5 * vs;
+    let d = |p: Vec3| density.sample(p, 0);
+    let gradient = Vec3::new(
+        d(centre + Vec3::X * h) - d(centre - Vec3::X * h),
+        d(centre + Vec3::Y * h) - d(centre - Vec3::Y * h),
+        d(centre + Vec3::Z * h) - d(centre - Vec3::Z * h),
+    );
+    let out = -gradient.normalize_or_zero();
+    let start = d(centre);
+    if out == Vec3::ZERO || start < threshold {
+        return centre;
+    }
+    let step = vs / SURFACE_SEARCH_STEPS as f32;
+    let mut previous = (0.0, start);
+    for k in 1..=(3 * SURFACE_SEARCH_STEPS / 2) {
+        let t = k as f32 * step;
+        let value = d(centre + out * t);
+        if value < threshold {
+            let f = (previous.1 - threshold) / (previous.1 - value);
+            return centre + out * (previous.0 + f * (t - previous.0));
+        }
+        previous = (t, value);
+    }
+    centre
 }
 
 /// How far outside the surface the feature probes start, in voxels.
@@ -304,14 +354,20 @@ mod tests {
             "{} shell voxels",
             points.positions.len()
         );
+        // the density steps from +10 to -10 between voxels, so each point lands half-way
+        // between the last voxel inside the ball and the first outside, along the gradient
+        let mut radius_sum = 0.0;
         for (p, n) in points.positions.iter().zip(&points.normals) {
             let r = p.distance(centre);
+            radius_sum += r;
             assert!(
-                (0.024..0.031).contains(&r),
-                "point at radius {r} is not on the shell"
+                (0.027..0.033).contains(&r),
+                "point at radius {r} is not on the surface"
             );
             assert!(n.dot((*p - centre).normalize()) > 0.95, "normal {n} at {p}");
         }
+        let mean = radius_sum / points.positions.len() as f32;
+        assert!((mean - 0.03).abs() < 0.001, "mean radius {mean}");
         assert_eq!(points.features.len(), points.positions.len() * 3 * 2);
 
         let dir = tempfile::tempdir().unwrap();
@@ -328,5 +384,37 @@ mod tests {
         let path = dir.path().join("points.safetensors");
         write_safetensors(&path, &points).unwrap();
         assert_eq!(read_safetensors(&path).unwrap(), points);
+    }
+
+    #[test]
+    fn points_of_a_linear_slab_sit_on_its_exact_crossing() {
+        // raw density 400 (z0 - z) per metre: the alpha-0.5 threshold (raw 0 at shift 0) is
+        // crossed exactly at z0, between grid planes, and trilinear interpolation of a linear
+        // field is exact, so the crossing is z0 to float precision
+        let grid = GridParams::covering(Vec3::ZERO, Vec3::splat(0.1), 0.005);
+        let z0 = 0.0512;
+        let mut field = GeometryField::new(grid, -10.0);
+        let [nx, ny, nz] = grid.dims;
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let p = grid.min() + Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
+                    field.values[grid.index(x, y, z)] = 400.0 * (z0 - p.z);
+                }
+            }
+        }
+        assert!(raw_density_at_alpha(DEFAULT_ALPHA, 0.0).abs() < 1e-6);
+        let points = surface_points(&field, None, 0.0, DEFAULT_ALPHA);
+        let top: Vec<&Vec3> = points
+            .positions
+            .iter()
+            .filter(|p| (0.01..0.09).contains(&p.x) && (0.01..0.09).contains(&p.y))
+            .collect();
+        assert!(top.len() > 200, "{} interior points", top.len());
+        for p in top {
+            assert!((p.z - z0).abs() < 1e-4, "point at z {} (surface {z0})", p.z);
+        }
+        // a shifted density crosses elsewhere: shift 1 moves the threshold to raw -1
+        assert!((raw_density_at_alpha(DEFAULT_ALPHA, 1.0) + 1.0).abs() < 1e-6);
     }
 }

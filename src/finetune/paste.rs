@@ -63,7 +63,14 @@ pub fn instance_voxels(
     let mut queue = VecDeque::new();
     for (i, inst) in instances.iter().enumerate() {
         for &p in &tree.nodes[inst.node].points {
-            let v = grid.nearest_index(points.positions[p as usize]);
+            // the point's own shell voxel (its position sits on the sub-voxel surface, which
+            // may be nearest to an empty voxel)
+            let v = points
+                .voxels
+                .get(p as usize)
+                .map(|&v| v as usize)
+                .filter(|&v| v < owner.len())
+                .unwrap_or_else(|| grid.nearest_index(points.positions[p as usize]));
             if owner[v] == NO_INSTANCE {
                 owner[v] = i as u32;
                 queue.push_back(v);

@@ -33,6 +33,10 @@ pub struct InstancesFile {
     pub seconds: f64,
     pub settings: serde_json::Value,
     pub objective: String,
+    /// Nodes the splits added to tree.json's (ids on from its last): a node's points that
+    /// none of its children hold, or the points the new views show moved or in place.
+    #[serde(default)]
+    pub added_nodes: Vec<crate::tree::Node>,
 }
 
 pub const OBJECTIVE: &str = "per view: mean distance (pixels at settings.image_size, capped at \
@@ -82,6 +86,7 @@ impl InstancesFile {
             seconds: id.seconds,
             settings: serde_json::to_value(id.settings).unwrap_or_default(),
             objective: OBJECTIVE.into(),
+            added_nodes: id.added_nodes.clone(),
         }
     }
 }
@@ -102,7 +107,8 @@ pub fn write_instances(path: &Path, f: &InstancesFile) -> Result<(), InstancesFi
     crate::atomic::write(path, text.as_bytes()).map_err(|e| fail(e.to_string()))
 }
 
-/// Reads instances.json and checks each node against a tree of `nodes` nodes.
+/// Reads instances.json and checks each node against a tree of `nodes` nodes and the nodes
+/// the file adds.
 pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, InstancesFileError> {
     let fail = |message: String| InstancesFileError {
         path: path.into(),
@@ -110,6 +116,21 @@ pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, Instan
     };
     let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
     let f: InstancesFile = serde_json::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    for (k, n) in f.added_nodes.iter().enumerate() {
+        if n.id != nodes + k {
+            return Err(fail(format!(
+                "added_nodes[{k}].id: {} where {} follows tree.json's {nodes} nodes",
+                n.id,
+                nodes + k
+            )));
+        }
+        if n.parent.is_none_or(|p| p >= n.id) || n.points.is_empty() {
+            return Err(fail(format!(
+                "added_nodes[{k}]: needs a parent among the earlier nodes and at least one point"
+            )));
+        }
+    }
+    let nodes = nodes + f.added_nodes.len();
     if let Some((k, i)) = f
         .instances
         .iter()
@@ -117,7 +138,7 @@ pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, Instan
         .find(|(_, i)| i.node >= nodes)
     {
         return Err(fail(format!(
-            "instances[{k}].node: {} is not a node of tree.json ({nodes} nodes)",
+            "instances[{k}].node: {} is not a node of tree.json or added_nodes ({nodes} nodes)",
             i.node
         )));
     }

@@ -9,11 +9,14 @@
 //! node from the displacement and the rest at identity; trying both also catches what rode
 //! along on the moved object), split children also from their parent's motion.
 
+mod answer;
 pub mod chamfer;
 pub mod distance;
 mod file;
+pub mod split;
 mod views;
 
+pub use answer::{ComponentAnswer, PASSIVE_LEVEL, answer};
 pub use file::{InstanceJson, InstancesFile, InstancesFileError, read_instances, write_instances};
 pub use views::{farthest_point_views, load_views};
 
@@ -80,7 +83,12 @@ pub struct Instance {
 impl Instance {
     /// Whether the motion is more than 5 mm or 2 degrees.
     pub fn moved(&self) -> bool {
-        let (_, r, t) = self.new_from_old.to_scale_rotation_translation();
+        Self::moved_by(&self.new_from_old)
+    }
+
+    /// Whether `new_from_old` moves more than 5 mm or 2 degrees.
+    pub fn moved_by(new_from_old: &Mat4) -> bool {
+        let (_, r, t) = new_from_old.to_scale_rotation_translation();
         t.length() > 0.005 || r.to_axis_angle().1.abs() > 2f32.to_radians()
     }
 }
@@ -90,9 +98,14 @@ impl Instance {
 pub struct SplitStep {
     pub instances: Vec<usize>,
     pub errors_px: Vec<f32>,
+    /// Each instance's worst error over the views it shows in (the split criterion).
+    pub worst_view_px: Vec<f32>,
     pub chamfer_px: f32,
-    /// The node replaced by its children after this solve.
+    /// The node replaced after this solve, and how: "children", "children and remainder"
+    /// (with a new node of the points no child holds) or "motion" (two new nodes: the points
+    /// the new views show moved and those they show in place).
     pub split: Option<usize>,
+    pub split_kind: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -105,6 +118,8 @@ pub struct Identification {
     pub views: Vec<usize>,
     pub settings: IdentifySettings,
     pub seconds: f64,
+    /// Nodes the splits made (ids on from the tree's; `provenance` says how).
+    pub added_nodes: Vec<crate::tree::Node>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -123,9 +138,8 @@ pub enum IdentifyError {
     },
 }
 
-/// The points of every node (the node's own member list), evenly subsampled.
-fn node_points(points: &SurfacePoints, tree: &Tree, node: usize, max: usize) -> Vec<Vec3> {
-    let members = &tree.nodes[node].points;
+/// `members`' positions, evenly subsampled to at most `max`.
+fn sample(points: &SurfacePoints, members: &[u32], max: usize) -> Vec<Vec3> {
     let stride = members.len().div_ceil(max.max(1)).max(1);
     members
         .iter()
@@ -133,6 +147,29 @@ fn node_points(points: &SurfacePoints, tree: &Tree, node: usize, max: usize) -> 
         .map(|&i| points.positions[i as usize])
         .collect()
 }
+
+/// Each instance's worst error over the views where at least `MIN_VIEW_RESIDUALS` residuals
+/// are charged to it: an instance is one body only if every view it shows in agrees.
+fn worst_view_errors(
+    points: &[Vec<Vec3>],
+    t: &[Mat4],
+    views: &[ObservedView],
+    cap_px: f32,
+) -> Vec<f32> {
+    let mut worst = vec![0.0f32; points.len()];
+    for k in 0..views.len() {
+        let o = objective(points, t, &views[k..=k], cap_px, false);
+        for (w, c) in worst.iter_mut().zip(&o.instances) {
+            if c.forward_n + c.backward_n >= MIN_VIEW_RESIDUALS {
+                *w = w.max(c.error_px() as f32);
+            }
+        }
+    }
+    worst
+}
+
+/// Views with fewer residuals than this for an instance do not judge it.
+pub const MIN_VIEW_RESIDUALS: usize = 20;
 
 /// Fits every instance's motion from its candidate starts; returns the motions and the
 /// objective at the end.
@@ -218,8 +255,27 @@ fn solve(
     (t.clone(), objective(points, &t, views, s.cap_px, false))
 }
 
+/// One piece of a proposed split: a node of the tree, or a new node of the given members.
+#[derive(Debug, Clone)]
+enum Piece {
+    Node(usize),
+    New {
+        members: Vec<u32>,
+        level: &'static str,
+        provenance: String,
+    },
+}
+
+/// A proposed split: the instance at `index` replaced by `pieces`, each with its starts.
+struct Proposal {
+    index: usize,
+    kind: &'static str,
+    pieces: Vec<(Piece, Vec<Mat4>)>,
+}
+
 /// Identifies the instances of `tree` in `views`; `executed` is the executed displacement
-/// (world, metres) when known.
+/// (world, metres) when known. Nodes that the splits add are in `added_nodes`, numbered on
+/// from the tree's.
 pub fn identify(
     points: &SurfacePoints,
     tree: &Tree,
@@ -234,60 +290,152 @@ pub fn identify(
     if tree.nodes.is_empty() {
         return Err(IdentifyError::EmptyTree);
     }
+    let min_points = tree.settings.min_points.max(1);
+    let mut work = tree.clone();
     let base_starts = |extra: Option<Mat4>| {
         let mut c = vec![Mat4::IDENTITY];
         c.extend(executed.map(Mat4::from_translation));
         c.extend(extra);
         c
     };
-    let solve_set = |set: &[usize], starts: &[Vec<Mat4>]| {
-        let pts: Vec<Vec<Vec3>> = set
-            .iter()
-            .map(|&n| node_points(points, tree, n, s.max_points))
-            .collect();
-        solve(&pts, starts, views, s)
+    let piece_points = |work: &Tree, piece: &Piece| match piece {
+        Piece::Node(n) => sample(points, &work.nodes[*n].points, s.max_points),
+        Piece::New { members, .. } => sample(points, members, s.max_points),
     };
-    // the set with node `i` replaced by its children, which start also from its motion
-    let split_at = |set: &[usize], t: &[Mat4], i: usize| {
-        let mut next = set.to_vec();
-        let node = next.remove(i);
-        let mut starts: Vec<Vec<Mat4>> = t.iter().map(|&m| vec![m]).collect();
-        starts.remove(i);
-        for &c in &tree.nodes[node].children {
-            next.push(c);
-            starts.push(base_starts(Some(t[i])));
+    // the proposals for the instance at `i` (motion `t[i]`)
+    let proposals = |work: &Tree, set: &[usize], t: &[Mat4], i: usize| {
+        let node = set[i];
+        let n = &work.nodes[node];
+        let mut out = Vec::new();
+        if !n.children.is_empty() {
+            let mut pieces: Vec<(Piece, Vec<Mat4>)> = n
+                .children
+                .iter()
+                .map(|&c| (Piece::Node(c), base_starts(Some(t[i]))))
+                .collect();
+            let mut kind = "children";
+            if let Some(rest) = split::remainder(work, node, min_points) {
+                kind = "children and remainder";
+                pieces.push((
+                    Piece::New {
+                        members: rest,
+                        level: "remainder",
+                        provenance: format!(
+                            "the points of node {node} that none of its children hold"
+                        ),
+                    },
+                    base_starts(Some(t[i])),
+                ));
+            }
+            out.push(Proposal {
+                index: i,
+                kind,
+                pieces,
+            });
         }
-        (next, starts)
+        let alternative = if Instance::moved_by(&t[i]) {
+            Some(t[i])
+        } else {
+            executed.map(Mat4::from_translation)
+        };
+        // tried for every instance once any is over the threshold: the pixels a wrongly
+        // unsplit node leaves unexplained are often charged to a static neighbour
+        if let Some(moved) = alternative {
+            let split = split::motion_split(points, &n.points, moved, views, s.cap_px, min_points);
+            if let Some((follow, stay)) = split {
+                out.push(Proposal {
+                    index: i,
+                    kind: "motion",
+                    pieces: vec![
+                        (
+                            Piece::New {
+                                members: follow,
+                                level: "moved",
+                                provenance: format!(
+                                    "the points of node {node} that the new views show moved"
+                                ),
+                            },
+                            vec![moved, Mat4::IDENTITY],
+                        ),
+                        (
+                            Piece::New {
+                                members: stay,
+                                level: "static",
+                                provenance: format!(
+                                    "the points of node {node} that the new views show in place"
+                                ),
+                            },
+                            vec![Mat4::IDENTITY, moved],
+                        ),
+                    ],
+                });
+            }
+        }
+        out
     };
     let mut set: Vec<usize> = tree.roots.clone();
     let starts: Vec<Vec<Mat4>> = set.iter().map(|_| base_starts(None)).collect();
-    let (mut t, mut o) = solve_set(&set, &starts);
+    let mut pts: Vec<Vec<Vec3>> = set
+        .iter()
+        .map(|&n| piece_points(&work, &Piece::Node(n)))
+        .collect();
+    let (mut t, mut o) = solve(&pts, &starts, views, s);
     let mut history = Vec::new();
     loop {
         let errors: Vec<f32> = o.instances.iter().map(|c| c.error_px() as f32).collect();
-        let over = errors.iter().any(|&e| e > s.threshold_px);
-        // the paper splits "one of the nodes": every node that has children is tried and the
-        // split that lowers the whole Chamfer distance most is kept (an error charged to one
-        // instance may come from a neighbour that moved)
-        let mut best: Option<(usize, Vec<usize>, Vec<Mat4>, chamfer::Objective)> = None;
+        let worst = worst_view_errors(&pts, &t, views, s.cap_px);
+        let over = worst.iter().any(|&e| e > s.threshold_px);
+        // the paper splits "one of the nodes": every proposal is tried and the one that
+        // lowers the whole Chamfer distance most is kept (an error charged to one instance
+        // may come from a neighbour that moved)
+        let mut best: Option<(Proposal, Vec<Vec<Vec3>>, Vec<Mat4>, chamfer::Objective)> = None;
         if over && history.len() < s.max_splits {
-            for i in (0..set.len()).filter(|&i| !tree.nodes[set[i]].children.is_empty()) {
-                let (next, starts) = split_at(&set, &t, i);
-                let (nt, no) = solve_set(&next, &starts);
-                let better = best.as_ref().is_none_or(|b| no.chamfer_px < b.3.chamfer_px);
-                if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 && better {
-                    best = Some((i, next, nt, no));
+            for i in 0..set.len() {
+                for p in proposals(&work, &set, &t, i) {
+                    let mut next_pts = pts.clone();
+                    next_pts.remove(p.index);
+                    let mut starts: Vec<Vec<Mat4>> = t.iter().map(|&m| vec![m]).collect();
+                    starts.remove(p.index);
+                    for (piece, st) in &p.pieces {
+                        next_pts.push(piece_points(&work, piece));
+                        starts.push(st.clone());
+                    }
+                    let (nt, no) = solve(&next_pts, &starts, views, s);
+                    let better = best.as_ref().is_none_or(|b| no.chamfer_px < b.3.chamfer_px);
+                    if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 && better {
+                        best = Some((p, next_pts, nt, no));
+                    }
                 }
             }
         }
         history.push(SplitStep {
             instances: set.clone(),
             errors_px: errors.clone(),
+            worst_view_px: worst.clone(),
             chamfer_px: o.chamfer_px as f32,
-            split: best.as_ref().map(|b| set[b.0]),
+            split: best.as_ref().map(|b| set[b.0.index]),
+            split_kind: best.as_ref().map(|b| b.0.kind.to_string()),
         });
-        if let Some((_, next, nt, no)) = best {
-            (set, t, o) = (next, nt, no);
+        if let Some((p, next_pts, nt, no)) = best {
+            let parent = set.remove(p.index);
+            for (piece, _) in p.pieces {
+                set.push(match piece {
+                    Piece::Node(n) => n,
+                    Piece::New {
+                        members,
+                        level,
+                        provenance,
+                    } => {
+                        let id = work.nodes.len();
+                        let mut n =
+                            crate::tree::build::node(points, id, Some(parent), level, members);
+                        n.provenance = Some(provenance);
+                        work.nodes.push(n);
+                        id
+                    }
+                });
+            }
+            (pts, t, o) = (next_pts, nt, no);
             continue;
         }
         let instances: Vec<Instance> = set
@@ -321,7 +469,17 @@ pub fn identify(
             views: views.iter().map(|v| v.frame).collect(),
             settings: *s,
             seconds: start.elapsed().as_secs_f64(),
+            added_nodes: work.nodes.split_off(tree.nodes.len()),
         });
+    }
+}
+
+impl Identification {
+    /// `tree` with the nodes this identification added: the tree its instances index.
+    pub fn extended_tree(&self, tree: &Tree) -> Tree {
+        let mut t = tree.clone();
+        t.nodes.extend(self.added_nodes.iter().cloned());
+        t
     }
 }
 

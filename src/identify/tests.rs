@@ -7,8 +7,8 @@ use super::distance::distance_transform;
 use super::*;
 use crate::cluster::{ClusterSettings, cluster_points};
 use crate::rng::Rng;
-use crate::tree::TreeSettings;
 use crate::tree::build::build_tree;
+use crate::tree::{Tree, TreeSettings};
 use crate::world::Scene;
 use crate::world::camera::{Camera, RigSettings};
 use crate::world::oracle::oracle_points;
@@ -216,6 +216,99 @@ fn the_moved_block_is_split_off_and_found_where_it_went() {
     );
     assert!(!still.moved(), "the right block: {:?}", still.new_from_old);
     assert!(id.history.len() > 1 && id.history[0].split.is_some());
+}
+
+#[test]
+fn a_touching_pair_with_no_children_is_split_by_the_new_views() {
+    // the tree the noisy fits give: one root for both blocks and no children (and the mug)
+    let scene = scene("touching_blocks");
+    let (points, ids) = oracle_points(&scene, 0.005, 8, 0.05, 1);
+    let object = |name: &str| {
+        scene
+            .objects
+            .iter()
+            .find(|o| o.spec.name == name)
+            .unwrap()
+            .spec
+            .id
+    };
+    let (left, right) = (object("block_left"), object("block_right"));
+    let pair: Vec<u32> = (0..ids.len() as u32)
+        .filter(|&i| ids[i as usize] == left || ids[i as usize] == right)
+        .collect();
+    let rest: Vec<u32> = (0..ids.len() as u32)
+        .filter(|&i| ids[i as usize] != left && ids[i as usize] != right)
+        .collect();
+    let tree = Tree {
+        nodes: vec![
+            crate::tree::build::node(&points, 0, None, "coarse", pair),
+            crate::tree::build::node(&points, 1, None, "coarse", rest),
+        ],
+        roots: vec![0, 1],
+        components: vec![vec![0], vec![1]],
+        settings: TreeSettings::default(),
+    };
+    let d = Vec3::new(-0.12, -0.1, 0.0);
+    let after: Vec<Vec3> = points
+        .positions
+        .iter()
+        .zip(&ids)
+        .map(|(&p, &id)| if id == left { p + d } else { p })
+        .collect();
+    let views: Vec<ObservedView> = cameras(96, 4)
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| ObservedView::of_points(i, c, &after))
+        .collect();
+    let id = identify(
+        &points,
+        &tree,
+        &views,
+        Some(d),
+        &IdentifySettings::default(),
+    )
+    .unwrap();
+    let extended = id.extended_tree(&tree);
+    let share = |node: usize, object: u16| {
+        let m = &extended.nodes[node].points;
+        m.iter().filter(|&&p| ids[p as usize] == object).count() as f32 / m.len() as f32
+    };
+    let holder = |object: u16| {
+        id.instances
+            .iter()
+            .max_by(|a, b| share(a.node, object).total_cmp(&share(b.node, object)))
+            .unwrap()
+    };
+    let (moved, still) = (holder(left), holder(right));
+    assert_ne!(moved.node, still.node, "not split: {:?}", id.history);
+    assert!(share(moved.node, left) > 0.9 && share(still.node, right) > 0.9);
+    let t = moved.new_from_old.w_axis.truncate();
+    assert!(
+        t.distance(d) < 0.01,
+        "the left block moved by {t}, truth {d}"
+    );
+    assert!(!still.moved(), "the right block: {:?}", still.new_from_old);
+    // the new nodes are recorded with their parent and how they were made
+    assert_eq!(id.added_nodes.len(), 2);
+    for n in &id.added_nodes {
+        assert_eq!(n.parent, Some(0));
+        assert!(
+            n.provenance
+                .as_deref()
+                .is_some_and(|p| p.contains("node 0"))
+        );
+    }
+    assert_eq!(
+        id.history
+            .iter()
+            .find_map(|h| h.split_kind.clone())
+            .as_deref(),
+        Some("motion")
+    );
+    // INGRID's answer: the pair's component is resolved, the mug's stays its root
+    let answer = crate::identify::answer(&tree, &id);
+    assert!(answer[0].resolved && !answer[1].resolved);
+    assert_eq!(answer[1].nodes, vec![1]);
 }
 
 #[test]

@@ -13,10 +13,14 @@ use serde::Serialize;
 
 use super::{RunState, StageError, UpdateSettings, update};
 use crate::data::{Dataset, Split};
-use crate::eval::{GeometryScores, MethodScores, score_geometry, score_instances};
+use crate::eval::{
+    GeometryScores, MethodScores, PERFECT_GROUPING, perfect_grouping_of, score_geometry,
+    score_instances,
+};
 use crate::field::raymarch::{MarchSettings, RayMarcher};
 use crate::finetune::Method;
 use crate::gpu::GpuContext;
+use crate::identify::{ComponentAnswer, answer};
 use crate::identify::{Identification, farthest_point_views};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -72,6 +76,8 @@ impl Table2Row {
 pub struct EvalReport {
     pub table1: Vec<Table1Row>,
     pub table2: Vec<Table2Row>,
+    /// Table II's `ingrid` per connected component: resolved by interaction or a passive guess.
+    pub components: Vec<ComponentAnswer>,
     /// Means of table1 per (method, views) over trials.
     pub table1_means: Vec<Table1Row>,
     /// The run's field before any update, on the after-dataset's eval views.
@@ -109,12 +115,14 @@ fn before_dataset(run: &Path, before: Option<&Path>) -> Result<Option<Dataset>, 
         .map_err(Into::into)
 }
 
-/// Table II rows: the identified instances, then each level's nodes, then the leaves.
+/// Table II rows: INGRID's instances (the identified ones where an interaction resolved the
+/// component, a passive guess elsewhere: `identify::answer`), then each level's nodes, the
+/// leaves and the perfect grouping of the points; and the answer per component.
 fn table2(
     state: &RunState,
     before: &Dataset,
     id: Option<&Identification>,
-) -> Result<Vec<Table2Row>, StageError> {
+) -> Result<(Vec<Table2Row>, Vec<ComponentAnswer>), StageError> {
     let tree = &state.tree;
     let members = |pick: &dyn Fn(&crate::tree::Node) -> bool| -> Vec<Vec<u32>> {
         tree.nodes
@@ -124,12 +132,23 @@ fn table2(
             .collect()
     };
     let mut sets: Vec<(String, Vec<Vec<u32>>)> = Vec::new();
+    let mut components = Vec::new();
     if let Some(id) = id {
+        let extended = id.extended_tree(tree);
+        components = answer(tree, id);
         sets.push((
             "ingrid".into(),
+            components
+                .iter()
+                .flat_map(|c| &c.nodes)
+                .map(|&n| extended.nodes[n].points.clone())
+                .collect(),
+        ));
+        sets.push((
+            "identified".into(),
             id.instances
                 .iter()
-                .map(|i| tree.nodes[i.node].points.clone())
+                .map(|i| extended.nodes[i.node].points.clone())
                 .collect(),
         ));
     }
@@ -140,12 +159,21 @@ fn table2(
         ));
     }
     sets.push(("leaves".into(), members(&|n| n.is_leaf())));
-    sets.into_iter()
+    if let Some(groups) = perfect_grouping_of(before, &state.points)? {
+        sets.push((PERFECT_GROUPING.into(), groups));
+    }
+    let seen = state
+        .visibility
+        .seen_points(&state.points, super::LOW_VISIBILITY);
+    let rows = sets
+        .into_iter()
         .map(|(name, instances)| {
-            let (scores, _) = score_instances(before, &state.points, &name, &instances)?;
+            let (scores, _) =
+                score_instances(before, &state.points, Some(&seen), &name, &instances)?;
             Ok(Table2Row::of(scores))
         })
-        .collect()
+        .collect::<Result<_, StageError>>()?;
+    Ok((rows, components))
 }
 
 /// Runs every (views, trial, method) update of `s` and scores it; `progress` gets one line
@@ -236,14 +264,15 @@ fn evaluate_run(
             }
         }
     }
-    let table2 = match before {
+    let (table2, components) = match before {
         Some(b) => table2(state, b, table2_id.as_ref())?,
-        None => Vec::new(),
+        None => (Vec::new(), Vec::new()),
     };
     Ok(EvalReport {
         table1_means: means(&table1),
         table1,
         table2,
+        components,
         stale,
         vsd_tau_m: crate::eval::VSD_TAU_M,
         vsd_delta_m: crate::eval::VSD_DELTA_M,
@@ -252,7 +281,7 @@ fn evaluate_run(
             "depth_l1_m": "mean |rendered - true planar depth| over ground-truth object pixels",
             "mask_iou": "IoU of rendered opacity > 0.5 with the ground-truth object pixels, over all eval views",
             "seconds": "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)",
-            "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = the instances identified from the first number of views, trial 0; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves",
+            "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support",
         }),
         data: after_dir.display().to_string(),
         before_data: before.map(|b| b.root.display().to_string()),

@@ -84,13 +84,28 @@ pub fn run_tree_stage(run: &Path, settings: &TreeStageSettings) -> Result<TreeSt
     })
 }
 
-/// Scores the stage's instance sets against `data` and writes RUN/tree_eval.json.
+/// Scores the stage's instance sets against `data` and writes RUN/tree_eval.json; boxes use
+/// only the seen points when RUN/visibility.safetensors exists (on the same grid).
 pub fn write_tree_eval(
     run: &Path,
     data: &Dataset,
     stage: &TreeStage,
 ) -> Result<TreeEval, StageError> {
-    let eval = evaluate_tree(data, &stage.points, &stage.levels, &stage.tree)?;
+    let vis_path = run.join("visibility.safetensors");
+    let seen = if vis_path.exists() {
+        let vis = crate::visibility::load_visibility(&vis_path)?;
+        (vis.grid.voxel_size == stage.points.voxel_size)
+            .then(|| vis.seen_points(&stage.points, super::LOW_VISIBILITY))
+    } else {
+        None
+    };
+    let eval = evaluate_tree(
+        data,
+        &stage.points,
+        seen.as_deref(),
+        &stage.levels,
+        &stage.tree,
+    )?;
     super::write_json(&run.join("tree_eval.json"), &eval)?;
     Ok(eval)
 }

@@ -225,7 +225,7 @@ pub fn update(
         &field.geometry.grid,
         &solid,
         &state.points,
-        &state.tree,
+        &id.extended_tree(&state.tree),
         &id.instances,
     );
     let pasted = cut_and_paste(

@@ -100,7 +100,8 @@ fn duplicate_of(
         .map(|(d, _)| d)
 }
 
-fn node(
+/// A node of `members` with its box and centroid (no children, no other levels).
+pub fn node(
     points: &SurfacePoints,
     id: usize,
     parent: Option<usize>,
@@ -120,6 +121,7 @@ fn node(
         centroid: (sum / members.len().max(1) as f32).to_array(),
         point_count: members.len(),
         points: members,
+        provenance: None,
     }
 }
 

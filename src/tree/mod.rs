@@ -71,6 +71,10 @@ pub struct Node {
     pub point_count: usize,
     /// Indices into RUN/points.safetensors, ascending.
     pub points: Vec<u32>,
+    /// Absent for the clusters' nodes; for a node that identification added (in
+    /// instances.json's `added_nodes`), how it was made from its parent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<String>,
 }
 
 impl Node {

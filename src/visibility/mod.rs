@@ -59,6 +59,20 @@ impl VisibilityField {
         self.values[v] >= 0.0
     }
 
+    /// Whether each surface point's voxel was seen (visibility at least `threshold`) from the
+    /// views this field was computed from; points of another grid's voxels count as unseen.
+    pub fn seen_points(
+        &self,
+        points: &crate::field::points::SurfacePoints,
+        threshold: f32,
+    ) -> Vec<bool> {
+        points
+            .voxels
+            .iter()
+            .map(|&v| self.values.get(v as usize).is_some_and(|&u| u >= threshold))
+            .collect()
+    }
+
     /// Object voxels below `threshold`: the unseen surface the action sweep wants revealed.
     pub fn low_count(&self, threshold: f32) -> usize {
         self.values

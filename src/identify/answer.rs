@@ -1,0 +1,86 @@
+//! INGRID's answer per connected component. A component that an interaction resolved (one of
+//! its instances moved, or a split was accepted in it) keeps the identified instances; one
+//! that no interaction has touched yet is still one unsplit root per object group, so it
+//! takes the best passive grouping of its subtree instead, chosen without ground truth: the
+//! mid level's nodes, the level the paper found best, or the root where the subtree has
+//! none (the report says which components are which).
+
+use serde::Serialize;
+
+use super::Identification;
+use crate::tree::Tree;
+
+/// The passive level a component untouched by interaction falls back to.
+pub const PASSIVE_LEVEL: &str = "mid";
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ComponentAnswer {
+    /// The component's roots (tree.json's `components` entry).
+    pub roots: Vec<usize>,
+    /// Resolved by interaction; otherwise a passive guess.
+    pub resolved: bool,
+    /// The nodes taken as its instances (ids of the tree extended by the identification).
+    pub nodes: Vec<usize>,
+}
+
+/// The root above `node` in `tree`.
+fn root_of(tree: &Tree, mut node: usize) -> usize {
+    // parents come before their children, so this ends within `tree.nodes.len()` steps
+    for _ in 0..tree.nodes.len() {
+        match tree.nodes[node].parent {
+            Some(p) if p < node => node = p,
+            _ => break,
+        }
+    }
+    node
+}
+
+/// The topmost nodes of `level` in the subtree of `root` (the root itself when it is one).
+fn topmost_of_level(tree: &Tree, root: usize, level: &str) -> Vec<usize> {
+    let is_level = |n: usize| {
+        let n = &tree.nodes[n];
+        n.level == level || n.also_levels.iter().any(|l| l == level)
+    };
+    let (mut out, mut stack) = (Vec::new(), vec![root]);
+    while let Some(n) = stack.pop() {
+        if is_level(n) {
+            out.push(n);
+        } else {
+            stack.extend(tree.nodes[n].children.iter().rev());
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+/// The answer of every component of `tree` (tree.json's, not extended) given `id`.
+pub fn answer(tree: &Tree, id: &Identification) -> Vec<ComponentAnswer> {
+    let extended = id.extended_tree(tree);
+    tree.components
+        .iter()
+        .map(|roots| {
+            let mine: Vec<&super::Instance> = id
+                .instances
+                .iter()
+                .filter(|i| roots.contains(&root_of(&extended, i.node)))
+                .collect();
+            let resolved = mine.iter().any(|i| i.moved() || !roots.contains(&i.node));
+            let nodes = if resolved {
+                mine.iter().map(|i| i.node).collect()
+            } else {
+                roots
+                    .iter()
+                    .flat_map(|&r| {
+                        let passive = topmost_of_level(tree, r, PASSIVE_LEVEL);
+                        if passive.is_empty() { vec![r] } else { passive }
+                    })
+                    .collect()
+            };
+            ComponentAnswer {
+                roots: roots.clone(),
+                resolved,
+                nodes,
+            }
+        })
+        .collect()
+}
