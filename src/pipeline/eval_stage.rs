@@ -101,7 +101,10 @@ fn first_view(train_frames: usize, views: usize, trial: usize, trials: usize) ->
 }
 
 /// The before-interaction dataset: `before` when given, else the one visibility.json names.
-fn before_dataset(run: &Path, before: Option<&Path>) -> Result<Option<Dataset>, StageError> {
+pub(super) fn before_dataset(
+    run: &Path,
+    before: Option<&Path>,
+) -> Result<Option<Dataset>, StageError> {
     let dir: Option<PathBuf> = match before {
         Some(b) => Some(b.into()),
         None => std::fs::read_to_string(run.join("visibility.json"))

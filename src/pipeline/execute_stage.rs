@@ -285,9 +285,27 @@ pub fn run_execute_stage(
         )?;
         json["after_scene"] = json!(run.join("after_scene.json").display().to_string());
         if let Some(out) = out {
-            let synth = SynthSettings {
-                seed,
-                ..SynthSettings::for_scene(&scene)
+            // as noisy as the dataset before the interaction, with a fresh seed
+            let before = super::eval_stage::before_dataset(run, None)?;
+            let synth = match before
+                .as_ref()
+                .and_then(|b| Some((b, b.meta.ingrid.source.as_ref()?)))
+            {
+                Some((b, source)) => {
+                    let s = SynthSettings::from_source(
+                        source,
+                        &scene,
+                        b.frames.first().map_or(256, |f| f.camera.intrinsics.w),
+                    );
+                    SynthSettings {
+                        seed: s.seed.wrapping_add(1).wrapping_add(seed),
+                        ..s
+                    }
+                }
+                None => SynthSettings {
+                    seed,
+                    ..SynthSettings::for_scene(&scene)
+                },
             };
             render_dataset(&scene, &synth, out, false, &|_, _| {})?;
             json["after_dataset"] = json!(out.display().to_string());

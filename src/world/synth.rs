@@ -38,6 +38,40 @@ impl SynthSettings {
     }
 }
 
+impl SynthSettings {
+    /// The settings a dataset was rendered with, from its `ingrid.source` (as `render_dataset`
+    /// records it), for `scene`; what the source lacks (older datasets) stays at
+    /// `for_scene`'s defaults, except the image size, which is `size` (the dataset's width).
+    /// The after-dataset of an interaction is rendered so, with a fresh seed, so that it is
+    /// as noisy as the dataset before it.
+    pub fn from_source(source: &serde_json::Value, scene: &Scene, size: u32) -> Self {
+        let mut s = Self::for_scene(scene);
+        let f32_of = |key: &str| source[key].as_f64().map(|v| v as f32);
+        let u32_of = |key: &str| source[key].as_u64().and_then(|v| u32::try_from(v).ok());
+        s.rig.size = u32_of("size").unwrap_or(size);
+        s.rig.fov_deg = f32_of("fov_deg").unwrap_or(s.rig.fov_deg);
+        s.rig.radius = f32_of("radius_m").unwrap_or(s.rig.radius);
+        s.rig.train_views = u32_of("train_views").unwrap_or(s.rig.train_views);
+        s.rig.eval_views = u32_of("eval_views").unwrap_or(s.rig.eval_views);
+        s.rig.train_elevation_deg =
+            f32_of("train_elevation_deg").unwrap_or(s.rig.train_elevation_deg);
+        if let Some(t) = source["target"].as_array().filter(|t| t.len() == 3) {
+            let c: Vec<f32> = t
+                .iter()
+                .filter_map(|v| v.as_f64())
+                .map(|v| v as f32)
+                .collect();
+            if c.len() == 3 {
+                s.rig.target = Vec3::new(c[0], c[1], c[2]);
+            }
+        }
+        s.mask_noise.level = f32_of("mask_noise").unwrap_or(s.mask_noise.level);
+        s.normal_noise_deg = f32_of("normal_noise_deg").unwrap_or(s.normal_noise_deg);
+        s.seed = source["seed"].as_u64().unwrap_or(s.seed);
+        s
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct SynthReport {
     pub dir: PathBuf,
@@ -147,6 +181,11 @@ pub fn render_dataset(
                 "seed": settings.seed,
                 "fov_deg": rig.fov_deg,
                 "radius_m": rig.radius,
+                "size": rig.size,
+                "train_views": rig.train_views,
+                "train_elevation_deg": rig.train_elevation_deg,
+                "eval_views": rig.eval_views,
+                "target": rig.target.to_array(),
             })),
         },
     };
@@ -189,5 +228,43 @@ fn add_normal_noise(view: &mut ViewRender, deg: f32, mut rng: Rng) {
         let axis = Quat::from_axis_angle(*n, rng.range(0.0, std::f32::consts::TAU)) * axis;
         let tilted = Quat::from_axis_angle(axis, (deg * rng.normal()).to_radians()) * *n;
         *n = tilted.normalize();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_come_back_from_the_source_a_dataset_records() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/scenes/touching_blocks.json");
+        let scene = Scene::load(&path).unwrap();
+        let mut s = SynthSettings::for_scene(&scene);
+        s.rig.size = 96;
+        s.rig.fov_deg = 40.0;
+        s.rig.radius = 0.7;
+        s.rig.train_views = 12;
+        s.rig.eval_views = 5;
+        s.mask_noise.level = 0.3;
+        s.normal_noise_deg = 10.0;
+        s.seed = 9;
+        let rig = &s.rig;
+        // the keys render_dataset writes
+        let source = json!({
+            "mask_noise": s.mask_noise.level, "normal_noise_deg": s.normal_noise_deg,
+            "seed": s.seed, "fov_deg": rig.fov_deg, "radius_m": rig.radius, "size": rig.size,
+            "train_views": rig.train_views, "train_elevation_deg": rig.train_elevation_deg,
+            "eval_views": rig.eval_views, "target": rig.target.to_array(),
+        });
+        let back = SynthSettings::from_source(&source, &scene, 256);
+        assert_eq!(back.rig, s.rig);
+        assert_eq!(
+            (back.mask_noise.level, back.normal_noise_deg, back.seed),
+            (0.3, 10.0, 9)
+        );
+        // an older source without the rig's size takes the dataset's width
+        let old = json!({"mask_noise": 0.5});
+        assert_eq!(SynthSettings::from_source(&old, &scene, 128).rig.size, 128);
     }
 }
