@@ -168,7 +168,14 @@ fn a_tiny_fit_learns_the_mug() {
         .iter()
         .map(|m| m["method"].as_str().unwrap())
         .collect();
-    assert_eq!(methods, ["coarse", "mid", "fine", "leaves"]);
+    assert_eq!(
+        methods,
+        ["coarse", "mid", "fine", "leaves", "perfect_grouping"]
+    );
+    // the bound groups the points by the objects the views see: one mug, masks not scored
+    let bound = &eval["methods"][4];
+    assert_eq!(bound["instances"], 1);
+    assert!(bound["mask_recall"].is_null() && bound["precision"].as_f64().unwrap() > 0.3);
 
     // `visibility` and `plan` on the trained run (64 x 64 views, 1 cm voxels)
     common::ingrid_ok(&[

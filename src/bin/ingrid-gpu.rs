@@ -772,12 +772,12 @@ fn tree_command(
         );
         for m in &eval.methods {
             println!(
-                "{:<8} {:>9}  {:>9.3}  {:>6.3}  {:>11.3}  ({:.3} {:.3})",
+                "{:<8} {:>9}  {:>9.3}  {:>6.3}  {:>11}  ({:.3} {:.3})",
                 m.method,
                 m.instances,
                 m.precision,
                 m.recall,
-                m.mask_recall,
+                ingrid::eval::figure(m.mask_recall),
                 m.precision_one_to_one,
                 m.recall_one_to_one
             );

@@ -20,10 +20,12 @@ pub struct MethodScores {
     pub instances: usize,
     pub precision: f32,
     pub recall: f32,
-    pub mask_recall: f32,
+    /// `None` for the perfect grouping: it holds only the points some training view labels, so
+    /// the other points hide its masks in the splat.
+    pub mask_recall: Option<f32>,
     pub precision_one_to_one: f32,
     pub recall_one_to_one: f32,
-    pub mask_mean_best_iou: f32,
+    pub mask_mean_best_iou: Option<f32>,
 }
 
 /// `RUN/tree_eval.json`.
@@ -34,6 +36,11 @@ pub struct TreeEval {
     pub mask_iou_threshold: f32,
     pub mask_pairs: usize,
     pub gt_objects: usize,
+}
+
+/// `x` to three decimals, or "n/a" when it cannot be computed.
+pub fn figure(x: Option<f32>) -> String {
+    x.map_or_else(|| "n/a".into(), |v| format!("{v:.3}"))
 }
 
 /// Box precision / recall and mask recall of `instances` (point index lists) against the
@@ -57,16 +64,17 @@ pub fn score_instances(
         .collect();
     let b = box_scores(&boxes, &gt);
     let m = mask_recall(data, points, instances)?;
+    let masks = method != PERFECT_GROUPING;
     Ok((
         MethodScores {
             method: method.to_string(),
             instances: instances.len(),
             precision: b.precision,
             recall: b.recall,
-            mask_recall: m.recall,
+            mask_recall: masks.then_some(m.recall),
             precision_one_to_one: b.precision_one_to_one,
             recall_one_to_one: b.recall_one_to_one,
-            mask_mean_best_iou: m.mean_best_iou,
+            mask_mean_best_iou: masks.then_some(m.mean_best_iou),
         },
         m.total,
     ))

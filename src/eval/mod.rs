@@ -14,6 +14,7 @@ pub use geometry::{GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, sc
 pub use instance_box::{MIN_SEEN_POINTS, instance_box};
 pub use masks::{MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, mask_recall, splat_points};
 pub use methods::{
-    MethodScores, PERFECT_GROUPING, TreeEval, evaluate_tree, perfect_grouping_of, score_instances,
+    MethodScores, PERFECT_GROUPING, TreeEval, evaluate_tree, figure, perfect_grouping_of,
+    score_instances,
 };
 pub use perfect::{DEPTH_TOLERANCE_VOXELS, ground_truth_labels, perfect_grouping};

@@ -303,11 +303,11 @@ pub fn identify(
         Piece::New { members, .. } => sample(points, members, s.max_points),
     };
     // the proposals for the instance at `i` (motion `t[i]`)
-    let proposals = |work: &Tree, set: &[usize], t: &[Mat4], i: usize| {
+    let proposals = |work: &Tree, set: &[usize], t: &[Mat4], i: usize, over: bool| {
         let node = set[i];
         let n = &work.nodes[node];
         let mut out = Vec::new();
-        if !n.children.is_empty() {
+        if over && !n.children.is_empty() {
             let mut pieces: Vec<(Piece, Vec<Mat4>)> = n
                 .children
                 .iter()
@@ -338,8 +338,10 @@ pub fn identify(
         } else {
             executed.map(Mat4::from_translation)
         };
-        // tried for every instance once any is over the threshold: the pixels a wrongly
-        // unsplit node leaves unexplained are often charged to a static neighbour
+        // tried for every instance once any is over the threshold or moved: the pixels a
+        // wrongly unsplit node leaves unexplained are often charged to a static neighbour,
+        // and a moved node that carried a still neighbour along can fit the views within the
+        // threshold (mug_behind_box's box and mug, 1.2 px)
         if let Some(moved) = alternative {
             let split = split::motion_split(points, &n.points, moved, views, s.cap_px, min_points);
             if let Some((follow, stay)) = split {
@@ -389,9 +391,10 @@ pub fn identify(
         // lowers the whole Chamfer distance most is kept (an error charged to one instance
         // may come from a neighbour that moved)
         let mut best: Option<(Proposal, Vec<Vec<Vec3>>, Vec<Mat4>, chamfer::Objective)> = None;
-        if over && history.len() < s.max_splits {
+        let any_moved = t.iter().any(Instance::moved_by);
+        if (over || any_moved) && history.len() < s.max_splits {
             for i in 0..set.len() {
-                for p in proposals(&work, &set, &t, i) {
+                for p in proposals(&work, &set, &t, i, over) {
                     let mut next_pts = pts.clone();
                     next_pts.remove(p.index);
                     let mut starts: Vec<Vec<Mat4>> = t.iter().map(|&m| vec![m]).collect();

@@ -51,7 +51,7 @@ pub struct Table2Row {
     pub method: String,
     pub precision: f32,
     pub recall: f32,
-    pub mask_recall: f32,
+    pub mask_recall: Option<f32>,
     pub instances: usize,
     pub precision_one_to_one: f32,
     pub recall_one_to_one: f32,

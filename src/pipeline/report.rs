@@ -128,14 +128,14 @@ fn table2_markdown(r: &EvalReport) -> String {
     for m in &r.table2 {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
             m.method,
             m.instances,
             m.precision,
             m.recall,
             m.precision_one_to_one,
             m.recall_one_to_one,
-            m.mask_recall
+            crate::eval::figure(m.mask_recall)
         );
     }
     s

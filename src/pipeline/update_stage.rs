@@ -237,6 +237,21 @@ pub fn update(
     );
     times.paste_s = t.elapsed().as_secs_f64();
 
+    // what the new views see of the pasted field: with the old views' visibility moved with
+    // the instances, the visibility of the updated run (the next plan's); never from cameras
+    // that did not capture
+    let t = Instant::now();
+    let new_rays = training_pixel_rays(&sub);
+    let seen_now = visibility_field(
+        ctx,
+        &pasted.geometry,
+        field.shift,
+        DEFAULT_ALPHA,
+        &new_rays,
+        &mut |_, _| {},
+    )?;
+    times.new_visibility_s = t.elapsed().as_secs_f64();
+    let visibility = pasted.visibility.max_with(&seen_now);
     let (mut geometry, mut finetuned, mut trainable_count) = (pasted.geometry.clone(), vec![], 0);
     match s.method {
         Method::UpdateFinetune => {
@@ -255,22 +270,11 @@ pub fn update(
             trainable_count = geometry.grid.voxel_count();
         }
         Method::UpdateFinetuneVisibility => {
-            let t = Instant::now();
-            let new_rays = training_pixel_rays(&sub);
-            let seen_now = visibility_field(
-                ctx,
-                &pasted.geometry,
-                field.shift,
-                DEFAULT_ALPHA,
-                &new_rays,
-                &mut |_, _| {},
-            )?;
             let counts = newly_visible(&pasted, &seen_now, id.instances.len(), &s.finetune);
             let targets: Vec<bool> = counts
                 .iter()
                 .map(|&c| c >= s.finetune.min_newly_visible)
                 .collect();
-            times.new_visibility_s = t.elapsed().as_secs_f64();
             if targets.iter().any(|&x| x) {
                 let t = Instant::now();
                 let trainable = trainable_voxels(&pasted, &targets, &s.finetune);
@@ -303,7 +307,7 @@ pub fn update(
         identification: Some(id),
         geometry,
         features: pasted.features,
-        visibility: Some(pasted.visibility),
+        visibility: Some(visibility),
         finetuned,
         trainable_voxels: trainable_count,
         times,

@@ -59,6 +59,20 @@ impl VisibilityField {
         self.values[v] >= 0.0
     }
 
+    /// The better of two visibilities of one grid per voxel (a voxel is an object voxel when
+    /// either says so): what the views of both saw.
+    pub fn max_with(&self, other: &VisibilityField) -> VisibilityField {
+        VisibilityField {
+            grid: self.grid,
+            values: self
+                .values
+                .iter()
+                .zip(&other.values)
+                .map(|(&a, &b)| a.max(b))
+                .collect(),
+        }
+    }
+
     /// Whether each surface point's voxel was seen (visibility at least `threshold`) from the
     /// views this field was computed from; points of another grid's voxels count as unseen.
     pub fn seen_points(

@@ -120,17 +120,27 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             a.out.join(format!("after_{interaction}"))
         };
         let r = s(&run);
-        step(
-            k,
-            total,
-            "cluster the instance tree",
-            &["tree", "--run", &r, "--data", &s(&before)],
-        )?;
+        if interaction == 1 {
+            step(
+                k,
+                total,
+                "visibility",
+                &["visibility", "--run", &r, "--data", &s(&before)],
+            )?;
+        } else {
+            // the robot captured only the update's new views: the visibility is the update's
+            // (the old views' moved with the instances, plus the new views'), not one from all
+            // of the after-dataset's cameras
+            eprintln!(
+                "\n== demo {k}/{total}: visibility: the previous update's (old views moved with their instances + the new views)"
+            );
+        }
+        // after the visibility: Table II's boxes use only the surface the views saw
         step(
             k + 1,
             total,
-            "visibility",
-            &["visibility", "--run", &r, "--data", &s(&before)],
+            "cluster the instance tree",
+            &["tree", "--run", &r, "--data", &s(&before)],
         )?;
         step(
             k + 2,
@@ -187,10 +197,23 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             std::fs::create_dir_all(&next).with_context(|| s(&next))?;
             for (from, to) in [
                 ("update/field.safetensors", "field.safetensors"),
+                ("update/visibility.safetensors", "visibility.safetensors"),
                 ("fit.json", "fit.json"),
             ] {
                 std::fs::copy(run.join(from), next.join(to)).with_context(|| s(&run.join(from)))?;
             }
+            // visibility.json names the dataset the run's views belong to (eval's and
+            // execute's before-dataset)
+            let summary = serde_json::json!({
+                "data": std::fs::canonicalize(&after).unwrap_or_else(|_| after.clone()).display().to_string(),
+                "definition": "the update's visibility: the previous run's (moved with the identified instances) and the new views' per voxel, the better of the two",
+                "from_update": s(&run.join("update")),
+            });
+            ingrid::atomic::write(
+                &next.join("visibility.json"),
+                serde_json::to_string_pretty(&summary)?.as_bytes(),
+            )
+            .with_context(|| s(&next.join("visibility.json")))?;
             scene_file = run.join("after_scene.json");
             before = after;
             run = next;

@@ -175,8 +175,12 @@ pub fn print_headline(r: &EvalReport) {
     }
     for m in &r.table2 {
         println!(
-            "table2 {:<8} precision {:.3}  recall {:.3}  mask recall {:.3}  ({} instances)",
-            m.method, m.precision, m.recall, m.mask_recall, m.instances
+            "table2 {:<8} precision {:.3}  recall {:.3}  mask recall {}  ({} instances)",
+            m.method,
+            m.precision,
+            m.recall,
+            ingrid::eval::figure(m.mask_recall),
+            m.instances
         );
     }
 }

@@ -201,7 +201,7 @@ impl Inspector {
             for r in e["table2"].as_array().into_iter().flatten() {
                 ui.label(r["method"].as_str().unwrap_or(""));
                 for k in ["precision", "recall", "mask_recall"] {
-                    ui.label(format!("{:.3}", r[k].as_f64().unwrap_or(f64::NAN)));
+                    ui.label(r[k].as_f64().map_or("n/a".into(), |v| format!("{v:.3}")));
                 }
                 ui.end_row();
             }
