@@ -633,14 +633,8 @@ pub fn update(ctx: &GpuContext, voxels: usize, repeats: usize) -> Result<Vec<Ben
         let mut last = None;
         for _ in 0..repeats.max(1) {
             let start = Instant::now();
-            let id = identify(
-                &points,
-                &tree,
-                &views,
-                Some(d),
-                &IdentifySettings::default(),
-            )
-            .map_err(|e| e.to_string())?;
+            let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default())
+                .map_err(|e| e.to_string())?;
             times.push(start.elapsed().as_secs_f64());
             last = Some(id);
         }

@@ -223,6 +223,15 @@ fn a_tiny_fit_learns_the_mug() {
             execution["grasp"]["orientation"].as_array().unwrap().len(),
             4
         );
+        // one entry per feasible component, the first executed one repeated at the top level
+        let actions = execution["actions"].as_array().unwrap();
+        let executed = actions.iter().filter(|a| a["success"] == true).count();
+        assert!(executed >= 1 && actions.len() <= plan["components"].as_array().unwrap().len());
+        assert_eq!(
+            execution["displacements"].as_array().unwrap().len(),
+            executed
+        );
+        assert_eq!(execution["displacements"][0], execution["displacement"]);
     } else {
         assert!(execution["failure"].is_string());
     }
@@ -344,7 +353,22 @@ fn a_tiny_fit_learns_the_mug() {
         .iter()
         .map(|r| r["method"].as_str().unwrap())
         .collect();
-    assert_eq!(table2, ["ingrid", "coarse", "mid", "fine", "leaves"]);
+    assert_eq!(
+        table2,
+        [
+            "ingrid",
+            "identified",
+            "coarse",
+            "mid",
+            "fine",
+            "leaves",
+            "perfect_grouping"
+        ]
+    );
+    // every component says whether the interaction resolved it or INGRID guessed passively
+    let components = eval["components"].as_array().unwrap();
+    assert!(!components.is_empty());
+    assert!(components.iter().all(|c| c["resolved"].is_boolean()));
     assert!(
         std::fs::read_to_string(trained.join("report.md"))
             .unwrap()

@@ -273,14 +273,14 @@ struct Proposal {
     pieces: Vec<(Piece, Vec<Mat4>)>,
 }
 
-/// Identifies the instances of `tree` in `views`; `executed` is the executed displacement
-/// (world, metres) when known. Nodes that the splits add are in `added_nodes`, numbered on
+/// Identifies the instances of `tree` in `views`; `executed` are the executed displacements
+/// (world, metres; one per component acted on), when known. Nodes that the splits add are in `added_nodes`, numbered on
 /// from the tree's.
 pub fn identify(
     points: &SurfacePoints,
     tree: &Tree,
     views: &[ObservedView],
-    executed: Option<Vec3>,
+    executed: &[Vec3],
     s: &IdentifySettings,
 ) -> Result<Identification, IdentifyError> {
     let start = std::time::Instant::now();
@@ -294,7 +294,7 @@ pub fn identify(
     let mut work = tree.clone();
     let base_starts = |extra: Option<Mat4>| {
         let mut c = vec![Mat4::IDENTITY];
-        c.extend(executed.map(Mat4::from_translation));
+        c.extend(executed.iter().copied().map(Mat4::from_translation));
         c.extend(extra);
         c
     };
@@ -333,16 +333,20 @@ pub fn identify(
                 pieces,
             });
         }
-        let alternative = if Instance::moved_by(&t[i]) {
-            Some(t[i])
+        let alternatives: Vec<Mat4> = if Instance::moved_by(&t[i]) {
+            vec![t[i]]
         } else {
-            executed.map(Mat4::from_translation)
+            executed
+                .iter()
+                .copied()
+                .map(Mat4::from_translation)
+                .collect()
         };
         // tried for every instance once any is over the threshold or moved: the pixels a
         // wrongly unsplit node leaves unexplained are often charged to a static neighbour,
         // and a moved node that carried a still neighbour along can fit the views within the
         // threshold (mug_behind_box's box and mug, 1.2 px)
-        if let Some(moved) = alternative {
+        for moved in alternatives {
             let split = split::motion_split(points, &n.points, moved, views, s.cap_px, min_points);
             if let Some((follow, stay)) = split {
                 out.push(Proposal {

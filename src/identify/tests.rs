@@ -176,14 +176,7 @@ fn the_moved_block_is_split_off_and_found_where_it_went() {
         .enumerate()
         .map(|(i, c)| ObservedView::of_points(i, c, &after))
         .collect();
-    let id = identify(
-        &points,
-        &tree,
-        &views,
-        Some(d),
-        &IdentifySettings::default(),
-    )
-    .unwrap();
+    let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default()).unwrap();
     assert!(id.converged, "{:?}", id.history);
     // the instance that holds the upper cup's points moved by d; the lower cup's did not
     let share = |node: usize, object: u16| {
@@ -260,14 +253,7 @@ fn a_touching_pair_with_no_children_is_split_by_the_new_views() {
         .enumerate()
         .map(|(i, c)| ObservedView::of_points(i, c, &after))
         .collect();
-    let id = identify(
-        &points,
-        &tree,
-        &views,
-        Some(d),
-        &IdentifySettings::default(),
-    )
-    .unwrap();
+    let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default()).unwrap();
     let extended = id.extended_tree(&tree);
     let share = |node: usize, object: u16| {
         let m = &extended.nodes[node].points;
@@ -322,7 +308,7 @@ fn a_still_scene_stays_put_and_no_views_is_an_error() {
         .enumerate()
         .map(|(i, c)| ObservedView::of_points(i, c, &points.positions))
         .collect();
-    let id = identify(&points, &tree, &views, None, &IdentifySettings::default()).unwrap();
+    let id = identify(&points, &tree, &views, &[], &IdentifySettings::default()).unwrap();
     assert!(
         id.instances.iter().all(|i| !i.moved()),
         "{:?}",
@@ -330,7 +316,7 @@ fn a_still_scene_stays_put_and_no_views_is_an_error() {
     );
     assert_eq!(id.instances.len(), tree.roots.len());
     assert!(matches!(
-        identify(&points, &tree, &[], None, &IdentifySettings::default()),
+        identify(&points, &tree, &[], &[], &IdentifySettings::default()),
         Err(IdentifyError::NoViews)
     ));
 }

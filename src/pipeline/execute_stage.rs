@@ -89,6 +89,24 @@ fn outside_workspace(plan: &Value, points: &[DVec3], d: DVec3) -> Option<String>
     })
 }
 
+/// The points of `node` and of every node under it (children's points are subsets of their
+/// parent's, but a tree file need not say so), without repeats.
+fn subtree_points(tree: &Tree, node: usize) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut stack = vec![node];
+    let mut visited = vec![false; tree.nodes.len()];
+    while let Some(n) = stack.pop() {
+        if std::mem::replace(&mut visited[n], true) {
+            continue;
+        }
+        out.extend(&tree.nodes[n].points);
+        stack.extend(&tree.nodes[n].children);
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
 /// The target's points and normals; the arm's obstacles: every other point, except points of
 /// the same root within 1 cm of the target's box (the rest of the same physical object when
 /// the target is one of its parts, like a can's lid; the hand may touch them); and what the
@@ -100,12 +118,8 @@ fn target_points(
     node: usize,
 ) -> (Vec<DVec3>, Vec<DVec3>, Obstacles, Obstacles) {
     let mut inside = vec![false; points.positions.len()];
-    let mut stack = vec![node];
-    while let Some(n) = stack.pop() {
-        for &p in &tree.nodes[n].points {
-            inside[p as usize] = true;
-        }
-        stack.extend(&tree.nodes[n].children);
+    for p in subtree_points(tree, node) {
+        inside[p as usize] = true;
     }
     let mut root = node;
     while let Some(p) = tree.nodes[root].parent {
@@ -160,7 +174,133 @@ pub struct Execution {
     pub success: bool,
 }
 
-/// Plans (and with `scene` executes) the best feasible action of the run.
+/// The root above `node`.
+fn root_of(tree: &Tree, mut node: usize) -> usize {
+    for _ in 0..tree.nodes.len() {
+        match tree.nodes[node].parent {
+            Some(p) if p < node => node = p,
+            _ => break,
+        }
+    }
+    node
+}
+
+/// The actions to try per connected component, in the order of their chosen actions' Q: the
+/// component's choice of actions.json first, then its other targets' best actions, then the
+/// rest. A plan without `components` (older files) is one group of every action.
+fn component_groups(plan: &Value, tree: &Tree) -> Vec<(Vec<usize>, Vec<Candidate>)> {
+    let all = candidates(plan);
+    let Some(components) = plan["components"].as_array() else {
+        return vec![(Vec::new(), all)];
+    };
+    let mut groups: Vec<(f64, Vec<usize>, Vec<Candidate>)> = components
+        .iter()
+        .filter(|c| c["feasible"].as_bool() == Some(true))
+        .map(|c| {
+            let roots: Vec<usize> = c["roots"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|r| r.as_u64().map(|r| r as usize))
+                .collect();
+            let chosen = (
+                c["node"].as_u64(),
+                c["direction_deg"].as_f64(),
+                c["distance_m"].as_f64(),
+            );
+            let mut mine: Vec<Candidate> = all
+                .iter()
+                .copied()
+                .filter(|a| a.node < tree.nodes.len() && roots.contains(&root_of(tree, a.node)))
+                .collect();
+            if let Some(k) = mine.iter().position(|a| {
+                chosen.0 == Some(a.node as u64)
+                    && chosen.1.is_some_and(|d| (d - a.direction_deg).abs() < 1e-6)
+                    && chosen.2.is_some_and(|d| (d - a.distance_m).abs() < 1e-6)
+            }) {
+                let first = mine.remove(k);
+                mine.insert(0, first);
+            }
+            (c["q"].as_f64().unwrap_or(f64::NEG_INFINITY), roots, mine)
+        })
+        .collect();
+    groups.sort_by(|a, b| b.0.total_cmp(&a.0));
+    groups.into_iter().map(|(_, r, c)| (r, c)).collect()
+}
+
+/// The first action of `group` that has a reachable grasp and a collision-free plan, with
+/// the failures before it. A target without a reachable grasp has none for any displacement:
+/// its other actions are skipped, and its parent (the object a part such as a box's face or a
+/// handle belongs to) is tried next with the same displacement, before any other target.
+fn first_feasible(
+    plan: &Value,
+    points: &SurfacePoints,
+    tree: &Tree,
+    group: &[Candidate],
+    base: &glam::DMat4,
+    settings: &PickPlaceSettings,
+) -> (Option<(Candidate, PickPlace)>, Vec<Value>) {
+    let mut tried = Vec::new();
+    let mut ungraspable = std::collections::HashSet::new();
+    let mut queue: std::collections::VecDeque<Candidate> = group.iter().copied().collect();
+    while let Some(c) = queue.pop_front() {
+        if ungraspable.contains(&c.node) {
+            continue;
+        }
+        if tried.len() >= MAX_ACTIONS_TRIED {
+            break;
+        }
+        let a = c.direction_deg.to_radians();
+        let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
+        let (pos, nrm, others, other_roots) = target_points(points, tree, c.node);
+        let record = |why: String| json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": why});
+        if let Some(why) = outside_workspace(plan, &pos, d) {
+            tried.push(record(why));
+            continue;
+        }
+        match pick_and_place(&pos, &nrm, &others, &other_roots, d, base, settings) {
+            Ok(p) => return (Some((c, p)), tried),
+            Err(e) => {
+                if e == PickPlaceError::NoGrasp {
+                    ungraspable.insert(c.node);
+                    if let Some(parent) = tree.nodes[c.node].parent {
+                        queue.push_front(Candidate { node: parent, ..c });
+                    }
+                }
+                tried.push(record(e.to_string()));
+            }
+        }
+    }
+    (None, tried)
+}
+
+/// One executed action's entry of execution.json.
+fn action_json(c: &Candidate, p: &PickPlace) -> Value {
+    let a = c.direction_deg.to_radians();
+    let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
+    let q = p.grasp.orientation();
+    json!({
+        "success": true,
+        "node": c.node,
+        "direction_deg": c.direction_deg,
+        "distance_m": c.distance_m,
+        "displacement": [d.x, d.y, 0.0],
+        "q": c.q,
+        "grasp": {"position": p.grasp.position().to_array(), "orientation": [q.x, q.y, q.z, q.w], "width": p.grasp.width, "score": p.grasp.score, "grasps_tried": p.grasps_tried},
+        "planning_seconds": p.planning_seconds,
+        "path_length_rad": p.path_length_rad,
+        "duration_s": p.trajectory.last().map_or(0.0, |s| s.point.t),
+        "tracking_error_max_rad": p.tracking_error_max_rad,
+        "tracking_error_rms_rad": p.tracking_error_rms_rad,
+    })
+}
+
+/// Plans (and with `scene` executes) one action per connected component of the run: each
+/// component's choice in actions.json, with its own fallbacks, best component first. Each
+/// executed move displaces its target's points before the next component is planned, so the
+/// arm and the carried object avoid where things are now. execution.json's top-level keys
+/// describe the first executed action (as before one action per interaction); `actions[]`
+/// has every component's, `displacements` every executed displacement.
 pub fn run_execute_stage(
     run: &Path,
     scene: Option<&Path>,
@@ -177,64 +317,82 @@ pub fn run_execute_stage(
         path: actions_path.clone(),
         message: e.to_string(),
     })?;
-    let scene = scene
+    let mut scene = scene
         .map(Scene::load)
         .transpose()
         .map_err(|e| StageError::Settings(e.to_string()))?;
-    let (points, _) = load_or_extract_points(run)?;
+    let (mut points, _) = load_or_extract_points(run)?;
     let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
-    let base = default_base();
-    let mut tried = Vec::new();
-    let mut done: Option<(Candidate, PickPlace)> = None;
-    // a target without a reachable grasp has none for any displacement: skip its other actions
-    let mut ungraspable = std::collections::HashSet::new();
-    for c in candidates(&plan) {
-        if ungraspable.contains(&c.node) {
-            continue;
-        }
-        if tried.len() >= MAX_ACTIONS_TRIED {
-            break;
-        }
-        if c.node >= tree.nodes.len() {
-            return Err(StageError::Run {
-                path: actions_path,
-                message: format!("node {} is not in tree.json", c.node),
-            });
-        }
-        let a = c.direction_deg.to_radians();
-        let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
-        let (pos, nrm, others, other_roots) = target_points(&points, &tree, c.node);
-        if let Some(why) = outside_workspace(&plan, &pos, d) {
-            tried.push(json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": why}));
-            continue;
-        }
-        match pick_and_place(&pos, &nrm, &others, &other_roots, d, &base, settings) {
-            Ok(p) => {
-                done = Some((c, p));
-                break;
-            }
-            Err(e) => {
-                if e == PickPlaceError::NoGrasp {
-                    ungraspable.insert(c.node);
-                }
-                tried.push(json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": e.to_string()}))
-            }
-        }
+    if let Some(c) = candidates(&plan)
+        .iter()
+        .find(|c| c.node >= tree.nodes.len())
+    {
+        return Err(StageError::Run {
+            path: actions_path,
+            message: format!("leaves: node {} is not in tree.json", c.node),
+        });
     }
+    let base = default_base();
     let mut json = json!({
         "success": false,
-        "fallbacks": tried,
         "robot_base": base.w_axis.truncate().to_array(),
         "settings": {"lift_m": settings.lift_m, "approach_m": settings.approach_m, "speed": settings.speed, "dt_s": settings.dt},
     });
-    let Some((c, p)) = done else {
-        json["failure"] = json!(if tried.is_empty() {
-            "no feasible action in actions.json".to_string()
-        } else {
-            format!(
-                "none of the {} best actions has a reachable grasp and a collision-free plan",
-                tried.len()
-            )
+    let (mut actions, mut all_tried, mut displacements) = (Vec::new(), Vec::new(), Vec::new());
+    let mut trajectories: Vec<PickPlace> = Vec::new();
+    for (roots, group) in component_groups(&plan, &tree) {
+        let (done, tried) = first_feasible(&plan, &points, &tree, &group, &base, settings);
+        all_tried.extend(tried.iter().cloned());
+        let Some((c, p)) = done else {
+            actions.push(json!({"roots": roots, "success": false, "fallbacks": tried,
+                "failure": if tried.is_empty() { "no feasible action".to_string() } else {
+                    format!("none of the {} best actions has a reachable grasp and a collision-free plan", tried.len()) }}));
+            continue;
+        };
+        let mut entry = action_json(&c, &p);
+        entry["roots"] = json!(roots);
+        entry["fallbacks"] = json!(tried);
+        let a = c.direction_deg.to_radians();
+        let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
+        if let Some(scene) = scene.as_mut() {
+            let centre = p.grasp.position().as_vec3();
+            match moved_objects(scene, centre, 0.03) {
+                Ok(moved) => {
+                    entry["moved_object_ids"] = json!(
+                        moved
+                            .iter()
+                            .map(|&i| scene.objects[i].spec.id)
+                            .collect::<Vec<_>>()
+                    );
+                    apply_displacement(scene, &moved, Vec3::new(d.x as f32, d.y as f32, 0.0));
+                }
+                Err(message) => {
+                    entry["success"] = json!(false);
+                    entry["failure"] = json!(message);
+                    actions.push(entry);
+                    continue;
+                }
+            }
+        }
+        // the next component is planned around where this target is now
+        for i in subtree_points(&tree, c.node) {
+            points.positions[i as usize] += d.as_vec3();
+        }
+        displacements.push([d.x, d.y, 0.0]);
+        actions.push(entry);
+        trajectories.push(p);
+    }
+    json["fallbacks"] = json!(all_tried);
+    json["actions"] = json!(actions);
+    json["displacements"] = json!(displacements);
+    let Some(first) = actions
+        .iter()
+        .find(|a| a["success"] == json!(true))
+        .cloned()
+    else {
+        json["failure"] = json!(match actions.iter().find_map(|a| a["failure"].as_str()) {
+            Some(why) => why.to_string(),
+            None => "no feasible action in actions.json".to_string(),
         });
         super::write_json(&run.join("execution.json"), &json)?;
         return Ok(Execution {
@@ -242,42 +400,26 @@ pub fn run_execute_stage(
             success: false,
         });
     };
-    let a = c.direction_deg.to_radians();
-    let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
-    let q = p.grasp.orientation();
-    json["success"] = json!(true);
-    json["node"] = json!(c.node);
-    json["direction_deg"] = json!(c.direction_deg);
-    json["distance_m"] = json!(c.distance_m);
-    json["displacement"] = json!([d.x, d.y, 0.0]);
-    json["q"] = json!(c.q);
-    json["grasp"] = json!({"position": p.grasp.position().to_array(), "orientation": [q.x, q.y, q.z, q.w], "width": p.grasp.width, "score": p.grasp.score, "grasps_tried": p.grasps_tried});
-    json["planning_seconds"] = json!(p.planning_seconds);
-    json["path_length_rad"] = json!(p.path_length_rad);
-    json["duration_s"] = json!(p.trajectory.last().map_or(0.0, |s| s.point.t));
-    json["tracking_error_max_rad"] = json!(p.tracking_error_max_rad);
-    json["tracking_error_rms_rad"] = json!(p.tracking_error_rms_rad);
-    if let Some(mut scene) = scene {
-        let centre = p.grasp.position().as_vec3();
-        let moved = match moved_objects(&scene, centre, 0.03) {
-            Ok(m) => m,
-            Err(message) => {
-                json["success"] = json!(false);
-                json["failure"] = json!(message);
-                super::write_json(&run.join("execution.json"), &json)?;
-                return Ok(Execution {
-                    json,
-                    success: false,
-                });
-            }
-        };
-        json["moved_object_ids"] = json!(
-            moved
-                .iter()
-                .map(|&i| scene.objects[i].spec.id)
-                .collect::<Vec<_>>()
-        );
-        apply_displacement(&mut scene, &moved, Vec3::new(d.x as f32, d.y as f32, 0.0));
+    for key in [
+        "success",
+        "node",
+        "direction_deg",
+        "distance_m",
+        "displacement",
+        "q",
+        "grasp",
+        "planning_seconds",
+        "path_length_rad",
+        "duration_s",
+        "tracking_error_max_rad",
+        "tracking_error_rms_rad",
+        "moved_object_ids",
+    ] {
+        if !first[key].is_null() {
+            json[key] = first[key].clone();
+        }
+    }
+    if let Some(scene) = scene {
         // the changed scene as a scene file, so that a next interaction can start from it
         super::write_json(
             &run.join("after_scene.json"),
@@ -311,7 +453,15 @@ pub fn run_execute_stage(
             json["after_dataset"] = json!(out.display().to_string());
         }
     }
-    write_trajectory(&run.join("trajectory.csv"), &p)?;
+    // trajectory.csv: the first action's; trajectory_2.csv, ...: the next components'
+    for (k, p) in trajectories.iter().enumerate() {
+        let name = if k == 0 {
+            "trajectory.csv".to_string()
+        } else {
+            format!("trajectory_{}.csv", k + 1)
+        };
+        write_trajectory(&run.join(name), p)?;
+    }
     super::write_json(&run.join("execution.json"), &json)?;
     Ok(Execution {
         json,

@@ -211,7 +211,12 @@ pub fn write_report(
         .as_ref()
         .and_then(|e| e["node"].as_u64())
         .map(|n| n as usize);
-    let action = action_picture(state, node, state.executed.unwrap_or(Vec3::ZERO), 256);
+    let action = action_picture(
+        state,
+        node,
+        state.executed.first().copied().unwrap_or(Vec3::ZERO),
+        256,
+    );
     writer.write_rgb("action.png", 256, 256, &action)?;
     pictures.push((
         "the executed action from above (target in red, its destination in pink)",

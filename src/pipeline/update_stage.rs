@@ -36,8 +36,8 @@ pub struct RunState {
     pub points: SurfacePoints,
     pub tree: Tree,
     pub visibility: VisibilityField,
-    /// The executed displacement from execution.json, when it succeeded.
-    pub executed: Option<Vec3>,
+    /// The executed displacements from execution.json (one per component acted on).
+    pub executed: Vec<Vec3>,
     pub fit: FitSettings,
 }
 
@@ -45,6 +45,22 @@ fn run_error(path: &Path, message: impl Into<String>) -> StageError {
     StageError::Run {
         path: path.into(),
         message: message.into(),
+    }
+}
+
+/// execution.json's `displacements`, or its one `displacement` (files of one action).
+fn executed_displacements(e: &serde_json::Value) -> Vec<Vec3> {
+    let vec3 = |d: &serde_json::Value| -> Option<Vec3> {
+        let d = d.as_array()?;
+        Some(Vec3::new(
+            d.first()?.as_f64()? as f32,
+            d.get(1)?.as_f64()? as f32,
+            d.get(2)?.as_f64()? as f32,
+        ))
+    };
+    match e["displacements"].as_array() {
+        Some(all) => all.iter().filter_map(vec3).collect(),
+        None => vec3(&e["displacement"]).into_iter().collect(),
     }
 }
 
@@ -71,14 +87,8 @@ impl RunState {
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .filter(|e| e["success"].as_bool() == Some(true))
-            .and_then(|e| {
-                let d = e["displacement"].as_array()?;
-                Some(Vec3::new(
-                    d.first()?.as_f64()? as f32,
-                    d.get(1)?.as_f64()? as f32,
-                    d.get(2)?.as_f64()? as f32,
-                ))
-            });
+            .map(|e| executed_displacements(&e))
+            .unwrap_or_default();
         let fit_path = run.join("fit.json");
         let fit = match std::fs::read_to_string(&fit_path) {
             Ok(text) => {
@@ -212,7 +222,7 @@ pub fn update(
         &state.points,
         &state.tree,
         &observed,
-        state.executed,
+        &state.executed,
         &s.identify,
     )
     .map_err(|e| run_error(&after.root, e.to_string()))?;

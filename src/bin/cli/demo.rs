@@ -19,9 +19,9 @@ pub struct DemoArgs {
     /// Everything goes here: data/, run/ (with eval.json and report.md), after/.
     #[arg(long, default_value = "demo_out")]
     pub out: PathBuf,
-    /// Interactions (plan, execute, update, eval), each from the previous update. Two by
-    /// default: the paper acts once per connected component, and the default scene has two
-    /// whose best actions score within 1% of each other.
+    /// At most this many interactions (plan, execute, update, eval), each from the previous
+    /// update; each acts once per connected component (as the paper does), and the demo stops
+    /// early once every component is resolved by interaction.
     #[arg(long, default_value_t = 2)]
     pub steps: usize,
     /// Training steps of the first fit (the full default is `fit`'s 6000).
@@ -62,6 +62,29 @@ fn step(k: usize, total: usize, what: &str, words: &[&str]) -> Result<()> {
         super::Cli::try_parse_from(std::iter::once("ingrid-gpu").chain(words.iter().copied()))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     super::run(cli).with_context(|| format!("demo step `{what}`"))
+}
+
+/// The roots of the components that the run's last interaction did not resolve (eval.json's
+/// `components`).
+fn unresolved_components(run: &Path) -> Result<Vec<Vec<u64>>> {
+    let path = run.join("eval.json");
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).with_context(|| s(&path))?)
+            .with_context(|| s(&path))?;
+    Ok(eval["components"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|c| c["resolved"] == false)
+        .map(|c| {
+            c["roots"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|r| r.as_u64())
+                .collect()
+        })
+        .collect())
 }
 
 fn s(p: &Path) -> String {
@@ -191,6 +214,22 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             ],
         )?;
         k += 6;
+        let unresolved = unresolved_components(&run)?;
+        if unresolved.is_empty() {
+            eprintln!(
+                "\n== demo: every connected component was resolved by interaction after {interaction} interaction(s)"
+            );
+            break;
+        }
+        eprintln!(
+            "\n== demo: {} component(s) not resolved by interaction yet (roots {unresolved:?}): {}",
+            unresolved.len(),
+            if interaction < a.steps {
+                "acting again"
+            } else {
+                "--steps reached; they keep a passive guess (the mid level)"
+            }
+        );
         if interaction < a.steps {
             // the next interaction starts from the updated field, seen in the after-dataset
             let next = a.out.join(format!("run_{}", interaction + 1));
