@@ -191,6 +191,22 @@ mod tests {
     }
 
     #[test]
+    fn precision_and_recall_of_hand_built_boxes() {
+        // ground truth: a unit cube A and a cube C far away; predictions: A exactly and B,
+        // A shifted by half its width (IoU 1/3 with A), and nothing near C
+        let a = (Vec3::ZERO, Vec3::ONE);
+        let b = (Vec3::new(0.5, 0.0, 0.0), Vec3::new(1.5, 1.0, 1.0));
+        let c = (Vec3::splat(5.0), Vec3::splat(6.0));
+        let s = box_scores(&[a, b], &[a, c]);
+        // precision: (1 + 1/3) / 2; recall: (1 + 0) / 2
+        assert!((s.precision - 2.0 / 3.0).abs() < 1e-6, "{s:?}");
+        assert!((s.recall - 0.5).abs() < 1e-6, "{s:?}");
+        // one-to-one: A-A (1) and B-C (0): 1 / 2 both ways
+        assert!((s.precision_one_to_one - 0.5).abs() < 1e-6, "{s:?}");
+        assert!((s.recall_one_to_one - 0.5).abs() < 1e-6, "{s:?}");
+    }
+
+    #[test]
     fn duplicate_predictions_differ_between_the_two_matchings() {
         let gt = [(Vec3::ZERO, Vec3::ONE)];
         let pred = [gt[0], gt[0]];

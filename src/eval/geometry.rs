@@ -38,6 +38,43 @@ pub enum GeometryEvalError {
     Field(#[from] FieldError),
 }
 
+/// The counts one eval view adds to the scores.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrameTally {
+    /// Pixels predicted and true, predicted or true (mask IoU).
+    pub inter: u64,
+    pub union: u64,
+    /// Summed |planar depth error| over true pixels with a true depth, and their count.
+    pub depth_err: f64,
+    pub depth_n: u64,
+    /// This view's VSD: the share of (visible or true) pixels that are not both within tau.
+    pub vsd: f64,
+}
+
+/// One view's tally from the rendered `(opacity, planar depth)` per pixel and the true
+/// instance ids and planar depths (0: no surface).
+pub fn frame_tally(rendered: &[(f32, f32)], instance: &[u16], depth: &[f32]) -> FrameTally {
+    let mut t = FrameTally::default();
+    let (mut wrong, mut either) = (0u64, 0u64);
+    for ((&(opacity, planar), &id), &true_depth) in rendered.iter().zip(instance).zip(depth) {
+        let (pred, truth) = (opacity > 0.5, id > 0);
+        t.inter += (pred && truth) as u64;
+        t.union += (pred || truth) as u64;
+        if truth && true_depth > 0.0 {
+            t.depth_err += (planar - true_depth).abs() as f64;
+            t.depth_n += 1;
+        }
+        let visible = pred && (true_depth <= 0.0 || planar <= true_depth + VSD_DELTA_M);
+        if visible || truth {
+            either += 1;
+            let good = visible && truth && (planar - true_depth).abs() < VSD_TAU_M;
+            wrong += (!good) as u64;
+        }
+    }
+    t.vsd = wrong as f64 / either.max(1) as f64;
+    t
+}
+
 /// Scores `field` on every eval frame of `data` that has depth and instance images.
 pub fn score_geometry(
     ctx: &GpuContext,
@@ -59,24 +96,18 @@ pub fn score_geometry(
         let pixels = frame_rays(frame);
         let rays: Vec<GpuRay> = pixels.iter().map(|(o, d, _)| GpuRay::new(*o, *d)).collect();
         let out = marcher.march(ctx, &density, None, &rays, march)?;
-        let (mut wrong, mut either) = (0u64, 0u64);
-        for (i, r) in out.results.iter().enumerate() {
-            let (pred, truth) = (r.opacity > 0.5, instance[i] > 0);
-            let planar = r.depth / r.opacity.max(1e-6) * pixels[i].2;
-            inter += (pred && truth) as u64;
-            union += (pred || truth) as u64;
-            if truth && depth[i] > 0.0 {
-                depth_err += (planar - depth[i]).abs() as f64;
-                depth_n += 1;
-            }
-            let visible = pred && (depth[i] <= 0.0 || planar <= depth[i] + VSD_DELTA_M);
-            if visible || truth {
-                either += 1;
-                let good = visible && truth && (planar - depth[i]).abs() < VSD_TAU_M;
-                wrong += (!good) as u64;
-            }
-        }
-        vsd += wrong as f64 / either.max(1) as f64;
+        let rendered: Vec<(f32, f32)> = out
+            .results
+            .iter()
+            .zip(&pixels)
+            .map(|(r, p)| (r.opacity, r.depth / r.opacity.max(1e-6) * p.2))
+            .collect();
+        let t = frame_tally(&rendered, &instance, &depth);
+        inter += t.inter;
+        union += t.union;
+        depth_err += t.depth_err;
+        depth_n += t.depth_n;
+        vsd += t.vsd;
     }
     Ok(GeometryScores {
         vsd_bop: vsd / views.max(1) as f64,
@@ -84,4 +115,41 @@ pub fn score_geometry(
         mask_iou: inter as f64 / union.max(1) as f64,
         views,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_hand_built_view_scores_as_computed_by_hand() {
+        // 6 pixels: (rendered opacity, planar depth), true id, true depth
+        //   0: object hit 1 cm off            -> in both masks, good for VSD (< 2 cm)
+        //   1: object hit 3 cm behind          -> in both masks, occluded by delta: not visible
+        //   2: object missed (opacity 0.2)     -> true only
+        //   3: fog on the table 5 cm in front  -> predicted only, visible
+        //   4: empty and empty                 -> neither
+        //   5: object hit exactly              -> both, good
+        let rendered = [
+            (0.9, 0.51),
+            (0.8, 0.53),
+            (0.2, 0.0),
+            (0.7, 0.55),
+            (0.1, 0.0),
+            (1.0, 0.4),
+        ];
+        let ids = [1, 1, 2, 0, 0, 2];
+        let depth = [0.50, 0.50, 0.45, 0.60, 0.70, 0.40];
+        let t = frame_tally(&rendered, &ids, &depth);
+        // IoU: both = {0, 1, 5}, either = {0, 1, 2, 3, 5}
+        assert_eq!((t.inter, t.union), (3, 5));
+        // depth error over the true pixels 0, 1, 2, 5: 0.01 + 0.03 + 0.45 + 0
+        assert_eq!(t.depth_n, 4);
+        assert!((t.depth_err - 0.49).abs() < 1e-6, "{}", t.depth_err);
+        // VSD: (visible or true) = {0, 1, 2, 3, 5}; good = {0, 5}: 3 of 5 wrong
+        assert!((t.vsd - 0.6).abs() < 1e-12, "{}", t.vsd);
+        // a perfect view
+        let t = frame_tally(&[(1.0, 0.5), (0.0, 0.0)], &[3, 0], &[0.5, 0.8]);
+        assert_eq!((t.inter, t.union, t.depth_err, t.vsd), (1, 1, 0.0, 0.0));
+    }
 }

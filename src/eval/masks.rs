@@ -53,6 +53,42 @@ pub fn splat_points(camera: &Camera, points: &SurfacePoints) -> Vec<u32> {
     front
 }
 
+/// For each ground-truth object of a view covering at least `MIN_GT_PIXELS` pixels (ids 1..
+/// of `truth`, in order), the best IoU of an instance's mask with it. `front[j]` is the point
+/// a pixel shows (u32::MAX: none) and `owners[p]` the instances holding point `p`.
+pub fn best_mask_ious(
+    front: &[u32],
+    truth: &[u16],
+    owners: &[Vec<u32>],
+    instances: usize,
+) -> Vec<f32> {
+    let objects = truth.iter().copied().max().unwrap_or(0) as usize + 1;
+    let mut gt_count = vec![0usize; objects];
+    let mut pred_count = vec![0usize; instances];
+    let mut inter = vec![0usize; instances * objects];
+    for (&p, &g) in front.iter().zip(truth) {
+        gt_count[g as usize] += 1;
+        if p == u32::MAX {
+            continue;
+        }
+        for &k in &owners[p as usize] {
+            pred_count[k as usize] += 1;
+            inter[k as usize * objects + g as usize] += 1;
+        }
+    }
+    (1..objects)
+        .filter(|&g| gt_count[g] >= MIN_GT_PIXELS)
+        .map(|g| {
+            (0..instances)
+                .map(|k| {
+                    let i = inter[k * objects + g];
+                    i as f32 / (pred_count[k] + gt_count[g] - i).max(1) as f32
+                })
+                .fold(0.0f32, f32::max)
+        })
+        .collect()
+}
+
 /// Mask recall of `instances` (each a list of point indices) over the dataset's eval frames
 /// that have instance images.
 pub fn mask_recall(
@@ -73,30 +109,7 @@ pub fn mask_recall(
             continue;
         };
         let front = splat_points(&frame.camera, points);
-        let objects = truth.iter().copied().max().unwrap_or(0) as usize + 1;
-        let mut gt_count = vec![0usize; objects];
-        let mut pred_count = vec![0usize; instances.len()];
-        let mut inter = vec![0usize; instances.len() * objects];
-        for (&p, &g) in front.iter().zip(&truth) {
-            gt_count[g as usize] += 1;
-            if p == u32::MAX {
-                continue;
-            }
-            for &k in &owners[p as usize] {
-                pred_count[k as usize] += 1;
-                inter[k as usize * objects + g as usize] += 1;
-            }
-        }
-        for g in 1..objects {
-            if gt_count[g] < MIN_GT_PIXELS {
-                continue;
-            }
-            let best = (0..instances.len())
-                .map(|k| {
-                    let i = inter[k * objects + g];
-                    i as f32 / (pred_count[k] + gt_count[g] - i).max(1) as f32
-                })
-                .fold(0.0f32, f32::max);
+        for best in best_mask_ious(&front, &truth, &owners, instances.len()) {
             out.total += 1;
             out.detected += (best > MASK_IOU_THRESHOLD) as usize;
             iou_sum += best;
@@ -105,4 +118,45 @@ pub fn mask_recall(
     out.recall = out.detected as f32 / out.total.max(1) as f32;
     out.mean_best_iou = iou_sum / out.total.max(1) as f32;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mask_ious_of_a_hand_built_view() {
+        // 16 x 16 pixels: object 1 the left half (128 px), object 2 the top right quarter
+        // (64 px), object 3 a single pixel (below MIN_GT_PIXELS, not counted)
+        let (w, h) = (16usize, 16usize);
+        let mut truth = vec![0u16; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                truth[y * w + x] = if x < 8 {
+                    1
+                } else if y < 8 {
+                    2
+                } else {
+                    0
+                };
+            }
+        }
+        truth[15 * w + 15] = 3;
+        // points: 0 shows in the left half's top 12 rows (96 px), 1 in its bottom 4 rows and
+        // in the whole right half; instance 0 = {0}, instance 1 = {1}, instance 2 = {0, 1}
+        let mut front = vec![u32::MAX; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                front[y * w + x] = if x < 8 && y < 12 { 0 } else { 1 };
+            }
+        }
+        let owners = vec![vec![0, 2], vec![1, 2]];
+        let best = best_mask_ious(&front, &truth, &owners, 3);
+        assert_eq!(best.len(), 2);
+        // object 1: instance 0 covers 96 of its 128 px and nothing else: 96 / 128 = 0.75;
+        // instance 2 covers all 256 px: 128 / 256 = 0.5; instance 1: 32 / (160 + 128 - 32)
+        assert!((best[0] - 0.75).abs() < 1e-6, "{best:?}");
+        // object 2: instance 1 (160 px) holds its 64: 64 / 160 = 0.4
+        assert!((best[1] - 0.4).abs() < 1e-6, "{best:?}");
+    }
 }

@@ -60,7 +60,8 @@ impl Method {
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FinetuneSettings {
-    /// Finetuning steps (both finetune methods).
+    /// Finetuning steps from 2 new views (both finetune methods); `steps_for` scales them
+    /// with the number of views.
     pub iters: u32,
     pub rays_per_step: u32,
     pub lr: f32,
@@ -86,6 +87,16 @@ impl Default for FinetuneSettings {
             region_pad_m: 0.02,
             scratch_iters: 400,
         }
+    }
+}
+
+impl FinetuneSettings {
+    /// Finetuning steps for `views` new views: `iters` at 2 views, growing with the square
+    /// root of their number (more views hold more to fit; a batch of the same size still
+    /// covers every view each few steps): 60, 85, 120, 170 at 2, 4, 8, 16 views.
+    pub fn steps_for(&self, views: usize) -> u32 {
+        let scale = (views.max(2) as f32 / 2.0).sqrt();
+        ((self.iters as f32 * scale).round() as u32).max(1)
     }
 }
 
@@ -159,9 +170,10 @@ pub fn finetune(
     rays: &TrainingRays,
     fit: &FitSettings,
     trainable: Option<&[u32]>,
+    views: usize,
     s: &FinetuneSettings,
 ) -> Result<GeometryField, FitError> {
-    let settings = finetune_fit_settings(fit, s);
+    let settings = finetune_fit_settings(fit, s, views);
     let mut fitter = Fitter::new(ctx, workspace, settings, Some(init))?;
     if let Some(t) = trainable {
         fitter.set_trainable(t)?;
@@ -172,11 +184,12 @@ pub fn finetune(
     fitter.field()
 }
 
-/// The fit settings of a finetuning run: the run's own losses, fewer rays, a lower rate, no
-/// features, the consistency term on from the start (the surface already exists).
-pub fn finetune_fit_settings(fit: &FitSettings, s: &FinetuneSettings) -> FitSettings {
+/// The fit settings of a finetuning run from `views` new views: the run's own losses, fewer
+/// rays, a lower rate, no features, the consistency term on from the start (the surface
+/// already exists), `s.steps_for(views)` steps.
+pub fn finetune_fit_settings(fit: &FitSettings, s: &FinetuneSettings, views: usize) -> FitSettings {
     let mut f = *fit;
-    f.iters = s.iters.max(1);
+    f.iters = s.steps_for(views);
     f.rays_per_step = s.rays_per_step;
     f.lr_density = s.lr;
     f.lr_normal = s.lr;

@@ -273,6 +273,7 @@ pub fn update(
                 &rays,
                 &state.fit,
                 None,
+                views.len(),
                 &s.finetune,
             )?;
             times.finetune_s = t.elapsed().as_secs_f64();
@@ -296,6 +297,7 @@ pub fn update(
                     &rays,
                     &state.fit,
                     Some(&trainable),
+                    views.len(),
                     &s.finetune,
                 )?;
                 times.finetune_s = t.elapsed().as_secs_f64();
