@@ -109,7 +109,7 @@ enum Command {
         #[arg(long)]
         run: PathBuf,
         /// Surface threshold: alpha over one voxel length.
-        #[arg(long, default_value_t = ingrid::field::points::DEFAULT_ALPHA)]
+        #[arg(long, default_value_t = ingrid::field::points::POINTS_ALPHA)]
         alpha: f32,
     },
     /// Cluster the surface points per level (HDBSCAN) and build the instance candidate tree:

@@ -34,8 +34,16 @@ pub struct SurfacePoints {
     pub voxel_size: f32,
 }
 
-/// Default surface threshold: alpha over one voxel length of 0.5.
+/// Default object threshold (visibility, the sweep, cut and paste): alpha over one voxel
+/// length of 0.5.
 pub const DEFAULT_ALPHA: f32 = 0.5;
+
+/// The surface points' threshold: alpha 0.9 over one voxel. A 1,000-step fit of noisy masks
+/// leaves a voxel or two of fog (alpha 0.3-0.6) on every surface; at 0.9 the points sit under
+/// it. On three built-in scenes (mask noise 0.5, 10-degree normals) the perfect-grouping box
+/// IoU rose from 0.77 / 0.83 (touching_blocks / mug_behind_box, at 0.5) to 0.86 / 0.87, and
+/// stacked_cups reached 0.83 (0.79 at 0.95, 0.58 at 0.98).
+pub const POINTS_ALPHA: f32 = 0.9;
 
 /// The shell of the voxels whose alpha over one voxel length is at least `alpha`.
 pub fn surface_points(

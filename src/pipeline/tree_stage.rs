@@ -12,7 +12,7 @@ use crate::data::Dataset;
 use crate::eval::{TreeEval, evaluate_tree};
 use crate::field::io::load_field;
 use crate::field::points::{
-    DEFAULT_ALPHA, SurfacePoints, read_safetensors, surface_points, write_ply, write_safetensors,
+    POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points, write_ply, write_safetensors,
 };
 use crate::tree::{Tree, TreeSettings, build_tree, write_tree};
 
@@ -31,8 +31,8 @@ pub struct TreeStage {
     pub extracted_points: bool,
 }
 
-/// RUN/points.safetensors, or the surface points of RUN/field.safetensors at the default
-/// threshold (written to RUN/points.* for the next stages) when it is absent.
+/// RUN/points.safetensors, or the surface points of RUN/field.safetensors at `POINTS_ALPHA`
+/// (written to RUN/points.* for the next stages) when it is absent.
 pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageError> {
     let path = run.join("points.safetensors");
     if path.exists() {
@@ -51,7 +51,7 @@ pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), Stage
         &file.geometry,
         file.features.as_ref(),
         file.shift,
-        DEFAULT_ALPHA,
+        POINTS_ALPHA,
     );
     if !points.positions.is_empty() {
         write_ply(&run.join("points.ply"), &points)?;

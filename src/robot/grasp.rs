@@ -110,6 +110,16 @@ pub fn grasps(
             }
         }
     }
+    // a cup or bowl wider than the gripper opens is pinched by its rim (after every antipodal
+    // grasp: the score is lowered by RIM_PENALTY)
+    for (i, &p) in points.iter().enumerate().step_by(stride) {
+        if let Some((u, width)) = rim_pinch(points, normals, p, normals[i]) {
+            let b = p - u * width;
+            if let Some(c) = candidate(points, centroid, p, b, u, -DVec3::Z) {
+                candidates[0].push((s.min_antipodality + c.0 - RIM_PENALTY, c.1, width));
+            }
+        }
+    }
     let mut kept = Vec::new();
     for mut per_tilt in candidates {
         per_tilt.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -139,6 +149,32 @@ pub fn grasps(
         .collect();
     out.sort_by(|a, b| b.score.total_cmp(&a.score));
     out
+}
+
+/// Score taken off a rim pinch against an antipodal grasp.
+pub const RIM_PENALTY: f64 = 0.5;
+/// The wall a rim pinch closes on is taken this thick (the field does not resolve it).
+pub const RIM_WALL_M: f64 = 0.006;
+
+/// A pinch of the thin wall at `p` (normal `n`), when `p` is on a rim: a near-vertical wall
+/// within 2 cm of the target's top with no upward-facing surface of the target 1-2 cm inward
+/// at or above its height (open inside, unlike the side of a box, whose top face is there). The closing axis
+/// (horizontal, along the wall's normal) and the width between the contacts.
+fn rim_pinch(points: &[DVec3], normals: &[DVec3], p: DVec3, n: DVec3) -> Option<(DVec3, f64)> {
+    let top = points.iter().map(|q| q.z).fold(f64::NEG_INFINITY, f64::max);
+    let horizontal = DVec3::new(n.x, n.y, 0.0);
+    if n.z.abs() > 0.5 || horizontal.length() < 1e-6 || p.z < top - 0.02 {
+        return None;
+    }
+    let u = horizontal.normalize();
+    let open = [0.01, 0.015, 0.02].iter().all(|&d| {
+        let probe = p - u * d;
+        !points.iter().zip(normals).any(|(q, m)| {
+            let beside = DVec3::new(q.x - probe.x, q.y - probe.y, 0.0).length() < 0.006;
+            beside && q.z >= p.z - 0.01 && m.z > 0.7
+        })
+    });
+    open.then_some((u, RIM_WALL_M))
 }
 
 /// The pose and the approach + centring part of the score of closing on `a` and `b` along `u`

@@ -231,6 +231,46 @@ mod grasping {
         assert!(found.len() > 1, "fallbacks are kept");
     }
 
+    /// Points (5 mm apart) and outward normals of an open cylindrical cup of `radius` and
+    /// `height` at `centre_xy`: its outer wall, its inner wall 6 mm inward, its floor.
+    fn cup(centre_xy: (f64, f64), radius: f64, height: f64) -> (Vec<DVec3>, Vec<DVec3>) {
+        let c = DVec3::new(centre_xy.0, centre_xy.1, 0.0);
+        let (mut p, mut nrm) = (Vec::new(), Vec::new());
+        let around = (std::f64::consts::TAU * radius / 0.005) as usize;
+        for k in 0..around {
+            let a = k as f64 / around as f64 * std::f64::consts::TAU;
+            let r = DVec3::new(a.cos(), a.sin(), 0.0);
+            for j in 0..=(height / 0.005) as usize {
+                let z = DVec3::Z * (j as f64 * 0.005);
+                p.push(c + r * radius + z);
+                nrm.push(r);
+                p.push(c + r * (radius - 0.006) + z);
+                nrm.push(-r);
+            }
+        }
+        (p, nrm)
+    }
+
+    #[test]
+    fn a_cup_wider_than_the_gripper_is_pinched_by_its_rim() {
+        let (points, normals) = cup((0.1, 0.0), 0.05, 0.08);
+        let others = Obstacles::new([], 0.02);
+        let found = grasps(
+            &points,
+            &normals,
+            &others,
+            &default_base(),
+            &GraspSettings::default(),
+        );
+        let best = found.first().expect("a rim grasp");
+        assert!(best.width < 0.03, "a pinch, width {}", best.width);
+        assert!(best.approach().dot(-DVec3::Z) > 0.99, "from above");
+        let p = best.position();
+        let r = (p - DVec3::new(0.1, 0.0, p.z)).length();
+        assert!((r - 0.047).abs() < 0.01, "on the wall: {r} m from the axis");
+        assert!(p.z > 0.04 && p.z < 0.09, "near the rim: z {}", p.z);
+    }
+
     #[test]
     fn a_box_wider_than_the_gripper_has_no_grasp() {
         let (points, normals) = cube((0.05, 0.0), 0.12);
