@@ -106,7 +106,9 @@ pub fn distance_transform(sites: &[bool], w: usize, h: usize) -> DistanceImage {
 impl DistanceImage {
     /// Bilinear distance at continuous pixel coordinates (pixel centres at +0.5), clamped to
     /// the image, and its gradient (d/du, d/dv). Outside the image the distance grows by the
-    /// distance to the border, so points pushed out are pulled back in.
+    /// distance to the border, so points pushed out are pulled back in, except where the
+    /// foreground reaches the border there (the distance at the border is below a pixel): an
+    /// object cut by the image's edge goes on outside it, and its points must not be pulled in.
     pub fn sample(&self, u: f32, v: f32) -> (f32, [f32; 2]) {
         let (fx, fy) = (u - 0.5, v - 0.5);
         let (cx, cy) = (
@@ -139,10 +141,11 @@ impl DistanceImage {
                 0.0
             },
         ];
-        if outside > 0.0 {
+        if outside > 0.0 && value >= 1.0 {
             grad[0] += (fx - cx) / outside;
             grad[1] += (fy - cy) / outside;
+            return (value + outside, grad);
         }
-        (value + outside, grad)
+        (value, grad)
     }
 }

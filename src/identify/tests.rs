@@ -61,6 +61,23 @@ fn distance_image_gradient_matches_finite_differences() {
     }
 }
 
+#[test]
+fn foreground_cut_by_the_border_does_not_pull_points_in() {
+    // a foreground band along the left edge: outside there the distance stays the border's
+    // (0), elsewhere outside it grows with the distance to the border
+    let (w, h) = (20, 16);
+    let sites: Vec<bool> = (0..w * h).map(|i| i % w < 3).collect();
+    let dt = distance_transform(&sites, w, h);
+    let (d, g) = dt.sample(-4.0, 8.0);
+    assert_eq!((d, g), (0.0, [0.0, 0.0]), "beside the cut foreground");
+    let (d, g) = dt.sample(25.0, 8.0);
+    assert!(
+        d > 17.0 + 5.0 - 0.6,
+        "right of the image, far from the band: {d}"
+    );
+    assert!((g[0] - 1.0).abs() < 1e-4, "pulled back in: {g:?}");
+}
+
 fn cameras(size: u32, count: usize) -> Vec<Camera> {
     let rig = RigSettings {
         size,
