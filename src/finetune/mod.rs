@@ -160,20 +160,17 @@ pub fn trainable_voxels(pasted: &Pasted, targets: &[bool], s: &FinetuneSettings)
         .collect()
 }
 
-/// Finetunes `init` with `rays` (the new images) for `s.iters` steps, only the `trainable`
-/// voxels when given. `fit` supplies the losses and the sampling (its features are off here:
+/// Finetunes `init` with `rays` (the new images), only the `trainable` voxels when given;
+/// `settings` are `finetune_fit_settings`' (the run's losses and sampling, its features off:
 /// the feature grids keep their pasted values).
 pub fn finetune(
     ctx: &GpuContext,
     workspace: (glam::Vec3, glam::Vec3),
     init: &GeometryField,
     rays: &TrainingRays,
-    fit: &FitSettings,
+    settings: FitSettings,
     trainable: Option<&[u32]>,
-    views: usize,
-    s: &FinetuneSettings,
 ) -> Result<GeometryField, FitError> {
-    let settings = finetune_fit_settings(fit, s, views);
     let mut fitter = Fitter::new(ctx, workspace, settings, Some(init))?;
     if let Some(t) = trainable {
         fitter.set_trainable(t)?;

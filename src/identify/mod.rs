@@ -266,6 +266,14 @@ enum Piece {
     },
 }
 
+/// A proposal solved: the instances' points, motions and objective with it.
+struct Solved {
+    proposal: Proposal,
+    points: Vec<Vec<Vec3>>,
+    t: Vec<Mat4>,
+    objective: chamfer::Objective,
+}
+
 /// A proposed split: the instance at `index` replaced by `pieces`, each with its starts.
 struct Proposal {
     index: usize,
@@ -394,7 +402,7 @@ pub fn identify(
         // the paper splits "one of the nodes": every proposal is tried and the one that
         // lowers the whole Chamfer distance most is kept (an error charged to one instance
         // may come from a neighbour that moved)
-        let mut best: Option<(Proposal, Vec<Vec<Vec3>>, Vec<Mat4>, chamfer::Objective)> = None;
+        let mut best: Option<Solved> = None;
         let any_moved = t.iter().any(Instance::moved_by);
         if (over || any_moved) && history.len() < s.max_splits {
             for i in 0..set.len() {
@@ -408,9 +416,16 @@ pub fn identify(
                         starts.push(st.clone());
                     }
                     let (nt, no) = solve(&next_pts, &starts, views, s);
-                    let better = best.as_ref().is_none_or(|b| no.chamfer_px < b.3.chamfer_px);
+                    let better = best
+                        .as_ref()
+                        .is_none_or(|b| no.chamfer_px < b.objective.chamfer_px);
                     if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 && better {
-                        best = Some((p, next_pts, nt, no));
+                        best = Some(Solved {
+                            proposal: p,
+                            points: next_pts,
+                            t: nt,
+                            objective: no,
+                        });
                     }
                 }
             }
@@ -420,12 +435,12 @@ pub fn identify(
             errors_px: errors.clone(),
             worst_view_px: worst.clone(),
             chamfer_px: o.chamfer_px as f32,
-            split: best.as_ref().map(|b| set[b.0.index]),
-            split_kind: best.as_ref().map(|b| b.0.kind.to_string()),
+            split: best.as_ref().map(|b| set[b.proposal.index]),
+            split_kind: best.as_ref().map(|b| b.proposal.kind.to_string()),
         });
-        if let Some((p, next_pts, nt, no)) = best {
-            let parent = set.remove(p.index);
-            for (piece, _) in p.pieces {
+        if let Some(b) = best {
+            let parent = set.remove(b.proposal.index);
+            for (piece, _) in b.proposal.pieces {
                 set.push(match piece {
                     Piece::Node(n) => n,
                     Piece::New {
@@ -442,7 +457,7 @@ pub fn identify(
                     }
                 });
             }
-            (pts, t, o) = (next_pts, nt, no);
+            (pts, t, o) = (b.points, b.t, b.objective);
             continue;
         }
         let instances: Vec<Instance> = set

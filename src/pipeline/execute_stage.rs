@@ -332,6 +332,25 @@ pub fn run_execute_stage(
             message: format!("leaves: node {} is not in tree.json", c.node),
         });
     }
+    if let Some((k, r)) = plan["components"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+        .flat_map(|(k, c)| {
+            let roots = c["roots"].as_array().cloned().unwrap_or_default();
+            roots.into_iter().map(move |r| (k, r))
+        })
+        .find(|(_, r)| {
+            r.as_u64()
+                .is_none_or(|r| !tree.roots.contains(&(r as usize)))
+        })
+    {
+        return Err(StageError::Run {
+            path: actions_path,
+            message: format!("components[{k}].roots: {r} is not a root of tree.json"),
+        });
+    }
     let base = default_base();
     let mut json = json!({
         "success": false,

@@ -18,7 +18,9 @@ use crate::field::io::{FieldFile, load_field, save_field};
 use crate::field::points::{DEFAULT_ALPHA, SurfacePoints};
 use crate::field::training_rays::TrainingRays;
 use crate::finetune::paste::{cut_and_paste, instance_voxels};
-use crate::finetune::{FinetuneSettings, Method, finetune, newly_visible, trainable_voxels};
+use crate::finetune::{
+    FinetuneSettings, Method, finetune, finetune_fit_settings, newly_visible, trainable_voxels,
+};
 use crate::gpu::GpuContext;
 use crate::identify::{
     Identification, IdentifySettings, InstancesFile, identify, load_views, write_instances,
@@ -271,10 +273,8 @@ pub fn update(
                 workspace,
                 &pasted.geometry,
                 &rays,
-                &state.fit,
+                finetune_fit_settings(&state.fit, &s.finetune, views.len()),
                 None,
-                views.len(),
-                &s.finetune,
             )?;
             times.finetune_s = t.elapsed().as_secs_f64();
             finetuned = id.instances.iter().map(|i| i.node).collect();
@@ -295,10 +295,8 @@ pub fn update(
                     workspace,
                     &pasted.geometry,
                     &rays,
-                    &state.fit,
+                    finetune_fit_settings(&state.fit, &s.finetune, views.len()),
                     Some(&trainable),
-                    views.len(),
-                    &s.finetune,
                 )?;
                 times.finetune_s = t.elapsed().as_secs_f64();
                 finetuned = id

@@ -68,6 +68,31 @@ pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError>
                 format!("{p} does not list it as a child"),
             ));
         }
+        // parents come before their children, so the links cannot form a cycle
+        if let Some(p) = node.parent.filter(|&p| p >= i) {
+            return Err(fail(
+                field("parent"),
+                format!("{p} is not an earlier node (parents come before their children)"),
+            ));
+        }
+        if node.points.is_empty() {
+            return Err(fail(field("points"), "empty: a node needs points".into()));
+        }
+        if node.points.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(fail(field("points"), "not strictly ascending".into()));
+        }
+        if let Some(p) = node.parent
+            && p < i
+            && let Some(&q) = node
+                .points
+                .iter()
+                .find(|q| tree.nodes[p].points.binary_search(q).is_err())
+        {
+            return Err(fail(
+                field("points"),
+                format!("point {q} is not one of its parent {p}'s"),
+            ));
+        }
         if let Some(&c) = node
             .children
             .iter()
@@ -86,6 +111,14 @@ pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError>
         .find(|&&r| r >= n || tree.nodes[r].parent.is_some())
     {
         return Err(fail("roots".into(), format!("{r} is not a root")));
+    }
+    for (k, component) in tree.components.iter().enumerate() {
+        if let Some(&r) = component.iter().find(|r| !tree.roots.contains(r)) {
+            return Err(fail(
+                format!("components[{k}]"),
+                format!("{r} is not a root"),
+            ));
+        }
     }
     Ok(tree)
 }

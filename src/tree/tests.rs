@@ -228,4 +228,30 @@ fn tree_json_round_trips_and_broken_links_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("nodes[0].parent"), "{err}");
+    // a cycle (two nodes each the other's parent and child) and a child holding a point its
+    // parent does not: refused, naming the field
+    let child = (0..tree.nodes.len())
+        .find(|&i| tree.nodes[i].parent.is_some())
+        .expect("a child");
+    let parent = tree.nodes[child].parent.unwrap();
+    let mut cycle = tree.clone();
+    cycle.nodes[parent].parent = Some(child);
+    cycle.nodes[child].children.push(parent);
+    cycle.roots.retain(|&r| r != parent);
+    write_tree(&path, &cycle, serde_json::Value::Null).unwrap();
+    let err = read_tree(&path, points.positions.len())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(&format!("nodes[{parent}].parent")), "{err}");
+    let mut stray = tree.clone();
+    let foreign = (0..points.positions.len() as u32)
+        .find(|p| tree.nodes[parent].points.binary_search(p).is_err())
+        .unwrap();
+    stray.nodes[child].points.push(foreign);
+    stray.nodes[child].points.sort_unstable();
+    write_tree(&path, &stray, serde_json::Value::Null).unwrap();
+    let err = read_tree(&path, points.positions.len())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(&format!("nodes[{child}].points")), "{err}");
 }
