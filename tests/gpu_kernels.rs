@@ -205,6 +205,14 @@ fn raymarch_of_a_uniform_slab_matches_the_closed_form() {
         (median - expected).abs() < 0.2 * settings.step,
         "median depth {median} vs {expected}"
     );
+
+    // no rays (a frame without an object pixel): an empty result, not a zero-sized binding
+    let values = DenseGrid::filled(params, 3, 0.5);
+    let out = RayMarcher::new(&ctx)
+        .unwrap()
+        .march(&ctx, &dense, Some(&values), &[], &settings)
+        .unwrap();
+    assert!(out.results.is_empty() && out.values.is_empty());
 }
 
 #[test]

@@ -292,6 +292,14 @@ impl RayMarcher {
         s: &MarchSettings,
         limit: u64,
     ) -> Result<MarchOutput, FieldError> {
+        // no rays (a frame with no object pixel): nothing to march, and no zero-sized binding
+        if rays.is_empty() {
+            check_inputs(density, values)?;
+            return Ok(MarchOutput {
+                results: Vec::new(),
+                values: Vec::new(),
+            });
+        }
         if let Some(v) = values.filter(|v| v.data.len() as u64 * 4 > limit) {
             let per_channel = v.params.voxel_count() as u64 * 4;
             let group = (limit / per_channel) as usize;
