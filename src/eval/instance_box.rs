@@ -66,14 +66,7 @@ mod tests {
     use super::*;
 
     fn cloud(positions: Vec<Vec3>) -> SurfacePoints {
-        let n = positions.len();
-        SurfacePoints {
-            positions,
-            normals: vec![Vec3::Z; n],
-            voxels: (0..n as u32).collect(),
-            voxel_size: 0.01,
-            ..Default::default()
-        }
+        SurfacePoints::bare(positions, 0.01)
     }
 
     /// A 4 x 4 grid of points at height `z` over [x0, x0 + 0.03] x [0, 0.03].

@@ -34,6 +34,21 @@ pub struct SurfacePoints {
     pub voxel_size: f32,
 }
 
+impl SurfacePoints {
+    /// Points at `positions` with upward normals, each its own voxel index, no features
+    /// (hand-built clouds for tests and tools).
+    pub fn bare(positions: Vec<Vec3>, voxel_size: f32) -> Self {
+        let n = positions.len();
+        Self {
+            positions,
+            normals: vec![Vec3::Z; n],
+            voxels: (0..n as u32).collect(),
+            voxel_size,
+            ..Default::default()
+        }
+    }
+}
+
 /// Default object threshold (visibility, the sweep, cut and paste): alpha over one voxel
 /// length of 0.5.
 pub const DEFAULT_ALPHA: f32 = 0.5;

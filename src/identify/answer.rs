@@ -23,18 +23,6 @@ pub struct ComponentAnswer {
     pub nodes: Vec<usize>,
 }
 
-/// The root above `node` in `tree`.
-fn root_of(tree: &Tree, mut node: usize) -> usize {
-    // parents come before their children, so this ends within `tree.nodes.len()` steps
-    for _ in 0..tree.nodes.len() {
-        match tree.nodes[node].parent {
-            Some(p) if p < node => node = p,
-            _ => break,
-        }
-    }
-    node
-}
-
 /// The topmost nodes of `level` in the subtree of `root` (the root itself when it is one).
 fn topmost_of_level(tree: &Tree, root: usize, level: &str) -> Vec<usize> {
     let is_level = |n: usize| {
@@ -62,7 +50,7 @@ pub fn answer(tree: &Tree, id: &Identification) -> Vec<ComponentAnswer> {
             let mine: Vec<&super::Instance> = id
                 .instances
                 .iter()
-                .filter(|i| roots.contains(&root_of(&extended, i.node)))
+                .filter(|i| roots.contains(&extended.root_of(i.node)))
                 .collect();
             let resolved = mine.iter().any(|i| i.moved() || !roots.contains(&i.node));
             let nodes = if resolved {

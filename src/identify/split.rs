@@ -125,14 +125,7 @@ mod tests {
     use crate::world::camera::{Camera, Intrinsics};
 
     fn cloud(positions: Vec<Vec3>) -> SurfacePoints {
-        let n = positions.len();
-        SurfacePoints {
-            positions,
-            normals: vec![Vec3::Z; n],
-            voxels: (0..n as u32).collect(),
-            voxel_size: 0.005,
-            ..Default::default()
-        }
+        SurfacePoints::bare(positions, 0.005)
     }
 
     /// Points on the top face of a 4 cm block centred at `c` (5 mm spacing).

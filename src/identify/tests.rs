@@ -163,6 +163,26 @@ fn normal_equations_match_finite_differences_of_the_objective() {
     }
 }
 
+/// Four 96-pixel views of `points` with those of object `moved` displaced by `d`.
+fn views_after_moving(
+    points: &SurfacePoints,
+    ids: &[u16],
+    moved: u16,
+    d: Vec3,
+) -> Vec<ObservedView> {
+    let after: Vec<Vec3> = points
+        .positions
+        .iter()
+        .zip(ids)
+        .map(|(&p, &id)| if id == moved { p + d } else { p })
+        .collect();
+    cameras(96, 4)
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| ObservedView::of_points(i, c, &after))
+        .collect()
+}
+
 fn scene(name: &str) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("assets/scenes/{name}.json"));
     Scene::load(&path).unwrap()
@@ -182,17 +202,7 @@ fn the_moved_block_is_split_off_and_found_where_it_went() {
         .spec
         .id;
     let d = Vec3::new(-0.12, -0.1, 0.0);
-    let after: Vec<Vec3> = points
-        .positions
-        .iter()
-        .zip(&ids)
-        .map(|(&p, &id)| if id == upper { p + d } else { p })
-        .collect();
-    let views: Vec<ObservedView> = cameras(96, 4)
-        .into_iter()
-        .enumerate()
-        .map(|(i, c)| ObservedView::of_points(i, c, &after))
-        .collect();
+    let views = views_after_moving(&points, &ids, upper, d);
     let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default()).unwrap();
     assert!(id.converged, "{:?}", id.history);
     // the instance that holds the upper cup's points moved by d; the lower cup's did not
@@ -259,17 +269,7 @@ fn a_touching_pair_with_no_children_is_split_by_the_new_views() {
         settings: TreeSettings::default(),
     };
     let d = Vec3::new(-0.12, -0.1, 0.0);
-    let after: Vec<Vec3> = points
-        .positions
-        .iter()
-        .zip(&ids)
-        .map(|(&p, &id)| if id == left { p + d } else { p })
-        .collect();
-    let views: Vec<ObservedView> = cameras(96, 4)
-        .into_iter()
-        .enumerate()
-        .map(|(i, c)| ObservedView::of_points(i, c, &after))
-        .collect();
+    let views = views_after_moving(&points, &ids, left, d);
     let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default()).unwrap();
     let extended = id.extended_tree(&tree);
     let share = |node: usize, object: u16| {

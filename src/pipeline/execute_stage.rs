@@ -174,17 +174,6 @@ pub struct Execution {
     pub success: bool,
 }
 
-/// The root above `node`.
-fn root_of(tree: &Tree, mut node: usize) -> usize {
-    for _ in 0..tree.nodes.len() {
-        match tree.nodes[node].parent {
-            Some(p) if p < node => node = p,
-            _ => break,
-        }
-    }
-    node
-}
-
 /// The actions to try per connected component, in the order of their chosen actions' Q: the
 /// component's choice of actions.json first, then its other targets' best actions, then the
 /// rest. A plan without `components` (older files) is one group of every action.
@@ -211,7 +200,7 @@ fn component_groups(plan: &Value, tree: &Tree) -> Vec<(Vec<usize>, Vec<Candidate
             let mut mine: Vec<Candidate> = all
                 .iter()
                 .copied()
-                .filter(|a| a.node < tree.nodes.len() && roots.contains(&root_of(tree, a.node)))
+                .filter(|a| a.node < tree.nodes.len() && roots.contains(&tree.root_of(a.node)))
                 .collect();
             if let Some(k) = mine.iter().position(|a| {
                 chosen.0 == Some(a.node as u64)

@@ -102,6 +102,17 @@ impl Tree {
         self.nodes.iter().filter(|n| n.is_leaf())
     }
 
+    /// The root above `node` (parents come before their children, so the walk ends).
+    pub fn root_of(&self, mut node: usize) -> usize {
+        for _ in 0..self.nodes.len() {
+            match self.nodes[node].parent {
+                Some(p) if p < node => node = p,
+                _ => break,
+            }
+        }
+        node
+    }
+
     /// The tree as indented text, one node per line.
     pub fn to_text(&self) -> String {
         let mut out = String::new();
