@@ -32,6 +32,8 @@ pub struct ComponentAction {
     pub q: Option<f32>,
     /// q minus the value of the unmoved scene.
     pub gain: Option<f32>,
+    /// The other targets that move with it (tree node ids: what rests on it, and its parts).
+    pub carries: Vec<usize>,
     /// Why nothing was chosen.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
@@ -281,6 +283,11 @@ fn choose(
                         displacement: Some([d.x, d.y, 0.0]),
                         q: Some(v),
                         gain: Some(v - baseline),
+                        carries: scene.groups[k]
+                            .iter()
+                            .filter(|&&m| m != k)
+                            .map(|&m| scene.leaves[m].node)
+                            .collect(),
                         reason: None,
                     }
                 }
@@ -308,6 +315,7 @@ fn choose(
                         displacement: None,
                         q: None,
                         gain: None,
+                        carries: Vec::new(),
                         reason: Some(reason),
                     }
                 }

@@ -809,8 +809,13 @@ fn print_plan(plan: &ingrid::action::ActionPlan) {
     for c in &plan.components {
         match (c.node, c.displacement) {
             (Some(node), Some(d)) => println!(
-                "component {:?}: move node #{node} by {:.0} cm at {:.0} deg (dx {:+.3}, dy {:+.3} m): Q {:.1} (gain {:+.1} over the unmoved scene)",
+                "component {:?}: move node #{node}{} by {:.0} cm at {:.0} deg (dx {:+.3}, dy {:+.3} m): Q {:.1} (gain {:+.1} over the unmoved scene)",
                 c.roots,
+                if c.carries.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (carrying {:?})", c.carries)
+                },
                 100.0 * c.distance_m.unwrap_or(0.0),
                 c.direction_deg.unwrap_or(0.0),
                 d[0],
