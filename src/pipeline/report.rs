@@ -121,6 +121,25 @@ fn table1_markdown(r: &EvalReport) -> String {
     s
 }
 
+/// Which connected components INGRID's instances resolved by interaction, which are a guess.
+fn components_markdown(r: &EvalReport) -> String {
+    let mut s = String::new();
+    for c in &r.components {
+        let _ = writeln!(
+            s,
+            "- component of roots {:?}: {} (nodes {:?})",
+            c.roots,
+            if c.resolved {
+                "resolved by interaction"
+            } else {
+                "not acted on or not resolved: a passive guess, the mid level's nodes"
+            },
+            c.nodes
+        );
+    }
+    s
+}
+
 fn table2_markdown(r: &EvalReport) -> String {
     let mut s = String::from(
         "| method | instances | precision | recall | precision (1:1) | recall (1:1) | mask recall |\n|---|---|---|---|---|---|---|\n",
@@ -249,14 +268,19 @@ pub fn write_report(
         report.seconds
     );
     if let Some(e) = &execution {
-        let _ = writeln!(
-            md,
-            "Executed action: node {} moved {:.3} m at {:.0} degrees (ground-truth objects {}).\n",
-            e["node"],
-            e["distance_m"].as_f64().unwrap_or(0.0),
-            e["direction_deg"].as_f64().unwrap_or(0.0),
-            e["moved_object_ids"]
-        );
+        // one action per connected component (older files: the one top-level action)
+        let one = [e.clone()];
+        let actions = e["actions"].as_array().map_or(&one[..], |a| &a[..]);
+        for a in actions.iter().filter(|a| a["success"] == true) {
+            let _ = writeln!(
+                md,
+                "Executed action: node {} moved {:.3} m at {:.0} degrees (ground-truth objects {}).\n",
+                a["node"],
+                a["distance_m"].as_f64().unwrap_or(0.0),
+                a["direction_deg"].as_f64().unwrap_or(0.0),
+                a["moved_object_ids"]
+            );
+        }
     }
     for (caption, path) in &pictures {
         let _ = writeln!(md, "![{caption}]({path})  \n*{caption}*\n");
@@ -274,12 +298,13 @@ pub fn write_report(
     );
     let _ = writeln!(
         md,
-        "## Table II: instances (before the interaction)\n\n{}",
+        "## Table II: instances (before the interaction)\n\n{}\n{}",
         if report.table2.is_empty() {
             "No before-dataset was found (pass `--before`).\n".to_string()
         } else {
             table2_markdown(report)
-        }
+        },
+        components_markdown(report)
     );
     let path = run.join("report.md");
     crate::atomic::write(&path, md.as_bytes()).map_err(|e| StageError::Run {

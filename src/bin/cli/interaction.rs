@@ -183,4 +183,16 @@ pub fn print_headline(r: &EvalReport) {
             m.instances
         );
     }
+    for c in &r.components {
+        println!(
+            "component {:?}: {} (nodes {:?})",
+            c.roots,
+            if c.resolved {
+                "resolved by interaction"
+            } else {
+                "a passive guess (mid level)"
+            },
+            c.nodes
+        );
+    }
 }
