@@ -45,6 +45,9 @@ pub struct ActionPlan {
     pub components: Vec<ComponentAction>,
     /// Tree node ids of the leaves, in `q_table` order.
     pub leaves: Vec<usize>,
+    /// Per leaf, the other leaves that move with it (node ids: what rests on it, its parts),
+    /// as the sweep moved them; `execute` carries them too.
+    pub carried: Vec<Vec<usize>>,
     pub directions_deg: Vec<f32>,
     pub distances_m: Vec<f32>,
     /// Q per leaf x direction x distance; null = -infinity (collision or outside the workspace).
@@ -225,6 +228,9 @@ pub fn plan_actions(
     Ok(ActionPlan {
         components,
         leaves: scene.leaves.iter().map(|l| l.node).collect(),
+        carried: (0..scene.leaves.len())
+            .map(|k| scene.carried_nodes(k))
+            .collect(),
         directions_deg: (0..s.directions).map(|i| s.direction_deg(i)).collect(),
         distances_m: (0..s.distances).map(|j| s.distance_m(j)).collect(),
         q_table,
@@ -283,11 +289,7 @@ fn choose(
                         displacement: Some([d.x, d.y, 0.0]),
                         q: Some(v),
                         gain: Some(v - baseline),
-                        carries: scene.groups[k]
-                            .iter()
-                            .filter(|&&m| m != k)
-                            .map(|&m| scene.leaves[m].node)
-                            .collect(),
+                        carries: scene.carried_nodes(k),
                         reason: None,
                     }
                 }

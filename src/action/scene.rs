@@ -108,6 +108,15 @@ impl SweepScene {
     }
 
     /// World box of the voxels moving with leaf `k`.
+    /// The node ids of the other leaves that move with leaf `k`.
+    pub fn carried_nodes(&self, k: usize) -> Vec<usize> {
+        self.groups[k]
+            .iter()
+            .filter(|&&m| m != k)
+            .map(|&m| self.leaves[m].node)
+            .collect()
+    }
+
     pub fn group_bbox(&self, k: usize) -> (Vec3, Vec3) {
         self.groups[k].iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),

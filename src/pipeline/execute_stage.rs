@@ -89,6 +89,23 @@ fn outside_workspace(plan: &Value, points: &[DVec3], d: DVec3) -> Option<String>
     })
 }
 
+/// The nodes that move with target `node` (actions.json's `carried`; none for a node that is
+/// not a target, such as a part's parent tried as a fallback, whose subtree holds them).
+fn carried_with(plan: &Value, node: usize) -> Vec<usize> {
+    let Some(k) = plan["leaves"]
+        .as_array()
+        .and_then(|l| l.iter().position(|n| n.as_u64() == Some(node as u64)))
+    else {
+        return Vec::new();
+    };
+    plan["carried"][k]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|n| n.as_u64().map(|n| n as usize))
+        .collect()
+}
+
 /// The points of `node` and of every node under it (children's points are subsets of their
 /// parent's, but a tree file need not say so), without repeats.
 fn subtree_points(tree: &Tree, node: usize) -> Vec<u32> {
@@ -109,17 +126,25 @@ fn subtree_points(tree: &Tree, node: usize) -> Vec<u32> {
 
 /// The target's points and normals; the arm's obstacles: every other point, except points of
 /// the same root within 1 cm of the target's box (the rest of the same physical object when
-/// the target is one of its parts, like a can's lid; the hand may touch them); and what the
+/// the target is one of its parts, like a can's lid; the hand may touch them) and the points of
+/// the `riders` (the nodes that move with the target, as the plan moved them); and what the
 /// carried object must clear: the points of the other roots (a part's object moves with it),
-/// without the points no node holds near the target's box.
+/// without the points no node holds near the target's box and without the riders'.
 fn target_points(
     points: &SurfacePoints,
     tree: &Tree,
     node: usize,
+    riders: &[usize],
 ) -> (Vec<DVec3>, Vec<DVec3>, Obstacles, Obstacles) {
     let mut inside = vec![false; points.positions.len()];
     for p in subtree_points(tree, node) {
         inside[p as usize] = true;
+    }
+    let mut riding = vec![false; points.positions.len()];
+    for &r in riders.iter().filter(|&&r| r < tree.nodes.len()) {
+        for p in subtree_points(tree, r) {
+            riding[p as usize] = true;
+        }
     }
     let mut root = node;
     while let Some(p) = tree.nodes[root].parent {
@@ -151,12 +176,12 @@ fn target_points(
         if inside[i] {
             pos.push(p.as_dvec3());
             nrm.push(n.as_dvec3());
-        } else if !same_object[i] {
+        } else if !same_object[i] && !riding[i] {
             other.push(p.as_dvec3());
         }
         // a point no node holds (clustering noise) near the target probably belongs to it
         let stray_of_target = !assigned[i] && near_target(p);
-        if !in_root[i] && !stray_of_target {
+        if !in_root[i] && !stray_of_target && !riding[i] {
             other_roots.push(p.as_dvec3());
         }
     }
@@ -241,7 +266,8 @@ fn first_feasible(
         }
         let a = c.direction_deg.to_radians();
         let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
-        let (pos, nrm, others, other_roots) = target_points(points, tree, c.node);
+        let riders = carried_with(plan, c.node);
+        let (pos, nrm, others, other_roots) = target_points(points, tree, c.node, &riders);
         let record = |why: String| json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": why});
         if let Some(why) = outside_workspace(plan, &pos, d) {
             tried.push(record(why));
@@ -383,7 +409,14 @@ pub fn run_execute_stage(
             }
         }
         // the next component is planned around where this target is now
-        for i in subtree_points(&tree, c.node) {
+        let mut moved: Vec<u32> = std::iter::once(c.node)
+            .chain(carried_with(&plan, c.node))
+            .filter(|&n| n < tree.nodes.len())
+            .flat_map(|n| subtree_points(&tree, n))
+            .collect();
+        moved.sort_unstable();
+        moved.dedup();
+        for i in moved {
             points.positions[i as usize] += d.as_vec3();
         }
         displacements.push([d.x, d.y, 0.0]);
