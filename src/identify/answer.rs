@@ -1,5 +1,6 @@
-//! INGRID's answer per connected component. A component that an interaction resolved (one of
-//! its instances moved, or a split was accepted in it) keeps the identified instances; one
+//! INGRID's answer per connected component. A component that an interaction resolved (a split
+//! was accepted in it, or one of its instances moved as an executed action moved something:
+//! within `EXECUTED_MATCH_M` of an executed displacement) keeps the identified instances; one
 //! that no interaction has touched yet is still one unsplit root per object group, so it
 //! takes the best passive grouping of its subtree instead, chosen without ground truth: the
 //! mid level's nodes, the level the paper found best, or the root where the subtree has
@@ -12,6 +13,10 @@ use crate::tree::Tree;
 
 /// The passive level a component untouched by interaction falls back to.
 pub const PASSIVE_LEVEL: &str = "mid";
+
+/// An instance's motion within this of an executed displacement is that action's doing (a
+/// motion of a few millimetres elsewhere is the new views' noise, not an interaction).
+pub const EXECUTED_MATCH_M: f32 = 0.05;
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ComponentAnswer {
@@ -52,7 +57,15 @@ pub fn answer(tree: &Tree, id: &Identification) -> Vec<ComponentAnswer> {
                 .iter()
                 .filter(|i| roots.contains(&extended.root_of(i.node)))
                 .collect();
-            let resolved = mine.iter().any(|i| i.moved() || !roots.contains(&i.node));
+            let acted = |i: &super::Instance| {
+                let t = i.new_from_old.w_axis.truncate();
+                i.moved()
+                    && id
+                        .executed
+                        .iter()
+                        .any(|d| (t - *d).length() <= EXECUTED_MATCH_M)
+            };
+            let resolved = mine.iter().any(|i| acted(i) || !roots.contains(&i.node));
             let nodes = if resolved {
                 mine.iter().map(|i| i.node).collect()
             } else {

@@ -120,6 +120,8 @@ pub struct Identification {
     pub seconds: f64,
     /// Nodes the splits made (ids on from the tree's; `provenance` says how).
     pub added_nodes: Vec<crate::tree::Node>,
+    /// The executed displacements identification started from.
+    pub executed: Vec<Vec3>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -492,6 +494,7 @@ pub fn identify(
             settings: *s,
             seconds: start.elapsed().as_secs_f64(),
             added_nodes: work.nodes.split_off(tree.nodes.len()),
+            executed: executed.to_vec(),
         });
     }
 }
