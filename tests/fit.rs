@@ -245,6 +245,16 @@ fn a_tiny_fit_learns_the_mug() {
         serde_json::from_slice(&std::fs::read(trained.join("execution.json")).unwrap()).unwrap();
     let why = execution["fallbacks"][0]["failure"].as_str().unwrap();
     assert!(why.contains("leaves the workspace"), "{why}");
+    // a plan whose component names a node that is no root of tree.json: refused, named
+    let mut stranger = plan.clone();
+    stranger["components"][0]["roots"] = serde_json::json!([999]);
+    std::fs::write(trained.join("actions.json"), stranger.to_string()).unwrap();
+    let out = common::ingrid(&["execute", "--run", trained.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && common::text(&out).contains("components[0].roots"),
+        "{}",
+        common::text(&out)
+    );
     std::fs::write(trained.join("actions.json"), plan.to_string()).unwrap();
     // `update` and `eval` from new views of the mug moved 6 cm (a tiny after-dataset)
     let after_dir = tmp.path().join("after");
