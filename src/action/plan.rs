@@ -262,13 +262,7 @@ fn choose(
     tree.components
         .iter()
         .map(|roots| {
-            let under = |node: usize| {
-                let mut n = node;
-                while let Some(p) = tree.nodes[n].parent {
-                    n = p;
-                }
-                roots.contains(&n)
-            };
+            let under = |node: usize| roots.contains(&tree.root_of(node));
             let leaves: Vec<usize> = (0..scene.leaves.len()).filter(|&k| under(scene.leaves[k].node)).collect();
             let best = leaves
                 .iter()

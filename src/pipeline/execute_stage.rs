@@ -146,10 +146,7 @@ fn target_points(
             riding[p as usize] = true;
         }
     }
-    let mut root = node;
-    while let Some(p) = tree.nodes[root].parent {
-        root = p;
-    }
+    let root = tree.root_of(node);
     let (lo, hi) = tree.nodes[node].bbox();
     let near_target = |p: Vec3| p.cmpge(lo - 0.01).all() && p.cmple(hi + 0.01).all();
     let mut same_object = vec![false; points.positions.len()];
