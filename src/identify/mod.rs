@@ -170,6 +170,22 @@ fn worst_view_errors(
     worst
 }
 
+/// Whether the motions `t` of the point sets `pieces` agree: each piece's centroid moves the
+/// same within `snap_m`, and their rotations differ by at most `snap_deg`.
+fn one_motion(pieces: &[Vec<Vec3>], t: &[Mat4], s: &IdentifySettings) -> bool {
+    let motion = |k: usize| {
+        let c = pieces[k].iter().copied().sum::<Vec3>() / pieces[k].len().max(1) as f32;
+        let (_, r, _) = t[k].to_scale_rotation_translation();
+        (t[k].transform_point3(c) - c, r)
+    };
+    let (d0, r0) = motion(0);
+    (1..pieces.len()).all(|k| {
+        let (d, r) = motion(k);
+        (d - d0).length() <= s.snap_m
+            && (r0.inverse() * r).to_axis_angle().1.abs() <= s.snap_deg.to_radians()
+    })
+}
+
 /// Views with fewer residuals than this for an instance do not judge it.
 pub const MIN_VIEW_RESIDUALS: usize = 20;
 
@@ -343,22 +359,22 @@ pub fn identify(
                 pieces,
             });
         }
-        let alternatives: Vec<Mat4> = if Instance::moved_by(&t[i]) {
-            vec![t[i]]
-        } else {
-            executed
-                .iter()
-                .copied()
-                .map(Mat4::from_translation)
-                .collect()
-        };
+        // its own motion when it moved, and every executed displacement (a node fitted to a
+        // compromise, like bowl_with_cube's bowl-and-cube node moved 1.4 cm when only the cube
+        // went 19 cm, splits by what the robot did)
+        let mut alternatives: Vec<Mat4> = Instance::moved_by(&t[i])
+            .then_some(t[i])
+            .into_iter()
+            .collect();
+        alternatives.extend(executed.iter().copied().map(Mat4::from_translation));
         // tried for every instance once any is over the threshold or moved: the pixels a
         // wrongly unsplit node leaves unexplained are often charged to a static neighbour,
         // and a moved node that carried a still neighbour along can fit the views within the
         // threshold (mug_behind_box's box and mug, 1.2 px)
         for moved in alternatives {
-            let split = split::motion_split(points, &n.points, moved, views, s.cap_px, min_points);
-            if let Some((follow, stay)) = split {
+            let splits =
+                split::motion_splits(points, &n.points, moved, views, s.cap_px, min_points);
+            for (follow, stay) in splits {
                 out.push(Proposal {
                     index: i,
                     kind: "motion",
@@ -418,6 +434,12 @@ pub fn identify(
                         starts.push(st.clone());
                     }
                     let (nt, no) = solve(&next_pts, &starts, views, s);
+                    // pieces that end with one motion are no evidence for the split (the gain
+                    // came from re-solving the others)
+                    let first = next_pts.len() - p.pieces.len();
+                    if one_motion(&next_pts[first..], &nt[first..], s) {
+                        continue;
+                    }
                     let better = best
                         .as_ref()
                         .is_none_or(|b| no.chamfer_px < b.objective.chamfer_px);

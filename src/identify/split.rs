@@ -57,20 +57,22 @@ fn foreground_distance(x: Vec3, views: &[ObservedView], cap_px: f32) -> (f32, us
     (sum, seen)
 }
 
-/// The members of a node that follow `moved` and those that stay (identity), or `None` when
-/// either group has fewer than `min_points`. A point is decided where both its positions are
-/// inside every view it is checked in and one is closer to the foreground by
-/// `MOTION_MARGIN_PX` per view; undecided points take the side of the nearest decided one.
-pub fn motion_split(
+/// The ways to split a node's members into those that follow `moved` and those that stay
+/// (identity), each group with at least `min_points`. A point is decided where both its
+/// positions are inside every view it is checked in and one is closer to the foreground by
+/// `MOTION_MARGIN_PX` per view. The undecided take the side of the nearest decided point, or
+/// all follow: a cube lifted out of a bowl projects into the bowl's silhouette where it was
+/// and onto its own where it went, so only the views' pixels left unexplained tell.
+pub fn motion_splits(
     points: &SurfacePoints,
     members: &[u32],
     moved: Mat4,
     views: &[ObservedView],
     cap_px: f32,
     min_points: usize,
-) -> Option<(Vec<u32>, Vec<u32>)> {
+) -> Vec<(Vec<u32>, Vec<u32>)> {
     if members.len() < 2 * min_points.max(1) {
-        return None;
+        return Vec::new();
     }
     // Some(true): follows the motion, Some(false): stays
     let side: Vec<Option<bool>> = members
@@ -93,10 +95,27 @@ pub fn motion_split(
             }
         })
         .collect();
+    let enough = |(follow, stay): &(Vec<u32>, Vec<u32>)| {
+        follow.len() >= min_points && stay.len() >= min_points
+    };
+    let mut out = Vec::new();
+    // the undecided all follow
+    let (mut follow, mut stay) = (Vec::new(), Vec::new());
+    for (k, &i) in members.iter().enumerate() {
+        if side[k] == Some(false) {
+            &mut stay
+        } else {
+            &mut follow
+        }
+        .push(i);
+    }
+    if enough(&(follow.clone(), stay.clone())) {
+        out.push((follow, stay));
+    }
     // the undecided take the side of the nearest decided point (a subsample of them)
     let decided: Vec<usize> = (0..members.len()).filter(|&k| side[k].is_some()).collect();
     if decided.is_empty() {
-        return None;
+        return out;
     }
     let stride = decided.len().div_ceil(2000).max(1);
     let anchors: Vec<(Vec3, bool)> = decided
@@ -115,7 +134,11 @@ pub fn motion_split(
         });
         if goes { &mut follow } else { &mut stay }.push(i);
     }
-    (follow.len() >= min_points && stay.len() >= min_points).then_some((follow, stay))
+    let by_nearest = (follow, stay);
+    if enough(&by_nearest) && !out.contains(&by_nearest) {
+        out.push(by_nearest);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -185,18 +208,83 @@ mod tests {
             })
             .collect();
         let members: Vec<u32> = (0..162).collect();
-        let (follow, stay) = motion_split(
+        let splits = motion_splits(
             &points,
             &members,
             Mat4::from_translation(shift),
             &views,
             20.0,
             40,
-        )
-        .expect("a split");
-        assert_eq!(follow, (0..81).collect::<Vec<u32>>());
-        assert_eq!(stay, (81..162).collect::<Vec<u32>>());
+        );
+        // every point is decided here, so both readings of the undecided agree
+        assert_eq!(splits.len(), 1, "{splits:?}");
+        let (follow, stay) = &splits[0];
+        assert_eq!(follow, &(0..81).collect::<Vec<u32>>());
+        assert_eq!(stay, &(81..162).collect::<Vec<u32>>());
         // no motion explains nothing: no split
-        assert!(motion_split(&points, &members, Mat4::IDENTITY, &views, 20.0, 40).is_none());
+        assert!(motion_splits(&points, &members, Mat4::IDENTITY, &views, 20.0, 40).is_empty());
+    }
+
+    #[test]
+    fn a_cube_lifted_out_of_a_bowl_splits_off_though_it_was_inside_the_bowls_silhouette() {
+        // the bowl: a disc of points 16 cm wide; the cube: 3 x 3 cm of points above its
+        // centre, moved 20 cm; where the cube was the new views see the bowl, so the cube's
+        // points are undecided, and only the reading "the undecided follow" splits it off
+        // (with the bowl's points right under the cube, as undecided from two silhouettes)
+        let mut p: Vec<Vec3> = Vec::new();
+        for i in -16..=16 {
+            for j in -16..=16 {
+                let q = Vec3::new(0.005 * i as f32, 0.005 * j as f32, 0.01);
+                if q.truncate().length() < 0.08 {
+                    p.push(q);
+                }
+            }
+        }
+        let bowl = p.len();
+        for i in -3..=3 {
+            for j in -3..=3 {
+                p.push(Vec3::new(0.005 * i as f32, 0.005 * j as f32, 0.03));
+            }
+        }
+        let points = cloud(p);
+        let shift = Vec3::new(0.2, 0.0, 0.0);
+        let after: Vec<Vec3> = (0..points.positions.len())
+            .map(|i| points.positions[i] + if i >= bowl { shift } else { Vec3::ZERO })
+            .collect();
+        let k = Intrinsics::from_fov(128, 128, 60.0);
+        let views: Vec<ObservedView> = [0.5f32, 2.5]
+            .iter()
+            .enumerate()
+            .map(|(f, &a)| {
+                let eye = Vec3::new(0.5 * a.cos(), 0.5 * a.sin(), 0.5);
+                let cam = Camera::look_at(k, eye, Vec3::new(0.1, 0.0, 0.0));
+                let dense: Vec<Vec3> = after
+                    .iter()
+                    .flat_map(|&x| (0..4).map(move |d| x + Vec3::new(0.00125 * d as f32, 0.0, 0.0)))
+                    .collect();
+                ObservedView::of_points(f, cam, &dense)
+            })
+            .collect();
+        let members: Vec<u32> = (0..points.positions.len() as u32).collect();
+        let splits = motion_splits(
+            &points,
+            &members,
+            Mat4::from_translation(shift),
+            &views,
+            20.0,
+            20,
+        );
+        let cube: Vec<u32> = (bowl as u32..points.positions.len() as u32).collect();
+        assert!(
+            splits
+                .iter()
+                .any(|(follow, _)| cube.iter().all(|c| follow.contains(c))
+                    && follow.len() < 3 * cube.len()),
+            "no split takes the cube: {:?}",
+            splits
+                .iter()
+                .map(|(f, s)| (f.len(), s.len()))
+                .collect::<Vec<_>>()
+        );
     }
 }
