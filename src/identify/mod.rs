@@ -300,8 +300,8 @@ struct Proposal {
 }
 
 /// Identifies the instances of `tree` in `views`; `executed` are the executed displacements
-/// (world, metres; one per component acted on), when known. Nodes that the splits add are in `added_nodes`, numbered on
-/// from the tree's.
+/// (world, metres; one per component acted on), when known. Nodes that the splits add are in
+/// `added_nodes`, numbered on from the tree's.
 pub fn identify(
     points: &SurfacePoints,
     tree: &Tree,
