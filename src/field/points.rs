@@ -119,7 +119,7 @@ pub fn surface_points(
         }
     }
     if let Some(f) = features {
-        out.features = probe_features(field, f, shift, &out);
+        out.features = probe_features(&density, f, shift, &out);
     }
     out
 }
@@ -174,14 +174,16 @@ pub const PROBE_VOXELS: f32 = 4.0;
 /// point's normal from `PROBE_VOXELS` outside: the contrastive loss trains rendered features,
 /// and single voxels, constrained only through the weighted sums they enter, scatter around
 /// them (on stacked_cups the can-versus-rest 1-NN accuracy of raw voxel features is 0.83-0.87).
-/// Points whose probe sees no surface keep their voxel's features.
+/// Points whose probe sees no surface keep their voxel's features. `density` is the field's
+/// raw density grid.
 fn probe_features(
-    field: &GeometryField,
+    density: &DenseGrid,
     f: &FeatureField,
     shift: f32,
     p: &SurfacePoints,
 ) -> Vec<f32> {
-    let reach = PROBE_VOXELS * field.grid.voxel_size;
+    let voxel = density.params.voxel_size;
+    let reach = PROBE_VOXELS * voxel;
     let rays: Vec<GpuRay> = p
         .positions
         .iter()
@@ -196,13 +198,12 @@ fn probe_features(
         .collect();
     let march = MarchSettings {
         shift,
-        ..MarchSettings::for_voxel(field.grid.voxel_size)
+        ..MarchSettings::for_voxel(voxel)
     };
-    let density = field.density_grid();
     let n = p.positions.len();
     let mut out = vec![0.0f32; n * 3 * f.dim];
     for level in 0..3 {
-        let rendered = raymarch_cpu(&density, Some(&f.level_grid(level)), &rays, &march);
+        let rendered = raymarch_cpu(density, Some(&f.level_grid(level)), &rays, &march);
         for i in 0..n {
             let v = p.voxels[i] as usize;
             let slot = &mut out[(i * 3 + level) * f.dim..(i * 3 + level + 1) * f.dim];

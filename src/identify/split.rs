@@ -182,6 +182,24 @@ mod tests {
         assert_eq!(remainder(&tree, 1, 1), None);
     }
 
+    /// Two 128-pixel views of `after` (densified along x so the foreground has no holes), from
+    /// 0.5 m out at the azimuths `azimuths` (radians) and height `z`, looking at `target`.
+    fn views_of(after: &[Vec3], azimuths: [f32; 2], z: f32, target: Vec3) -> Vec<ObservedView> {
+        let k = Intrinsics::from_fov(128, 128, 60.0);
+        let dense: Vec<Vec3> = after
+            .iter()
+            .flat_map(|&x| (0..4).map(move |d| x + Vec3::new(0.00125 * d as f32, 0.0, 0.0)))
+            .collect();
+        azimuths
+            .iter()
+            .enumerate()
+            .map(|(f, &a)| {
+                let eye = Vec3::new(0.5 * a.cos(), 0.5 * a.sin(), z);
+                ObservedView::of_points(f, Camera::look_at(k, eye, target), &dense)
+            })
+            .collect()
+    }
+
     #[test]
     fn a_node_whose_halves_moved_differently_splits_by_the_new_views() {
         // two blocks 6 cm apart are one node; the left one moved 10 cm along y, the right one
@@ -193,20 +211,7 @@ mod tests {
         let points = cloud(p);
         let mut after = block(left + shift);
         after.extend(block(right));
-        let k = Intrinsics::from_fov(128, 128, 60.0);
-        let views: Vec<ObservedView> = [0.0f32, 2.0]
-            .iter()
-            .enumerate()
-            .map(|(f, &a)| {
-                let eye = Vec3::new(0.5 * a.cos(), 0.5 * a.sin(), 0.4);
-                let cam = Camera::look_at(k, eye, Vec3::new(0.0, 0.05, 0.0));
-                let dense: Vec<Vec3> = after
-                    .iter()
-                    .flat_map(|&x| (0..4).map(move |d| x + Vec3::new(0.00125 * d as f32, 0.0, 0.0)))
-                    .collect();
-                ObservedView::of_points(f, cam, &dense)
-            })
-            .collect();
+        let views = views_of(&after, [0.0, 2.0], 0.4, Vec3::new(0.0, 0.05, 0.0));
         let members: Vec<u32> = (0..162).collect();
         let splits = motion_splits(
             &points,
@@ -251,20 +256,7 @@ mod tests {
         let after: Vec<Vec3> = (0..points.positions.len())
             .map(|i| points.positions[i] + if i >= bowl { shift } else { Vec3::ZERO })
             .collect();
-        let k = Intrinsics::from_fov(128, 128, 60.0);
-        let views: Vec<ObservedView> = [0.5f32, 2.5]
-            .iter()
-            .enumerate()
-            .map(|(f, &a)| {
-                let eye = Vec3::new(0.5 * a.cos(), 0.5 * a.sin(), 0.5);
-                let cam = Camera::look_at(k, eye, Vec3::new(0.1, 0.0, 0.0));
-                let dense: Vec<Vec3> = after
-                    .iter()
-                    .flat_map(|&x| (0..4).map(move |d| x + Vec3::new(0.00125 * d as f32, 0.0, 0.0)))
-                    .collect();
-                ObservedView::of_points(f, cam, &dense)
-            })
-            .collect();
+        let views = views_of(&after, [0.5, 2.5], 0.5, Vec3::new(0.1, 0.0, 0.0));
         let members: Vec<u32> = (0..points.positions.len() as u32).collect();
         let splits = motion_splits(
             &points,

@@ -106,22 +106,27 @@ fn carried_with(plan: &Value, node: usize) -> Vec<usize> {
         .collect()
 }
 
-/// The points of `node` and of every node under it (children's points are subsets of their
-/// parent's, but a tree file need not say so), without repeats.
-fn subtree_points(tree: &Tree, node: usize) -> Vec<u32> {
-    let mut out = Vec::new();
-    let mut stack = vec![node];
+/// Per point (of `count`): whether it belongs to one of `nodes` (ids past the tree's are
+/// skipped) or to a node under one of them (children's points are subsets of their parent's,
+/// but a tree file need not say so).
+fn subtrees_mask(tree: &Tree, nodes: &[usize], count: usize) -> Vec<bool> {
+    let mut mask = vec![false; count];
     let mut visited = vec![false; tree.nodes.len()];
+    let mut stack: Vec<usize> = nodes
+        .iter()
+        .copied()
+        .filter(|&n| n < tree.nodes.len())
+        .collect();
     while let Some(n) = stack.pop() {
         if std::mem::replace(&mut visited[n], true) {
             continue;
         }
-        out.extend(&tree.nodes[n].points);
+        for &p in &tree.nodes[n].points {
+            mask[p as usize] = true;
+        }
         stack.extend(&tree.nodes[n].children);
     }
-    out.sort_unstable();
-    out.dedup();
-    out
+    mask
 }
 
 /// The target's points and normals; the arm's obstacles: every other point, except points of
@@ -136,16 +141,9 @@ fn target_points(
     node: usize,
     riders: &[usize],
 ) -> (Vec<DVec3>, Vec<DVec3>, Obstacles, Obstacles) {
-    let mut inside = vec![false; points.positions.len()];
-    for p in subtree_points(tree, node) {
-        inside[p as usize] = true;
-    }
-    let mut riding = vec![false; points.positions.len()];
-    for &r in riders.iter().filter(|&&r| r < tree.nodes.len()) {
-        for p in subtree_points(tree, r) {
-            riding[p as usize] = true;
-        }
-    }
+    let n = points.positions.len();
+    let inside = subtrees_mask(tree, &[node], n);
+    let riding = subtrees_mask(tree, riders, n);
     let root = tree.root_of(node);
     let (lo, hi) = tree.nodes[node].bbox();
     let near_target = |p: Vec3| p.cmpge(lo - 0.01).all() && p.cmple(hi + 0.01).all();
@@ -153,14 +151,7 @@ fn target_points(
     for &p in &tree.nodes[root].points {
         same_object[p as usize] = near_target(points.positions[p as usize]);
     }
-    let mut in_root = vec![false; points.positions.len()];
-    let mut stack = vec![root];
-    while let Some(n) = stack.pop() {
-        for &p in &tree.nodes[n].points {
-            in_root[p as usize] = true;
-        }
-        stack.extend(&tree.nodes[n].children);
-    }
+    let in_root = subtrees_mask(tree, &[root], n);
     let mut assigned = vec![false; points.positions.len()];
     for n in &tree.nodes {
         for &p in &n.points {
@@ -406,15 +397,11 @@ pub fn run_execute_stage(
             }
         }
         // the next component is planned around where this target is now
-        let mut moved: Vec<u32> = std::iter::once(c.node)
-            .chain(carried_with(&plan, c.node))
-            .filter(|&n| n < tree.nodes.len())
-            .flat_map(|n| subtree_points(&tree, n))
-            .collect();
-        moved.sort_unstable();
-        moved.dedup();
-        for i in moved {
-            points.positions[i as usize] += d.as_vec3();
+        let mut moving = carried_with(&plan, c.node);
+        moving.push(c.node);
+        let moved = subtrees_mask(&tree, &moving, points.positions.len());
+        for (x, _) in points.positions.iter_mut().zip(&moved).filter(|(_, m)| **m) {
+            *x += d.as_vec3();
         }
         displacements.push([d.x, d.y, 0.0]);
         actions.push(entry);
