@@ -22,6 +22,7 @@
 #import ray
 #import grad_atomics
 #import occupancy
+#import lattice
 
 // Keep in sync with field::geometry_step::GeometryParams (96 bytes).
 struct GeometryParams {
@@ -66,10 +67,6 @@ struct RayLoss {
 @group(0) @binding(2) var<storage, read> rays: array<TrainRay>;
 @group(0) @binding(3) var<storage, read_write> losses: array<RayLoss>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
-
-fn occupied(p: vec3<f32>) -> bool {
-    return occupancy[occupancy_cell(params.occ, params.grid, p)] != 0u;
-}
 
 struct Sample {
     raw: f32,
@@ -131,7 +128,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let has_normal = labelled && dot(ray.normal, ray.normal) > 0.5;
     let consistent = has_normal && params.w_consistency > 0.0;
 
-    // Forward. Samples in empty occupancy cells are skipped (here and in the replay).
+    // Forward over the occupied samples of the ray's lattice (the replay walks the same ones).
     var transmittance = 1.0;
     var opacity = 0.0;
     var normal = vec3<f32>(0.0);
@@ -142,15 +139,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var dist_ws = 0.0;
     var dist_pairs = 0.0;
     var dist_sq = 0.0;
-    var n = 0u;
-    var t = t0 + 0.5 * params.step;
-    while (t < t1 && n < params.max_samples) {
-        let p = ray.origin + t * ray.dir;
-        n += 1u;
-        t += params.step;
-        if (!occupied(p)) {
-            continue;
-        }
+    var walk = lattice_over(ray.origin, ray.dir, t0, t1, params.step, params.max_samples);
+    var k = next_occupied(walk, params.occ, g, 0u);
+    while (k < walk.count) {
+        let p = lattice_point(walk, k);
         let s = sample_at(p);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
@@ -158,7 +150,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         opacity += w;
         normal += w * (2.0 * sigmoid3(s.k) - 1.0);
         sigma_sum += sigma;
-        let s_i = (t - params.step - t0) / g.voxel_size; // this sample's t, from the entry
+        let s_i = (lattice_t(walk, k) - t0) / g.voxel_size; // this sample's t, from the entry
         dist_pairs += w * (s_i * dist_w - dist_ws);
         dist_w += w;
         dist_ws += w * s_i;
@@ -169,8 +161,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
         transmittance *= 1.0 - alpha;
         if (transmittance < params.t_stop) {
+            walk.count = k + 1u; // early termination: the replay ends here too
             break;
         }
+        k = next_occupied(walk, params.occ, g, k + 1u);
     }
 
     // Losses and their gradients with respect to the ray's outputs.
@@ -216,13 +210,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var w_before = 0.0;      // distortion: sum_j<k w_j, sum_j<k w_j s_j, sum_i<=k w_i g_i
     var ws_before = 0.0;
     var g_before = 0.0;
-    t = t0 + 0.5 * params.step;
-    for (var j = 0u; j < n; j++) {
-        let p = ray.origin + t * ray.dir;
-        t += params.step;
-        if (!occupied(p)) {
-            continue;
-        }
+    k = next_occupied(walk, params.occ, g, 0u);
+    while (k < walk.count) {
+        let p = lattice_point(walk, k);
         let s = sample_at(p);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
@@ -237,7 +227,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             + v_sigma_background;
         if (w_d > 0.0) {
             // dL/dw_k = w_d (2 sum_j w_j |s_k - s_j| + 2/3 w_k ds)
-            let s_k = (t - params.step - t0) / g.voxel_size;
+            let s_k = (lattice_t(walk, k) - t0) / g.voxel_size;
             let abs_sum = s_k * (2.0 * w_before - opacity) + dist_ws - 2.0 * ws_before;
             let g_k = w_d * (2.0 * abs_sum + 2.0 * w * interval / 3.0);
             g_before += w * g_k;
@@ -275,5 +265,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             }
         }
         transmittance = t_next;
+        k = next_occupied(walk, params.occ, g, k + 1u);
     }
 }

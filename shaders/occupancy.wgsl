@@ -28,8 +28,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     let c = vec3<u32>(i % o.dims.x, (i / o.dims.x) % o.dims.y, i / (o.dims.x * o.dims.y));
     let g = params.grid;
-    let lo = max(vec3<i32>(c * o.cell) - vec3<i32>(1), vec3<i32>(0));
-    let hi = min(vec3<i32>((c + vec3<u32>(1u)) * o.cell) + vec3<i32>(1), vec3<i32>(g.dims) - vec3<i32>(1));
+    let cell = 1u << o.cell_shift;
+    let lo = max(vec3<i32>(c * cell) - vec3<i32>(1), vec3<i32>(0));
+    let hi = min(vec3<i32>((c + vec3<u32>(1u)) * cell) + vec3<i32>(1), vec3<i32>(g.dims) - vec3<i32>(1));
     var raw = -3.0e38;
     for (var z = lo.z; z <= hi.z; z++) {
         for (var y = lo.y; y <= hi.y; y++) {

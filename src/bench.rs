@@ -208,102 +208,144 @@ pub fn render(
     ))
 }
 
-/// One geometry training step (fused forward/backward, TV, Adam) on a dataset's rays: GPU passes
-/// by timestamps, and the CPU twins of the same step by wall clock.
+/// Training steps on a dataset's rays, in two phases: geometry only, then with the contrastive
+/// feature step. Each phase gives the GPU passes by timestamps and the wall clock of a whole step
+/// (encode, submit, wait for completion); then the CPU twins of one step with features, by wall
+/// clock, and what the rays' lattice walk does (`MarchCounters`).
 pub fn fit_step(
     ctx: &GpuContext,
     data: &crate::data::Dataset,
     settings: crate::field::fit::FitSettings,
     steps: u32,
-) -> Result<Vec<BenchRow>, crate::field::fit::FitError> {
+) -> Result<(Vec<BenchRow>, crate::field::geometry_step::MarchCounters), crate::field::fit::FitError>
+{
+    use crate::field::fit::{FitError, Fitter};
+    use crate::field::training_rays::TrainingRays;
+
+    let steps = steps.max(1);
+    let rays = TrainingRays::from_dataset(data)?;
+    // Consistency from the first step; features from the second phase, so that every pass of
+    // the default fit's last quarter is timed.
+    const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
+    const FEATURE_WARM_UP: u32 = 4;
+    let geometry_steps = WARM_UP + steps;
+    let mut settings = settings;
+    settings.consistency_start_fraction = 0.0;
+    settings.iters = 2 * geometry_steps;
+    settings.features.start_fraction = 0.5;
+    let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
+    let device = ctx.summary.name.clone();
+    let n = settings.rays_per_step as u64;
+    let mut rows = Vec::new();
+    let phase = |fitter: &mut Fitter,
+                 label: &str,
+                 warm_up: u32,
+                 names: &[&str]|
+     -> Result<Vec<BenchRow>, FitError> {
+        let mut passes = vec![Vec::new(); names.len()];
+        let mut wall = Vec::new();
+        for i in 0..warm_up + steps {
+            let mut timer = GpuTimer::new(ctx, 7);
+            let start = Instant::now();
+            fitter.step(&rays, timer.as_mut());
+            ctx.wait()?;
+            let seconds = start.elapsed().as_secs_f64();
+            fitter.last_losses()?;
+            if i < warm_up {
+                continue;
+            }
+            wall.push(seconds);
+            if let Some(t) = &timer {
+                let s = t.read_seconds(ctx)?;
+                // passes: geometry step, TV x 2, Adam x 2, then the feature step and its Adam
+                let slot = [s[0], s[1] + s[2], s[3] + s[4]];
+                for (k, times) in passes.iter_mut().enumerate() {
+                    times.push(
+                        slot.get(k)
+                            .copied()
+                            .unwrap_or_else(|| s.get(k + 2).copied().unwrap_or(0.0)),
+                    );
+                }
+            }
+        }
+        let mut out: Vec<BenchRow> = names
+            .iter()
+            .zip(&passes)
+            .filter(|(_, t)| !t.is_empty())
+            .map(|(name, t)| {
+                BenchRow::new(
+                    &format!("fit step ({label}): {name}"),
+                    &device,
+                    n,
+                    "rays",
+                    t.clone(),
+                )
+            })
+            .collect();
+        if passes.iter().all(|t| !t.is_empty()) {
+            let total = (0..steps as usize)
+                .map(|i| passes.iter().map(|t| t[i]).sum())
+                .collect();
+            out.push(BenchRow::new(
+                &format!("fit step ({label}): all passes, timestamps"),
+                &device,
+                n,
+                "rays",
+                total,
+            ));
+        }
+        out.push(BenchRow::new(
+            &format!("fit step ({label}): wall clock, submit to completion"),
+            &device,
+            n,
+            "rays",
+            wall,
+        ));
+        Ok(out)
+    };
+    let geometry = ["forward+backward (fused)", "total variation", "Adam"];
+    rows.extend(phase(&mut fitter, "geometry", WARM_UP, &geometry)?);
+    let features = [
+        geometry[0],
+        geometry[1],
+        geometry[2],
+        "contrastive step (768 pairs)",
+        "feature Adam",
+    ];
+    rows.extend(phase(
+        &mut fitter,
+        "with features",
+        FEATURE_WARM_UP,
+        &features,
+    )?);
+    let (twin, counters) = twin_step(&fitter, &rays, &settings)?;
+    rows.push(twin);
+    Ok((rows, counters))
+}
+
+/// The CPU twins of one training step with features, on the trained field and a fresh batch
+/// (the slower of two runs), and the lattice counters of that batch.
+fn twin_step(
+    fitter: &crate::field::fit::Fitter,
+    rays: &crate::field::training_rays::TrainingRays,
+    settings: &crate::field::fit::FitSettings,
+) -> Result<(BenchRow, crate::field::geometry_step::MarchCounters), crate::field::fit::FitError> {
     use crate::field::adam::{
         AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
     };
     use crate::field::feature_step::{FeatureParams, feature_step_cpu};
-    use crate::field::fit::Fitter;
-    use crate::field::geometry_step::{GeometryParams, geometry_step_cpu};
-    use crate::field::training_rays::TrainingRays;
+    use crate::field::geometry_step::{GeometryParams, geometry_step_cpu, march_counters};
     use crate::field::tv::{TvParams, tv_grad_cpu};
 
-    let rays = TrainingRays::from_dataset(data)?;
-    // Features and consistency from the first step, so that the timed steps include them.
-    let mut settings = settings;
-    settings.features.start_fraction = 0.0;
-    settings.consistency_start_fraction = 0.0;
-    let mut fitter = Fitter::for_dataset(ctx, data, &rays, settings)?;
-    let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()];
-    const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
-    for i in 0..WARM_UP + steps {
-        let mut timer = GpuTimer::new(ctx, 7);
-        fitter.step(&rays, timer.as_mut());
-        fitter.last_losses()?;
-        if let (Some(t), true) = (&timer, i >= WARM_UP) {
-            let s = t.read_seconds(ctx)?;
-            times[0].push(s[0]);
-            times[1].push(s[1] + s[2]);
-            times[2].push(s[3] + s[4]);
-            times[3].push(*s.get(5).unwrap_or(&0.0));
-            times[4].push(*s.get(6).unwrap_or(&0.0));
-        }
-    }
-    let n = settings.rays_per_step as u64;
-    let device = ctx.summary.name.clone();
-    let mut rows = vec![
-        BenchRow::new(
-            "fit step: forward+backward (fused)",
-            &device,
-            n,
-            "rays",
-            times[0].clone(),
-        ),
-        BenchRow::new(
-            "fit step: total variation",
-            &device,
-            n,
-            "rays",
-            times[1].clone(),
-        ),
-        BenchRow::new("fit step: Adam", &device, n, "rays", times[2].clone()),
-        BenchRow::new(
-            "fit step: contrastive step (768 pairs)",
-            &device,
-            n,
-            "rays",
-            times[3].clone(),
-        ),
-        BenchRow::new(
-            "fit step: feature Adam",
-            &device,
-            n,
-            "rays",
-            times[4].clone(),
-        ),
-    ];
-    let total: Vec<f64> = (0..times[0].len())
-        .map(|i| times.iter().map(|t| t[i]).sum())
-        .collect();
-    rows.push(BenchRow::new(
-        "fit step: all passes",
-        &device,
-        n,
-        "rays",
-        total,
-    ));
-
-    // The CPU twins of the same step, on the trained field and a fresh batch.
+    let n = settings.rays_per_step as usize;
     let mut field = fitter.field()?;
     let mut rng = Rng::new(9);
     let mut batch = Vec::new();
-    rays.sample_batch(&mut rng, n as usize, settings.labelled_fraction, &mut batch);
+    rays.sample_batch(&mut rng, n, settings.labelled_fraction, &mut batch);
     let weights = settings.weights(settings.iters);
     let (occ, occupancy) = fitter.occupancy()?;
-    let empty = occupancy.iter().filter(|&&c| c == 0).count();
-    eprintln!(
-        "occupancy after {} steps: {empty} of {} cells empty",
-        WARM_UP + steps,
-        occupancy.len()
-    );
     let p = GeometryParams::new(field.grid, occ, &settings.march(), &weights, &batch);
+    let counters = march_counters(&field, &p, &occupancy, &batch);
     let v = field.grid.voxel_count();
     let (mut m1, mut m2) = (vec![0.0; field.values.len()], vec![0.0; field.values.len()]);
     let mut features = fitter.features()?;
@@ -343,14 +385,11 @@ pub fn fit_step(
         cpu.push(start.elapsed().as_secs_f64());
     }
     let threads = format!("CPU twins, rayon x{}", rayon::current_num_threads());
-    rows.push(BenchRow::new(
-        "fit step: all passes",
-        &threads,
-        n,
-        "rays",
-        cpu,
-    ));
-    Ok(rows)
+    let name = "fit step (with features): all passes, wall clock";
+    Ok((
+        BenchRow::new(name, &threads, n as u64, "rays", cpu),
+        counters,
+    ))
 }
 
 /// Clustering (all three levels) and tree building on oracle points of `scene`, at voxel sizes

@@ -5,19 +5,27 @@
 // Keep in sync with field::occupancy::OccupancyParams (16 bytes).
 struct OccupancyParams {
     dims: vec3<u32>,     // cells along x, y, z
-    cell: u32,           // voxels per cell edge
+    cell_shift: u32,     // log2 of the voxels per cell edge (shifts, not divisions)
 }
 
 // The cell holding voxel (x, y, z).
 fn occupancy_cell_of_voxel(o: OccupancyParams, voxel: vec3<u32>) -> u32 {
-    let c = min(voxel / o.cell, o.dims - vec3<u32>(1u));
+    let c = min(voxel >> vec3<u32>(o.cell_shift), o.dims - vec3<u32>(1u));
+    return c.x + o.dims.x * (c.y + o.dims.y * c.z);
+}
+
+// The cell coordinates holding world position p (clamped to the grid).
+fn occupancy_cell_coords(o: OccupancyParams, g: GridParams, p: vec3<f32>) -> vec3<u32> {
+    let top = vec3<f32>(g.dims - vec3<u32>(1u));
+    let q = clamp((p - g.origin) / g.voxel_size, vec3<f32>(0.0), top);
+    return min(vec3<u32>(floor(q)) >> vec3<u32>(o.cell_shift), o.dims - vec3<u32>(1u));
+}
+
+fn occupancy_cell_index(o: OccupancyParams, c: vec3<u32>) -> u32 {
     return c.x + o.dims.x * (c.y + o.dims.y * c.z);
 }
 
 // The cell holding world position p (clamped to the grid).
 fn occupancy_cell(o: OccupancyParams, g: GridParams, p: vec3<f32>) -> u32 {
-    let top = vec3<f32>(g.dims - vec3<u32>(1u));
-    let q = clamp((p - g.origin) / g.voxel_size, vec3<f32>(0.0), top);
-    let c = min(vec3<u32>(floor(q)) / o.cell, o.dims - vec3<u32>(1u));
-    return c.x + o.dims.x * (c.y + o.dims.y * c.z);
+    return occupancy_cell_index(o, occupancy_cell_coords(o, g, p));
 }

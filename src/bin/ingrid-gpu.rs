@@ -44,12 +44,13 @@ enum Command {
     /// Time the ray marcher (GPU and CPU twin) and the ground-truth renderer.
     Bench {
         /// Image size of the camera rays marched.
-        #[arg(long, default_value_t = 256)]
+        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4096))]
         size: u32,
         /// Views of rays marched per dispatch.
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = positive_count)]
         views: usize,
-        #[arg(long, default_value_t = 5)]
+        /// Timed repeats of each benchmark (the median is reported).
+        #[arg(long, default_value_t = 5, value_parser = positive_count)]
         repeats: usize,
         /// Scene for the renderer benchmark.
         #[arg(long, default_value = "assets/scenes/ycb_clutter.json")]
@@ -253,6 +254,15 @@ fn main() {
     }
 }
 
+/// A count of at least 1 (`bench --views`, `--repeats`).
+fn positive_count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { json } => info(json),
@@ -274,12 +284,14 @@ fn run(cli: Cli) -> Result<()> {
             rows.push(ingrid::bench::render(&scene, size, 10, repeats.min(3))?);
             if let Some(dir) = fit_data {
                 let data = Dataset::open(&dir)?;
-                rows.extend(ingrid::bench::fit_step(
+                let (fit_rows, counters) = ingrid::bench::fit_step(
                     &ctx,
                     &data,
                     FitSettings::default().with_overrides(&overrides)?,
                     repeats as u32,
-                )?);
+                )?;
+                rows.extend(fit_rows);
+                eprintln!("{}", counters.summary());
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&rows)?);

@@ -7,6 +7,7 @@ use glam::Vec3;
 
 use super::FieldError;
 use super::grid::GridParams;
+use super::lattice::Lattice;
 use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
@@ -211,7 +212,6 @@ pub fn geometry_ray_cpu(
     ray: &TrainRay,
     grads: &mut [f32],
 ) -> RayLoss {
-    let occupied = |x: Vec3| occupancy[p.occ.cell_of(&p.grid, x)] != 0;
     let g = &p.grid;
     let (origin, dir, observed) = (
         Vec3::from(ray.origin),
@@ -226,18 +226,15 @@ pub fn geometry_ray_cpu(
     let has_normal = labelled && observed.dot(observed) > 0.5;
     let consistent = has_normal && p.w_consistency > 0.0;
 
-    let (mut transmittance, mut opacity, mut normal, mut sigma_sum, mut n) =
-        (1.0f32, 0.0f32, Vec3::ZERO, 0.0f32, 0u32);
+    let (mut transmittance, mut opacity, mut normal, mut sigma_sum) =
+        (1.0f32, 0.0f32, Vec3::ZERO, 0.0f32);
     let mut density_grad = Vec3::ZERO;
     let (mut dist_w, mut dist_ws, mut dist_pairs, mut dist_sq) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-    let mut t = t0 + 0.5 * p.step;
-    while t < t1 && n < p.max_samples {
-        let x = origin + t * dir;
-        n += 1;
-        t += p.step;
-        if !occupied(x) {
-            continue;
-        }
+    let mut walk = Lattice::over(origin, dir, t0, t1, p.step, p.max_samples);
+    let next = |walk: &Lattice, k: u32| walk.next_occupied(&p.occ, g, occupancy, k).0;
+    let mut k = next(&walk, 0);
+    while k < walk.count {
+        let x = walk.point(k);
         let s = sample_at(field, x);
         let sigma = softplus(s.raw + p.shift);
         let alpha = 1.0 - (-sigma * interval).exp();
@@ -245,7 +242,7 @@ pub fn geometry_ray_cpu(
         opacity += w;
         normal += w * (2.0 * sigmoid3(s.k) - 1.0);
         sigma_sum += sigma;
-        let s_i = (t - p.step - t0) / g.voxel_size;
+        let s_i = (walk.t(k) - t0) / g.voxel_size;
         dist_pairs += w * (s_i * dist_w - dist_ws);
         dist_w += w;
         dist_ws += w * s_i;
@@ -257,8 +254,10 @@ pub fn geometry_ray_cpu(
         }
         transmittance *= 1.0 - alpha;
         if transmittance < p.t_stop {
+            walk.count = k + 1; // early termination: the replay ends here too
             break;
         }
+        k = next(&walk, k + 1);
     }
 
     let err = opacity - ray.labelled;
@@ -294,13 +293,9 @@ pub fn geometry_ray_cpu(
     let (mut transmittance, mut opacity_before, mut normal_before) = (1.0f32, 0.0f32, Vec3::ZERO);
     let mut grad_before = Vec3::ZERO;
     let (mut w_before, mut ws_before, mut g_before) = (0.0f32, 0.0f32, 0.0f32);
-    let mut t = t0 + 0.5 * p.step;
-    for _ in 0..n {
-        let x = origin + t * dir;
-        t += p.step;
-        if !occupied(x) {
-            continue;
-        }
+    let mut k = next(&walk, 0);
+    while k < walk.count {
+        let x = walk.point(k);
         let s = sample_at(field, x);
         let sigma = softplus(s.raw + p.shift);
         let alpha = 1.0 - (-sigma * interval).exp();
@@ -315,7 +310,7 @@ pub fn geometry_ray_cpu(
                 + p.normal_to_density * v_normal.dot(t_next * nrm - (normal - normal_before)))
             + v_sigma_background;
         if w_d > 0.0 {
-            let s_k = (t - p.step - t0) / g.voxel_size;
+            let s_k = (walk.t(k) - t0) / g.voxel_size;
             let abs_sum = s_k * (2.0 * w_before - opacity) + dist_ws - 2.0 * ws_before;
             let g_k = w_d * (2.0 * abs_sum + 2.0 * w * interval / 3.0);
             g_before += w * g_k;
@@ -343,6 +338,7 @@ pub fn geometry_ray_cpu(
             }
         }
         transmittance = t_next;
+        k = next(&walk, k + 1);
     }
     loss
 }
@@ -378,6 +374,86 @@ pub fn geometry_step_cpu(
         grads.iter_mut().zip(g).for_each(|(a, b)| *a += b);
     }
     (losses, grads)
+}
+
+/// What a batch's lattice walk does, from the twin's replay of the forward march (for the
+/// bench: where a step's work goes).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct MarchCounters {
+    pub rays: u64,
+    /// Rays with at least one sample in an occupied cell (the others carry no gradient).
+    pub live_rays: u64,
+    /// Lattice positions from entry to termination, whether walked or jumped over.
+    pub lattice_positions: u64,
+    /// Loop trips of the walk: one per occupied sample and one per jump over an empty cell.
+    pub iterations: u64,
+    /// Samples in occupied cells (trilinear reads and, in the backward, atomics).
+    pub occupied_samples: u64,
+    /// Occupied samples whose weight reaches 1e-4 (the feature step's band).
+    pub weighted_samples: u64,
+}
+
+impl MarchCounters {
+    /// One paragraph: per-ray means and the fractions that matter.
+    pub fn summary(&self) -> String {
+        let per_ray = |x: u64| x as f64 / self.rays.max(1) as f64;
+        let share = |x: u64, of: u64| 100.0 * x as f64 / of.max(1) as f64;
+        format!(
+            "lattice walk of {} rays: {:.1}% live (cross an occupied cell); per ray {:.1} lattice \
+             positions, {:.1} loop trips, {:.2} occupied samples ({:.2}% of positions), {:.2} \
+             with weight >= 1e-4",
+            self.rays,
+            share(self.live_rays, self.rays),
+            per_ray(self.lattice_positions),
+            per_ray(self.iterations),
+            per_ray(self.occupied_samples),
+            share(self.occupied_samples, self.lattice_positions),
+            per_ray(self.weighted_samples),
+        )
+    }
+}
+
+/// The forward walk of every ray of `rays`, counted (same lattice and skipping as the kernel).
+pub fn march_counters(
+    field: &GeometryField,
+    p: &GeometryParams,
+    occupancy: &[u32],
+    rays: &[TrainRay],
+) -> MarchCounters {
+    let g = &p.grid;
+    let interval = p.step / g.voxel_size;
+    let mut c = MarchCounters {
+        rays: rays.len() as u64,
+        ..Default::default()
+    };
+    for ray in rays {
+        let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
+        let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
+        let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
+        let mut walk = Lattice::over(origin, dir, t0, t1, p.step, p.max_samples);
+        let (mut transmittance, mut live) = (1.0f32, false);
+        let (mut k, trips) = walk.next_occupied(&p.occ, g, occupancy, 0);
+        c.iterations += trips as u64;
+        while k < walk.count {
+            live = true;
+            c.occupied_samples += 1;
+            let x = walk.point(k);
+            let alpha = 1.0 - (-softplus(sample_at(field, x).raw + p.shift) * interval).exp();
+            c.weighted_samples += (transmittance * alpha >= 1e-4) as u64;
+            transmittance *= 1.0 - alpha;
+            if transmittance < p.t_stop {
+                walk.count = k + 1;
+                break;
+            }
+            let (next, trips) = walk.next_occupied(&p.occ, g, occupancy, k + 1);
+            c.iterations += trips as u64;
+            k = next;
+        }
+        let n = walk.count;
+        c.lattice_positions += n as u64;
+        c.live_rays += live as u64;
+    }
+    c
 }
 
 /// Sum of all per-ray losses.

@@ -9,6 +9,7 @@ pub mod freeze;
 pub mod geometry_step;
 pub mod grid;
 pub mod io;
+pub mod lattice;
 pub mod occupancy;
 pub mod points;
 pub mod ray;

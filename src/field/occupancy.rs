@@ -19,7 +19,10 @@ use crate::gpu::kernel::Kernel;
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct OccupancyParams {
     pub dims: [u32; 3],
-    pub cell: u32,
+    /// log2 of the voxels per cell edge: cells are powers of two, so that the lookups in every
+    /// lattice step shift instead of dividing (a runtime division is 8 scalar `div`s per SIMD
+    /// group on lavapipe).
+    pub cell_shift: u32,
 }
 const _: () = assert!(std::mem::size_of::<OccupancyParams>() == 16);
 
@@ -42,14 +45,21 @@ pub const DEFAULT_THRESHOLD: f32 = 1e-4;
 pub const DEFAULT_CELL: u32 = 4;
 
 impl OccupancyParams {
+    /// Cells of `cell` voxels per edge, rounded down to a power of two (at least 1).
     pub fn for_grid(grid: &GridParams, cell: u32) -> Self {
+        let cell_shift = cell.max(1).ilog2();
         let cells = (UVec3::from(grid.dims) - UVec3::ONE)
             .max(UVec3::ONE)
-            .map(|d| d.div_ceil(cell));
+            .map(|d| d.div_ceil(1 << cell_shift));
         Self {
             dims: cells.to_array(),
-            cell,
+            cell_shift,
         }
+    }
+
+    /// Voxels per cell edge.
+    pub fn cell(&self) -> u32 {
+        1 << self.cell_shift
     }
 
     pub fn cell_count(&self) -> usize {
@@ -64,23 +74,32 @@ impl OccupancyParams {
     /// The cell holding voxel `voxel`; same operations as `occupancy_cell_of_voxel` in WGSL.
     pub fn cell_of_voxel(&self, voxel: UVec3) -> usize {
         let d = UVec3::from(self.dims);
-        let c = (voxel / self.cell).min(d - UVec3::ONE);
+        let c = (voxel >> self.cell_shift).min(d - UVec3::ONE);
+        (c.x + d.x * (c.y + d.y * c.z)) as usize
+    }
+
+    /// The cell coordinates holding `p`; same operations as `occupancy_cell_coords` in WGSL.
+    pub fn cell_coords(&self, g: &GridParams, p: Vec3) -> UVec3 {
+        let top = (UVec3::from(g.dims) - UVec3::ONE).as_vec3();
+        let q = ((p - g.min()) / g.voxel_size).clamp(Vec3::ZERO, top);
+        (q.floor().as_uvec3() >> self.cell_shift).min(UVec3::from(self.dims) - UVec3::ONE)
+    }
+
+    pub fn cell_index(&self, c: UVec3) -> usize {
+        let d = UVec3::from(self.dims);
         (c.x + d.x * (c.y + d.y * c.z)) as usize
     }
 
     /// The cell holding `p`; same operations as `occupancy_cell` in WGSL.
     pub fn cell_of(&self, g: &GridParams, p: Vec3) -> usize {
-        let top = (UVec3::from(g.dims) - UVec3::ONE).as_vec3();
-        let q = ((p - g.min()) / g.voxel_size).clamp(Vec3::ZERO, top);
-        let d = UVec3::from(self.dims);
-        let c = (q.floor().as_uvec3() / self.cell).min(d - UVec3::ONE);
-        (c.x + d.x * (c.y + d.y * c.z)) as usize
+        self.cell_index(self.cell_coords(g, p))
     }
 }
 
 /// CPU twin of the rebuild kernel.
 pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
     let o = p.occ;
+    let cell = o.cell();
     let g = &p.grid;
     let [nx, ny, nz] = o.dims;
     let mut out = Vec::with_capacity(o.cell_count());
@@ -88,9 +107,9 @@ pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
         for cy in 0..ny {
             for cx in 0..nx {
                 let c = [cx, cy, cz];
-                let lo: [u32; 3] = std::array::from_fn(|a| (c[a] * o.cell).saturating_sub(1));
+                let lo: [u32; 3] = std::array::from_fn(|a| (c[a] * cell).saturating_sub(1));
                 let hi: [u32; 3] =
-                    std::array::from_fn(|a| ((c[a] + 1) * o.cell + 1).min(g.dims[a] - 1));
+                    std::array::from_fn(|a| ((c[a] + 1) * cell + 1).min(g.dims[a] - 1));
                 let mut raw = -3.0e38f32;
                 for z in lo[2]..=hi[2] {
                     for y in lo[1]..=hi[1] {

@@ -21,6 +21,10 @@ pub const MAX_SPLIT_BINDINGS: u32 = 4;
 /// Samples whose compositing weight is below this add nothing to the rendered features and
 /// receive no feature gradient (DVGO skips weights below 1e-4 alike).
 pub const MIN_FEATURE_WEIGHT: f32 = 1e-4;
+/// A jump over an empty occupancy cell skips the last sample before the cell's exit only when
+/// that sample lies this many lattice steps inside (far above f32 rounding), so rounding can
+/// never skip a sample of the next cell.
+pub const LATTICE_MARGIN: f32 = 1e-3;
 
 /// The WGSL declarations of the constants above.
 pub fn wgsl_prelude() -> String {
@@ -31,6 +35,7 @@ pub fn wgsl_prelude() -> String {
          const MAX_FEATURE_DIM: u32 = {MAX_FEATURE_DIM}u;\n\
          const LEVELS: u32 = {LEVELS}u;\n\
          const MAX_SPLIT_BINDINGS: u32 = {MAX_SPLIT_BINDINGS}u;\n\
-         const MIN_FEATURE_WEIGHT: f32 = {MIN_FEATURE_WEIGHT:e};\n"
+         const MIN_FEATURE_WEIGHT: f32 = {MIN_FEATURE_WEIGHT:e};\n\
+         const LATTICE_MARGIN: f32 = {LATTICE_MARGIN:e};\n"
     )
 }
