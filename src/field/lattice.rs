@@ -54,7 +54,7 @@ impl Lattice {
         let t_axis = (far - self.origin) * self.inv_dir;
         let t_exit = t_axis.x.min(t_axis.y).min(t_axis.z);
         // NaN or a cell behind the sample (rounding at the grid's border): one step
-        if !(t_exit > self.t(k)) {
+        if t_exit.partial_cmp(&self.t(k)) != Some(std::cmp::Ordering::Greater) {
             return k + 1;
         }
         let j = ((t_exit - self.t0) / self.step - 0.5).ceil();
