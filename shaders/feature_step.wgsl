@@ -3,6 +3,12 @@
 // pair loss taken, and its gradient splatted back by replaying both marches. Features do not
 // change the density (as Contrastive Lift and GARField). CPU twin: field::feature_step.
 //
+// Each ray's density is marched once over its occupied samples (shared/lattice.wgsl) to find
+// its band: the samples from the first to the last of weight >= MIN_FEATURE_WEIGHT, and the
+// transmittance where it starts. Compositing and splatting walk only the band, so the feature
+// work touches the few samples that carry weight, and every sample outside it has weight
+// below the threshold and adds nothing by construction (the same sums as a full march).
+//
 // Feature layout (keep in sync with field::feature_step::FeatureField): voxel v, level l,
 // channel c at element (v * LEVELS + l) * dim + c of an array split across MAX_SPLIT_BINDINGS
 // bindings of `chunk_len` elements (gpu::split). Grads alike (bind group 1).
@@ -14,6 +20,7 @@
 #import ray
 #import grad_atomics_split
 #import occupancy
+#import lattice
 
 // Keep in sync with field::feature_step::FeatureParams (96 bytes).
 struct FeatureParams {
@@ -81,34 +88,68 @@ fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
     }
 }
 
-// Marches one ray; composites its features when `grad` is all zero, else splats `grad`.
-fn march(origin: vec3<f32>, dir: vec3<f32>, level: u32, splat: bool, grad: Feature) -> Feature {
+// The samples of one ray that carry feature weight: lattice indices [first, end) of its walk
+// and the transmittance in front of `first`.
+struct Band {
+    walk: Lattice,
+    first: u32,
+    transmittance: f32,
+}
+
+fn density_alpha(corners: Corners, interval: f32) -> f32 {
+    var raw = 0.0;
+    for (var k = 0u; k < 8u; k++) {
+        raw += corners.weight[k] * density[corners.index[k]];
+    }
+    return 1.0 - exp(-softplus(raw + params.shift) * interval);
+}
+
+// Marches the density alone and returns the ray's band (empty: first == walk.count).
+fn band_of(origin: vec3<f32>, dir: vec3<f32>) -> Band {
     let g = params.grid;
+    let o = params.occ;
     let span = clip_to_box(origin, dir, grid_min(g), grid_max(g));
     let interval = params.step / g.voxel_size;
-    var out: Feature;
+    var walk = lattice_over(origin, dir, max(span.x, 0.0), span.y, params.step, params.max_samples);
+    var band = Band(walk, walk.count, 1.0);
+    var end = 0u;
     var transmittance = 1.0;
-    var n = 0u;
-    var t = max(span.x, 0.0) + 0.5 * params.step;
-    while (t < span.y && n < params.max_samples) {
-        let p = origin + t * dir;
-        n += 1u;
-        t += params.step;
-        if (occupancy[occupancy_cell(params.occ, g, p)] == 0u) {
-            continue;
+    var k = next_occupied(walk, o, g, 0u);
+    while (k < walk.count) {
+        let alpha = density_alpha(trilinear_corners(g, lattice_point(walk, k)), interval);
+        if (transmittance * alpha >= MIN_FEATURE_WEIGHT) {
+            if (band.first == walk.count) {
+                band.first = k;
+                band.transmittance = transmittance;
+            }
+            end = k + 1u;
         }
-        let corners = trilinear_corners(g, p);
-        var raw = 0.0;
-        for (var k = 0u; k < 8u; k++) {
-            raw += corners.weight[k] * density[corners.index[k]];
+        transmittance *= 1.0 - alpha;
+        if (transmittance < params.t_stop) {
+            break;
         }
-        let alpha = 1.0 - exp(-softplus(raw + params.shift) * interval);
+        k = next_occupied(walk, o, g, k + 1u);
+    }
+    band.walk.count = select(end, walk.count, band.first == walk.count);
+    return band;
+}
+
+// Walks one ray's band; composites its features when `splat` is false, else splats `grad`.
+fn march(b: Band, level: u32, splat: bool, grad: Feature) -> Feature {
+    let g = params.grid;
+    let interval = params.step / g.voxel_size;
+    var out: Feature;
+    var transmittance = b.transmittance;
+    var k = b.first;
+    while (k < b.walk.count) {
+        let corners = trilinear_corners(g, lattice_point(b.walk, k));
+        let alpha = density_alpha(corners, interval);
         let w = transmittance * alpha;
         transmittance *= 1.0 - alpha;
         if (w >= MIN_FEATURE_WEIGHT) {
-            for (var k = 0u; k < 8u; k++) {
-                let v = corners.index[k];
-                let cw = corners.weight[k] * w;
+            for (var c8 = 0u; c8 < 8u; c8++) {
+                let v = corners.index[c8];
+                let cw = corners.weight[c8] * w;
                 let slot = feature_slot(v, level);
                 if (splat) {
                     atomicStore(&touched[v], 1u);
@@ -122,9 +163,7 @@ fn march(origin: vec3<f32>, dir: vec3<f32>, level: u32, splat: bool, grad: Featu
                 }
             }
         }
-        if (transmittance < params.t_stop) {
-            break;
-        }
+        k = next_occupied(b.walk, params.occ, g, k + 1u);
     }
     return out;
 }
@@ -136,9 +175,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let pair = pairs[i];
+    let band_a = band_of(pair.origin_a, pair.dir_a);
+    let band_b = band_of(pair.origin_b, pair.dir_b);
     var none: Feature;
-    let fa = march(pair.origin_a, pair.dir_a, pair.level, false, none);
-    let fb = march(pair.origin_b, pair.dir_b, pair.level, false, none);
+    let fa = march(band_a, pair.level, false, none);
+    let fb = march(band_b, pair.level, false, none);
     var dist2 = 0.0;
     for (var c = 0u; c < params.dim; c++) {
         dist2 += (fa[c] - fb[c]) * (fa[c] - fb[c]);
@@ -163,6 +204,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         ga[c] = scale * (fa[c] - fb[c]);
         gb[c] = -ga[c];
     }
-    march(pair.origin_a, pair.dir_a, pair.level, true, ga);
-    march(pair.origin_b, pair.dir_b, pair.level, true, gb);
+    march(band_a, pair.level, true, ga);
+    march(band_b, pair.level, true, gb);
 }

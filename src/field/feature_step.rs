@@ -6,6 +6,7 @@ use glam::Vec3;
 
 use super::FieldError;
 use super::grid::GridParams;
+use super::lattice::Lattice;
 use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
@@ -129,48 +130,87 @@ pub struct FeaturePair {
 }
 const _: () = assert!(std::mem::size_of::<FeaturePair>() == 64);
 
-/// The CPU twin's march: composites features, or splats `grad` into `grads` when given.
-#[allow(clippy::too_many_arguments)]
+/// The samples of one ray that carry feature weight: lattice indices `[first, walk.count)` and
+/// the transmittance in front of `first` (twin of `Band` in the shader).
+struct Band {
+    walk: Lattice,
+    first: u32,
+    transmittance: f32,
+}
+
+fn density_alpha(
+    density: &[f32],
+    (index, weight): ([usize; 8], [f32; 8]),
+    p: &FeatureParams,
+) -> f32 {
+    let mut raw = 0.0;
+    for k in 0..8 {
+        raw += weight[k] * density[index[k]];
+    }
+    1.0 - (-softplus(raw + p.shift) * (p.step / p.grid.voxel_size)).exp()
+}
+
+/// The density march alone: the ray's band (empty: `first == walk.count`).
+fn band_of(density: &[f32], p: &FeatureParams, occupancy: &[u32], origin: Vec3, dir: Vec3) -> Band {
+    let g = &p.grid;
+    let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
+    let walk = Lattice::over(origin, dir, near.max(0.0), far, p.step, p.max_samples);
+    let mut band = Band {
+        walk,
+        first: walk.count,
+        transmittance: 1.0,
+    };
+    let (mut end, mut transmittance) = (0, 1.0f32);
+    let mut k = walk.next_occupied(&p.occ, g, occupancy, 0).0;
+    while k < walk.count {
+        let alpha = density_alpha(density, g.trilinear_corners(walk.point(k)), p);
+        if transmittance * alpha >= MIN_FEATURE_WEIGHT {
+            if band.first == walk.count {
+                band.first = k;
+                band.transmittance = transmittance;
+            }
+            end = k + 1;
+        }
+        transmittance *= 1.0 - alpha;
+        if transmittance < p.t_stop {
+            break;
+        }
+        k = walk.next_occupied(&p.occ, g, occupancy, k + 1).0;
+    }
+    if band.first < walk.count {
+        band.walk.count = end;
+    }
+    band
+}
+
+/// The CPU twin's walk of a band: composites features, or splats `grad` into `grads`.
 fn march(
     density: &[f32],
     f: &FeatureField,
     p: &FeatureParams,
     occupancy: &[u32],
-    origin: Vec3,
-    dir: Vec3,
+    b: &Band,
     level: usize,
     grad: Option<(&[f32], &mut [f32], &mut [u32])>,
 ) -> Vec<f32> {
     let g = &p.grid;
-    let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
-    let interval = p.step / g.voxel_size;
     let mut out = vec![0.0; f.dim];
     let mut grad = grad;
-    let (mut transmittance, mut n) = (1.0f32, 0u32);
-    let mut t = near.max(0.0) + 0.5 * p.step;
-    while t < far && n < p.max_samples {
-        let x = origin + t * dir;
-        n += 1;
-        t += p.step;
-        if occupancy[p.occ.cell_of(g, x)] == 0 {
-            continue;
-        }
-        let (index, weight) = g.trilinear_corners(x);
-        let mut raw = 0.0;
-        for k in 0..8 {
-            raw += weight[k] * density[index[k]];
-        }
-        let alpha = 1.0 - (-softplus(raw + p.shift) * interval).exp();
+    let mut transmittance = b.transmittance;
+    let mut k = b.first;
+    while k < b.walk.count {
+        let (index, weight) = g.trilinear_corners(b.walk.point(k));
+        let alpha = density_alpha(density, (index, weight), p);
         let w = transmittance * alpha;
         transmittance *= 1.0 - alpha;
         if w >= MIN_FEATURE_WEIGHT {
-            for k in 0..8 {
-                let cw = weight[k] * w;
+            for corner in 0..8 {
+                let cw = weight[corner] * w;
                 if let Some((_, _, touched)) = grad.as_mut() {
-                    touched[index[k]] = 1;
+                    touched[index[corner]] = 1;
                 }
                 for c in 0..f.dim {
-                    let at = f.index(index[k], level, c);
+                    let at = f.index(index[corner], level, c);
                     match grad.as_mut() {
                         Some((v, grads, _)) => grads[at] += cw * v[c],
                         None => out[c] += cw * f.values[at],
@@ -178,9 +218,7 @@ fn march(
                 }
             }
         }
-        if transmittance < p.t_stop {
-            break;
-        }
+        k = b.walk.next_occupied(&p.occ, g, occupancy, k + 1).0;
     }
     out
 }
@@ -214,8 +252,12 @@ pub fn feature_step_cpu(
             Vec3::from(pair.dir_b),
         );
         let level = pair.level as usize;
-        let fa = march(density, f, p, occupancy, oa, da, level, None);
-        let fb = march(density, f, p, occupancy, ob, db, level, None);
+        let (band_a, band_b) = (
+            band_of(density, p, occupancy, oa, da),
+            band_of(density, p, occupancy, ob, db),
+        );
+        let fa = march(density, f, p, occupancy, &band_a, level, None);
+        let fb = march(density, f, p, occupancy, &band_b, level, None);
         let dist = fa
             .iter()
             .zip(&fb)
@@ -240,8 +282,7 @@ pub fn feature_step_cpu(
             f,
             p,
             occupancy,
-            oa,
-            da,
+            &band_a,
             level,
             Some((&ga, &mut grads, &mut touched)),
         );
@@ -250,8 +291,7 @@ pub fn feature_step_cpu(
             f,
             p,
             occupancy,
-            ob,
-            db,
+            &band_b,
             level,
             Some((&gb, &mut grads, &mut touched)),
         );
