@@ -12,9 +12,15 @@ mod constants;
 #[allow(dead_code)]
 mod wgsl;
 
-/// Define sets every kernel must compile under: the portable compare-exchange float atomics,
-/// and native `atomic<f32>`. Keep in sync with `gpu::shaders::Defines`.
-const DEFINE_SETS: [&[&str]; 2] = [&[], &["NATIVE_F32_ATOMIC"]];
+/// Define sets every kernel must compile under: the portable compare-exchange float atomics
+/// and native `atomic<f32>`, each with split bindings and with one binding (`SINGLE_BINDING`,
+/// the grids that fit one storage binding). Keep in sync with `gpu::shaders`.
+const DEFINE_SETS: [&[&str]; 4] = [
+    &[],
+    &["NATIVE_F32_ATOMIC"],
+    &["SINGLE_BINDING"],
+    &["NATIVE_F32_ATOMIC", "SINGLE_BINDING"],
+];
 
 fn wgsl_files(dir: &Path) -> Vec<(String, PathBuf)> {
     let mut files: Vec<_> = fs::read_dir(dir)
@@ -68,7 +74,7 @@ fn main() {
                 }
             };
             let mut caps = naga::valid::Capabilities::all();
-            if defines.is_empty() {
+            if !defines.contains(&"NATIVE_F32_ATOMIC") {
                 caps.remove(naga::valid::Capabilities::SHADER_FLOAT32_ATOMIC);
             }
             let mut validator =

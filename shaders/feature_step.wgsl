@@ -27,7 +27,7 @@ struct FeatureParams {
     grid: GridParams,
     occ: OccupancyParams,
     n_pairs: u32,
-    dim: u32,
+    dim: u32,           // = FEATURE_DIM
     step: f32,
     shift: f32,
     t_stop: f32,
@@ -60,15 +60,30 @@ struct FeaturePair {
 @group(0) @binding(5) var<storage, read_write> losses: array<f32>;
 // 1 for every voxel that received a gradient this step (read and reset by adam_blocks.wgsl).
 @group(0) @binding(6) var<storage, read_write> touched: array<atomic<u32>>;
-@group(0) @binding(7) var<storage, read> features1: array<f32>;
-@group(0) @binding(8) var<storage, read> features2: array<f32>;
-@group(0) @binding(9) var<storage, read> features3: array<f32>;
+
+// Channels per level, set when the pipeline is built (field::feature_step::FeatureStep), so
+// that the channel loops unroll and a Feature stays in registers. Equals params.dim.
+override FEATURE_DIM: u32;
 
 alias Feature = array<f32, MAX_FEATURE_DIM>;
 
 fn feature_index(v: u32, level: u32, c: u32) -> u32 {
-    return (v * LEVELS + level) * params.dim + c;
+    return (v * LEVELS + level) * FEATURE_DIM + c;
 }
+
+#ifdef SINGLE_BINDING
+// (binding, index in it) of channel 0 of voxel v at `level`.
+fn feature_slot(v: u32, level: u32) -> vec2<u32> {
+    return vec2<u32>(0u, feature_index(v, level, 0u));
+}
+
+fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
+    return features0[slot.y + c];
+}
+#else
+@group(0) @binding(7) var<storage, read> features1: array<f32>;
+@group(0) @binding(8) var<storage, read> features2: array<f32>;
+@group(0) @binding(9) var<storage, read> features3: array<f32>;
 
 // (binding, index in it) of channel 0 of voxel v at `level`: one division per corner, not
 // per channel, since a voxel never straddles two bindings.
@@ -87,6 +102,7 @@ fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
         default: { return features3[j]; }
     }
 }
+#endif
 
 // The samples of one ray that carry feature weight: lattice indices [first, end) of its walk
 // and the transmittance in front of `first`.
@@ -153,11 +169,11 @@ fn march(b: Band, level: u32, splat: bool, grad: Feature) -> Feature {
                 let slot = feature_slot(v, level);
                 if (splat) {
                     atomicStore(&touched[v], 1u);
-                    for (var c = 0u; c < params.dim; c++) {
+                    for (var c = 0u; c < FEATURE_DIM; c++) {
                         split_grad_add(slot.x, slot.y + c, cw * grad[c]);
                     }
                 } else {
-                    for (var c = 0u; c < params.dim; c++) {
+                    for (var c = 0u; c < FEATURE_DIM; c++) {
                         out[c] += cw * feature_load(slot, c);
                     }
                 }
@@ -181,7 +197,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let fa = march(band_a, pair.level, false, none);
     let fb = march(band_b, pair.level, false, none);
     var dist2 = 0.0;
-    for (var c = 0u; c < params.dim; c++) {
+    for (var c = 0u; c < FEATURE_DIM; c++) {
         dist2 += (fa[c] - fb[c]) * (fa[c] - fb[c]);
     }
     let dist = sqrt(dist2);
@@ -200,7 +216,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     var ga: Feature;
     var gb: Feature;
-    for (var c = 0u; c < params.dim; c++) {
+    for (var c = 0u; c < FEATURE_DIM; c++) {
         ga[c] = scale * (fa[c] - fb[c]);
         gb[c] = -ga[c];
     }

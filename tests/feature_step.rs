@@ -142,9 +142,10 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes_in_one_and_split_bindings() {
         if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             continue;
         }
-        let step = FeatureStep::new(&ctx, mode, c.features.dim).unwrap();
+        let layout = FeatureStep::layout(&ctx, &c.features, max_binding).unwrap();
+        let step = FeatureStep::new(&ctx, mode, c.features.dim, layout).unwrap();
         let (d, f, o, pairs) = (&c.density, &c.features, &c.occupancy, &c.pairs);
-        let gpu = step.run(&ctx, d, f, &p, o, pairs, max_binding).unwrap();
+        let gpu = step.run(&ctx, d, f, &p, o, pairs).unwrap();
         let (losses, grads) = (&gpu.losses, &gpu.grads);
         let mode = format!("{mode:?} {max_binding:?}");
         let what = format!("touched voxels {mode:?}");

@@ -2,8 +2,31 @@
 // group 1, bindings 0..3 (gpu::split::SplitBuffer; keep in sync). `split_grad_add(chunk, j, v)`
 // adds v to element j of binding `chunk`; the caller locates the element once per voxel.
 // Native atomic<f32> where the device has SHADER_FLOAT32_ATOMIC, else compare-exchange on the
-// f32 bits, as shared/grad_atomics.wgsl.
+// f32 bits, as shared/grad_atomics.wgsl. Under SINGLE_BINDING the gradient is binding 0 alone
+// and `chunk` is always 0.
 
+#ifdef SINGLE_BINDING
+#ifdef NATIVE_F32_ATOMIC
+@group(1) @binding(0) var<storage, read_write> grads0: array<atomic<f32>>;
+
+fn split_grad_add(chunk: u32, j: u32, v: f32) {
+    atomicAdd(&grads0[j], v);
+}
+#else
+@group(1) @binding(0) var<storage, read_write> grads0: array<atomic<u32>>;
+
+fn split_grad_add(chunk: u32, j: u32, v: f32) {
+    var old = 0u; // a wrong guess only costs one failed exchange
+    loop {
+        let r = atomicCompareExchangeWeak(&grads0[j], old, bitcast<u32>(bitcast<f32>(old) + v));
+        if (r.exchanged) {
+            break;
+        }
+        old = r.old_value;
+    }
+}
+#endif
+#else
 #ifdef NATIVE_F32_ATOMIC
 @group(1) @binding(0) var<storage, read_write> grads0: array<atomic<f32>>;
 @group(1) @binding(1) var<storage, read_write> grads1: array<atomic<f32>>;
@@ -56,4 +79,5 @@ fn split_grad_add(c: u32, j: u32, v: f32) {
         old = r.x;
     }
 }
+#endif
 #endif

@@ -86,7 +86,7 @@ impl FeatureFitter {
         let max_pairs = settings.pairs_per_level * LEVELS as usize;
         let pairs = buffers::zeroed(ctx, "feature pairs", (max_pairs * 64) as u64)?;
         let losses = buffers::zeroed(ctx, "pair losses", (max_pairs * 4) as u64)?;
-        let step_kernel = FeatureStep::new(ctx, ctx.float_atomics, settings.dim)?;
+        let step_kernel = FeatureStep::new(ctx, ctx.float_atomics, settings.dim, layout)?;
         let params = buffers::uniform(
             ctx,
             "feature params",

@@ -11,7 +11,8 @@ use super::occupancy::OccupancyParams;
 use super::ray::{clip_to_box, softplus};
 use super::raymarch::MarchSettings;
 use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT};
-use crate::gpu::kernel::GradKernel;
+use crate::gpu::kernel::{GradKernel, Variant};
+use crate::gpu::shaders::SINGLE_BINDING;
 use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 use crate::rng::Rng;
@@ -303,9 +304,11 @@ pub fn feature_step_cpu(
     }
 }
 
-/// The GPU kernel.
+/// The GPU kernel, built for one channel count and one split of the features: the common
+/// case of one binding runs without the switch over bindings.
 pub struct FeatureStep {
     kernel: GradKernel,
+    layout: SplitLayout,
 }
 
 impl std::ops::Deref for FeatureStep {
@@ -320,6 +323,7 @@ impl FeatureStep {
         ctx: &GpuContext,
         float_atomics: FloatAtomics,
         dim: usize,
+        layout: SplitLayout,
     ) -> Result<Self, FieldError> {
         if dim == 0 || dim > MAX_FEATURE_DIM as usize {
             return Err(FieldError::Channels {
@@ -328,13 +332,22 @@ impl FeatureStep {
                 max: MAX_FEATURE_DIM as usize,
             });
         }
+        let variant = Variant {
+            defines: if layout.used == 1 {
+                vec![SINGLE_BINDING]
+            } else {
+                Vec::new()
+            },
+            constants: vec![("FEATURE_DIM", dim as f64)],
+        };
         Ok(Self {
-            kernel: GradKernel::new(ctx, "feature_step", float_atomics)?,
+            kernel: GradKernel::variant(ctx, "feature_step", float_atomics, &variant)?,
+            layout,
         })
     }
 
     /// The kernel's bind groups. `inputs` = (params, density, pairs, occupancy, losses,
-    /// touched); features and their gradient are split alike.
+    /// touched); features and their gradient are split alike, as this kernel was built for.
     pub fn bind_step(
         &self,
         ctx: &GpuContext,
@@ -344,10 +357,14 @@ impl FeatureStep {
     ) -> [wgpu::BindGroup; 2] {
         let [params, density, pairs, occupancy, losses, touched] = inputs;
         let f = &features.chunks;
-        let group0 = [
-            params, density, &f[0], pairs, occupancy, losses, touched, &f[1], &f[2], &f[3],
-        ];
-        self.bind_split(ctx, &group0, &grads.bindings())
+        let mut group0 = vec![params, density, &f[0], pairs, occupancy, losses, touched];
+        let mut group1 = grads.bindings();
+        if self.layout.used > 1 {
+            group0.extend([&f[1], &f[2], &f[3]]);
+        } else {
+            group1.truncate(1);
+        }
+        self.bind_split(ctx, &group0, &group1)
     }
 
     /// The features' split for this device, or for bindings of `max_binding` bytes.
@@ -365,8 +382,7 @@ impl FeatureStep {
         )?)
     }
 
-    /// Upload, run once, read back; `max_binding` forces a split (tests).
-    #[allow(clippy::too_many_arguments)]
+    /// Upload, run once, read back, split as this kernel was built for.
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -375,9 +391,8 @@ impl FeatureStep {
         p: &FeatureParams,
         occupancy: &[u32],
         pairs: &[FeaturePair],
-        max_binding: Option<u64>,
     ) -> Result<FeatureStepOutput, FieldError> {
-        let layout = Self::layout(ctx, f, max_binding)?;
+        let layout = self.layout;
         let params = buffers::uniform(ctx, "feature params", &p.split(&layout));
         let density = buffers::upload(ctx, "density", density)?;
         let features = SplitBuffer::upload(ctx, "features", layout, &f.values)?;

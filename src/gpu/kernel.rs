@@ -23,6 +23,17 @@ impl Kernel {
         name: &'static str,
         float_atomics: FloatAtomics,
     ) -> Result<Self, GpuError> {
+        Self::variant(ctx, name, float_atomics, &Variant::default())
+    }
+
+    /// Builds a variant of `name`: extra defines (each in build.rs `DEFINE_SETS`) and values of
+    /// its `override` constants, so that a uniform choice costs nothing inside the kernel.
+    pub fn variant(
+        ctx: &GpuContext,
+        name: &'static str,
+        float_atomics: FloatAtomics,
+        variant: &Variant,
+    ) -> Result<Self, GpuError> {
         if float_atomics == FloatAtomics::Native
             && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC)
         {
@@ -32,11 +43,11 @@ impl Kernel {
                 adapter: ctx.summary.name.clone(),
             });
         }
-        let defines: &[&str] = match float_atomics {
-            FloatAtomics::Native => &[NATIVE_F32_ATOMIC],
-            FloatAtomics::CompareExchange => &[],
-        };
-        let source = shaders::expand(name, defines)?;
+        let mut defines = variant.defines.clone();
+        if float_atomics == FloatAtomics::Native {
+            defines.push(NATIVE_F32_ATOMIC);
+        }
+        let source = shaders::expand(name, &defines)?;
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = ctx
             .device
@@ -51,7 +62,10 @@ impl Kernel {
                 layout: None,
                 module: &module,
                 entry_point: Some("main"),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &variant.constants,
+                    ..Default::default()
+                },
                 cache: None,
             });
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -106,6 +120,13 @@ impl Kernel {
     }
 }
 
+/// Compile-time choices of a kernel build: defines and `override` constant values.
+#[derive(Debug, Clone, Default)]
+pub struct Variant {
+    pub defines: Vec<&'static str>,
+    pub constants: Vec<(&'static str, f64)>,
+}
+
 /// A kernel that accumulates into a gradient buffer: its inputs in bind group 0, the gradient
 /// buffer alone in bind group 1 (`shaders/shared/grad_atomics.wgsl`).
 pub struct GradKernel {
@@ -118,8 +139,17 @@ impl GradKernel {
         name: &'static str,
         float_atomics: FloatAtomics,
     ) -> Result<Self, GpuError> {
+        Self::variant(ctx, name, float_atomics, &Variant::default())
+    }
+
+    pub fn variant(
+        ctx: &GpuContext,
+        name: &'static str,
+        float_atomics: FloatAtomics,
+        variant: &Variant,
+    ) -> Result<Self, GpuError> {
         Ok(Self {
-            kernel: Kernel::with_atomics(ctx, name, float_atomics)?,
+            kernel: Kernel::variant(ctx, name, float_atomics, variant)?,
         })
     }
 

@@ -8,6 +8,8 @@ mod embedded {
 
 /// Define flags a kernel is built with. Keep in sync with build.rs `DEFINE_SETS`.
 pub const NATIVE_F32_ATOMIC: &str = "NATIVE_F32_ATOMIC";
+/// A split grid (gpu::split) that fits one binding: one binding, no switch over chunks.
+pub const SINGLE_BINDING: &str = "SINGLE_BINDING";
 
 /// Names of every kernel under `shaders/` (file stems).
 pub fn kernel_names() -> impl Iterator<Item = &'static str> {
