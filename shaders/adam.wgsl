@@ -1,37 +1,72 @@
-// Adam over a range of parameters, one invocation per parameter. Masked (DVGO's masked Adam):
-// a parameter whose gradient is exactly zero this step keeps its value and its moments, so
-// voxels no ray reached do not drift. CPU twin: field::adam::adam_cpu.
-#import dispatch
+// Masked Adam on the geometry field (DVGO's masked Adam), with selective finetuning's freeze
+// and the gradient's clear folded in: for each of a voxel's four parameters (density, three raw
+// normal channels) the gradient is read and reset to zero; a voxel that is not trainable, or a
+// parameter whose gradient is exactly zero this step, keeps its value and its moments.
+// One workgroup per active cell of the cell list (active_cells.wgsl, indirect dispatch): every
+// voxel a gradient can reach lies in one, so the result equals a sweep over the whole grid and
+// the gradient buffer is all zeros again afterwards. CPU twin: field::adam::adam_cpu.
+#import grid
+#import occupancy
 #import adam
 
-// Keep in sync with field::adam::AdamParams (48 bytes).
+// Keep in sync with field::adam::AdamParams (112 bytes).
 struct AdamParams {
-    offset: u32,         // first parameter of the range
-    count: u32,
-    masked: u32,         // 1: skip zero gradients
-    _pad0: u32,
-    step: AdamStep,
+    grid: GridParams,
+    occ: OccupancyParams,
+    density: AdamStep,
+    normal: AdamStep,
 }
 
 @group(0) @binding(0) var<uniform> params: AdamParams;
 @group(0) @binding(1) var<storage, read_write> values: array<f32>;
-@group(0) @binding(2) var<storage, read> grads: array<f32>;
+@group(0) @binding(2) var<storage, read_write> grads: array<f32>;
 @group(0) @binding(3) var<storage, read_write> m1: array<f32>;
 @group(0) @binding(4) var<storage, read_write> m2: array<f32>;
+@group(0) @binding(5) var<storage, read> lists: array<u32>;     // the active cells at `cells`
+@group(0) @binding(6) var<storage, read> args: array<u32>;      // args[4]: their number
+@group(0) @binding(7) var<storage, read> trainable: array<u32>; // one per voxel, 0 = frozen
 
 @compute @workgroup_size(WORKGROUP_SIZE)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let k = flat_index(gid, groups);
-    if (k >= params.count) {
+fn main(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let n = wid.x + wid.y * groups.x;
+    if (n >= args[4]) {
         return;
     }
-    let i = params.offset + k;
-    let g = grads[i];
-    if (params.masked == 1u && g == 0.0) {
-        return;
+    let o = params.occ;
+    let c = unpack_cell(lists[o.dims.x * o.dims.y * o.dims.z + n]);
+    let g = params.grid;
+    let d = g.dims;
+    let voxels = d.x * d.y * d.z;
+    let per_cell = 1u << (3u * o.cell_shift);
+    for (var l = lid; l < per_cell; l += WORKGROUP_SIZE) {
+        let p = cell_voxel(o, c, l);
+        if (any(p >= d)) {
+            continue;
+        }
+        let v = voxel_index(g, p.x, p.y, p.z);
+        let frozen = trainable[v] == 0u;
+        for (var ch = 0u; ch < 4u; ch++) {
+            let i = select(voxels + 3u * v + ch - 1u, v, ch == 0u);
+            let grad = grads[i];
+            if (grad == 0.0) {
+                continue;
+            }
+            grads[i] = 0.0;
+            if (frozen) {
+                continue;
+            }
+            var step = params.normal;
+            if (ch == 0u) {
+                step = params.density;
+            }
+            let u = adam_update(grad, m1[i], m2[i], step);
+            m1[i] = u.x;
+            m2[i] = u.y;
+            values[i] -= u.z;
+        }
     }
-    let u = adam_update(g, m1[i], m2[i], params.step);
-    m1[i] = u.x;
-    m2[i] = u.y;
-    values[i] -= u.z;
 }

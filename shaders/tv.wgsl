@@ -1,58 +1,72 @@
-// Total-variation regulariser: adds the gradient of
+// Total-variation regulariser of the geometry field: adds the gradient of
 //   L = weight / V * sum_voxels sum_axes sum_channels (x[v + e] - x[v])^2
-// over one grid (channels interleaved, starting at `offset` in the parameter buffer) to the
-// gradient buffer (bind group 1), for the voxels of occupied cells only: empty space is
-// uniform and never sampled, and skipping it makes the pass as sparse as the scene.
-// One invocation per voxel; CPU twin: field::tv::tv_grad_cpu.
-#import dispatch
-#import grad_atomics
+// over its four channels (density, and the three raw normal channels in their own grid) to the
+// gradient of the voxels of occupied cells only: empty space is uniform and never sampled.
+// One workgroup per occupied cell of the cell list (active_cells.wgsl, indirect dispatch); each
+// invocation owns its voxels' gradient entries, so plain adds suffice. Runs after the geometry
+// step and before Adam. CPU twin: field::tv::tv_grad_cpu.
 #import grid
 #import occupancy
 
-// Keep in sync with field::tv::TvParams (48 bytes).
+// Keep in sync with field::tv::TvParams (64 bytes).
 struct TvParams {
-    dims: vec3<u32>,
-    offset: u32,
+    grid: GridParams,
     occ: OccupancyParams,
-    channels: u32,
     weight: f32,         // already divided by the voxel count
     _pad0: u32,
     _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: TvParams;
 @group(0) @binding(1) var<storage, read> values: array<f32>;
-@group(0) @binding(2) var<storage, read> occupancy: array<u32>;
+@group(0) @binding(2) var<storage, read> lists: array<u32>;     // the occupied cells first
+@group(0) @binding(3) var<storage, read> args: array<u32>;      // args[0]: their number
+// layout of field::geometry_step::GeometryField: [density; V] then [normal xyz; V]
+@group(0) @binding(4) var<storage, read_write> grads: array<f32>;
 
-fn at(v: u32, c: u32) -> f32 {
-    return values[params.offset + v * params.channels + c];
+// Element of channel `ch` (0 density, 1..3 normal) of voxel v.
+fn element(v: u32, ch: u32, voxels: u32) -> u32 {
+    return select(voxels + 3u * v + ch - 1u, v, ch == 0u);
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let v = flat_index(gid, groups);
-    let d = params.dims;
-    if (v >= d.x * d.y * d.z) {
+fn main(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let n = wid.x + wid.y * groups.x;
+    if (n >= args[0]) {
         return;
     }
-    let p = vec3<u32>(v % d.x, (v / d.x) % d.y, v / (d.x * d.y));
-    if (occupancy[occupancy_cell_of_voxel(params.occ, p)] == 0u) {
-        return;
-    }
+    let c = unpack_cell(lists[n]);
+    let g = params.grid;
+    let d = g.dims;
+    let voxels = d.x * d.y * d.z;
     let stride = vec3<u32>(1u, d.x, d.x * d.y);
-    for (var c = 0u; c < params.channels; c++) {
-        let x = at(v, c);
-        var g = 0.0;
-        for (var a = 0u; a < 3u; a++) {
-            if (p[a] > 0u) {
-                g += x - at(v - stride[a], c);
-            }
-            if (p[a] + 1u < d[a]) {
-                g -= at(v + stride[a], c) - x;
-            }
+    let per_cell = 1u << (3u * params.occ.cell_shift);
+    for (var l = lid; l < per_cell; l += WORKGROUP_SIZE) {
+        let p = cell_voxel(params.occ, c, l);
+        if (any(p >= d)) {
+            continue;
         }
-        if (g != 0.0) {
-            grad_add(params.offset + v * params.channels + c, 2.0 * params.weight * g);
+        let v = voxel_index(g, p.x, p.y, p.z);
+        for (var ch = 0u; ch < 4u; ch++) {
+            let x = values[element(v, ch, voxels)];
+            var t = 0.0;
+            for (var a = 0u; a < 3u; a++) {
+                if (p[a] > 0u) {
+                    t += x - values[element(v - stride[a], ch, voxels)];
+                }
+                if (p[a] + 1u < d[a]) {
+                    t -= values[element(v + stride[a], ch, voxels)] - x;
+                }
+            }
+            if (t != 0.0) {
+                let i = element(v, ch, voxels);
+                grads[i] += 2.0 * params.weight * t;
+            }
         }
     }
 }

@@ -257,14 +257,9 @@ pub fn fit_step(
             wall.push(seconds);
             if let Some(t) = &timer {
                 let s = t.read_seconds(ctx)?;
-                // passes: geometry step, TV x 2, Adam x 2, then the feature step and its Adam
-                let slot = [s[0], s[1] + s[2], s[3] + s[4]];
+                // passes: geometry step, TV, Adam, then the feature step and its Adam
                 for (k, times) in passes.iter_mut().enumerate() {
-                    times.push(
-                        slot.get(k)
-                            .copied()
-                            .unwrap_or_else(|| s.get(k + 2).copied().unwrap_or(0.0)),
-                    );
+                    times.push(s.get(k).copied().unwrap_or(0.0));
                 }
             }
         }
@@ -348,6 +343,7 @@ fn twin_step(
     let counters = march_counters(&field, &p, &occupancy, &batch);
     let v = field.grid.voxel_count();
     let (mut m1, mut m2) = (vec![0.0; field.values.len()], vec![0.0; field.values.len()]);
+    let trainable = vec![1u32; v];
     let mut features = fitter.features()?;
     let mut pairs = Vec::new();
     rays.sample_pairs(&mut rng, settings.features.pairs_per_level, &mut pairs);
@@ -369,19 +365,12 @@ fn twin_step(
             adam_blocks_cpu(&blocks, values, grads, &mut f1, &mut f2, touched);
         }
         let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
-        for (offset, channels) in [(0, 1), (v, 3)] {
-            let tv = TvParams::new(&field.grid, occ, offset, channels, settings.w_tv);
-            tv_grad_cpu(&tv, &field.values, &occupancy, &mut grads);
-        }
-        for (offset, count) in [(0, v), (v, 3 * v)] {
-            adam_cpu(
-                &AdamParams::new(&AdamSettings::default(), 1, offset, count),
-                &mut field.values,
-                &grads,
-                &mut m1,
-                &mut m2,
-            );
-        }
+        let tv = TvParams::new(&field.grid, occ, settings.w_tv);
+        tv_grad_cpu(&tv, &field.values, &occupancy, &mut grads);
+        let adam = AdamSettings::default();
+        let adam = AdamParams::new(field.grid, occ, &adam, &adam, 1);
+        let (values, m1, m2) = (&mut field.values, &mut m1, &mut m2);
+        adam_cpu(&adam, values, &mut grads, m1, m2, &trainable);
         cpu.push(start.elapsed().as_secs_f64());
     }
     let threads = format!("CPU twins, rayon x{}", rayon::current_num_threads());
@@ -636,11 +625,9 @@ pub fn robot(repeats: usize) -> Vec<BenchRow> {
 }
 
 /// Identification (CPU) on oracle points of `touching_blocks` with the left block moved 15 cm,
-/// from V synthetic new views at 128 px, and the finetuning freeze kernel (GPU and CPU twin)
-/// on a grid of `voxels`.
-pub fn update(ctx: &GpuContext, voxels: usize, repeats: usize) -> Result<Vec<BenchRow>, String> {
+/// from V synthetic new views at 128 px (finetuning's freeze is part of the fit step's Adam).
+pub fn update(repeats: usize) -> Result<Vec<BenchRow>, String> {
     use crate::cluster::{ClusterSettings, cluster_points};
-    use crate::field::freeze::{Freeze, freeze_cpu};
     use crate::identify::chamfer::ObservedView;
     use crate::identify::{IdentifySettings, identify};
     use crate::tree::{TreeSettings, build::build_tree};
@@ -690,43 +677,5 @@ pub fn update(ctx: &GpuContext, voxels: usize, repeats: usize) -> Result<Vec<Ben
             times,
         ));
     }
-    let mut rng = Rng::new(1);
-    let trainable: Vec<u32> = (0..voxels).map(|_| (rng.f32() < 0.1) as u32).collect();
-    let grads = vec![1.0f32; 4 * voxels];
-    let buf = crate::gpu::buffers::upload(ctx, "grads", &grads).map_err(|e| e.to_string())?;
-    let freeze = Freeze::new(ctx, &trainable, &buf).map_err(|e| e.to_string())?;
-    let mut gpu_times = Vec::new();
-    for _ in 0..repeats.max(1) {
-        let start = Instant::now();
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        freeze.encode(&mut encoder);
-        ctx.queue.submit([encoder.finish()]);
-        ctx.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| e.to_string())?;
-        gpu_times.push(start.elapsed().as_secs_f64());
-    }
-    let mut cpu_times = Vec::new();
-    for _ in 0..repeats.max(1) {
-        let mut g = grads.clone();
-        let start = Instant::now();
-        freeze_cpu(&trainable, &mut g);
-        cpu_times.push(start.elapsed().as_secs_f64());
-    }
-    let what = format!("freeze kernel: {voxels} voxels x 4 channels, 10% trainable");
-    rows.push(BenchRow::new(
-        &what,
-        &ctx.summary.name,
-        voxels as u64,
-        "voxels",
-        gpu_times,
-    ));
-    rows.push(BenchRow::new(
-        &what,
-        "CPU twin",
-        voxels as u64,
-        "voxels",
-        cpu_times,
-    ));
     Ok(rows)
 }

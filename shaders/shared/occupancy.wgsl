@@ -29,3 +29,19 @@ fn occupancy_cell_index(o: OccupancyParams, c: vec3<u32>) -> u32 {
 fn occupancy_cell(o: OccupancyParams, g: GridParams, p: vec3<f32>) -> u32 {
     return occupancy_cell_index(o, occupancy_cell_coords(o, g, p));
 }
+
+// A cell of a cell list (active_cells.wgsl): x | y << 10 | z << 20 (each axis under 1024 cells).
+fn pack_cell(c: vec3<u32>) -> u32 {
+    return c.x | (c.y << 10u) | (c.z << 20u);
+}
+
+fn unpack_cell(packed: u32) -> vec3<u32> {
+    return vec3<u32>(packed & 1023u, (packed >> 10u) & 1023u, packed >> 20u);
+}
+
+// Voxel l (0 <= l < cell^3, x fastest) of cell c, by shifts.
+fn cell_voxel(o: OccupancyParams, c: vec3<u32>, l: u32) -> vec3<u32> {
+    let s = o.cell_shift;
+    let m = (1u << s) - 1u;
+    return (c << vec3<u32>(s)) + vec3<u32>(l & m, (l >> s) & m, l >> (2u * s));
+}

@@ -1,20 +1,24 @@
-//! Adam as a kernel: owns shaders/adam.wgsl; `adam_cpu` is its CPU twin.
+//! Adam as kernels: owns shaders/adam.wgsl (the geometry field, sparse over the active cells;
+//! twin `adam_cpu`) and shaders/adam_blocks.wgsl (the feature fields, sparse over touched
+//! voxels; twin `adam_blocks_cpu`).
 
 use bytemuck::{Pod, Zeroable};
 
 use super::FieldError;
+use super::active_cells::{CellList, CellLists};
+use super::grid::GridParams;
+use super::occupancy::OccupancyParams;
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
 
-/// Optimiser hyperparameters for one parameter range.
+/// Optimiser hyperparameters for one parameter range. Both kernels are DVGO's masked Adam: a
+/// parameter whose gradient is exactly zero this step keeps its value and its moments.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamSettings {
     pub lr: f32,
     pub beta1: f32,
     pub beta2: f32,
     pub eps: f32,
-    /// DVGO's masked Adam: parameters with a zero gradient are left alone.
-    pub masked: bool,
 }
 
 impl Default for AdamSettings {
@@ -25,7 +29,6 @@ impl Default for AdamSettings {
             beta1: 0.9,
             beta2: 0.99,
             eps: 1e-15,
-            masked: true,
         }
     }
 }
@@ -66,37 +69,64 @@ impl AdamStep {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct AdamParams {
-    pub offset: u32,
-    pub count: u32,
-    pub masked: u32,
-    pub _pad0: u32,
-    pub step: AdamStep,
+    pub grid: GridParams,
+    pub occ: OccupancyParams,
+    pub density: AdamStep,
+    pub normal: AdamStep,
 }
-const _: () = assert!(std::mem::size_of::<AdamParams>() == 48);
+const _: () = assert!(std::mem::size_of::<AdamParams>() == 112);
 
 impl AdamParams {
-    /// Step `t` (1-based) over parameters `offset..offset + count`.
-    pub fn new(s: &AdamSettings, t: u32, offset: usize, count: usize) -> Self {
+    /// Step `t` (1-based) of the geometry field: density and normals with their own settings.
+    pub fn new(
+        grid: GridParams,
+        occ: OccupancyParams,
+        density: &AdamSettings,
+        normal: &AdamSettings,
+        t: u32,
+    ) -> Self {
         Self {
-            offset: offset as u32,
-            count: count as u32,
-            masked: s.masked as u32,
-            _pad0: 0,
-            step: AdamStep::new(s, t),
+            grid,
+            occ,
+            density: AdamStep::new(density, t),
+            normal: AdamStep::new(normal, t),
         }
     }
 }
 
-/// CPU twin of one Adam step.
-pub fn adam_cpu(p: &AdamParams, values: &mut [f32], grads: &[f32], m1: &mut [f32], m2: &mut [f32]) {
-    let range = p.offset as usize..(p.offset + p.count) as usize;
-    for i in range {
-        let g = grads[i];
-        if p.masked == 1 && g == 0.0 {
-            continue;
-        }
-        values[i] -= adam_update(g, &mut m1[i], &mut m2[i], &p.step);
-    }
+/// CPU twin of the geometry step, over the whole grid (the kernel visits the active cells,
+/// which hold every non-zero gradient): each parameter's gradient is reset to zero; a voxel
+/// that is not `trainable`, or a parameter whose gradient is zero, keeps value and moments.
+/// In parallel over the density and the normal grid.
+pub fn adam_cpu(
+    p: &AdamParams,
+    values: &mut [f32],
+    grads: &mut [f32],
+    m1: &mut [f32],
+    m2: &mut [f32],
+    trainable: &[u32],
+) {
+    use rayon::prelude::*;
+    let v = p.grid.voxel_count();
+    let (vd, vn) = values.split_at_mut(v);
+    let (gd, gn) = grads.split_at_mut(v);
+    let (ad, an) = m1.split_at_mut(v);
+    let (bd, bn) = m2.split_at_mut(v);
+    let grids = [
+        (vd, gd, ad, bd, 1, &p.density),
+        (vn, gn, an, bn, 3, &p.normal),
+    ];
+    grids
+        .into_par_iter()
+        .for_each(|(values, grads, m1, m2, channels, step)| {
+            for i in 0..values.len() {
+                let g = std::mem::take(&mut grads[i]);
+                if g == 0.0 || trainable[i / channels] == 0 {
+                    continue;
+                }
+                values[i] -= adam_update(g, &mut m1[i], &mut m2[i], step);
+            }
+        });
 }
 
 /// The Adam update of one parameter, twin of shaders/shared/adam.wgsl: updates the moments and
@@ -107,7 +137,7 @@ pub fn adam_update(g: f32, m1: &mut f32, m2: &mut f32, s: &AdamStep) -> f32 {
     s.lr * (*m1 / s.bias1) / ((*m2 / s.bias2).sqrt() + s.eps)
 }
 
-/// The GPU optimiser step over persistent buffers.
+/// The GPU optimiser step of the geometry field over persistent buffers.
 pub struct Adam {
     kernel: Kernel,
 }
@@ -119,20 +149,40 @@ impl Adam {
         })
     }
 
-    /// Bind group over (params, values, grads, first moments, second moments).
-    pub fn bind(&self, ctx: &GpuContext, buffers: [&wgpu::Buffer; 5]) -> wgpu::BindGroup {
-        self.kernel.bind(ctx, 0, &buffers)
+    /// Bind group over (params, values, grads, first moments, second moments, trainable
+    /// voxels) and the cell lists.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        buffers: [&wgpu::Buffer; 5],
+        trainable: &wgpu::Buffer,
+        cells: &CellLists,
+    ) -> wgpu::BindGroup {
+        let [params, values, grads, m1, m2] = buffers;
+        let all = [
+            params,
+            values,
+            grads,
+            m1,
+            m2,
+            &cells.lists,
+            &cells.args,
+            trainable,
+        ];
+        self.kernel.bind(ctx, 0, &all)
     }
 
+    /// One workgroup per active cell, sized by the device.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
         group: &wgpu::BindGroup,
-        count: u32,
+        cells: &CellLists,
         timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
+        let offset = CellLists::dispatch_offset(CellList::Active);
         self.kernel
-            .dispatch_1d(encoder, &[group], count, timestamps);
+            .dispatch_indirect(encoder, &[group], &cells.args, offset, timestamps);
     }
 }
 

@@ -8,6 +8,7 @@ use glam::Vec3;
 use serde::Serialize;
 
 use super::FieldError;
+use super::active_cells::CellLists;
 use super::adam::{Adam, AdamParams, AdamSettings};
 use super::feature_fit::{FeatureFitter, FeatureSettings};
 use super::feature_step::FeatureField;
@@ -280,24 +281,25 @@ pub struct Fitter<'a> {
     tv: TotalVariation,
     adam: Adam,
     field: wgpu::Buffer,
-    grads: wgpu::Buffer,
     params: wgpu::Buffer,
     rays: wgpu::Buffer,
     losses: wgpu::Buffer,
-    adam_params: [wgpu::Buffer; 2],
+    adam_params: wgpu::Buffer,
     step_groups: [wgpu::BindGroup; 2],
-    tv_groups: [[wgpu::BindGroup; 2]; 2],
-    adam_groups: [wgpu::BindGroup; 2],
+    tv_group: wgpu::BindGroup,
+    adam_group: wgpu::BindGroup,
     occ: OccupancyParams,
     occupancy: wgpu::Buffer,
+    /// The occupied and active cells of the current occupancy (the optimiser's domain).
+    cells: CellLists,
+    /// One u32 per voxel, 0 where selective finetuning keeps the voxel fixed.
+    trainable: wgpu::Buffer,
     features: Option<FeatureFitter>,
     occupancy_builder: OccupancyBuilder,
     occupancy_group: wgpu::BindGroup,
     batch: Vec<TrainRay>,
     rng: Rng,
     step: u32,
-    /// Voxels kept fixed (selective finetuning), when set.
-    freeze: Option<super::freeze::Freeze>,
 }
 
 impl<'a> Fitter<'a> {
@@ -360,7 +362,7 @@ impl<'a> Fitter<'a> {
         let rays = buffers::zeroed(ctx, "train rays", (n * size_of::<TrainRay>()) as u64)?;
         let losses = buffers::zeroed(ctx, "ray losses", (n * size_of::<RayLoss>()) as u64)?;
         let step_kernel = GeometryStep::new(ctx, ctx.float_atomics)?;
-        let tv = TotalVariation::new(ctx, ctx.float_atomics)?;
+        let tv = TotalVariation::new(ctx)?;
         let adam = Adam::new(ctx)?;
         let occupancy = buffers::upload(ctx, "occupancy", &occ.all_occupied())?;
         let step_groups = step_kernel.bind(
@@ -380,22 +382,16 @@ impl<'a> Fitter<'a> {
         let occupancy_builder = OccupancyBuilder::new(ctx)?;
         let build = buffers::uniform(ctx, "occupancy params", &build);
         let occupancy_group = occupancy_builder.bind(ctx, &build, &field_buf, &occupancy);
-        let tv_params = [
-            TvParams::new(&grid, occ, 0, 1, settings.w_tv),
-            TvParams::new(&grid, occ, v, 3, settings.w_tv),
-        ]
-        .map(|p| buffers::uniform(ctx, "tv params", &p));
-        let tv_groups =
-            [0, 1].map(|i| tv.bind(ctx, &[&tv_params[i], &field_buf, &occupancy], &grads));
-        let adam_params = [0, 1].map(|_| {
-            buffers::uniform(
-                ctx,
-                "adam params",
-                &AdamParams::new(&AdamSettings::default(), 1, 0, 0),
-            )
-        });
-        let adam_groups =
-            [0, 1].map(|i| adam.bind(ctx, [&adam_params[i], &field_buf, &grads, &m1, &m2]));
+        let cells = CellLists::new(ctx, &occ, &occupancy)?;
+        let trainable = buffers::upload(ctx, "trainable voxels", &vec![1u32; v])?;
+        let tv_params = TvParams::new(&grid, occ, settings.w_tv);
+        let tv_params = buffers::uniform(ctx, "tv params", &tv_params);
+        let tv_group = tv.bind(ctx, &tv_params, &field_buf, &cells, &grads);
+        let adam_params = AdamSettings::default();
+        let adam_params = AdamParams::new(grid, occ, &adam_params, &adam_params, 1);
+        let adam_params = buffers::uniform(ctx, "adam params", &adam_params);
+        let adam_buffers = [&adam_params, &field_buf, &grads, &m1, &m2];
+        let adam_group = adam.bind(ctx, adam_buffers, &trainable, &cells);
         let features = match settings.features.dim {
             0 => None,
             _ => Some(FeatureFitter::new(
@@ -417,23 +413,23 @@ impl<'a> Fitter<'a> {
             tv,
             adam,
             field: field_buf,
-            grads,
             params,
             rays,
             losses,
             adam_params,
             step_groups,
-            tv_groups,
-            adam_groups,
+            tv_group,
+            adam_group,
             occ,
             occupancy,
+            cells,
+            trainable,
             features,
             occupancy_builder,
             occupancy_group,
             batch: Vec::with_capacity(n),
             rng: Rng::new(settings.seed),
             step: 0,
-            freeze: None,
         })
     }
 
@@ -471,11 +467,9 @@ impl<'a> Fitter<'a> {
                 self.grid.voxel_count()
             )));
         }
-        self.freeze = Some(super::freeze::Freeze::new(
-            self.ctx,
-            trainable,
-            &self.grads,
-        )?);
+        self.ctx
+            .queue
+            .write_buffer(&self.trainable, 0, bytemuck::cast_slice(trainable));
         Ok(())
     }
 
@@ -496,49 +490,35 @@ impl<'a> Fitter<'a> {
         );
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let decay = 0.1f32.powf(self.step as f32 / s.lr_decay_steps as f32);
-        let v = self.grid.voxel_count();
-        let ranges = [(0, v, s.lr_density), (v, 3 * v, s.lr_normal)];
-        for (buf, (offset, count, lr)) in self.adam_params.iter().zip(ranges) {
-            let adam = AdamSettings {
-                lr: lr * decay,
-                ..AdamSettings::default()
-            };
-            q.write_buffer(
-                buf,
-                0,
-                bytemuck::bytes_of(&AdamParams::new(&adam, self.step, offset, count)),
-            );
-        }
+        let lr = |lr: f32| AdamSettings {
+            lr: lr * decay,
+            ..AdamSettings::default()
+        };
+        let adam = AdamParams::new(
+            self.grid,
+            self.occ,
+            &lr(s.lr_density),
+            &lr(s.lr_normal),
+            self.step,
+        );
+        q.write_buffer(&self.adam_params, 0, bytemuck::bytes_of(&adam));
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         if (self.step - 1).is_multiple_of(OCCUPANCY_EVERY) {
             let cells = self.occ.cell_count() as u32;
             self.occupancy_builder
                 .encode(&mut encoder, &self.occupancy_group, cells);
+            self.cells.encode(&mut encoder);
         }
-        encoder.clear_buffer(&self.grads, 0, None);
+        // The gradient is all zeros here: Adam clears what the last step accumulated.
         let mut timer = timer;
         let t = timer.as_mut().and_then(|t| t.next_pass());
         self.step_kernel
             .encode(&mut encoder, &self.step_groups, s.rays_per_step, t);
-        for groups in &self.tv_groups {
-            self.tv.encode(
-                &mut encoder,
-                groups,
-                v as u32,
-                timer.as_mut().and_then(|t| t.next_pass()),
-            );
-        }
-        if let Some(freeze) = &self.freeze {
-            freeze.encode(&mut encoder);
-        }
-        for (group, (_, count, _)) in self.adam_groups.iter().zip(ranges) {
-            self.adam.encode(
-                &mut encoder,
-                group,
-                count as u32,
-                timer.as_mut().and_then(|t| t.next_pass()),
-            );
-        }
+        let t = timer.as_mut().and_then(|t| t.next_pass());
+        self.tv.encode(&mut encoder, &self.tv_group, &self.cells, t);
+        let t = timer.as_mut().and_then(|t| t.next_pass());
+        self.adam
+            .encode(&mut encoder, &self.adam_group, &self.cells, t);
         let feature_start = (s.features.start_fraction * s.iters as f32) as u32;
         if let Some(features) = self.features.as_mut().filter(|_| self.step > feature_start) {
             let march = s.march();

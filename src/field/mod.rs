@@ -1,11 +1,11 @@
 //! Voxel fields and the kernels that render and train them.
 //! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
 
+pub mod active_cells;
 pub mod adam;
 pub mod feature_fit;
 pub mod feature_step;
 pub mod fit;
-pub mod freeze;
 pub mod geometry_step;
 pub mod grid;
 pub mod io;
@@ -38,4 +38,6 @@ pub enum FieldError {
     GridMismatch(&'static str),
     #[error("too many {0} for one dispatch (more than 2^32)")]
     TooMany(&'static str),
+    #[error("the device wrote an inconsistent result: {0}")]
+    Inconsistent(String),
 }

@@ -45,12 +45,11 @@ pub const DEFAULT_THRESHOLD: f32 = 1e-4;
 pub const DEFAULT_CELL: u32 = 4;
 
 impl OccupancyParams {
-    /// Cells of `cell` voxels per edge, rounded down to a power of two (at least 1).
+    /// Cells of `cell` voxels per edge, rounded down to a power of two (at least 1), covering
+    /// every voxel: voxel x lies in cell x >> cell_shift.
     pub fn for_grid(grid: &GridParams, cell: u32) -> Self {
         let cell_shift = cell.max(1).ilog2();
-        let cells = (UVec3::from(grid.dims) - UVec3::ONE)
-            .max(UVec3::ONE)
-            .map(|d| d.div_ceil(1 << cell_shift));
+        let cells = UVec3::from(grid.dims).map(|d| d.div_ceil(1 << cell_shift));
         Self {
             dims: cells.to_array(),
             cell_shift,
@@ -94,6 +93,21 @@ impl OccupancyParams {
     pub fn cell_of(&self, g: &GridParams, p: Vec3) -> usize {
         self.cell_index(self.cell_coords(g, p))
     }
+
+    /// Voxel `l` (x fastest) of cell `c`; twin of `cell_voxel` in WGSL.
+    pub fn cell_voxel(&self, c: UVec3, l: u32) -> UVec3 {
+        let (s, m) = (self.cell_shift, self.cell() - 1);
+        (c << s) + UVec3::new(l & m, (l >> s) & m, l >> (2 * s))
+    }
+}
+
+/// A cell of a cell list: x | y << 10 | z << 20; twin of `pack_cell` in WGSL.
+pub fn pack_cell(c: UVec3) -> u32 {
+    c.x | (c.y << 10) | (c.z << 20)
+}
+
+pub fn unpack_cell(packed: u32) -> UVec3 {
+    UVec3::new(packed & 1023, (packed >> 10) & 1023, packed >> 20)
 }
 
 /// CPU twin of the rebuild kernel.

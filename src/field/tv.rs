@@ -1,52 +1,56 @@
-//! Total variation on a grid: owns shaders/tv.wgsl; `tv_grad_cpu` is its twin and `tv_loss_cpu`
-//! the loss it differentiates.
+//! Total variation of the geometry field: owns shaders/tv.wgsl; `tv_grad_cpu` is its twin and
+//! `tv_loss_cpu` the loss it differentiates.
 
 use bytemuck::{Pod, Zeroable};
+use rayon::prelude::*;
 
 use super::FieldError;
+use super::active_cells::CellLists;
 use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
-use crate::gpu::kernel::GradKernel;
-use crate::gpu::{FloatAtomics, GpuContext};
+use crate::gpu::GpuContext;
+use crate::gpu::kernel::Kernel;
 
 /// Keep in sync with `TvParams` in shaders/tv.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct TvParams {
-    pub dims: [u32; 3],
-    pub offset: u32,
+    pub grid: GridParams,
     pub occ: OccupancyParams,
-    pub channels: u32,
     /// Already divided by the voxel count.
     pub weight: f32,
-    pub _pad: [u32; 2],
+    pub _pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<TvParams>() == 48);
+const _: () = assert!(std::mem::size_of::<TvParams>() == 64);
 
 impl TvParams {
-    /// TV of the grid of `channels` interleaved channels stored from `offset`, mean over voxels,
-    /// applied to the voxels of `occ`'s occupied cells.
-    pub fn new(
-        grid: &GridParams,
-        occ: OccupancyParams,
-        offset: usize,
-        channels: usize,
-        weight: f32,
-    ) -> Self {
-        let weight = weight / grid.voxel_count() as f32;
+    /// TV of the geometry field's four channels, mean over voxels, applied to the voxels of
+    /// `occ`'s occupied cells.
+    pub fn new(grid: &GridParams, occ: OccupancyParams, weight: f32) -> Self {
         Self {
-            dims: grid.dims,
-            offset: offset as u32,
+            grid: *grid,
             occ,
-            channels: channels as u32,
-            weight,
-            _pad: [0; 2],
+            weight: weight / grid.voxel_count() as f32,
+            _pad: [0; 3],
+        }
+    }
+
+    fn voxels(&self) -> usize {
+        self.grid.voxel_count()
+    }
+
+    /// Element of channel `ch` (0 density, 1..3 the normal) of voxel `v`.
+    fn element(&self, v: usize, ch: usize) -> usize {
+        if ch == 0 {
+            v
+        } else {
+            self.voxels() + 3 * v + ch - 1
         }
     }
 }
 
-fn neighbours(p: &TvParams, v: usize) -> impl Iterator<Item = (usize, bool)> + '_ {
-    let [nx, ny, nz] = p.dims.map(|d| d as usize);
+fn neighbours(dims: [u32; 3], v: usize) -> impl Iterator<Item = (usize, bool)> {
+    let [nx, ny, nz] = dims.map(|d| d as usize);
     let pos = [v % nx, (v / nx) % ny, v / (nx * ny)];
     let stride = [1, nx, nx * ny];
     let dims = [nx, ny, nz];
@@ -59,62 +63,89 @@ fn neighbours(p: &TvParams, v: usize) -> impl Iterator<Item = (usize, bool)> + '
 
 /// The TV loss itself (each neighbouring pair counted once).
 pub fn tv_loss_cpu(p: &TvParams, values: &[f32]) -> f64 {
-    let n: usize = p.dims.iter().map(|&d| d as usize).product();
-    let ch = p.channels as usize;
-    let at = |v: usize, c: usize| values[p.offset as usize + v * ch + c] as f64;
+    let at = |v: usize, c: usize| values[p.element(v, c)] as f64;
     let mut sum = 0.0;
-    for v in 0..n {
-        for (u, below) in neighbours(p, v) {
+    for v in 0..p.voxels() {
+        for (u, below) in neighbours(p.grid.dims, v) {
             if !below {
-                sum += (0..ch).map(|c| (at(u, c) - at(v, c)).powi(2)).sum::<f64>();
+                sum += (0..4).map(|c| (at(u, c) - at(v, c)).powi(2)).sum::<f64>();
             }
         }
     }
     p.weight as f64 * sum
 }
 
-/// CPU twin of the kernel: adds the TV gradient of the voxels in occupied cells into `grads`.
+/// CPU twin of the kernel: adds the TV gradient of the voxels in occupied cells into `grads`
+/// (the geometry field's layout), in parallel over voxels.
 pub fn tv_grad_cpu(p: &TvParams, values: &[f32], occupancy: &[u32], grads: &mut [f32]) {
-    let [nx, ny, nz] = p.dims.map(|d| d as usize);
-    let ch = p.channels as usize;
-    let at = |v: usize, c: usize| values[p.offset as usize + v * ch + c];
-    for v in 0..nx * ny * nz {
-        let voxel = glam::UVec3::new(
-            (v % nx) as u32,
-            ((v / nx) % ny) as u32,
-            (v / (nx * ny)) as u32,
-        );
-        if occupancy[p.occ.cell_of_voxel(voxel)] == 0 {
-            continue;
-        }
-        for c in 0..ch {
-            let x = at(v, c);
-            let mut g = 0.0;
-            for (u, below) in neighbours(p, v) {
-                g += if below { x - at(u, c) } else { -(at(u, c) - x) };
+    let [nx, ny, _] = p.grid.dims.map(|d| d as usize);
+    let at = |v: usize, c: usize| values[p.element(v, c)];
+    let per_voxel: Vec<Option<[f32; 4]>> = (0..p.voxels())
+        .into_par_iter()
+        .map(|v| {
+            let voxel = glam::UVec3::new(
+                (v % nx) as u32,
+                ((v / nx) % ny) as u32,
+                (v / (nx * ny)) as u32,
+            );
+            if occupancy[p.occ.cell_of_voxel(voxel)] == 0 {
+                return None;
             }
-            grads[p.offset as usize + v * ch + c] += 2.0 * p.weight * g;
+            Some(std::array::from_fn(|c| {
+                let x = at(v, c);
+                let mut t = 0.0;
+                for (u, below) in neighbours(p.grid.dims, v) {
+                    t += if below { x - at(u, c) } else { -(at(u, c) - x) };
+                }
+                t
+            }))
+        })
+        .collect();
+    for (v, t) in per_voxel.iter().enumerate() {
+        for (c, &t) in t.iter().flatten().enumerate() {
+            if t != 0.0 {
+                grads[p.element(v, c)] += 2.0 * p.weight * t;
+            }
         }
     }
 }
 
 /// The GPU kernel.
 pub struct TotalVariation {
-    kernel: GradKernel,
-}
-
-impl std::ops::Deref for TotalVariation {
-    type Target = GradKernel;
-    fn deref(&self) -> &GradKernel {
-        &self.kernel
-    }
+    kernel: Kernel,
 }
 
 impl TotalVariation {
-    pub fn new(ctx: &GpuContext, float_atomics: FloatAtomics) -> Result<Self, FieldError> {
+    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
         Ok(Self {
-            kernel: GradKernel::new(ctx, "tv", float_atomics)?,
+            kernel: Kernel::new(ctx, "tv")?,
         })
+    }
+
+    /// Bind group over (params, field values, gradient) and the cell lists.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        params: &wgpu::Buffer,
+        values: &wgpu::Buffer,
+        cells: &CellLists,
+        grads: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
+        self.kernel
+            .bind(ctx, 0, &[params, values, &cells.lists, &cells.args, grads])
+    }
+
+    /// One workgroup per occupied cell, sized by the device.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        group: &wgpu::BindGroup,
+        cells: &CellLists,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        let offset = CellLists::dispatch_offset(super::active_cells::CellList::Occupied);
+        self.kernel
+            .dispatch_indirect(encoder, &[group], &cells.args, offset, timestamps);
     }
 }
 
@@ -128,20 +159,21 @@ mod tests {
     fn gradient_matches_finite_differences() {
         let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.03, 0.02, 0.04), 0.01);
         let mut rng = Rng::new(2);
-        let offset = 5;
-        let mut values: Vec<f32> = (0..offset + grid.voxel_count() * 3)
+        let mut values: Vec<f32> = (0..grid.voxel_count() * 4)
             .map(|_| rng.range(-1.0, 1.0))
             .collect();
+        // the corner voxel's density equal to its neighbours': a zero gradient, checked too
+        let [nx, ny, _] = grid.dims.map(|d| d as usize);
+        for v in [0, 1, nx, nx * ny] {
+            values[v] = 0.3;
+        }
         let occ = OccupancyParams::for_grid(&grid, 2);
-        let p = TvParams::new(&grid, occ, offset, 3, 2.0);
+        let p = TvParams::new(&grid, occ, 2.0);
         let mut grads = vec![0.0; values.len()];
         tv_grad_cpu(&p, &values, &occ.all_occupied(), &mut grads);
-        assert!(
-            grads[..offset].iter().all(|g| *g == 0.0),
-            "outside the range stays untouched"
-        );
+        assert_eq!(grads[0], 0.0);
         let eps = 1e-2;
-        for i in offset..values.len() {
+        for i in 0..values.len() {
             let keep = values[i];
             values[i] = keep + eps;
             let up = tv_loss_cpu(&p, &values);
@@ -158,27 +190,42 @@ mod tests {
     }
 
     #[test]
+    fn flat_field_has_zero_gradient_everywhere() {
+        let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.03, 0.02, 0.04), 0.01);
+        let occ = OccupancyParams::for_grid(&grid, 2);
+        let p = TvParams::new(&grid, occ, 2.0);
+        let values = vec![0.7; grid.voxel_count() * 4];
+        let mut grads = vec![0.0; values.len()];
+        tv_grad_cpu(&p, &values, &occ.all_occupied(), &mut grads);
+        assert!(grads.iter().all(|g| *g == 0.0));
+        assert_eq!(tv_loss_cpu(&p, &values), 0.0);
+    }
+
+    #[test]
     fn empty_cells_receive_no_gradient() {
         let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.05, 0.04, 0.03), 0.01);
         let mut rng = Rng::new(3);
-        let values: Vec<f32> = (0..grid.voxel_count())
+        let values: Vec<f32> = (0..4 * grid.voxel_count())
             .map(|_| rng.range(-1.0, 1.0))
             .collect();
         let occ = OccupancyParams::for_grid(&grid, 2);
         let occupancy: Vec<u32> = (0..occ.cell_count()).map(|c| (c % 2) as u32).collect();
-        let p = TvParams::new(&grid, occ, 0, 1, 1.0);
+        let p = TvParams::new(&grid, occ, 1.0);
         let (mut dense, mut sparse) = (vec![0.0; values.len()], vec![0.0; values.len()]);
         tv_grad_cpu(&p, &values, &occ.all_occupied(), &mut dense);
         tv_grad_cpu(&p, &values, &occupancy, &mut sparse);
         let [nx, ny, _] = grid.dims;
-        for v in 0..values.len() {
+        for v in 0..grid.voxel_count() {
             let voxel = glam::UVec3::new(v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-            let expect = if occupancy[occ.cell_of_voxel(voxel)] == 1 {
-                dense[v]
-            } else {
-                0.0
-            };
-            assert_eq!(sparse[v], expect, "voxel {voxel}");
+            let occupied = occupancy[occ.cell_of_voxel(voxel)] == 1;
+            for c in 0..4 {
+                let i = p.element(v, c);
+                assert_eq!(
+                    sparse[i],
+                    if occupied { dense[i] } else { 0.0 },
+                    "voxel {voxel}"
+                );
+            }
         }
         assert!(sparse.iter().any(|g| *g != 0.0) && sparse.contains(&0.0));
     }

@@ -120,6 +120,29 @@ impl Kernel {
     }
 }
 
+impl Kernel {
+    /// Records one dispatch whose workgroup counts the device wrote into `args` at `offset`
+    /// (three u32: x, y, z), optionally timed.
+    pub fn dispatch_indirect(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bind_groups: &[&wgpu::BindGroup],
+        args: &wgpu::Buffer,
+        offset: u64,
+        timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(self.name),
+            timestamp_writes,
+        });
+        pass.set_pipeline(&self.pipeline);
+        for (i, group) in bind_groups.iter().enumerate() {
+            pass.set_bind_group(i as u32, *group, &[]);
+        }
+        pass.dispatch_workgroups_indirect(args, offset);
+    }
+}
+
 /// Compile-time choices of a kernel build: defines and `override` constant values.
 #[derive(Debug, Clone, Default)]
 pub struct Variant {

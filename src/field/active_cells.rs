@@ -1,0 +1,134 @@
+//! The cell lists of the sparse optimiser passes: owns shaders/active_cells.wgsl;
+//! `active_cells_cpu` is its twin. After each occupancy rebuild the device lists the occupied
+//! cells (the domain of total variation) and the active cells (occupied or next to one: every
+//! voxel a gradient can reach), with the indirect dispatch size of each list, so that the
+//! optimiser passes run one workgroup per listed cell and never sweep the empty grid.
+
+use glam::{IVec3, UVec3};
+
+use super::FieldError;
+use super::occupancy::{OccupancyParams, pack_cell};
+use crate::gpu::constants::MAX_WORKGROUPS_PER_DIM;
+use crate::gpu::kernel::Kernel;
+use crate::gpu::{GpuContext, buffers};
+
+/// Which list: the occupied cells, or the active ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellList {
+    Occupied = 0,
+    Active = 1,
+}
+
+/// Cells per axis a packed cell can hold (10 bits).
+pub const MAX_CELLS_PER_AXIS: u32 = 1024;
+
+/// CPU twin: the two lists in ascending cell order (the device appends in any order).
+pub fn active_cells_cpu(o: &OccupancyParams, occupancy: &[u32]) -> [Vec<u32>; 2] {
+    let d = UVec3::from(o.dims);
+    let (mut occupied, mut active) = (Vec::new(), Vec::new());
+    for z in 0..d.z {
+        for y in 0..d.y {
+            for x in 0..d.x {
+                let c = UVec3::new(x, y, z);
+                if occupancy[o.cell_index(c)] != 0 {
+                    occupied.push(pack_cell(c));
+                }
+                let near = (0..27).any(|k| {
+                    let n = c.as_ivec3() + IVec3::new(k % 3, (k / 3) % 3, k / 9) - IVec3::ONE;
+                    n.cmpge(IVec3::ZERO).all()
+                        && n.cmplt(d.as_ivec3()).all()
+                        && occupancy[o.cell_index(n.as_uvec3())] != 0
+                });
+                if near {
+                    active.push(pack_cell(c));
+                }
+            }
+        }
+    }
+    [occupied, active]
+}
+
+/// The lists on the device, rebuilt from one occupancy buffer.
+pub struct CellLists {
+    kernel: Kernel,
+    group: wgpu::BindGroup,
+    cells: u32,
+    /// [occupied cells; cells] then [active cells; cells], packed.
+    pub lists: wgpu::Buffer,
+    /// Per list: (length, workgroups x, y, z), the last three an indirect dispatch.
+    pub args: wgpu::Buffer,
+    _params: wgpu::Buffer,
+}
+
+impl CellLists {
+    pub fn new(
+        ctx: &GpuContext,
+        occ: &OccupancyParams,
+        occupancy: &wgpu::Buffer,
+    ) -> Result<Self, FieldError> {
+        if occ.dims.iter().any(|&d| d >= MAX_CELLS_PER_AXIS) {
+            return Err(FieldError::TooMany(
+                "occupancy cells along one axis (1024 or more)",
+            ));
+        }
+        let kernel = Kernel::new(ctx, "active_cells")?;
+        let cells = occ.cell_count() as u32;
+        let params = buffers::uniform(ctx, "cell list params", occ);
+        let lists = buffers::zeroed(ctx, "cell lists", 2 * cells as u64 * 4)?;
+        let args = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cell list args"),
+            size: 32,
+            usage: buffers::storage_usage() | wgpu::BufferUsages::INDIRECT,
+            mapped_at_creation: false,
+        });
+        let group = kernel.bind(ctx, 0, &[&params, occupancy, &lists, &args]);
+        Ok(Self {
+            kernel,
+            group,
+            cells,
+            lists,
+            args,
+            _params: params,
+        })
+    }
+
+    /// Records the rebuild of both lists from the occupancy as it is when this runs.
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.clear_buffer(&self.args, 0, None);
+        self.kernel
+            .dispatch_1d(encoder, &[&self.group], self.cells, None);
+    }
+
+    /// Byte offset in `args` of `list`'s indirect dispatch.
+    pub fn dispatch_offset(list: CellList) -> u64 {
+        16 * list as u64 + 4
+    }
+
+    /// Both lists as the device wrote them (any order), for tests and tools.
+    pub fn read_back(&self, ctx: &GpuContext) -> Result<[Vec<u32>; 2], FieldError> {
+        let args: Vec<u32> = buffers::read_back(ctx, &self.args, 8)?;
+        let lists: Vec<u32> = buffers::read_back(ctx, &self.lists, 2 * self.cells as usize)?;
+        let n = self.cells as usize;
+        let grid = |len: u32| {
+            let x = len.min(MAX_WORKGROUPS_PER_DIM);
+            (x, len.div_ceil(MAX_WORKGROUPS_PER_DIM), (len > 0) as u32)
+        };
+        for list in 0..2 {
+            let (len, x, y, z) = (
+                args[4 * list],
+                args[4 * list + 1],
+                args[4 * list + 2],
+                args[4 * list + 3],
+            );
+            if (x, y, z) != grid(len) {
+                return Err(FieldError::Inconsistent(format!(
+                    "cell list {list}: {len} cells but a dispatch of {x} x {y} x {z}"
+                )));
+            }
+        }
+        Ok([
+            lists[..args[0] as usize].to_vec(),
+            lists[n..n + args[4] as usize].to_vec(),
+        ])
+    }
+}

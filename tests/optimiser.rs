@@ -1,0 +1,285 @@
+//! The sparse optimiser kernels against their CPU twins on random inputs: the cell lists
+//! (active_cells.wgsl), total variation (tv.wgsl), the geometry Adam with freeze and clear
+//! (adam.wgsl) and the feature Adam over touched voxels (adam_blocks.wgsl).
+
+mod common;
+
+use glam::Vec3;
+use ingrid::field::GridParams;
+use ingrid::field::active_cells::{CellLists, active_cells_cpu};
+use ingrid::field::adam::{AdamSettings, AdamStep, adam_update};
+use ingrid::field::occupancy::{OccupancyParams, unpack_cell};
+use ingrid::gpu::GpuContext;
+use ingrid::gpu::buffers;
+use ingrid::gpu::harness::{Tolerance, compare, random_vec};
+use ingrid::rng::Rng;
+
+/// A grid whose last cells along each axis are partial (its voxel counts are not multiples of
+/// the 4-voxel cell), with a random occupancy (one cell in 25 occupied, so that about half the
+/// cells are active, as in a carved tabletop).
+fn case(rng: &mut Rng) -> (GridParams, OccupancyParams, Vec<u32>) {
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.2, 0.15, 0.1), 0.005);
+    let occ = OccupancyParams::for_grid(&grid, 4);
+    let occupancy = (0..occ.cell_count())
+        .map(|_| (rng.below(25) == 0) as u32)
+        .collect();
+    (grid, occ, occupancy)
+}
+
+fn lists_on_device(ctx: &GpuContext, occ: &OccupancyParams, occupancy: &[u32]) -> CellLists {
+    let buf = buffers::upload(ctx, "occupancy", occupancy).unwrap();
+    let lists = CellLists::new(ctx, occ, &buf).unwrap();
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    lists.encode(&mut encoder);
+    ctx.queue.submit([encoder.finish()]);
+    lists
+}
+
+/// Whether voxel `v` lies in a cell of `list`.
+fn in_cells(grid: &GridParams, occ: &OccupancyParams, list: &[u32], v: usize) -> bool {
+    let [nx, ny, _] = grid.dims.map(|d| d as usize);
+    let voxel = glam::UVec3::new(
+        (v % nx) as u32,
+        ((v / nx) % ny) as u32,
+        (v / (nx * ny)) as u32,
+    );
+    let cell = occ.cell_index(voxel >> occ.cell_shift);
+    list.iter().any(|&c| occ.cell_index(unpack_cell(c)) == cell)
+}
+
+#[test]
+fn cell_lists_match_cpu_twin_and_size_their_dispatch() {
+    let ctx = common::gpu();
+    let mut rng = Rng::new(4);
+    let (_, occ, occupancy) = case(&mut rng);
+    let [occupied, active] = active_cells_cpu(&occ, &occupancy);
+    assert!(!occupied.is_empty() && active.len() > occupied.len());
+    assert!(
+        active.len() < occ.cell_count(),
+        "{} of {}",
+        active.len(),
+        occ.cell_count()
+    );
+    // read_back also checks each list's indirect dispatch against its length
+    let [mut gpu_occupied, mut gpu_active] = lists_on_device(&ctx, &occ, &occupancy)
+        .read_back(&ctx)
+        .unwrap();
+    gpu_occupied.sort_unstable();
+    gpu_active.sort_unstable();
+    let sorted = |mut v: Vec<u32>| {
+        v.sort_unstable();
+        v
+    };
+    assert_eq!(gpu_occupied, sorted(occupied));
+    assert_eq!(gpu_active, sorted(active));
+    // no occupied cell: both lists empty, dispatches of zero workgroups
+    let none = vec![0; occ.cell_count()];
+    let [a, b] = lists_on_device(&ctx, &occ, &none).read_back(&ctx).unwrap();
+    assert!(a.is_empty() && b.is_empty());
+}
+
+#[test]
+fn total_variation_matches_cpu_twin() {
+    use ingrid::field::tv::{TotalVariation, TvParams, tv_grad_cpu};
+    let ctx = common::gpu();
+    let mut rng = Rng::new(8);
+    let (grid, occ, occupancy) = case(&mut rng);
+    let v = grid.voxel_count();
+    let values = random_vec(&mut rng, 4 * v, -3.0, 3.0);
+    // the geometry step's gradient is already there: TV adds to it
+    let before = random_vec(&mut rng, 4 * v, -1e-3, 1e-3);
+    let p = TvParams::new(&grid, occ, 1e-2);
+    let mut cpu = before.clone();
+    tv_grad_cpu(&p, &values, &occupancy, &mut cpu);
+    let changed = cpu.iter().zip(&before).filter(|(a, b)| a != b).count();
+    assert!(
+        changed > v / 8 && changed < 4 * v - v / 8,
+        "{changed} of {}",
+        4 * v
+    );
+    let cells = lists_on_device(&ctx, &occ, &occupancy);
+    let values_buf = buffers::upload(&ctx, "values", &values).unwrap();
+    let grads_buf = buffers::upload(&ctx, "grads", &before).unwrap();
+    let params = buffers::uniform(&ctx, "tv params", &p);
+    let tv = TotalVariation::new(&ctx).unwrap();
+    let group = tv.bind(&ctx, &params, &values_buf, &cells, &grads_buf);
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    tv.encode(&mut encoder, &group, &cells, None);
+    ctx.queue.submit([encoder.finish()]);
+    let gpu: Vec<f32> = buffers::read_back(&ctx, &grads_buf, 4 * v).unwrap();
+    let tol = Tolerance {
+        abs: 1e-9,
+        rel: 1e-5,
+    };
+    compare("tv", &gpu, &cpu, tol).unwrap();
+}
+
+#[test]
+fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
+    use ingrid::field::adam::{Adam, AdamParams, adam_cpu};
+    let ctx = common::gpu();
+    let mut rng = Rng::new(5);
+    let (grid, occ, occupancy) = case(&mut rng);
+    let v = grid.voxel_count();
+    let [_, active] = active_cells_cpu(&occ, &occupancy);
+    let cells = lists_on_device(&ctx, &occ, &occupancy);
+    let trainable: Vec<u32> = (0..v).map(|_| (rng.below(10) < 7) as u32).collect();
+    let mut values = random_vec(&mut rng, 4 * v, -1.0, 1.0);
+    let (mut m1, mut m2) = (vec![0.0; 4 * v], vec![0.0; 4 * v]);
+    let values_buf = buffers::upload(&ctx, "values", &values).unwrap();
+    let grads_buf = buffers::zeroed(&ctx, "grads", 16 * v as u64).unwrap();
+    let [m1_buf, m2_buf] = ["m1", "m2"].map(|l| buffers::zeroed(&ctx, l, 16 * v as u64).unwrap());
+    let trainable_buf = buffers::upload(&ctx, "trainable", &trainable).unwrap();
+    let adam = Adam::new(&ctx).unwrap();
+    let normal = AdamSettings {
+        lr: 0.01,
+        ..Default::default()
+    };
+    // gradients only where one can arrive (active cells), a fifth of them exactly zero
+    let owner = |i: usize| if i < v { i } else { (i - v) / 3 };
+    let reachable: Vec<bool> = (0..v).map(|x| in_cells(&grid, &occ, &active, x)).collect();
+    for t in 1..=4u32 {
+        let mut grads: Vec<f32> = (0..4 * v)
+            .map(
+                |i| match reachable[owner(i)] && !(i + t as usize).is_multiple_of(5) {
+                    true => rng.range(-2.0, 2.0),
+                    false => 0.0,
+                },
+            )
+            .collect();
+        ctx.queue
+            .write_buffer(&grads_buf, 0, bytemuck::cast_slice(&grads));
+        let p = AdamParams::new(grid, occ, &AdamSettings::default(), &normal, t);
+        adam_cpu(&p, &mut values, &mut grads, &mut m1, &mut m2, &trainable);
+        assert!(
+            grads.iter().all(|g| *g == 0.0),
+            "the twin clears the gradient"
+        );
+        let params = buffers::uniform(&ctx, "adam params", &p);
+        let buffers5 = [&params, &values_buf, &grads_buf, &m1_buf, &m2_buf];
+        let group = adam.bind(&ctx, buffers5, &trainable_buf, &cells);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        adam.encode(&mut encoder, &group, &cells, None);
+        ctx.queue.submit([encoder.finish()]);
+    }
+    let left: Vec<f32> = buffers::read_back(&ctx, &grads_buf, 4 * v).unwrap();
+    assert!(
+        left.iter().all(|g| *g == 0.0),
+        "the kernel clears the gradient"
+    );
+    let tol = Tolerance {
+        abs: 1e-6,
+        rel: 1e-5,
+    };
+    let gpu_values: Vec<f32> = buffers::read_back(&ctx, &values_buf, 4 * v).unwrap();
+    compare("values", &gpu_values, &values, tol).unwrap();
+    compare(
+        "m2",
+        &buffers::read_back(&ctx, &m2_buf, 4 * v).unwrap(),
+        &m2,
+        tol,
+    )
+    .unwrap();
+    // frozen voxels and unreachable ones kept their moments; trainable reachable ones moved
+    let frozen = (0..v).find(|&x| trainable[x] == 0 && reachable[x]).unwrap();
+    let moved = (0..v).find(|&x| trainable[x] == 1 && reachable[x]).unwrap();
+    assert_eq!((m2[frozen], m2[v + 3 * frozen + 1]), (0.0, 0.0));
+    assert!(m2[moved] > 0.0 && m2[v + 3 * moved + 2] > 0.0);
+    assert!(
+        (0..v).any(|x| !reachable[x]) && (0..v).filter(|&x| !reachable[x]).all(|x| m2[x] == 0.0)
+    );
+}
+
+/// Masked Adam over every parameter: the reference the sparse block step must equal.
+fn masked_adam(step: &AdamStep, values: &mut [f32], grads: &[f32], m1: &mut [f32], m2: &mut [f32]) {
+    for i in 0..values.len() {
+        if grads[i] != 0.0 {
+            values[i] -= adam_update(grads[i], &mut m1[i], &mut m2[i], step);
+        }
+    }
+}
+
+#[test]
+fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
+    use ingrid::field::adam::{AdamBlocks, AdamBlocksParams, adam_blocks_cpu};
+    use ingrid::gpu::split::{SplitBuffer, SplitLayout};
+    let ctx = common::gpu();
+    let adam = AdamBlocks::new(&ctx).unwrap();
+    let mut rng = Rng::new(12);
+    let (blocks, block) = (3000, 24);
+    let n = blocks * block;
+    let start = random_vec(&mut rng, n, -1.0, 1.0);
+    let (mut dense, mut sparse) = (start.clone(), start.clone());
+    let (mut dm1, mut dm2, mut sm1, mut sm2) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    // The GPU side runs split across two bindings, one pass per binding, as a big grid would.
+    let layout = SplitLayout::new("adam test", n, block, 1700 * block as u64 * 4).unwrap();
+    assert_eq!(layout.used, 2);
+    let values = SplitBuffer::upload(&ctx, "values", layout, &start).unwrap();
+    let [grads_buf, m1, m2] =
+        ["grads", "m1", "m2"].map(|l| SplitBuffer::zeroed(&ctx, l, layout).unwrap());
+    let touched_buf = buffers::zeroed(&ctx, "touched", blocks as u64 * 4).unwrap();
+    let settings = AdamSettings::default();
+    for t in 1..=3u32 {
+        // A tenth of the blocks receive gradient, some of its entries exactly zero.
+        let touched: Vec<u32> = (0..blocks).map(|_| rng.chance(0.1) as u32).collect();
+        let grads: Vec<f32> = (0..n)
+            .map(|i| {
+                if touched[i / block] == 1 && !rng.chance(0.1) {
+                    rng.range(-1.0, 1.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let step = AdamStep::new(&settings, t);
+        masked_adam(&step, &mut dense, &grads, &mut dm1, &mut dm2);
+        let (mut g, mut flags) = (grads.clone(), touched.clone());
+        ctx.queue
+            .write_buffer(&touched_buf, 0, bytemuck::cast_slice(&touched));
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        for c in 0..layout.used {
+            let r = layout.range(c);
+            let p = AdamBlocksParams::new(&settings, t, r.start / block, r.len() / block, block);
+            let (v, gc) = (&mut sparse[r.clone()], &mut g[r.clone()]);
+            let (a, b) = (&mut sm1[r.clone()], &mut sm2[r.clone()]);
+            adam_blocks_cpu(&p, v, gc, a, b, &mut flags);
+            ctx.queue
+                .write_buffer(&grads_buf.chunks[c], 0, bytemuck::cast_slice(&grads[r]));
+            let params = buffers::uniform(&ctx, "p", &p);
+            let chunk = [&values, &grads_buf, &m1, &m2].map(|b| &b.chunks[c]);
+            let group = adam.bind(
+                &ctx,
+                [
+                    &params,
+                    chunk[0],
+                    chunk[1],
+                    chunk[2],
+                    chunk[3],
+                    &touched_buf,
+                ],
+            );
+            adam.encode(&mut encoder, &group, p.blocks, None);
+        }
+        ctx.queue.submit([encoder.finish()]);
+        assert!(
+            g.iter().all(|x| *x == 0.0) && flags.iter().all(|f| *f == 0),
+            "the twin resets what it visits"
+        );
+    }
+    assert_eq!(
+        sparse, dense,
+        "sparse block Adam is masked Adam, bit for bit"
+    );
+    let tol = Tolerance {
+        abs: 1e-6,
+        rel: 1e-5,
+    };
+    compare("values", &values.read_back(&ctx).unwrap(), &sparse, tol).unwrap();
+    compare("m2", &m2.read_back(&ctx).unwrap(), &sm2, tol).unwrap();
+    let left: Vec<f32> = grads_buf.read_back(&ctx).unwrap();
+    assert!(
+        left.iter().all(|g| *g == 0.0),
+        "the kernel resets the gradients it consumed"
+    );
+}
