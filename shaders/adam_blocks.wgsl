@@ -1,7 +1,7 @@
 // Sparse Adam over fixed-size blocks of parameters (one block per voxel, e.g. the 3 x D feature
-// channels of a voxel): only blocks flagged in `touched` by the backward kernel are visited;
-// their flags and gradients are reset here, so neither the whole gradient buffer nor the whole
-// moment buffers are swept every step. Within a block the masked rule holds (zero gradients
+// channels of a voxel): one invocation per block of the list the backward kernel built of the
+// blocks it flagged in `touched` (indirect dispatch); their flags and gradients are reset
+// here, so neither the whole gradient buffer nor the whole moment buffers are swept every step. Within a block the masked rule holds (zero gradients
 // are skipped), so the result equals masked Adam over the whole range. CPU twin:
 // field::adam::adam_blocks_cpu.
 #import dispatch
@@ -22,14 +22,22 @@ struct AdamBlocksParams {
 @group(0) @binding(3) var<storage, read_write> m1: array<f32>;
 @group(0) @binding(4) var<storage, read_write> m2: array<f32>;
 @group(0) @binding(5) var<storage, read_write> touched: array<u32>;
+@group(0) @binding(6) var<storage, read> list: array<u32>;   // touched blocks, any order
+@group(0) @binding(7) var<storage, read> args: array<u32>;   // args[0]: their number
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let b = flat_index(gid, groups);
-    if (b >= params.blocks || touched[params.first_block + b] == 0u) {
+    let k = flat_index(gid, groups);
+    if (k >= args[0]) {
         return;
     }
-    touched[params.first_block + b] = 0u;
+    // a split grid runs once per binding: each run takes the blocks of its range
+    let listed = list[k];
+    if (listed < params.first_block || listed >= params.first_block + params.blocks) {
+        return;
+    }
+    touched[listed] = 0u;
+    let b = listed - params.first_block;
     for (var j = 0u; j < params.block; j++) {
         let i = b * params.block + j;
         let g = grads[i];

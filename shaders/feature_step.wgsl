@@ -60,6 +60,10 @@ struct FeaturePair {
 @group(0) @binding(5) var<storage, read_write> losses: array<f32>;
 // 1 for every voxel that received a gradient this step (read and reset by adam_blocks.wgsl).
 @group(0) @binding(6) var<storage, read_write> touched: array<atomic<u32>>;
+// The touched voxels in the order they were first touched, and (length, workgroups x, y, z) of
+// the feature Adam's indirect dispatch over them; the args are cleared before each step.
+@group(0) @binding(7) var<storage, read_write> touched_list: array<u32>;
+@group(0) @binding(8) var<storage, read_write> touched_args: array<atomic<u32>, 4>;
 
 // Channels per level, set when the pipeline is built (field::feature_step::FeatureStep), so
 // that the channel loops unroll and a Feature stays in registers. Equals params.dim.
@@ -81,9 +85,9 @@ fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
     return features0[slot.y + c];
 }
 #else
-@group(0) @binding(7) var<storage, read> features1: array<f32>;
-@group(0) @binding(8) var<storage, read> features2: array<f32>;
-@group(0) @binding(9) var<storage, read> features3: array<f32>;
+@group(0) @binding(9) var<storage, read> features1: array<f32>;
+@group(0) @binding(10) var<storage, read> features2: array<f32>;
+@group(0) @binding(11) var<storage, read> features3: array<f32>;
 
 // (binding, index in it) of channel 0 of voxel v at `level`: one division per corner, not
 // per channel, since a voxel never straddles two bindings.
@@ -103,6 +107,20 @@ fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
     }
 }
 #endif
+
+// Flags voxel v and lists it the first time this step.
+fn touch(v: u32) {
+    if (atomicExchange(&touched[v], 1u) != 0u) {
+        return;
+    }
+    let n = atomicAdd(&touched_args[0], 1u) + 1u;
+    touched_list[n - 1u] = v;
+    // every size is monotone in n, so the largest n (the final length) sets it
+    let groups = (n + WORKGROUP_SIZE - 1u) / WORKGROUP_SIZE;
+    atomicMax(&touched_args[1], min(groups, MAX_WORKGROUPS_PER_DIM));
+    atomicMax(&touched_args[2], (groups + MAX_WORKGROUPS_PER_DIM - 1u) / MAX_WORKGROUPS_PER_DIM);
+    atomicMax(&touched_args[3], 1u);
+}
 
 // The samples of one ray that carry feature weight: lattice indices [first, end) of its walk
 // and the transmittance in front of `first`.
@@ -168,7 +186,7 @@ fn march(b: Band, level: u32, splat: bool, grad: Feature) -> Feature {
                 let cw = corners.weight[c8] * w;
                 let slot = feature_slot(v, level);
                 if (splat) {
-                    atomicStore(&touched[v], 1u);
+                    touch(v);
                     for (var c = 0u; c < FEATURE_DIM; c++) {
                         split_grad_add(slot.x, slot.y + c, cw * grad[c]);
                     }

@@ -208,14 +208,15 @@ pub fn render(
     ))
 }
 
-/// Training steps on a dataset's rays, in two phases: geometry only, then with the contrastive
-/// feature step. Each phase gives the GPU passes by timestamps and the wall clock of a whole step
+/// Training steps on a dataset's rays, in two phases: geometry only (after `warm_up` untimed
+/// steps), then with the contrastive feature step. Each phase gives the GPU passes by timestamps and the wall clock of a whole step
 /// (encode, submit, wait for completion); then the CPU twins of one step with features, by wall
 /// clock, and what the rays' lattice walk does (`MarchCounters`).
 pub fn fit_step(
     ctx: &GpuContext,
     data: &crate::data::Dataset,
     settings: crate::field::fit::FitSettings,
+    warm_up: u32,
     steps: u32,
 ) -> Result<(Vec<BenchRow>, crate::field::geometry_step::MarchCounters), crate::field::fit::FitError>
 {
@@ -226,9 +227,8 @@ pub fn fit_step(
     let rays = TrainingRays::from_dataset(data)?;
     // Consistency from the first step; features from the second phase, so that every pass of
     // the default fit's last quarter is timed.
-    const WARM_UP: u32 = 32; // past the first occupancy rebuilds, as in a real fit
     const FEATURE_WARM_UP: u32 = 4;
-    let geometry_steps = WARM_UP + steps;
+    let geometry_steps = warm_up + steps;
     let mut settings = settings;
     settings.consistency_start_fraction = 0.0;
     settings.iters = 2 * geometry_steps;
@@ -299,7 +299,7 @@ pub fn fit_step(
         Ok(out)
     };
     let geometry = ["forward+backward (fused)", "total variation", "Adam"];
-    rows.extend(phase(&mut fitter, "geometry", WARM_UP, &geometry)?);
+    rows.extend(phase(&mut fitter, "geometry", warm_up, &geometry)?);
     let features = [
         geometry[0],
         geometry[1],

@@ -150,6 +150,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes_in_one_and_split_bindings() {
         let mode = format!("{mode:?} {max_binding:?}");
         let what = format!("touched voxels {mode:?}");
         ingrid::gpu::harness::compare_exact(&what, &gpu.touched, &cpu.touched).unwrap();
+        assert_eq!(gpu.touched_list, cpu.touched_list, "touched list {mode}");
         compare(
             &format!("pair losses {mode:?}"),
             losses,

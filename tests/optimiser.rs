@@ -201,7 +201,7 @@ fn masked_adam(step: &AdamStep, values: &mut [f32], grads: &[f32], m1: &mut [f32
 
 #[test]
 fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
-    use ingrid::field::adam::{AdamBlocks, AdamBlocksParams, adam_blocks_cpu};
+    use ingrid::field::adam::{AdamBlocks, AdamBlocksParams, TouchedList, adam_blocks_cpu};
     use ingrid::gpu::split::{SplitBuffer, SplitLayout};
     let ctx = common::gpu();
     let adam = AdamBlocks::new(&ctx).unwrap();
@@ -219,6 +219,7 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
     let [grads_buf, m1, m2] =
         ["grads", "m1", "m2"].map(|l| SplitBuffer::zeroed(&ctx, l, layout).unwrap());
     let touched_buf = buffers::zeroed(&ctx, "touched", blocks as u64 * 4).unwrap();
+    let list = TouchedList::new(&ctx, blocks).unwrap();
     let settings = AdamSettings::default();
     for t in 1..=3u32 {
         // A tenth of the blocks receive gradient, some of its entries exactly zero.
@@ -237,6 +238,17 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
         let (mut g, mut flags) = (grads.clone(), touched.clone());
         ctx.queue
             .write_buffer(&touched_buf, 0, bytemuck::cast_slice(&touched));
+        // the list as the backward kernel leaves it: any order, with its dispatch size
+        let mut listed: Vec<u32> = (0..blocks as u32)
+            .filter(|&b| touched[b as usize] == 1)
+            .collect();
+        listed.reverse();
+        let n = listed.len() as u32;
+        ctx.queue
+            .write_buffer(&list.list, 0, bytemuck::cast_slice(&listed));
+        let args = [n, n.div_ceil(64), 1, 1];
+        ctx.queue
+            .write_buffer(&list.args, 0, bytemuck::cast_slice(&args));
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         for c in 0..layout.used {
             let r = layout.range(c);
@@ -258,8 +270,9 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
                     chunk[3],
                     &touched_buf,
                 ],
+                &list,
             );
-            adam.encode(&mut encoder, &group, p.blocks, None);
+            adam.encode(&mut encoder, &group, &list, None);
         }
         ctx.queue.submit([encoder.finish()]);
         assert!(

@@ -55,9 +55,13 @@ enum Command {
         /// Scene for the renderer benchmark.
         #[arg(long, default_value = "assets/scenes/ycb_clutter.json")]
         scene: PathBuf,
-        /// Also time geometry training steps on this dataset (after 30 warm-up steps).
+        /// Also time training steps on this dataset: geometry only, then with features.
         #[arg(long)]
         fit_data: Option<PathBuf>,
+        /// Untimed training steps before the timed ones (32: past the first occupancy
+        /// rebuilds; a few hundred: the field of a fit in progress).
+        #[arg(long, default_value_t = 32)]
+        warm_up: u32,
         /// Fit settings for the training-step benchmark, as `fit --set`; repeatable.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -276,6 +280,7 @@ fn run(cli: Cli) -> Result<()> {
             repeats,
             scene,
             fit_data,
+            warm_up,
             overrides,
             json,
         } => {
@@ -288,6 +293,7 @@ fn run(cli: Cli) -> Result<()> {
                     &ctx,
                     &data,
                     FitSettings::default().with_overrides(&overrides)?,
+                    warm_up,
                     repeats as u32,
                 )?;
                 rows.extend(fit_rows);

@@ -241,6 +241,41 @@ pub fn adam_blocks_cpu(
     }
 }
 
+/// The blocks (voxels) a backward kernel touched this step, listed on the device in the order
+/// they were first touched, with the indirect dispatch size of the sparse Adam over them:
+/// `args` holds (length, workgroups x, y, z) and is cleared before each step.
+pub struct TouchedList {
+    pub list: wgpu::Buffer,
+    pub args: wgpu::Buffer,
+}
+
+impl TouchedList {
+    pub fn new(ctx: &GpuContext, blocks: usize) -> Result<Self, FieldError> {
+        Ok(Self {
+            list: crate::gpu::buffers::zeroed(ctx, "touched list", blocks as u64 * 4)?,
+            args: ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("touched list args"),
+                size: 16,
+                usage: crate::gpu::buffers::storage_usage() | wgpu::BufferUsages::INDIRECT,
+                mapped_at_creation: false,
+            }),
+        })
+    }
+
+    /// Empties the list (its entries are overwritten as blocks are touched).
+    pub fn clear(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.clear_buffer(&self.args, 0, None);
+    }
+
+    /// The listed blocks in ascending order, for tests and tools.
+    pub fn read_back(&self, ctx: &GpuContext) -> Result<Vec<u32>, FieldError> {
+        let args: Vec<u32> = crate::gpu::buffers::read_back(ctx, &self.args, 4)?;
+        let mut list: Vec<u32> = crate::gpu::buffers::read_back(ctx, &self.list, args[0] as usize)?;
+        list.sort_unstable();
+        Ok(list)
+    }
+}
+
 /// The sparse GPU optimiser step.
 pub struct AdamBlocks {
     kernel: Kernel,
@@ -253,19 +288,37 @@ impl AdamBlocks {
         })
     }
 
-    /// Bind group over (params, values, grads, first moments, second moments, touched flags).
-    pub fn bind(&self, ctx: &GpuContext, buffers: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
-        self.kernel.bind(ctx, 0, &buffers)
+    /// Bind group over (params, values, grads, first moments, second moments, touched flags)
+    /// and the list of touched blocks.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        buffers: [&wgpu::Buffer; 6],
+        touched: &TouchedList,
+    ) -> wgpu::BindGroup {
+        let [params, values, grads, m1, m2, flags] = buffers;
+        let all = [
+            params,
+            values,
+            grads,
+            m1,
+            m2,
+            flags,
+            &touched.list,
+            &touched.args,
+        ];
+        self.kernel.bind(ctx, 0, &all)
     }
 
+    /// One invocation per listed block, sized by the device.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
         group: &wgpu::BindGroup,
-        blocks: u32,
+        touched: &TouchedList,
         timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
         self.kernel
-            .dispatch_1d(encoder, &[group], blocks, timestamps);
+            .dispatch_indirect(encoder, &[group], &touched.args, 4, timestamps);
     }
 }

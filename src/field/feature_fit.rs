@@ -2,7 +2,7 @@
 //! GPU, and one contrastive step per training step (pairs from `TrainingRays::sample_pairs`).
 
 use super::FieldError;
-use super::adam::{AdamBlocks, AdamBlocksParams, AdamSettings};
+use super::adam::{AdamBlocks, AdamBlocksParams, AdamSettings, TouchedList};
 use super::feature_step::{FeatureField, FeaturePair, FeatureParams, FeatureStep};
 use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
@@ -57,6 +57,7 @@ pub struct FeatureFitter {
     adam_params: Vec<wgpu::Buffer>,
     step_groups: [wgpu::BindGroup; 2],
     adam_groups: Vec<wgpu::BindGroup>,
+    touched_list: TouchedList,
     batch: Vec<FeaturePair>,
     dim: usize,
     steps: u32,
@@ -83,6 +84,7 @@ impl FeatureFitter {
         let m1 = SplitBuffer::zeroed(ctx, "feature m1", layout)?;
         let m2 = SplitBuffer::zeroed(ctx, "feature m2", layout)?;
         let touched = buffers::zeroed(ctx, "touched voxels", grid.voxel_count() as u64 * 4)?;
+        let touched_list = TouchedList::new(ctx, grid.voxel_count())?;
         let max_pairs = settings.pairs_per_level * LEVELS as usize;
         let pairs = buffers::zeroed(ctx, "feature pairs", (max_pairs * 64) as u64)?;
         let losses = buffers::zeroed(ctx, "pair losses", (max_pairs * 4) as u64)?;
@@ -102,6 +104,7 @@ impl FeatureFitter {
         let step_groups = step_kernel.bind_step(
             ctx,
             [&params, field, &pairs, occupancy, &losses, &touched],
+            &touched_list,
             &features,
             &grads,
         );
@@ -125,6 +128,7 @@ impl FeatureFitter {
                         chunk[3],
                         &touched,
                     ],
+                    &touched_list,
                 )
             })
             .collect();
@@ -142,6 +146,7 @@ impl FeatureFitter {
             adam_params,
             step_groups,
             adam_groups,
+            touched_list,
             batch: Vec::with_capacity(max_pairs),
             dim: settings.dim,
             steps: 0,
@@ -186,13 +191,14 @@ impl FeatureFitter {
         let params = params.split(&self.layout);
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let n = self.batch.len() as u32;
+        self.touched_list.clear(encoder);
         self.step_kernel.encode(
             encoder,
             &self.step_groups,
             n,
             timer.as_mut().and_then(|t| t.next_pass()),
         );
-        // Sparse Adam over the voxels the step touched, binding by binding; it also resets
+        // Sparse Adam over the voxels the step listed, binding by binding; it also resets
         // their gradients and flags, so the gradient buffers need no clearing.
         let block = LEVELS as usize * self.dim;
         let adam = AdamSettings {
@@ -207,7 +213,8 @@ impl FeatureFitter {
             let p = AdamBlocksParams::new(&adam, t, first, blocks, block);
             q.write_buffer(buf, 0, bytemuck::bytes_of(&p));
             let timestamps = GpuTimer::spread(slot.clone(), c, passes);
-            self.adam.encode(encoder, group, blocks as u32, timestamps);
+            self.adam
+                .encode(encoder, group, &self.touched_list, timestamps);
         }
     }
 

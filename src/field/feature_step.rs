@@ -5,6 +5,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 use super::FieldError;
+use super::adam::TouchedList;
 use super::grid::GridParams;
 use super::lattice::Lattice;
 use super::occupancy::OccupancyParams;
@@ -232,6 +233,8 @@ pub struct FeatureStepOutput {
     pub grads: Vec<f32>,
     /// 1 for every voxel that received a gradient contribution.
     pub touched: Vec<u32>,
+    /// The same voxels as a list, ascending (the kernel lists them in any order).
+    pub touched_list: Vec<u32>,
 }
 
 /// CPU twin of the kernel.
@@ -297,10 +300,14 @@ pub fn feature_step_cpu(
             Some((&gb, &mut grads, &mut touched)),
         );
     }
+    let touched_list = (0..touched.len() as u32)
+        .filter(|&v| touched[v as usize] != 0)
+        .collect();
     FeatureStepOutput {
         losses,
         grads,
         touched,
+        touched_list,
     }
 }
 
@@ -352,12 +359,16 @@ impl FeatureStep {
         &self,
         ctx: &GpuContext,
         inputs: [&wgpu::Buffer; 6],
+        touched_list: &TouchedList,
         features: &SplitBuffer,
         grads: &SplitBuffer,
     ) -> [wgpu::BindGroup; 2] {
         let [params, density, pairs, occupancy, losses, touched] = inputs;
         let f = &features.chunks;
-        let mut group0 = vec![params, density, &f[0], pairs, occupancy, losses, touched];
+        let (list, args) = (&touched_list.list, &touched_list.args);
+        let mut group0 = vec![
+            params, density, &f[0], pairs, occupancy, losses, touched, list, args,
+        ];
         let mut group1 = grads.bindings();
         if self.layout.used > 1 {
             group0.extend([&f[1], &f[2], &f[3]]);
@@ -401,16 +412,19 @@ impl FeatureStep {
         let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
         let v = f.grid.voxel_count();
         let touched = buffers::zeroed(ctx, "touched", v as u64 * 4)?;
+        let list = TouchedList::new(ctx, v)?;
         let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
         let inputs = [&params, &density, &pairs_buf, &occupancy, &losses, &touched];
-        let groups = self.bind_step(ctx, inputs, &features, &grads);
+        let groups = self.bind_step(ctx, inputs, &list, &features, &grads);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        list.clear(&mut encoder);
         self.encode(&mut encoder, &groups, pairs.len() as u32, None);
         ctx.queue.submit([encoder.finish()]);
         Ok(FeatureStepOutput {
             losses: buffers::read_back(ctx, &losses, pairs.len())?,
             grads: grads.read_back(ctx)?,
             touched: buffers::read_back(ctx, &touched, v)?,
+            touched_list: list.read_back(ctx)?,
         })
     }
 }
