@@ -142,9 +142,9 @@ fn density_alpha(corners: Corners, interval: f32) -> f32 {
 fn band_of(origin: vec3<f32>, dir: vec3<f32>) -> Band {
     let g = params.grid;
     let o = params.occ;
-    let span = clip_to_box(origin, dir, grid_min(g), grid_max(g));
     let interval = params.step / g.voxel_size;
-    var walk = lattice_over(origin, dir, max(span.x, 0.0), span.y, params.step, params.max_samples);
+    let far = 3.0e38;
+    var walk = ray_lattice(g, origin, dir, 0.0, far, params.step, params.max_samples);
     var band = Band(walk, walk.count, 1.0);
     var end = 0u;
     var transmittance = 1.0;

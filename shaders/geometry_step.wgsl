@@ -67,6 +67,9 @@ struct RayLoss {
 @group(0) @binding(2) var<storage, read> rays: array<TrainRay>;
 @group(0) @binding(3) var<storage, read_write> losses: array<RayLoss>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
+// The batch's live rays first (live_rays.wgsl), and each ray's first occupied lattice index.
+@group(0) @binding(5) var<storage, read> order: array<u32>;
+@group(0) @binding(6) var<storage, read> first: array<u32>;
 
 struct Sample {
     raw: f32,
@@ -114,15 +117,15 @@ fn sigmoid3(x: vec3<f32>) -> vec3<f32> {
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = flat_index(gid, groups);
-    if (i >= params.n_rays) {
+    let invocation = flat_index(gid, groups);
+    if (invocation >= params.n_rays) {
         return;
     }
+    let i = order[invocation];
     let ray = rays[i];
     let g = params.grid;
-    let span = clip_to_box(ray.origin, ray.dir, grid_min(g), grid_max(g));
-    let t0 = max(span.x, ray.t_min);
-    let t1 = min(span.y, ray.t_max);
+    var walk = ray_lattice(g, ray.origin, ray.dir, ray.t_min, ray.t_max, params.step, params.max_samples);
+    let t0 = walk.t0;
     let interval = params.step / g.voxel_size;
     let labelled = ray.labelled > 0.5;
     let has_normal = labelled && dot(ray.normal, ray.normal) > 0.5;
@@ -139,8 +142,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var dist_ws = 0.0;
     var dist_pairs = 0.0;
     var dist_sq = 0.0;
-    var walk = lattice_over(ray.origin, ray.dir, t0, t1, params.step, params.max_samples);
-    var k = next_occupied(walk, params.occ, g, 0u);
+    var k = first[i]; // = next_occupied(walk, params.occ, g, 0u)
     while (k < walk.count) {
         let p = lattice_point(walk, k);
         let s = sample_at(p);
@@ -210,7 +212,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var w_before = 0.0;      // distortion: sum_j<k w_j, sum_j<k w_j s_j, sum_i<=k w_i g_i
     var ws_before = 0.0;
     var g_before = 0.0;
-    k = next_occupied(walk, params.occ, g, 0u);
+    k = first[i];
     while (k < walk.count) {
         let p = lattice_point(walk, k);
         let s = sample_at(p);

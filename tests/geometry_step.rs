@@ -9,6 +9,7 @@ use ingrid::field::geometry_step::{
     GeometryField, GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu,
     total_loss,
 };
+use ingrid::field::live_rays::live_rays_cpu;
 use ingrid::field::occupancy::OccupancyParams;
 use ingrid::field::raymarch::MarchSettings;
 use ingrid::gpu::FloatAtomics;
@@ -166,7 +167,13 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         0.008,
     );
     let field = random_field(&mut rng, grid);
-    let rays = random_rays(&mut rng, grid, 2000);
+    let mut rays = random_rays(&mut rng, grid, 2000);
+    // Rays that miss the grid, among the others: dead rays, which the step orders last.
+    for k in 0..300 {
+        let mut r = rays[k * 5];
+        r.dir = [-r.dir[0], -r.dir[1], -r.dir[2]];
+        rays.insert(k * 7, r);
+    }
     let settings = MarchSettings::for_voxel(grid.voxel_size);
     // A third of the occupancy cells empty: skipped samples must be skipped alike.
     let occ = OccupancyParams::for_grid(&grid, 2);
@@ -207,10 +214,18 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             continue;
         }
-        let (losses, grads) = GeometryStep::new(&ctx, mode)
+        let (losses, grads, live) = GeometryStep::new(&ctx, mode, rays.len())
             .unwrap()
             .run(&ctx, &field, &p, &occupancy, &rays)
             .unwrap();
+        let (order, first) = live_rays_cpu(&p, &occupancy, &rays);
+        let dead = first
+            .iter()
+            .zip(&rays)
+            .filter(|(k, r)| **k == ingrid::field::live_rays::first_occupied(&p, &occupancy, r).1)
+            .count();
+        assert_eq!(live as usize, rays.len() - dead, "live rays {mode:?}");
+        assert!(dead >= 300 && order.len() == rays.len(), "{dead} dead rays");
         compare(
             &format!("ray losses {mode:?}"),
             &flat(&losses),

@@ -4,6 +4,8 @@
 // walk visits exactly the occupied samples that testing every lattice index would.
 // The importing kernel declares `occupancy: array<u32>` (WGSL functions cannot take storage
 // pointers). CPU twin: src/field/lattice.rs. Keep in sync.
+#import grid
+#import ray
 #import occupancy
 
 struct Lattice {
@@ -20,6 +22,12 @@ fn lattice_over(origin: vec3<f32>, dir: vec3<f32>, t0: f32, t1: f32, step: f32, 
     let n = ceil((t1 - t0) / step - 0.5);
     let count = select(0u, u32(min(n, f32(max_samples))), n > 0.0);
     return Lattice(origin, t0, dir, step, 1.0 / dir, count);
+}
+
+// The lattice of a ray through the grid's box, within [t_min, t_max).
+fn ray_lattice(g: GridParams, origin: vec3<f32>, dir: vec3<f32>, t_min: f32, t_max: f32, step: f32, max_samples: u32) -> Lattice {
+    let span = clip_to_box(origin, dir, grid_min(g), grid_max(g));
+    return lattice_over(origin, dir, max(span.x, t_min), min(span.y, t_max), step, max_samples);
 }
 
 fn lattice_t(l: Lattice, k: u32) -> f32 {

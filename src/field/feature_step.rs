@@ -9,7 +9,7 @@ use super::adam::TouchedList;
 use super::grid::GridParams;
 use super::lattice::Lattice;
 use super::occupancy::OccupancyParams;
-use super::ray::{clip_to_box, softplus};
+use super::ray::softplus;
 use super::raymarch::MarchSettings;
 use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT};
 use crate::gpu::kernel::{GradKernel, Variant};
@@ -155,8 +155,7 @@ fn density_alpha(
 /// The density march alone: the ray's band (empty: `first == walk.count`).
 fn band_of(density: &[f32], p: &FeatureParams, occupancy: &[u32], origin: Vec3, dir: Vec3) -> Band {
     let g = &p.grid;
-    let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
-    let walk = Lattice::over(origin, dir, near.max(0.0), far, p.step, p.max_samples);
+    let walk = Lattice::for_ray(g, (origin, dir), (0.0, f32::MAX), p.step, p.max_samples);
     let mut band = Band {
         walk,
         first: walk.count,

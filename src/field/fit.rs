@@ -13,7 +13,7 @@ use super::adam::{Adam, AdamParams, AdamSettings};
 use super::feature_fit::{FeatureFitter, FeatureSettings};
 use super::feature_step::FeatureField;
 use super::geometry_step::{
-    GeometryField, GeometryParams, GeometryStep, GeometryWeights, RayLoss, TrainRay,
+    GeometryField, GeometryParams, GeometryStep, GeometryWeights, RayLoss, StepGroups, TrainRay,
 };
 use super::grid::{DenseGrid, GridParams};
 use super::occupancy::{self, OccupancyBuildParams, OccupancyBuilder, OccupancyParams};
@@ -285,7 +285,7 @@ pub struct Fitter<'a> {
     rays: wgpu::Buffer,
     losses: wgpu::Buffer,
     adam_params: wgpu::Buffer,
-    step_groups: [wgpu::BindGroup; 2],
+    step_groups: StepGroups,
     tv_group: wgpu::BindGroup,
     adam_group: wgpu::BindGroup,
     occ: OccupancyParams,
@@ -361,13 +361,13 @@ impl<'a> Fitter<'a> {
         );
         let rays = buffers::zeroed(ctx, "train rays", (n * size_of::<TrainRay>()) as u64)?;
         let losses = buffers::zeroed(ctx, "ray losses", (n * size_of::<RayLoss>()) as u64)?;
-        let step_kernel = GeometryStep::new(ctx, ctx.float_atomics)?;
+        let step_kernel = GeometryStep::new(ctx, ctx.float_atomics, n)?;
         let tv = TotalVariation::new(ctx)?;
         let adam = Adam::new(ctx)?;
         let occupancy = buffers::upload(ctx, "occupancy", &occ.all_occupied())?;
         let step_groups = step_kernel.bind(
             ctx,
-            &[&params, &field_buf, &rays, &losses, &occupancy],
+            [&params, &field_buf, &rays, &losses, &occupancy],
             &grads,
         );
         let march = settings.march();

@@ -8,10 +8,12 @@ use glam::Vec3;
 use super::FieldError;
 use super::grid::GridParams;
 use super::lattice::Lattice;
+use super::live_rays::LiveRays;
 use super::occupancy::OccupancyParams;
-use super::ray::{clip_to_box, softplus};
+use super::ray::softplus;
 use super::raymarch::MarchSettings;
 use crate::gpu::kernel::GradKernel;
+use crate::gpu::timing::GpuTimer;
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 
 /// Density and normal grids in one buffer. Keep in sync with shaders/geometry_step.wgsl:
@@ -218,8 +220,14 @@ pub fn geometry_ray_cpu(
         Vec3::from(ray.dir),
         Vec3::from(ray.normal),
     );
-    let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
-    let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
+    let mut walk = Lattice::for_ray(
+        g,
+        (origin, dir),
+        (ray.t_min, ray.t_max),
+        p.step,
+        p.max_samples,
+    );
+    let t0 = walk.t0;
     let interval = p.step / g.voxel_size;
     let sigmoid3 = |k: Vec3| Vec3::new(sigmoid(k.x), sigmoid(k.y), sigmoid(k.z));
     let labelled = ray.labelled > 0.5;
@@ -230,7 +238,6 @@ pub fn geometry_ray_cpu(
         (1.0f32, 0.0f32, Vec3::ZERO, 0.0f32);
     let mut density_grad = Vec3::ZERO;
     let (mut dist_w, mut dist_ws, mut dist_pairs, mut dist_sq) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-    let mut walk = Lattice::over(origin, dir, t0, t1, p.step, p.max_samples);
     let next = |walk: &Lattice, k: u32| walk.next_occupied(&p.occ, g, occupancy, k).0;
     let mut k = next(&walk, 0);
     while k < walk.count {
@@ -428,9 +435,8 @@ pub fn march_counters(
     };
     for ray in rays {
         let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
-        let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
-        let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
-        let mut walk = Lattice::over(origin, dir, t0, t1, p.step, p.max_samples);
+        let span = (ray.t_min, ray.t_max);
+        let mut walk = Lattice::for_ray(g, (origin, dir), span, p.step, p.max_samples);
         let (mut transmittance, mut live) = (1.0f32, false);
         let (mut k, trips) = walk.next_occupied(&p.occ, g, occupancy, 0);
         c.iterations += trips as u64;
@@ -464,26 +470,69 @@ pub fn total_loss(losses: &[RayLoss]) -> f64 {
         .sum()
 }
 
-/// The GPU kernel.
+/// The GPU kernel, with the pass that orders its batch (`live_rays`).
 pub struct GeometryStep {
     kernel: GradKernel,
+    live: LiveRays,
+    max_rays: usize,
 }
 
-impl std::ops::Deref for GeometryStep {
-    type Target = GradKernel;
-    fn deref(&self) -> &GradKernel {
-        &self.kernel
-    }
+/// The bind groups of one batch's buffers: the ordering pass's and the step's.
+pub struct StepGroups {
+    live: wgpu::BindGroup,
+    step: [wgpu::BindGroup; 2],
 }
 
 impl GeometryStep {
-    pub fn new(ctx: &GpuContext, float_atomics: FloatAtomics) -> Result<Self, FieldError> {
+    /// For batches of up to `max_rays` rays.
+    pub fn new(
+        ctx: &GpuContext,
+        float_atomics: FloatAtomics,
+        max_rays: usize,
+    ) -> Result<Self, FieldError> {
         Ok(Self {
             kernel: GradKernel::new(ctx, "geometry_step", float_atomics)?,
+            live: LiveRays::new(ctx, max_rays)?,
+            max_rays,
         })
     }
 
-    /// Upload, run once, read back: per-ray losses and the gradient (for tests and tools).
+    /// Bind groups over (params, field, rays, losses, occupancy) and the gradient.
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        inputs: [&wgpu::Buffer; 5],
+        grads: &wgpu::Buffer,
+    ) -> StepGroups {
+        let [params, field, rays, losses, occupancy] = inputs;
+        let (order, first) = (&self.live.order, &self.live.first);
+        StepGroups {
+            live: self.live.bind(ctx, params, rays, occupancy),
+            step: self.kernel.bind(
+                ctx,
+                &[params, field, rays, losses, occupancy, order, first],
+                grads,
+            ),
+        }
+    }
+
+    /// Records the ordering pass and the step over `n` rays (at most `max_rays`), timed as one.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: &StepGroups,
+        n: u32,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
+        let n = n.min(self.max_rays as u32);
+        let live = GpuTimer::spread(timestamps.clone(), 0, 2);
+        self.live.encode(encoder, &groups.live, n, live);
+        let step = GpuTimer::spread(timestamps, 1, 2);
+        self.kernel.encode(encoder, &groups.step, n, step);
+    }
+
+    /// Upload, run once, read back: per-ray losses, the gradient and the number of live rays
+    /// (for tests and tools).
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -491,7 +540,10 @@ impl GeometryStep {
         p: &GeometryParams,
         occupancy: &[u32],
         rays: &[TrainRay],
-    ) -> Result<(Vec<RayLoss>, Vec<f32>), FieldError> {
+    ) -> Result<(Vec<RayLoss>, Vec<f32>, u32), FieldError> {
+        if rays.len() > self.max_rays {
+            return Err(FieldError::TooMany("rays for this geometry step's buffers"));
+        }
         let params = buffers::uniform(ctx, "geometry params", p);
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let field_buf = buffers::upload(ctx, "geometry field", &field.values)?;
@@ -502,17 +554,15 @@ impl GeometryStep {
             (rays.len() * size_of::<RayLoss>()) as u64,
         )?;
         let grads = buffers::zeroed(ctx, "geometry grads", field.values.len() as u64 * 4)?;
-        let groups = self.bind(
-            ctx,
-            &[&params, &field_buf, &rays_buf, &losses, &occupancy],
-            &grads,
-        );
+        let inputs = [&params, &field_buf, &rays_buf, &losses, &occupancy];
+        let groups = self.bind(ctx, inputs, &grads);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.encode(&mut encoder, &groups, rays.len() as u32, None);
         ctx.queue.submit([encoder.finish()]);
         Ok((
             buffers::read_back(ctx, &losses, rays.len())?,
             buffers::read_back(ctx, &grads, field.values.len())?,
+            self.live.live_count(ctx)?,
         ))
     }
 }

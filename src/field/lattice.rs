@@ -38,6 +38,25 @@ impl Lattice {
         }
     }
 
+    /// The lattice of a ray through the grid's box, within `[t_min, t_max)`.
+    pub fn for_ray(
+        g: &GridParams,
+        (origin, dir): (Vec3, Vec3),
+        (t_min, t_max): (f32, f32),
+        step: f32,
+        max_samples: u32,
+    ) -> Self {
+        let (near, far) = super::ray::clip_to_box(origin, dir, g.min(), g.max());
+        Self::over(
+            origin,
+            dir,
+            near.max(t_min),
+            far.min(t_max),
+            step,
+            max_samples,
+        )
+    }
+
     pub fn t(&self, k: u32) -> f32 {
         self.t0 + (k as f32 + 0.5) * self.step
     }

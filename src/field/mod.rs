@@ -10,6 +10,7 @@ pub mod geometry_step;
 pub mod grid;
 pub mod io;
 pub mod lattice;
+pub mod live_rays;
 pub mod occupancy;
 pub mod points;
 pub mod ray;

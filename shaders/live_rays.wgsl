@@ -1,0 +1,58 @@
+// Orders a batch of training rays for the geometry step: the live rays (those whose lattice
+// meets an occupied cell) first, the dead ones after them, and each ray's first occupied
+// lattice index. A SIMD group of the geometry step then holds live rays only or dead rays
+// only: it runs as long as its longest ray, so a group that mixes one live ray with seven dead
+// ones costs as much as eight live ones. The order changes which invocation takes which ray,
+// not what any ray computes. One invocation per ray. CPU twin: field::live_rays::live_rays_cpu.
+#import dispatch
+#import grid
+#import ray
+#import occupancy
+#import lattice
+
+// The first 64 bytes of GeometryParams (geometry_step.wgsl): this pass shares its buffer.
+struct LiveParams {
+    grid: GridParams,
+    occ: OccupancyParams,
+    n_rays: u32,
+    step: f32,
+    shift: f32,
+    t_stop: f32,
+    max_samples: u32,
+}
+
+// Keep in sync with field::geometry_step::TrainRay (48 bytes).
+struct TrainRay {
+    origin: vec3<f32>,
+    t_min: f32,
+    dir: vec3<f32>,
+    t_max: f32,
+    normal: vec3<f32>,
+    labelled: f32,
+}
+
+@group(0) @binding(0) var<uniform> params: LiveParams;
+@group(0) @binding(1) var<storage, read> rays: array<TrainRay>;
+@group(0) @binding(2) var<storage, read> occupancy: array<u32>;
+@group(0) @binding(3) var<storage, read_write> order: array<u32>;
+@group(0) @binding(4) var<storage, read_write> first: array<u32>;
+// (live rays so far, dead rays so far); cleared before each step
+@group(0) @binding(5) var<storage, read_write> counts: array<atomic<u32>, 2>;
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = flat_index(gid, groups);
+    if (i >= params.n_rays) {
+        return;
+    }
+    let ray = rays[i];
+    let g = params.grid;
+    let walk = ray_lattice(g, ray.origin, ray.dir, ray.t_min, ray.t_max, params.step, params.max_samples);
+    let k = next_occupied(walk, params.occ, g, 0u);
+    first[i] = k;
+    if (k < walk.count) {
+        order[atomicAdd(&counts[0], 1u)] = i;
+    } else {
+        order[params.n_rays - 1u - atomicAdd(&counts[1], 1u)] = i;
+    }
+}
