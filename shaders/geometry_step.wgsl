@@ -82,7 +82,9 @@ fn voxel_total() -> u32 {
     return d.x * d.y * d.z;
 }
 
-fn sample_at(p: vec3<f32>) -> Sample {
+// The sample at p; the normal channels only `with_normal` (a ray without an observed normal has
+// no normal loss, so its normal composite never matters and reads nothing).
+fn sample_at(p: vec3<f32>, with_normal: bool) -> Sample {
     let nv = voxel_total();
     var s: Sample;
     s.corners = trilinear_corners(params.grid, p);
@@ -92,7 +94,9 @@ fn sample_at(p: vec3<f32>) -> Sample {
         let v = s.corners.index[c];
         let w = s.corners.weight[c];
         s.raw += w * field[v];
-        s.k += w * vec3<f32>(field[nv + 3u * v], field[nv + 3u * v + 1u], field[nv + 3u * v + 2u]);
+        if (with_normal) {
+            s.k += w * vec3<f32>(field[nv + 3u * v], field[nv + 3u * v + 1u], field[nv + 3u * v + 2u]);
+        }
     }
     return s;
 }
@@ -145,7 +149,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var k = first[i]; // = next_occupied(walk, params.occ, g, 0u)
     while (k < walk.count) {
         let p = lattice_point(walk, k);
-        let s = sample_at(p);
+        let s = sample_at(p, has_normal);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
         let w = transmittance * alpha;
@@ -215,7 +219,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     k = first[i];
     while (k < walk.count) {
         let p = lattice_point(walk, k);
-        let s = sample_at(p);
+        let s = sample_at(p, has_normal);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
         let w = transmittance * alpha;

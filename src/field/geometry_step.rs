@@ -100,6 +100,13 @@ pub struct TrainRay {
 }
 const _: () = assert!(std::mem::size_of::<TrainRay>() == 48);
 
+impl TrainRay {
+    /// Labelled, with an observed normal: the rays of the normal and consistency losses.
+    pub fn has_normal(&self) -> bool {
+        self.labelled > 0.5 && Vec3::from(self.normal).length_squared() > 0.5
+    }
+}
+
 /// Keep in sync with `RayLoss` in shaders/geometry_step.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
@@ -146,11 +153,7 @@ impl GeometryParams {
         rays: &[TrainRay],
     ) -> Self {
         let labelled = |r: &&TrainRay| r.labelled > 0.5;
-        let with_normal = rays
-            .iter()
-            .filter(labelled)
-            .filter(|r| Vec3::from(r.normal).length_squared() > 0.5)
-            .count();
+        let with_normal = rays.iter().filter(|r| r.has_normal()).count();
         let background = rays.len() - rays.iter().filter(labelled).count();
         let per = |weight: f32, n: usize| if n == 0 { 0.0 } else { weight / n as f32 };
         Self {
@@ -188,7 +191,9 @@ struct Sample {
     weight: [f32; 8],
 }
 
-fn sample_at(field: &GeometryField, p: Vec3) -> Sample {
+/// The sample at `p`; the normal channels only `with_normal` (a ray without an observed normal
+/// has no normal loss, so its normal composite never matters and reads nothing).
+fn sample_at(field: &GeometryField, p: Vec3, with_normal: bool) -> Sample {
     let nv = field.grid.voxel_count();
     let (index, weight) = field.grid.trilinear_corners(p);
     let f = &field.values;
@@ -201,7 +206,9 @@ fn sample_at(field: &GeometryField, p: Vec3) -> Sample {
     for c in 0..8 {
         let v = index[c];
         s.raw += weight[c] * f[v];
-        s.k += weight[c] * Vec3::new(f[nv + 3 * v], f[nv + 3 * v + 1], f[nv + 3 * v + 2]);
+        if with_normal {
+            s.k += weight[c] * Vec3::new(f[nv + 3 * v], f[nv + 3 * v + 1], f[nv + 3 * v + 2]);
+        }
     }
     s
 }
@@ -242,7 +249,7 @@ pub fn geometry_ray_cpu(
     let mut k = next(&walk, 0);
     while k < walk.count {
         let x = walk.point(k);
-        let s = sample_at(field, x);
+        let s = sample_at(field, x, has_normal);
         let sigma = softplus(s.raw + p.shift);
         let alpha = 1.0 - (-sigma * interval).exp();
         let w = transmittance * alpha;
@@ -303,7 +310,7 @@ pub fn geometry_ray_cpu(
     let mut k = next(&walk, 0);
     while k < walk.count {
         let x = walk.point(k);
-        let s = sample_at(field, x);
+        let s = sample_at(field, x, has_normal);
         let sigma = softplus(s.raw + p.shift);
         let alpha = 1.0 - (-sigma * interval).exp();
         let w = transmittance * alpha;
@@ -444,7 +451,7 @@ pub fn march_counters(
             live = true;
             c.occupied_samples += 1;
             let x = walk.point(k);
-            let alpha = 1.0 - (-softplus(sample_at(field, x).raw + p.shift) * interval).exp();
+            let alpha = 1.0 - (-softplus(sample_at(field, x, false).raw + p.shift) * interval).exp();
             c.weighted_samples += (transmittance * alpha >= 1e-4) as u64;
             transmittance *= 1.0 - alpha;
             if transmittance < p.t_stop {

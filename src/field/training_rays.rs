@@ -149,9 +149,11 @@ impl TrainingRays {
     }
 
     /// A training batch of `n` rays: `labelled_fraction` of them drawn from the labelled rays,
-    /// the rest from all rays. The batch is in pixel order (frame, row, column): neighbouring
-    /// invocations then march neighbouring rays of similar length, so a SIMD group does not
-    /// wait on one long ray among short ones. The losses are sums, so order changes nothing else.
+    /// the rest from all rays. The batch holds the rays with an observed normal first, then the
+    /// others, each in pixel order (frame, row, column): neighbouring invocations then march
+    /// neighbouring rays of similar length, so a SIMD group does not wait on one long ray among
+    /// short ones, and mostly rays that need the normal grid or rays that do not. The losses are
+    /// sums, so order changes nothing else.
     pub fn sample_batch(
         &self,
         rng: &mut Rng,
@@ -170,7 +172,9 @@ impl TrainingRays {
         }
         picks.sort_unstable();
         out.clear();
-        out.extend(picks.iter().map(|&i| self.rays[i as usize]));
+        let rays = picks.iter().map(|&i| self.rays[i as usize]);
+        out.extend(rays.clone().filter(TrainRay::has_normal));
+        out.extend(rays.filter(|r| !r.has_normal()));
     }
 
     /// `per_level` pairs for each level, each level's pairs from one random training view
