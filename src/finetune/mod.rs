@@ -6,7 +6,7 @@
 //! - `update+finetune+visibility` (INGRID): only instances showing surface that was unseen
 //!   before (visibility < `keep_visibility`) and is seen now from the new views are finetuned,
 //!   and within them only the low-visibility voxels and the empty space around; their
-//!   well-seen voxels and every other instance stay exactly as pasted (the `freeze` kernel);
+//!   well-seen voxels and every other instance stay exactly as pasted (masked Adam's trainable mask);
 //! - `scratch`: a new field trained on the new images alone.
 
 pub mod paste;
