@@ -583,6 +583,57 @@ fn feature_grids_split_across_bindings_train_as_in_one() {
     );
 }
 
+/// Selective finetuning's contract: voxels that are not trainable keep every channel bit for
+/// bit while the others train (the freeze lives in the sparse Adam, over listed cells).
+#[test]
+fn frozen_voxels_stay_bit_exact_while_the_rest_trains() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "single_mug", 8, 1)).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    let mut settings = tiny_settings();
+    settings.features.dim = 0;
+    let mut fitter = fit::Fitter::for_dataset(&ctx, &data, &rays, settings).unwrap();
+    for _ in 0..20 {
+        fitter.step(&rays, None);
+    }
+    let before = fitter.field().unwrap();
+    let v = before.grid.voxel_count();
+    let mut rng = ingrid::rng::Rng::new(6);
+    let trainable: Vec<u32> = (0..v).map(|_| rng.chance(0.5) as u32).collect();
+    fitter.set_trainable(&trainable).unwrap();
+    for _ in 0..20 {
+        fitter.step(&rays, None);
+    }
+    let after = fitter.field().unwrap();
+    let channels = |f: &ingrid::field::geometry_step::GeometryField, x: usize| {
+        [
+            f.values[x],
+            f.values[v + 3 * x],
+            f.values[v + 3 * x + 1],
+            f.values[v + 3 * x + 2],
+        ]
+        .map(f32::to_bits)
+    };
+    let (mut kept, mut moved) = (0, 0);
+    for (x, &t) in trainable.iter().enumerate() {
+        if t == 0 {
+            assert_eq!(
+                channels(&before, x),
+                channels(&after, x),
+                "frozen voxel {x}"
+            );
+            kept += 1;
+        } else if channels(&before, x) != channels(&after, x) {
+            moved += 1;
+        }
+    }
+    assert!(
+        kept > v / 3 && moved > 500,
+        "{kept} kept, {moved} trainable voxels moved"
+    );
+}
+
 #[test]
 fn carving_empties_air_and_keeps_objects() {
     let tmp = tempfile::tempdir().unwrap();

@@ -67,9 +67,11 @@ impl CellLists {
         occupancy: &wgpu::Buffer,
     ) -> Result<Self, FieldError> {
         if occ.dims.iter().any(|&d| d >= MAX_CELLS_PER_AXIS) {
-            return Err(FieldError::TooMany(
-                "occupancy cells along one axis (1024 or more)",
-            ));
+            return Err(FieldError::TooManyCells {
+                cells: occ.dims,
+                max: MAX_CELLS_PER_AXIS - 1,
+                voxels: (MAX_CELLS_PER_AXIS - 1) * occ.cell(),
+            });
         }
         let kernel = Kernel::new(ctx, "active_cells")?;
         let cells = occ.cell_count() as u32;

@@ -451,7 +451,8 @@ pub fn march_counters(
             live = true;
             c.occupied_samples += 1;
             let x = walk.point(k);
-            let alpha = 1.0 - (-softplus(sample_at(field, x, false).raw + p.shift) * interval).exp();
+            let alpha =
+                1.0 - (-softplus(sample_at(field, x, false).raw + p.shift) * interval).exp();
             c.weighted_samples += (transmittance * alpha >= 1e-4) as u64;
             transmittance *= 1.0 - alpha;
             if transmittance < p.t_stop {

@@ -41,4 +41,13 @@ pub enum FieldError {
     TooMany(&'static str),
     #[error("the device wrote an inconsistent result: {0}")]
     Inconsistent(String),
+    #[error(
+        "the grid has {cells:?} occupancy cells along x, y, z; at most {max} per axis are \
+         supported ({voxels} voxels of this size): choose a larger voxel size or a smaller workspace"
+    )]
+    TooManyCells {
+        cells: [u32; 3],
+        max: u32,
+        voxels: u32,
+    },
 }

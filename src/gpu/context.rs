@@ -91,9 +91,9 @@ impl GpuContext {
                 ..Default::default()
             })
             .await
-            .map_err(|source| GpuError::Device {
+            .map_err(|error| GpuError::Device {
                 adapter: info.name.clone(),
-                source,
+                error,
             })?;
         let float_atomics = if features.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             FloatAtomics::Native

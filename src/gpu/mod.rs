@@ -22,10 +22,11 @@ pub enum GpuError {
          then `ingrid-gpu info` should list `llvmpipe`. WGPU_BACKEND and WGPU_ADAPTER_NAME pick among several."
     )]
     NoAdapter { detail: String },
-    #[error("the GPU device could not be created on adapter `{adapter}`: {source}")]
+    // `error`, not `source`: the message holds it, and `{:#}` would print it twice
+    #[error("the GPU device could not be created on adapter `{adapter}`: {error}")]
     Device {
         adapter: String,
-        source: wgpu::RequestDeviceError,
+        error: wgpu::RequestDeviceError,
     },
     #[error("shader `{0}` is not one of the embedded WGSL kernels")]
     UnknownShader(String),

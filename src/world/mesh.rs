@@ -17,10 +17,11 @@ pub struct TriMesh {
 
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
-    #[error("{}: cannot read mesh file: {source}", path.display())]
+    // `error`, not `source`: the message holds it (see SceneError)
+    #[error("{}: cannot read mesh file: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{}: unknown mesh format `{ext}` (expected .stl, .obj, .gltf or .glb)", path.display())]
     UnknownFormat { path: PathBuf, ext: String },
@@ -383,9 +384,9 @@ pub fn load_mesh_file(path: &Path) -> Result<TriMesh, MeshError> {
 }
 
 fn read(path: &Path) -> Result<Vec<u8>, MeshError> {
-    std::fs::read(path).map_err(|source| MeshError::Io {
+    std::fs::read(path).map_err(|error| MeshError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })
 }
 

@@ -97,15 +97,17 @@ pub struct PartSpec {
 
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("{}: cannot read scene file: {source}", path.display())]
+    // The causes are named `error`, not `source`: the message already holds them, and a
+    // printer that walks the source chain (`{:#}`) would print them twice.
+    #[error("{}: cannot read scene file: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
-    #[error("{}: malformed scene JSON: {source}", path.display())]
+    #[error("{}: malformed scene JSON: {error}", path.display())]
     Json {
         path: PathBuf,
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
     #[error("{}: {field}: {message}", path.display())]
     Invalid {
@@ -113,11 +115,11 @@ pub enum SceneError {
         field: String,
         message: String,
     },
-    #[error("{}: objects[{index}].mesh: {source}", path.display())]
+    #[error("{}: objects[{index}].mesh: {error}", path.display())]
     Mesh {
         path: PathBuf,
         index: usize,
-        source: MeshError,
+        error: MeshError,
     },
 }
 
@@ -143,13 +145,13 @@ pub struct Scene {
 
 impl Scene {
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| SceneError::Io {
             path: path.into(),
-            source,
+            error,
         })?;
-        let file: SceneFile = serde_json::from_str(&text).map_err(|source| SceneError::Json {
+        let file: SceneFile = serde_json::from_str(&text).map_err(|error| SceneError::Json {
             path: path.into(),
-            source,
+            error,
         })?;
         let dir = path.parent().unwrap_or(Path::new("."));
         Self::from_file(file, path, dir)
@@ -199,10 +201,10 @@ impl Scene {
             {
                 return Err(invalid(field("position"), "non-finite pose".into()));
             }
-            let mut mesh = spec.mesh.build(dir).map_err(|source| SceneError::Mesh {
+            let mut mesh = spec.mesh.build(dir).map_err(|error| SceneError::Mesh {
                 path: scene_path.into(),
                 index: i,
-                source,
+                error,
             })?;
             let mut part_names = vec!["body".to_string()];
             if mesh.part.contains(&1) {
