@@ -215,6 +215,7 @@ impl AdamBlocksParams {
 
 /// CPU twin of the sparse step: visits flagged blocks only and resets their flags and gradients.
 /// `values`, `grads` and the moments hold this range's blocks; `touched` is the whole array.
+/// In parallel over blocks.
 pub fn adam_blocks_cpu(
     p: &AdamBlocksParams,
     values: &mut [f32],
@@ -223,22 +224,26 @@ pub fn adam_blocks_cpu(
     m2: &mut [f32],
     touched: &mut [u32],
 ) {
+    use rayon::prelude::*;
     let block = p.block as usize;
     let flags = &mut touched[p.first_block as usize..][..p.blocks as usize];
-    for (b, flag) in flags.iter_mut().enumerate() {
+    let blocks = values
+        .par_chunks_mut(block)
+        .zip(grads.par_chunks_mut(block))
+        .zip(m1.par_chunks_mut(block).zip(m2.par_chunks_mut(block)))
+        .zip(flags.par_iter_mut());
+    blocks.for_each(|(((values, grads), (m1, m2)), flag)| {
         if *flag == 0 {
-            continue;
+            return;
         }
         *flag = 0;
-        for i in b * block..(b + 1) * block {
-            let g = grads[i];
-            if g == 0.0 {
-                continue;
+        for i in 0..block {
+            let g = std::mem::take(&mut grads[i]);
+            if g != 0.0 {
+                values[i] -= adam_update(g, &mut m1[i], &mut m2[i], &p.step);
             }
-            grads[i] = 0.0;
-            values[i] -= adam_update(g, &mut m1[i], &mut m2[i], &p.step);
         }
-    }
+    });
 }
 
 /// The blocks (voxels) a backward kernel touched this step, listed on the device in the order

@@ -184,7 +184,10 @@ fn band_of(density: &[f32], p: &FeatureParams, occupancy: &[u32], origin: Vec3, 
     band
 }
 
-/// The CPU twin's walk of a band: composites features, or splats `grad` into `grads`.
+/// A ray's feature gradient as (feature element, value) in walk order.
+type Splat = Vec<(usize, f32)>;
+
+/// The CPU twin's walk of a band: composites features, or appends `grad`'s splat to `splat`.
 fn march(
     density: &[f32],
     f: &FeatureField,
@@ -192,7 +195,7 @@ fn march(
     occupancy: &[u32],
     b: &Band,
     level: usize,
-    grad: Option<(&[f32], &mut [f32], &mut [u32])>,
+    grad: Option<(&[f32], &mut Splat)>,
 ) -> Vec<f32> {
     let g = &p.grid;
     let mut out = vec![0.0; f.dim];
@@ -207,13 +210,10 @@ fn march(
         if w >= MIN_FEATURE_WEIGHT {
             for corner in 0..8 {
                 let cw = weight[corner] * w;
-                if let Some((_, _, touched)) = grad.as_mut() {
-                    touched[index[corner]] = 1;
-                }
                 for c in 0..f.dim {
                     let at = f.index(index[corner], level, c);
                     match grad.as_mut() {
-                        Some((v, grads, _)) => grads[at] += cw * v[c],
+                        Some((v, splat)) => splat.push((at, cw * v[c])),
                         None => out[c] += cw * f.values[at],
                     }
                 }
@@ -222,6 +222,63 @@ fn march(
         k = b.walk.next_occupied(&p.occ, g, occupancy, k + 1).0;
     }
     out
+}
+
+/// One pair of the twin: its loss and the splat of both rays' gradients, in walk order.
+fn pair_cpu(
+    density: &[f32],
+    f: &FeatureField,
+    p: &FeatureParams,
+    occupancy: &[u32],
+    pair: &FeaturePair,
+) -> (f32, Splat) {
+    let level = pair.level as usize;
+    let band_a = band_of(
+        density,
+        p,
+        occupancy,
+        pair.origin_a.into(),
+        pair.dir_a.into(),
+    );
+    let band_b = band_of(
+        density,
+        p,
+        occupancy,
+        pair.origin_b.into(),
+        pair.dir_b.into(),
+    );
+    let fa = march(density, f, p, occupancy, &band_a, level, None);
+    let fb = march(density, f, p, occupancy, &band_b, level, None);
+    let dist = fa
+        .iter()
+        .zip(&fb)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f32>()
+        .sqrt();
+    let (loss, scale) = if pair.positive == 1 {
+        (p.weight * dist, p.weight / dist.max(1e-12))
+    } else if dist < p.margin {
+        (p.weight * (p.margin - dist), -p.weight / dist.max(1e-12))
+    } else {
+        (0.0, 0.0)
+    };
+    let mut splat = Vec::new();
+    if scale != 0.0 && dist != 0.0 {
+        let ga: Vec<f32> = fa.iter().zip(&fb).map(|(a, b)| scale * (a - b)).collect();
+        let gb: Vec<f32> = ga.iter().map(|g| -g).collect();
+        for (band, grad) in [(&band_a, &ga), (&band_b, &gb)] {
+            march(
+                density,
+                f,
+                p,
+                occupancy,
+                band,
+                level,
+                Some((grad, &mut splat)),
+            );
+        }
+    }
+    (loss, splat)
 }
 
 /// What one feature step produces.
@@ -236,7 +293,7 @@ pub struct FeatureStepOutput {
     pub touched_list: Vec<u32>,
 }
 
-/// CPU twin of the kernel.
+/// CPU twin of the kernel, in parallel over pairs.
 pub fn feature_step_cpu(
     density: &[f32],
     f: &FeatureField,
@@ -244,60 +301,22 @@ pub fn feature_step_cpu(
     occupancy: &[u32],
     pairs: &[FeaturePair],
 ) -> FeatureStepOutput {
+    use rayon::prelude::*;
+    // Pairs in parallel, their splats summed in pair order: the sums of a serial twin.
+    let per_pair: Vec<(f32, Splat)> = pairs
+        .par_iter()
+        .map(|pair| pair_cpu(density, f, p, occupancy, pair))
+        .collect();
     let mut grads = vec![0.0; f.values.len()];
     let mut touched = vec![0u32; f.grid.voxel_count()];
+    let block = LEVELS as usize * f.dim;
     let mut losses = Vec::with_capacity(pairs.len());
-    for pair in pairs {
-        let (oa, da, ob, db) = (
-            Vec3::from(pair.origin_a),
-            Vec3::from(pair.dir_a),
-            Vec3::from(pair.origin_b),
-            Vec3::from(pair.dir_b),
-        );
-        let level = pair.level as usize;
-        let (band_a, band_b) = (
-            band_of(density, p, occupancy, oa, da),
-            band_of(density, p, occupancy, ob, db),
-        );
-        let fa = march(density, f, p, occupancy, &band_a, level, None);
-        let fb = march(density, f, p, occupancy, &band_b, level, None);
-        let dist = fa
-            .iter()
-            .zip(&fb)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f32>()
-            .sqrt();
-        let (loss, scale) = if pair.positive == 1 {
-            (p.weight * dist, p.weight / dist.max(1e-12))
-        } else if dist < p.margin {
-            (p.weight * (p.margin - dist), -p.weight / dist.max(1e-12))
-        } else {
-            (0.0, 0.0)
-        };
+    for (loss, splat) in per_pair {
         losses.push(loss);
-        if scale == 0.0 || dist == 0.0 {
-            continue;
+        for (at, value) in splat {
+            grads[at] += value;
+            touched[at / block] = 1;
         }
-        let ga: Vec<f32> = fa.iter().zip(&fb).map(|(a, b)| scale * (a - b)).collect();
-        let gb: Vec<f32> = ga.iter().map(|g| -g).collect();
-        march(
-            density,
-            f,
-            p,
-            occupancy,
-            &band_a,
-            level,
-            Some((&ga, &mut grads, &mut touched)),
-        );
-        march(
-            density,
-            f,
-            p,
-            occupancy,
-            &band_b,
-            level,
-            Some((&gb, &mut grads, &mut touched)),
-        );
     }
     let touched_list = (0..touched.len() as u32)
         .filter(|&v| touched[v as usize] != 0)
