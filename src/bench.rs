@@ -319,7 +319,8 @@ pub fn fit_step(
 }
 
 /// The CPU twins of one training step with features, on the trained field and a fresh batch
-/// (the slower of two runs), and the lattice counters of that batch.
+/// (the median of three runs: the first pays for touching fresh buffers), and the lattice
+/// counters of that batch.
 fn twin_step(
     fitter: &crate::field::fit::Fitter,
     rays: &crate::field::training_rays::TrainingRays,
@@ -328,7 +329,7 @@ fn twin_step(
     use crate::field::adam::{
         AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
     };
-    use crate::field::feature_step::{FeatureParams, feature_step_cpu};
+    use crate::field::feature_step::{FeatureParams, feature_step_cpu_into};
     use crate::field::geometry_step::{GeometryParams, geometry_step_cpu, march_counters};
     use crate::field::tv::{TvParams, tv_grad_cpu};
 
@@ -351,18 +352,21 @@ fn twin_step(
         Some(f) => (vec![0.0; f.values.len()], vec![0.0; f.values.len()]),
         None => (Vec::new(), Vec::new()),
     };
+    // persistent, as on the device: the feature Adam resets what the step wrote
+    let mut feature_grads = vec![0.0; f1.len()];
+    let mut feature_touched = vec![0u32; v];
     let mut cpu = Vec::new();
-    for _ in 0..2 {
+    for _ in 0..3 {
         let start = Instant::now();
         if let Some(f) = features.as_mut() {
             let fs = settings.features;
             let fp =
                 FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len());
-            let mut out = feature_step_cpu(&field.values, f, &fp, &occupancy, &pairs);
+            let (grads, touched) = (&mut feature_grads, &mut feature_touched);
+            feature_step_cpu_into(&field.values, f, &fp, &occupancy, &pairs, grads, touched);
             let blocks =
                 AdamBlocksParams::new(&AdamSettings::default(), 1, 0, v, f.values.len() / v);
-            let (values, grads, touched) = (&mut f.values, &mut out.grads, &mut out.touched);
-            adam_blocks_cpu(&blocks, values, grads, &mut f1, &mut f2, touched);
+            adam_blocks_cpu(&blocks, &mut f.values, grads, &mut f1, &mut f2, touched);
         }
         let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
         let tv = TvParams::new(&field.grid, occ, settings.w_tv);

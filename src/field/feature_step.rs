@@ -301,23 +301,9 @@ pub fn feature_step_cpu(
     occupancy: &[u32],
     pairs: &[FeaturePair],
 ) -> FeatureStepOutput {
-    use rayon::prelude::*;
-    // Pairs in parallel, their splats summed in pair order: the sums of a serial twin.
-    let per_pair: Vec<(f32, Splat)> = pairs
-        .par_iter()
-        .map(|pair| pair_cpu(density, f, p, occupancy, pair))
-        .collect();
     let mut grads = vec![0.0; f.values.len()];
     let mut touched = vec![0u32; f.grid.voxel_count()];
-    let block = LEVELS as usize * f.dim;
-    let mut losses = Vec::with_capacity(pairs.len());
-    for (loss, splat) in per_pair {
-        losses.push(loss);
-        for (at, value) in splat {
-            grads[at] += value;
-            touched[at / block] = 1;
-        }
-    }
+    let losses = feature_step_cpu_into(density, f, p, occupancy, pairs, &mut grads, &mut touched);
     let touched_list = (0..touched.len() as u32)
         .filter(|&v| touched[v as usize] != 0)
         .collect();
@@ -327,6 +313,36 @@ pub fn feature_step_cpu(
         touched,
         touched_list,
     }
+}
+
+/// The twin into persistent buffers: adds the gradient into `grads` and flags `touched`, and
+/// returns the pair losses. `adam_blocks_cpu` resets what it visits, so the buffers are all
+/// zeros again after each step, as on the device.
+pub fn feature_step_cpu_into(
+    density: &[f32],
+    f: &FeatureField,
+    p: &FeatureParams,
+    occupancy: &[u32],
+    pairs: &[FeaturePair],
+    grads: &mut [f32],
+    touched: &mut [u32],
+) -> Vec<f32> {
+    use rayon::prelude::*;
+    // Pairs in parallel, their splats summed in pair order: the sums of a serial twin.
+    let per_pair: Vec<(f32, Splat)> = pairs
+        .par_iter()
+        .map(|pair| pair_cpu(density, f, p, occupancy, pair))
+        .collect();
+    let block = LEVELS as usize * f.dim;
+    let mut losses = Vec::with_capacity(pairs.len());
+    for (loss, splat) in per_pair {
+        losses.push(loss);
+        for (at, value) in splat {
+            grads[at] += value;
+            touched[at / block] = 1;
+        }
+    }
+    losses
 }
 
 /// The GPU kernel, built for one channel count and one split of the features: the common

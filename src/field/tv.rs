@@ -76,38 +76,40 @@ pub fn tv_loss_cpu(p: &TvParams, values: &[f32]) -> f64 {
 }
 
 /// CPU twin of the kernel: adds the TV gradient of the voxels in occupied cells into `grads`
-/// (the geometry field's layout), in parallel over voxels.
+/// (the geometry field's layout), in parallel over z slices.
 pub fn tv_grad_cpu(p: &TvParams, values: &[f32], occupancy: &[u32], grads: &mut [f32]) {
     let [nx, ny, _] = p.grid.dims.map(|d| d as usize);
+    let slice = nx * ny;
     let at = |v: usize, c: usize| values[p.element(v, c)];
-    let per_voxel: Vec<Option<[f32; 4]>> = (0..p.voxels())
-        .into_par_iter()
-        .map(|v| {
-            let voxel = glam::UVec3::new(
-                (v % nx) as u32,
-                ((v / nx) % ny) as u32,
-                (v / (nx * ny)) as u32,
-            );
+    let (density, normals) = grads.split_at_mut(p.voxels());
+    let slices = density
+        .par_chunks_mut(slice)
+        .zip(normals.par_chunks_mut(3 * slice))
+        .enumerate();
+    slices.for_each(|(z, (density, normals))| {
+        for (i, d) in density.iter_mut().enumerate() {
+            let voxel = glam::UVec3::new((i % nx) as u32, (i / nx) as u32, z as u32);
             if occupancy[p.occ.cell_of_voxel(voxel)] == 0 {
-                return None;
+                continue;
             }
-            Some(std::array::from_fn(|c| {
+            let v = z * slice + i;
+            for c in 0..4 {
                 let x = at(v, c);
                 let mut t = 0.0;
                 for (u, below) in neighbours(p.grid.dims, v) {
                     t += if below { x - at(u, c) } else { -(at(u, c) - x) };
                 }
-                t
-            }))
-        })
-        .collect();
-    for (v, t) in per_voxel.iter().enumerate() {
-        for (c, &t) in t.iter().flatten().enumerate() {
-            if t != 0.0 {
-                grads[p.element(v, c)] += 2.0 * p.weight * t;
+                if t != 0.0 {
+                    let g = if c == 0 {
+                        &mut *d
+                    } else {
+                        &mut normals[3 * i + c - 1]
+                    };
+                    *g += 2.0 * p.weight * t;
+                }
             }
         }
-    }
+    });
 }
 
 /// The GPU kernel.
