@@ -1,7 +1,8 @@
 // The sample lattice of one ray, shared by every march that skips empty space: sample k lies at
 // t0 + (k + 1/2) step for k < count. Empty occupancy cells are jumped over in one loop trip, to
-// the last lattice index before the ray leaves the cell, so skipping changes no sample: the
-// walk visits exactly the occupied samples that testing every lattice index would.
+// the first lattice index past the ray's exit from the cell (or the one before it, where
+// rounding could put that one on the exit face), so skipping changes no sample: the walk visits
+// exactly the occupied samples that testing every lattice index would.
 // The importing kernel declares `occupancy: array<u32>` (WGSL functions cannot take storage
 // pointers). CPU twin: src/field/lattice.rs. Keep in sync.
 #import grid
