@@ -5,6 +5,7 @@
 // One workgroup per active cell of the cell list (active_cells.wgsl, indirect dispatch): every
 // voxel a gradient can reach lies in one, so the result equals a sweep over the whole grid and
 // the gradient buffer is all zeros again afterwards. CPU twin: field::adam::adam_cpu.
+#import dispatch
 #import grid
 #import occupancy
 #import adam
@@ -32,7 +33,7 @@ fn main(
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let n = wid.x + wid.y * groups.x;
+    let n = flat_workgroup(wid, groups);
     if (n >= args[4]) {
         return;
     }
@@ -50,7 +51,7 @@ fn main(
         let v = voxel_index(g, p.x, p.y, p.z);
         let frozen = trainable[v] == 0u;
         for (var ch = 0u; ch < 4u; ch++) {
-            let i = select(voxels + 3u * v + ch - 1u, v, ch == 0u);
+            let i = geometry_element(v, ch, voxels);
             let grad = grads[i];
             if (grad == 0.0) {
                 continue;

@@ -9,29 +9,9 @@
 #import ray
 #import occupancy
 #import lattice
+#import train_batch
 
-// The first 64 bytes of GeometryParams (geometry_step.wgsl): this pass shares its buffer.
-struct LiveParams {
-    grid: GridParams,
-    occ: OccupancyParams,
-    n_rays: u32,
-    step: f32,
-    shift: f32,
-    t_stop: f32,
-    max_samples: u32,
-}
-
-// Keep in sync with field::geometry_step::TrainRay (48 bytes).
-struct TrainRay {
-    origin: vec3<f32>,
-    t_min: f32,
-    dir: vec3<f32>,
-    t_max: f32,
-    normal: vec3<f32>,
-    labelled: f32,
-}
-
-@group(0) @binding(0) var<uniform> params: LiveParams;
+@group(0) @binding(0) var<uniform> params: GeometryParams;
 @group(0) @binding(1) var<storage, read> rays: array<TrainRay>;
 @group(0) @binding(2) var<storage, read> occupancy: array<u32>;
 @group(0) @binding(3) var<storage, read_write> order: array<u32>;

@@ -5,6 +5,7 @@
 // One workgroup per occupied cell of the cell list (active_cells.wgsl, indirect dispatch); each
 // invocation owns its voxels' gradient entries, so plain adds suffice. Runs after the geometry
 // step and before Adam. CPU twin: field::tv::tv_grad_cpu.
+#import dispatch
 #import grid
 #import occupancy
 
@@ -25,18 +26,13 @@ struct TvParams {
 // layout of field::geometry_step::GeometryField: [density; V] then [normal xyz; V]
 @group(0) @binding(4) var<storage, read_write> grads: array<f32>;
 
-// Element of channel `ch` (0 density, 1..3 normal) of voxel v.
-fn element(v: u32, ch: u32, voxels: u32) -> u32 {
-    return select(voxels + 3u * v + ch - 1u, v, ch == 0u);
-}
-
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let n = wid.x + wid.y * groups.x;
+    let n = flat_workgroup(wid, groups);
     if (n >= args[0]) {
         return;
     }
@@ -53,18 +49,18 @@ fn main(
         }
         let v = voxel_index(g, p.x, p.y, p.z);
         for (var ch = 0u; ch < 4u; ch++) {
-            let x = values[element(v, ch, voxels)];
+            let x = values[geometry_element(v, ch, voxels)];
             var t = 0.0;
             for (var a = 0u; a < 3u; a++) {
                 if (p[a] > 0u) {
-                    t += x - values[element(v - stride[a], ch, voxels)];
+                    t += x - values[geometry_element(v - stride[a], ch, voxels)];
                 }
                 if (p[a] + 1u < d[a]) {
-                    t -= values[element(v + stride[a], ch, voxels)] - x;
+                    t -= values[geometry_element(v + stride[a], ch, voxels)] - x;
                 }
             }
             if (t != 0.0) {
-                let i = element(v, ch, voxels);
+                let i = geometry_element(v, ch, voxels);
                 grads[i] += 2.0 * params.weight * t;
             }
         }

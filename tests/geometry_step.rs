@@ -210,6 +210,12 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
             })
             .collect()
     };
+    let twin = live_rays_cpu(&p, &occupancy, &rays);
+    let dead = rays.len() - twin.live;
+    assert!(
+        dead >= 300 && twin.order.len() == rays.len(),
+        "{dead} dead rays"
+    );
     for mode in [FloatAtomics::CompareExchange, FloatAtomics::Native] {
         if mode == FloatAtomics::Native && !ctx.has_feature(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
             continue;
@@ -218,14 +224,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
             .unwrap()
             .run(&ctx, &field, &p, &occupancy, &rays)
             .unwrap();
-        let (order, first) = live_rays_cpu(&p, &occupancy, &rays);
-        let dead = first
-            .iter()
-            .zip(&rays)
-            .filter(|(k, r)| **k == ingrid::field::live_rays::first_occupied(&p, &occupancy, r).1)
-            .count();
-        assert_eq!(live as usize, rays.len() - dead, "live rays {mode:?}");
-        assert!(dead >= 300 && order.len() == rays.len(), "{dead} dead rays");
+        assert_eq!(live as usize, twin.live, "live rays {mode:?}");
         compare(
             &format!("ray losses {mode:?}"),
             &flat(&losses),

@@ -16,6 +16,12 @@ struct Corners {
     weight: array<f32, 8>,
 }
 
+// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel v in a geometry field of
+// `voxels` voxels: [density; V] then [normal xyz; V]. Twin: GeometryField::element.
+fn geometry_element(v: u32, ch: u32, voxels: u32) -> u32 {
+    return select(voxels + 3u * v + ch - 1u, v, ch == 0u);
+}
+
 fn voxel_index(g: GridParams, x: u32, y: u32, z: u32) -> u32 {
     return x + g.dims.x * (y + g.dims.y * z);
 }

@@ -1,4 +1,5 @@
 //! One geometry training step: owns shaders/geometry_step.wgsl; `geometry_step_cpu` is its twin.
+//! `GeometryParams` and `TrainRay` are the twins of shaders/shared/train_batch.wgsl.
 //! Forward march, per-ray losses (mask, normal, background, consistency, distortion) and the backward replay, fused per
 //! ray; see the shader's header for the exact losses.
 
@@ -33,6 +34,12 @@ impl GeometryField {
         let mut values = vec![0.0; v * Self::CHANNELS];
         values[..v].fill(density);
         Self { grid, values }
+    }
+
+    /// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel `v` in a field of
+    /// `voxels` voxels; twin of `geometry_element` in shaders/shared/grid.wgsl.
+    pub fn element(voxels: usize, v: usize, ch: usize) -> usize {
+        if ch == 0 { v } else { voxels + 3 * v + ch - 1 }
     }
 
     pub fn density(&self) -> &[f32] {
@@ -85,7 +92,7 @@ impl Default for GeometryWeights {
     }
 }
 
-/// Keep in sync with `TrainRay` in shaders/geometry_step.wgsl.
+/// Keep in sync with `TrainRay` in shaders/shared/train_batch.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct TrainRay {
@@ -120,7 +127,7 @@ pub struct RayLoss {
 }
 const _: () = assert!(std::mem::size_of::<RayLoss>() == 24);
 
-/// Keep in sync with `GeometryParams` in shaders/geometry_step.wgsl.
+/// Keep in sync with `GeometryParams` in shaders/shared/train_batch.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GeometryParams {
@@ -550,7 +557,10 @@ impl GeometryStep {
         rays: &[TrainRay],
     ) -> Result<(Vec<RayLoss>, Vec<f32>, u32), FieldError> {
         if rays.len() > self.max_rays {
-            return Err(FieldError::TooMany("rays for this geometry step's buffers"));
+            return Err(FieldError::BatchTooLarge {
+                rays: rays.len(),
+                max: self.max_rays,
+            });
         }
         let params = buffers::uniform(ctx, "geometry params", p);
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;

@@ -26,25 +26,34 @@ pub fn first_occupied(p: &GeometryParams, occupancy: &[u32], ray: &TrainRay) -> 
     )
 }
 
-/// CPU twin: (order, first), the live rays ascending then the dead ones ascending (the kernel
-/// appends each kind in any order).
-pub fn live_rays_cpu(
-    p: &GeometryParams,
-    occupancy: &[u32],
-    rays: &[TrainRay],
-) -> (Vec<u32>, Vec<u32>) {
+/// What the pass computes for a batch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveOrder {
+    /// Ray indices, the live rays ascending then the dead ones ascending (the kernel appends
+    /// each kind in any order).
+    pub order: Vec<u32>,
+    /// Per ray, its first occupied lattice index.
+    pub first: Vec<u32>,
+    /// How many rays are live: `order[..live]`.
+    pub live: usize,
+}
+
+/// CPU twin.
+pub fn live_rays_cpu(p: &GeometryParams, occupancy: &[u32], rays: &[TrainRay]) -> LiveOrder {
     let walks: Vec<(u32, u32)> = rays
         .iter()
         .map(|r| first_occupied(p, occupancy, r))
         .collect();
-    let live = |i: &u32| walks[*i as usize].0 < walks[*i as usize].1;
+    let is_live = |i: &u32| walks[*i as usize].0 < walks[*i as usize].1;
     let all = 0..rays.len() as u32;
-    let order = all
-        .clone()
-        .filter(live)
-        .chain(all.filter(|i| !live(i)))
-        .collect();
-    (order, walks.iter().map(|w| w.0).collect())
+    let mut order: Vec<u32> = all.clone().filter(is_live).collect();
+    let live = order.len();
+    order.extend(all.filter(|i| !is_live(i)));
+    LiveOrder {
+        order,
+        first: walks.iter().map(|w| w.0).collect(),
+        live,
+    }
 }
 
 /// The kernel with its per-batch outputs.

@@ -39,6 +39,8 @@ pub enum FieldError {
     GridMismatch(&'static str),
     #[error("too many {0} for one dispatch (more than 2^32)")]
     TooMany(&'static str),
+    #[error("a batch of {rays} rays; this geometry step's buffers hold at most {max}")]
+    BatchTooLarge { rays: usize, max: usize },
     #[error("the device wrote an inconsistent result: {0}")]
     Inconsistent(String),
     #[error(

@@ -6,6 +6,7 @@ use rayon::prelude::*;
 
 use super::FieldError;
 use super::active_cells::CellLists;
+use super::geometry_step::GeometryField;
 use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
 use crate::gpu::GpuContext;
@@ -41,11 +42,7 @@ impl TvParams {
 
     /// Element of channel `ch` (0 density, 1..3 the normal) of voxel `v`.
     fn element(&self, v: usize, ch: usize) -> usize {
-        if ch == 0 {
-            v
-        } else {
-            self.voxels() + 3 * v + ch - 1
-        }
+        GeometryField::element(self.voxels(), v, ch)
     }
 }
 

@@ -107,20 +107,11 @@ impl Kernel {
         n: u32,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(self.name),
-            timestamp_writes,
-        });
-        pass.set_pipeline(&self.pipeline);
-        for (i, group) in bind_groups.iter().enumerate() {
-            pass.set_bind_group(i as u32, *group, &[]);
-        }
+        let mut pass = self.pass(encoder, bind_groups, timestamp_writes);
         let (x, y) = workgroups_1d(n);
         pass.dispatch_workgroups(x, y, 1);
     }
-}
 
-impl Kernel {
     /// Records one dispatch whose workgroup counts the device wrote into `args` at `offset`
     /// (three u32: x, y, z), optionally timed.
     pub fn dispatch_indirect(
@@ -131,6 +122,17 @@ impl Kernel {
         offset: u64,
         timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
+        let mut pass = self.pass(encoder, bind_groups, timestamp_writes);
+        pass.dispatch_workgroups_indirect(args, offset);
+    }
+
+    /// A compute pass with this kernel's pipeline and bind groups 0, 1, ... set.
+    fn pass<'e>(
+        &self,
+        encoder: &'e mut wgpu::CommandEncoder,
+        bind_groups: &[&wgpu::BindGroup],
+        timestamp_writes: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) -> wgpu::ComputePass<'e> {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some(self.name),
             timestamp_writes,
@@ -139,7 +141,7 @@ impl Kernel {
         for (i, group) in bind_groups.iter().enumerate() {
             pass.set_bind_group(i as u32, *group, &[]);
         }
-        pass.dispatch_workgroups_indirect(args, offset);
+        pass
     }
 }
 
