@@ -633,7 +633,7 @@ pub fn robot(repeats: usize) -> Vec<BenchRow> {
 pub fn update(repeats: usize) -> Result<Vec<BenchRow>, String> {
     use crate::cluster::{ClusterSettings, cluster_points};
     use crate::identify::chamfer::ObservedView;
-    use crate::identify::{IdentifySettings, identify};
+    use crate::identify::{Executed, IdentifySettings, identify};
     use crate::tree::{TreeSettings, build::build_tree};
     use crate::world::oracle::oracle_points;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/touching_blocks.json");
@@ -663,8 +663,14 @@ pub fn update(repeats: usize) -> Result<Vec<BenchRow>, String> {
         let mut last = None;
         for _ in 0..repeats.max(1) {
             let start = Instant::now();
-            let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default())
-                .map_err(|e| e.to_string())?;
+            let id = identify(
+                &points,
+                &tree,
+                &views,
+                &[Executed::moved_by(d)],
+                &IdentifySettings::default(),
+            )
+            .map_err(|e| e.to_string())?;
             times.push(start.elapsed().as_secs_f64());
             last = Some(id);
         }

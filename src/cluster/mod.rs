@@ -5,7 +5,7 @@
 //! 1.5 times that cluster's radius, then each cluster cut into spatially connected parts (floaters and
 //! parts smaller than `min_cluster_size` become noise). See docs/tree.md.
 
-mod spatial;
+pub(crate) mod spatial;
 
 use std::time::Instant;
 

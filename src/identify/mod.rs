@@ -5,9 +5,10 @@
 //! by its children and the set solved again: of all nodes with children, the one whose split
 //! lowers the whole objective most (by at least `min_split_gain`); it stops when every error
 //! is below the threshold or no split helps. Each instance starts
-//! from the better of identity and the executed displacement (the paper starts the acted-on
+//! from the better of identity and the executed displacements (the paper starts the acted-on
 //! node from the displacement and the rest at identity; trying both also catches what rode
-//! along on the moved object), split children also from their parent's motion.
+//! along on the moved object), split children also from their parent's motion. Where the
+//! robot held something, the node it held also splits at the grasp (`split::grasp_split`).
 
 mod answer;
 pub mod chamfer;
@@ -69,6 +70,30 @@ impl Default for IdentifySettings {
     }
 }
 
+/// What the robot did in one executed action: the displacement of what it held and, when
+/// known, where it held it (the gripper's centre and opening, world metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Executed {
+    pub displacement: Vec3,
+    pub grasp: Option<Grasped>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grasped {
+    pub position: Vec3,
+    pub width: f32,
+}
+
+impl Executed {
+    /// A displacement without a known grasp (execution files of one action, synthetic tests).
+    pub fn moved_by(displacement: Vec3) -> Self {
+        Self {
+            displacement,
+            grasp: None,
+        }
+    }
+}
+
 /// One identified instance: a tree node and its motion (`new_from_old` maps the node's points
 /// before the interaction to where they are after it).
 #[derive(Debug, Clone, PartialEq)]
@@ -102,8 +127,9 @@ pub struct SplitStep {
     pub worst_view_px: Vec<f32>,
     pub chamfer_px: f32,
     /// The node replaced after this solve, and how: "children", "children and remainder"
-    /// (with a new node of the points no child holds) or "motion" (two new nodes: the points
-    /// the new views show moved and those they show in place).
+    /// (with a new node of the points no child holds), "motion" (two new nodes: the points
+    /// the new views show moved and those they show in place) or "grasp" (the same, the
+    /// moved ones grown from where the robot held them).
     pub split: Option<usize>,
     pub split_kind: Option<String>,
 }
@@ -186,6 +212,46 @@ fn one_motion(pieces: &[Vec<Vec3>], t: &[Mat4], s: &IdentifySettings) -> bool {
     })
 }
 
+/// The split to keep of those that lowered the objective enough. A split at the grasp is what
+/// the robot did: it goes before any that only the silhouettes suggest, however close their
+/// Chamfer distances, unless the tree's own nodes explain the views as well (within
+/// `tolerance`): feature clusters draw an object's boundary better than a growth from the
+/// fingers that stops where the motion stops explaining pixels (touching_blocks: 0.751 px
+/// with the blocks' fine nodes, 0.756 px grown). Without a grasp split, the lowest wins.
+fn choose_split(passed: Vec<Solved>, tolerance: f64) -> Option<Solved> {
+    let lowest = |kinds: &[&str]| {
+        passed
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| kinds.contains(&p.proposal.kind))
+            .min_by(|a, b| {
+                a.1.objective
+                    .chamfer_px
+                    .total_cmp(&b.1.objective.chamfer_px)
+            })
+            .map(|(k, p)| (k, p.objective.chamfer_px))
+    };
+    let grasp = lowest(&["grasp"]);
+    let tree = lowest(&["children", "children and remainder"]);
+    let any = lowest(&["grasp", "children", "children and remainder", "motion"]);
+    let pick = match (grasp, tree) {
+        (Some((_, g)), Some((k, c))) if c <= g * (1.0 + tolerance) => Some(k),
+        (Some((k, _)), _) => Some(k),
+        _ => any.map(|(k, _)| k),
+    }?;
+    passed.into_iter().nth(pick)
+}
+
+/// Whether the centroid of `piece` moved by `t` lands within `EXECUTED_MATCH_M` of where one
+/// of the executed `displacements` takes it.
+fn went_as_executed(piece: &[Vec3], t: &Mat4, displacements: &[Vec3]) -> bool {
+    let c = piece.iter().copied().sum::<Vec3>() / piece.len().max(1) as f32;
+    let moved = t.transform_point3(c) - c;
+    displacements
+        .iter()
+        .any(|d| (moved - *d).length() <= answer::EXECUTED_MATCH_M)
+}
+
 /// Views with fewer residuals than this for an instance do not judge it.
 pub const MIN_VIEW_RESIDUALS: usize = 20;
 
@@ -197,15 +263,18 @@ fn solve(
     views: &[ObservedView],
     s: &IdentifySettings,
 ) -> (Vec<Mat4>, chamfer::Objective) {
-    // each instance takes its best start, the others held at theirs (greedy, in order)
+    // each instance takes the start that lowers the whole objective most, the others held at
+    // theirs (greedy, in order); not its own share: a cube lifted out of a bowl costs nothing
+    // left where it was (inside the bowl's silhouette) while the pixels where it went are
+    // charged to the bowl
     let mut t: Vec<Mat4> = starts.iter().map(|c| c[0]).collect();
     for i in 0..t.len() {
         let mut best = (f64::INFINITY, t[i]);
         for &c in &starts[i] {
             t[i] = c;
             let o = objective(points, &t, views, s.cap_px, false);
-            if o.instances[i].squared < best.0 {
-                best = (o.instances[i].squared, c);
+            if o.squared < best.0 {
+                best = (o.squared, c);
             }
         }
         t[i] = best.1;
@@ -299,16 +368,58 @@ struct Proposal {
     pieces: Vec<(Piece, Vec<Mat4>)>,
 }
 
-/// Identifies the instances of `tree` in `views`; `executed` are the executed displacements
-/// (world, metres; one per component acted on), when known. Nodes that the splits add are in
+/// Points this many voxels beyond the gripper's half opening from its centre are between
+/// its fingers (the surface it closed on).
+pub const GRASP_SEED_VOXELS: f32 = 2.0;
+
+/// The proposal that replaces `node` by the points that `moved` (with `moved` as its start)
+/// and those that stayed; `why` says how the moved ones were found.
+fn two_bodies(
+    index: usize,
+    node: usize,
+    kind: &'static str,
+    follow: Vec<u32>,
+    stay: Vec<u32>,
+    moved: Mat4,
+    why: &str,
+) -> Proposal {
+    Proposal {
+        index,
+        kind,
+        pieces: vec![
+            (
+                Piece::New {
+                    members: follow,
+                    level: "moved",
+                    provenance: format!("the points of node {node} that {why}"),
+                },
+                vec![moved, Mat4::IDENTITY],
+            ),
+            (
+                Piece::New {
+                    members: stay,
+                    level: "static",
+                    provenance: format!(
+                        "the points of node {node} that the new views show in place"
+                    ),
+                },
+                vec![Mat4::IDENTITY, moved],
+            ),
+        ],
+    }
+}
+
+/// Identifies the instances of `tree` in `views`; `executed` are the executed actions (one per
+/// component acted on), when known. Nodes that the splits add are in
 /// `added_nodes`, numbered on from the tree's.
 pub fn identify(
     points: &SurfacePoints,
     tree: &Tree,
     views: &[ObservedView],
-    executed: &[Vec3],
+    executed: &[Executed],
     s: &IdentifySettings,
 ) -> Result<Identification, IdentifyError> {
+    let displacements: Vec<Vec3> = executed.iter().map(|e| e.displacement).collect();
     let start = std::time::Instant::now();
     if views.is_empty() {
         return Err(IdentifyError::NoViews);
@@ -320,7 +431,7 @@ pub fn identify(
     let mut work = tree.clone();
     let base_starts = |extra: Option<Mat4>| {
         let mut c = vec![Mat4::IDENTITY];
-        c.extend(executed.iter().copied().map(Mat4::from_translation));
+        c.extend(displacements.iter().copied().map(Mat4::from_translation));
         c.extend(extra);
         c
     };
@@ -359,6 +470,31 @@ pub fn identify(
                 pieces,
             });
         }
+        // the body the robot held, grown from between its fingers, moved by what it did
+        for e in executed {
+            let Some(g) = e.grasp else { continue };
+            let seed_radius = 0.5 * g.width + GRASP_SEED_VOXELS * points.voxel_size;
+            let moved = Mat4::from_translation(e.displacement);
+            if let Some((follow, stay)) = split::grasp_split(
+                points,
+                &n.points,
+                g.position,
+                seed_radius,
+                moved,
+                views,
+                min_points,
+            ) {
+                out.push(two_bodies(
+                    i,
+                    node,
+                    "grasp",
+                    follow,
+                    stay,
+                    moved,
+                    "the robot held",
+                ));
+            }
+        }
         // its own motion when it moved, and every executed displacement (a node fitted to a
         // compromise, like bowl_with_cube's bowl-and-cube node moved 1.4 cm when only the cube
         // went 19 cm, splits by what the robot did)
@@ -366,7 +502,7 @@ pub fn identify(
             .then_some(t[i])
             .into_iter()
             .collect();
-        alternatives.extend(executed.iter().copied().map(Mat4::from_translation));
+        alternatives.extend(displacements.iter().copied().map(Mat4::from_translation));
         // tried for every instance once any is over the threshold or moved: the pixels a
         // wrongly unsplit node leaves unexplained are often charged to a static neighbour,
         // and a moved node that carried a still neighbour along can fit the views within the
@@ -375,32 +511,15 @@ pub fn identify(
             let splits =
                 split::motion_splits(points, &n.points, moved, views, s.cap_px, min_points);
             for (follow, stay) in splits {
-                out.push(Proposal {
-                    index: i,
-                    kind: "motion",
-                    pieces: vec![
-                        (
-                            Piece::New {
-                                members: follow,
-                                level: "moved",
-                                provenance: format!(
-                                    "the points of node {node} that the new views show moved"
-                                ),
-                            },
-                            vec![moved, Mat4::IDENTITY],
-                        ),
-                        (
-                            Piece::New {
-                                members: stay,
-                                level: "static",
-                                provenance: format!(
-                                    "the points of node {node} that the new views show in place"
-                                ),
-                            },
-                            vec![Mat4::IDENTITY, moved],
-                        ),
-                    ],
-                });
+                out.push(two_bodies(
+                    i,
+                    node,
+                    "motion",
+                    follow,
+                    stay,
+                    moved,
+                    "the new views show moved",
+                ));
             }
         }
         out
@@ -420,7 +539,7 @@ pub fn identify(
         // the paper splits "one of the nodes": every proposal is tried and the one that
         // lowers the whole Chamfer distance most is kept (an error charged to one instance
         // may come from a neighbour that moved)
-        let mut best: Option<Solved> = None;
+        let mut passed: Vec<Solved> = Vec::new();
         let any_moved = t.iter().any(Instance::moved_by);
         if (over || any_moved) && history.len() < s.max_splits {
             for i in 0..set.len() {
@@ -440,11 +559,18 @@ pub fn identify(
                     if one_motion(&next_pts[first..], &nt[first..], s) {
                         continue;
                     }
-                    let better = best
-                        .as_ref()
-                        .is_none_or(|b| no.chamfer_px < b.objective.chamfer_px);
-                    if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 && better {
-                        best = Some(Solved {
+                    // in one interaction only what the robot moved moves: a piece split off
+                    // as moved must have gone where an executed action took something (not
+                    // 2 cm and 44 degrees, a fit to a few stray pixels)
+                    let two = matches!(p.kind, "grasp" | "motion");
+                    if two
+                        && !displacements.is_empty()
+                        && !went_as_executed(&next_pts[first], &nt[first], &displacements)
+                    {
+                        continue;
+                    }
+                    if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 {
+                        passed.push(Solved {
                             proposal: p,
                             points: next_pts,
                             t: nt,
@@ -454,6 +580,7 @@ pub fn identify(
                 }
             }
         }
+        let best = choose_split(passed, s.min_split_gain as f64);
         history.push(SplitStep {
             instances: set.clone(),
             errors_px: errors.clone(),
@@ -516,7 +643,7 @@ pub fn identify(
             settings: *s,
             seconds: start.elapsed().as_secs_f64(),
             added_nodes: work.nodes.split_off(tree.nodes.len()),
-            executed: executed.to_vec(),
+            executed: displacements,
         });
     }
 }

@@ -5,9 +5,10 @@
 //! with the motion that puts it on the new foreground (the node's fitted motion, or the
 //! executed displacement, against staying put), and the two groups become new nodes.
 
-use glam::{Mat4, Vec3};
+use glam::{IVec3, Mat4, Vec3};
 
 use super::chamfer::ObservedView;
+use crate::cluster::spatial::{CellMap, cell_of};
 use crate::field::points::SurfacePoints;
 use crate::tree::Tree;
 
@@ -57,25 +58,18 @@ fn foreground_distance(x: Vec3, views: &[ObservedView], cap_px: f32) -> (f32, us
     (sum, seen)
 }
 
-/// The ways to split a node's members into those that follow `moved` and those that stay
-/// (identity), each group with at least `min_points`. A point is decided where both its
-/// positions are inside every view it is checked in and one is closer to the foreground by
-/// `MOTION_MARGIN_PX` per view. The undecided take the side of the nearest decided point, or
-/// all follow: a cube lifted out of a bowl projects into the bowl's silhouette where it was
-/// and onto its own where it went, so only the views' pixels left unexplained tell.
-pub fn motion_splits(
+/// Which side each of `members` takes when `moved` is tested against staying put:
+/// `Some(true)` follows the motion, `Some(false)` stays, `None` undecided. A point is decided
+/// where both its positions are inside every view it is checked in and one is closer to the
+/// foreground by `MOTION_MARGIN_PX` per view.
+fn sides(
     points: &SurfacePoints,
     members: &[u32],
     moved: Mat4,
     views: &[ObservedView],
     cap_px: f32,
-    min_points: usize,
-) -> Vec<(Vec<u32>, Vec<u32>)> {
-    if members.len() < 2 * min_points.max(1) {
-        return Vec::new();
-    }
-    // Some(true): follows the motion, Some(false): stays
-    let side: Vec<Option<bool>> = members
+) -> Vec<Option<bool>> {
+    members
         .iter()
         .map(|&i| {
             let x = points.positions[i as usize];
@@ -94,7 +88,25 @@ pub fn motion_splits(
                 None
             }
         })
-        .collect();
+        .collect()
+}
+
+/// The ways to split a node's members into those that follow `moved` and those that stay
+/// (identity), each group with at least `min_points` (sides decided as `sides` says). The undecided take the side of the nearest decided point, or
+/// all follow: a cube lifted out of a bowl projects into the bowl's silhouette where it was
+/// and onto its own where it went, so only the views' pixels left unexplained tell.
+pub fn motion_splits(
+    points: &SurfacePoints,
+    members: &[u32],
+    moved: Mat4,
+    views: &[ObservedView],
+    cap_px: f32,
+    min_points: usize,
+) -> Vec<(Vec<u32>, Vec<u32>)> {
+    if members.len() < 2 * min_points.max(1) {
+        return Vec::new();
+    }
+    let side = sides(points, members, moved, views, cap_px);
     let enough = |(follow, stay): &(Vec<u32>, Vec<u32>)| {
         follow.len() >= min_points && stay.len() >= min_points
     };
@@ -139,6 +151,92 @@ pub fn motion_splits(
         out.push(by_nearest);
     }
     out
+}
+
+/// A moved point lands on the new views' foreground when it projects within this of it in
+/// every view it falls in.
+pub const ON_FOREGROUND_PX: f32 = 0.75;
+
+/// Whether `x` projects onto (within `ON_FOREGROUND_PX` of) the foreground of every view it
+/// falls in, and falls in at least one.
+fn lands_on_foreground(x: Vec3, views: &[ObservedView]) -> bool {
+    let mut inside = 0;
+    for view in views {
+        let k = view.camera.intrinsics;
+        let (u, v, z) = view.camera.project(x);
+        if z > 1e-4 && u >= 0.0 && v >= 0.0 && u < k.w as f32 && v < k.h as f32 {
+            if view.distance.sample(u, v).0 > ON_FOREGROUND_PX {
+                return false;
+            }
+            inside += 1;
+        }
+    }
+    inside > 0
+}
+
+/// Points within this many voxels per axis are neighbours when a grasped body is grown.
+pub const GRASP_CONNECT_VOXELS: i32 = 1;
+
+/// The body the gripper held: the points of `members` connected (within
+/// `GRASP_CONNECT_VOXELS`) to those between the fingers (within `seed_radius` of the grasp
+/// centre) through points that the executed motion `moved` puts on the new views'
+/// foreground, against the rest of `members`. The views alone cannot tell a cube lifted
+/// out of a bowl from any other piece of the bowl's points that lands on the cube's new
+/// silhouette (bowl_with_cube's rim, 49 points, fitted the views as well as the cube); where
+/// the robot held it can. `None` when no point is between the fingers or either side has
+/// fewer than `min_points`.
+pub fn grasp_split(
+    points: &SurfacePoints,
+    members: &[u32],
+    grasp: Vec3,
+    seed_radius: f32,
+    moved: Mat4,
+    views: &[ObservedView],
+    min_points: usize,
+) -> Option<(Vec<u32>, Vec<u32>)> {
+    if members.len() < 2 * min_points.max(1) {
+        return None;
+    }
+    let lands = |x: Vec3| lands_on_foreground(moved.transform_point3(x), views);
+    let position = |k: usize| points.positions[members[k] as usize];
+    let side: Vec<bool> = (0..members.len()).map(|k| lands(position(k))).collect();
+    let mut taken = vec![false; members.len()];
+    let mut queue: Vec<usize> = (0..members.len())
+        .filter(|&k| side[k] && position(k).distance(grasp) <= seed_radius)
+        .collect();
+    if queue.is_empty() {
+        return None;
+    }
+    for &k in &queue {
+        taken[k] = true;
+    }
+    let cell = points.voxel_size.max(f32::MIN_POSITIVE);
+    let mut cells: CellMap<Vec<usize>> = CellMap::default();
+    for k in 0..members.len() {
+        cells.entry(cell_of(position(k), cell)).or_default().push(k);
+    }
+    let r = GRASP_CONNECT_VOXELS;
+    while let Some(k) = queue.pop() {
+        let c = cell_of(position(k), cell);
+        for z in -r..=r {
+            for y in -r..=r {
+                for x in -r..=r {
+                    for &j in cells.get(&(c + IVec3::new(x, y, z))).into_iter().flatten() {
+                        if !taken[j] && side[j] {
+                            taken[j] = true;
+                            queue.push(j);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let (mut follow, mut stay) = (Vec::new(), Vec::new());
+    for (k, &i) in members.iter().enumerate() {
+        if taken[k] { &mut follow } else { &mut stay }.push(i);
+    }
+
+    (follow.len() >= min_points && stay.len() >= min_points).then_some((follow, stay))
 }
 
 #[cfg(test)]
@@ -230,12 +328,10 @@ mod tests {
         assert!(motion_splits(&points, &members, Mat4::IDENTITY, &views, 20.0, 40).is_empty());
     }
 
-    #[test]
-    fn a_cube_lifted_out_of_a_bowl_splits_off_though_it_was_inside_the_bowls_silhouette() {
-        // the bowl: a disc of points 16 cm wide; the cube: 3 x 3 cm of points above its
-        // centre, moved 20 cm; where the cube was the new views see the bowl, so the cube's
-        // points are undecided, and only the reading "the undecided follow" splits it off
-        // (with the bowl's points right under the cube, as undecided from two silhouettes)
+    /// A bowl (a disc of points 16 cm wide at 1 cm) and a 3 x 3 cm cube of points above its
+    /// centre at 3 cm, and two views after the cube moved 20 cm along x: the points, how many
+    /// are the bowl's (the first), the views and the shift.
+    fn bowl_and_lifted_cube() -> (SurfacePoints, usize, Vec<ObservedView>, Vec3) {
         let mut p: Vec<Vec3> = Vec::new();
         for i in -16..=16 {
             for j in -16..=16 {
@@ -257,6 +353,45 @@ mod tests {
             .map(|i| points.positions[i] + if i >= bowl { shift } else { Vec3::ZERO })
             .collect();
         let views = views_of(&after, [0.5, 2.5], 0.5, Vec3::new(0.1, 0.0, 0.0));
+        (points, bowl, views, shift)
+    }
+
+    #[test]
+    fn the_body_between_the_fingers_is_grown_from_the_grasp_and_stops_at_the_bowl() {
+        let (points, bowl, views, shift) = bowl_and_lifted_cube();
+        let members: Vec<u32> = (0..points.positions.len() as u32).collect();
+        let cube: Vec<u32> = (bowl as u32..points.positions.len() as u32).collect();
+        let moved = Mat4::from_translation(shift);
+        let grasp = Vec3::new(0.0, 0.0, 0.03);
+        let (follow, stay) =
+            grasp_split(&points, &members, grasp, 0.02, moved, &views, 20).expect("a split");
+        assert!(cube.iter().all(|c| follow.contains(c)), "{follow:?}");
+        // what joined the cube lies under it (it lands on the cube's new silhouette), never
+        // the bowl's rim
+        for &i in &follow {
+            let p = points.positions[i as usize];
+            assert!(
+                p.truncate().length() < 0.03,
+                "a bowl point far from the cube: {p}"
+            );
+        }
+        assert_eq!(follow.len() + stay.len(), members.len());
+        assert!(stay.len() > bowl / 2);
+        // fingers closing on nothing, or a motion that explains nothing, split nothing
+        let far = Vec3::new(0.5, 0.5, 0.5);
+        assert!(grasp_split(&points, &members, far, 0.02, moved, &views, 20).is_none());
+        let still = Mat4::IDENTITY;
+        let all = grasp_split(&points, &members, grasp, 0.02, still, &views, 20);
+        assert!(all.is_none(), "every point lands where it is: one body");
+    }
+
+    #[test]
+    fn a_cube_lifted_out_of_a_bowl_splits_off_though_it_was_inside_the_bowls_silhouette() {
+        // the bowl: a disc of points 16 cm wide; the cube: 3 x 3 cm of points above its
+        // centre, moved 20 cm; where the cube was the new views see the bowl, so the cube's
+        // points are undecided, and only the reading "the undecided follow" splits it off
+        // (with the bowl's points right under the cube, as undecided from two silhouettes)
+        let (points, bowl, views, shift) = bowl_and_lifted_cube();
         let members: Vec<u32> = (0..points.positions.len() as u32).collect();
         let splits = motion_splits(
             &points,

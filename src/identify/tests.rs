@@ -203,7 +203,14 @@ fn the_moved_block_is_split_off_and_found_where_it_went() {
         .id;
     let d = Vec3::new(-0.12, -0.1, 0.0);
     let views = views_after_moving(&points, &ids, upper, d);
-    let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default()).unwrap();
+    let id = identify(
+        &points,
+        &tree,
+        &views,
+        &[Executed::moved_by(d)],
+        &IdentifySettings::default(),
+    )
+    .unwrap();
     assert!(id.converged, "{:?}", id.history);
     // the instance that holds the upper cup's points moved by d; the lower cup's did not
     let share = |node: usize, object: u16| {
@@ -270,7 +277,14 @@ fn a_touching_pair_with_no_children_is_split_by_the_new_views() {
     };
     let d = Vec3::new(-0.12, -0.1, 0.0);
     let views = views_after_moving(&points, &ids, left, d);
-    let id = identify(&points, &tree, &views, &[d], &IdentifySettings::default()).unwrap();
+    let id = identify(
+        &points,
+        &tree,
+        &views,
+        &[Executed::moved_by(d)],
+        &IdentifySettings::default(),
+    )
+    .unwrap();
     let extended = id.extended_tree(&tree);
     let share = |node: usize, object: u16| {
         let m = &extended.nodes[node].points;
@@ -336,4 +350,78 @@ fn a_still_scene_stays_put_and_no_views_is_an_error() {
         identify(&points, &tree, &[], &[], &IdentifySettings::default()),
         Err(IdentifyError::NoViews)
     ));
+}
+
+#[test]
+fn a_cube_lifted_out_of_a_bowl_is_found_where_the_robot_held_it() {
+    // the tree the noisy fits give bowl_with_cube: one node for the bowl and the cube in it;
+    // the robot held the cube and moved it 20 cm. The cube's old place is inside the bowl's
+    // silhouette, so any piece of the bowl that lands on the cube's new silhouette fits the
+    // views as well; where the fingers closed says which points went.
+    let scene = scene("bowl_with_cube");
+    let (points, ids) = oracle_points(&scene, 0.005, 8, 0.05, 1);
+    let object = |name: &str| {
+        let o = scene.objects.iter().find(|o| o.spec.name == name).unwrap();
+        o.spec.id
+    };
+    let cube = object("cube");
+    let all: Vec<u32> = (0..ids.len() as u32).collect();
+    let tree = Tree {
+        nodes: vec![crate::tree::build::node(&points, 0, None, "coarse", all)],
+        roots: vec![0],
+        components: vec![vec![0]],
+        settings: TreeSettings::default(),
+    };
+    let d = Vec3::new(-0.17, 0.1, 0.0);
+    let views = views_after_moving(&points, &ids, cube, d);
+    let centre = {
+        let c: Vec<Vec3> = (0..ids.len())
+            .filter(|&i| ids[i] == cube)
+            .map(|i| points.positions[i])
+            .collect();
+        c.iter().copied().sum::<Vec3>() / c.len() as f32
+    };
+    let executed = Executed {
+        displacement: d,
+        grasp: Some(Grasped {
+            position: centre,
+            width: 0.045,
+        }),
+    };
+    let id = identify(&points, &tree, &views, &[executed], &Default::default()).unwrap();
+    let extended = id.extended_tree(&tree);
+    let moved = id
+        .instances
+        .iter()
+        .find(|i| i.moved())
+        .unwrap_or_else(|| panic!("nothing moved: {:?}", id.history));
+    let members = &extended.nodes[moved.node].points;
+    let of_cube = members.iter().filter(|&&p| ids[p as usize] == cube).count();
+    let cube_points = ids.iter().filter(|&&i| i == cube).count();
+    assert!(
+        of_cube as f32 >= 0.9 * cube_points as f32,
+        "the moved instance holds {of_cube} of the cube's {cube_points} points"
+    );
+    // what went with the cube lies under it (the bowl's floor it stood on, hidden from every
+    // view), not elsewhere in the bowl
+    for &p in members {
+        let x = points.positions[p as usize];
+        let off = (x - centre).truncate().length();
+        assert!(
+            off < 0.035,
+            "a point {off} m from the cube's axis went with it"
+        );
+    }
+    let t = moved.new_from_old.w_axis.truncate();
+    assert!(t.distance(d) < 0.01, "the cube moved by {t}, truth {d}");
+    let kinds: Vec<_> = id
+        .history
+        .iter()
+        .filter_map(|h| h.split_kind.clone())
+        .collect();
+    assert_eq!(
+        kinds.first().map(String::as_str),
+        Some("grasp"),
+        "{kinds:?}"
+    );
 }

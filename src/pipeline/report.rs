@@ -233,7 +233,10 @@ pub fn write_report(
     let action = action_picture(
         state,
         node,
-        state.executed.first().copied().unwrap_or(Vec3::ZERO),
+        state
+            .executed
+            .first()
+            .map_or(Vec3::ZERO, |e| e.displacement),
         256,
     );
     writer.write_rgb("action.png", 256, 256, &action)?;

@@ -23,7 +23,8 @@ use crate::finetune::{
 };
 use crate::gpu::GpuContext;
 use crate::identify::{
-    Identification, IdentifySettings, InstancesFile, identify, load_views, write_instances,
+    Executed, Grasped, Identification, IdentifySettings, InstancesFile, identify, load_views,
+    write_instances,
 };
 use crate::tree::Tree;
 use crate::tree::read_tree;
@@ -38,8 +39,8 @@ pub struct RunState {
     pub points: SurfacePoints,
     pub tree: Tree,
     pub visibility: VisibilityField,
-    /// The executed displacements from execution.json (one per component acted on).
-    pub executed: Vec<Vec3>,
+    /// The executed actions from execution.json (one per component acted on).
+    pub executed: Vec<Executed>,
     pub fit: FitSettings,
 }
 
@@ -50,8 +51,9 @@ fn run_error(path: &Path, message: impl Into<String>) -> StageError {
     }
 }
 
-/// execution.json's `displacements`, or its one `displacement` (files of one action).
-fn executed_displacements(e: &serde_json::Value) -> Vec<Vec3> {
+/// execution.json's successful `actions[]` (displacement and grasp), else its `displacements`
+/// or its one `displacement` (files of one action, which name no grasp).
+fn executed_actions(e: &serde_json::Value) -> Vec<Executed> {
     let vec3 = |d: &serde_json::Value| -> Option<Vec3> {
         let d = d.as_array()?;
         Some(Vec3::new(
@@ -60,9 +62,32 @@ fn executed_displacements(e: &serde_json::Value) -> Vec<Vec3> {
             d.get(2)?.as_f64()? as f32,
         ))
     };
+    if let Some(actions) = e["actions"].as_array() {
+        return actions
+            .iter()
+            .filter(|a| a["success"].as_bool() == Some(true))
+            .filter_map(|a| {
+                let grasp = &a["grasp"];
+                Some(Executed {
+                    displacement: vec3(&a["displacement"])?,
+                    grasp: vec3(&grasp["position"]).map(|position| Grasped {
+                        position,
+                        width: grasp["width"].as_f64().unwrap_or(0.0) as f32,
+                    }),
+                })
+            })
+            .collect();
+    }
     match e["displacements"].as_array() {
-        Some(all) => all.iter().filter_map(vec3).collect(),
-        None => vec3(&e["displacement"]).into_iter().collect(),
+        Some(all) => all
+            .iter()
+            .filter_map(vec3)
+            .map(Executed::moved_by)
+            .collect(),
+        None => vec3(&e["displacement"])
+            .map(Executed::moved_by)
+            .into_iter()
+            .collect(),
     }
 }
 
@@ -89,7 +114,7 @@ impl RunState {
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .filter(|e| e["success"].as_bool() == Some(true))
-            .map(|e| executed_displacements(&e))
+            .map(|e| executed_actions(&e))
             .unwrap_or_default();
         let fit_path = run.join("fit.json");
         let fit = match std::fs::read_to_string(&fit_path) {
