@@ -242,11 +242,16 @@ fn choose_split(passed: Vec<Solved>, tolerance: f64) -> Option<Solved> {
     passed.into_iter().nth(pick)
 }
 
+/// How far `t` moves the centroid of `piece`.
+fn centroid_shift(piece: &[Vec3], t: &Mat4) -> Vec3 {
+    let c = piece.iter().copied().sum::<Vec3>() / piece.len().max(1) as f32;
+    t.transform_point3(c) - c
+}
+
 /// Whether the centroid of `piece` moved by `t` lands within `EXECUTED_MATCH_M` of where one
 /// of the executed `displacements` takes it.
 fn went_as_executed(piece: &[Vec3], t: &Mat4, displacements: &[Vec3]) -> bool {
-    let c = piece.iter().copied().sum::<Vec3>() / piece.len().max(1) as f32;
-    let moved = t.transform_point3(c) - c;
+    let moved = centroid_shift(piece, t);
     displacements
         .iter()
         .any(|d| (moved - *d).length() <= answer::EXECUTED_MATCH_M)
@@ -561,12 +566,16 @@ pub fn identify(
                     }
                     // in one interaction only what the robot moved moves: a piece split off
                     // as moved must have gone where an executed action took something (not
-                    // 2 cm and 44 degrees, a fit to a few stray pixels)
+                    // 2 cm and 44 degrees, a fit to a few stray pixels), and no piece may go
+                    // farther than the few centimetres of the views' noise elsewhere
                     let two = matches!(p.kind, "grasp" | "motion");
-                    if two
-                        && !displacements.is_empty()
-                        && !went_as_executed(&next_pts[first], &nt[first], &displacements)
-                    {
+                    let stray = |k: usize| {
+                        !went_as_executed(&next_pts[k], &nt[k], &displacements)
+                            && (k == first && two
+                                || centroid_shift(&next_pts[k], &nt[k]).length()
+                                    > answer::EXECUTED_MATCH_M)
+                    };
+                    if !displacements.is_empty() && (first..next_pts.len()).any(stray) {
                         continue;
                     }
                     if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 {
