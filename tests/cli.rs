@@ -20,8 +20,12 @@ fn info_json_names_the_adapter() {
     ] {
         assert!(v.get(key).is_some(), "missing {key} in {v}");
     }
+    // every adapter found is listed, the one in use among them
+    let listed = v["adapters"].as_array().expect("adapters");
+    assert!(listed.iter().any(|a| a["name"] == v["name"]), "{v}");
     let out = ingrid(&["info"]);
     assert!(out.status.success() && text(&out).contains("adapter:"));
+    assert!(text(&out).contains("adapters found"));
 }
 
 #[test]

@@ -853,10 +853,21 @@ fn print_plan(plan: &ingrid::action::ActionPlan) {
 fn info(json: bool) -> Result<()> {
     let ctx = GpuContext::new()?;
     let s = &ctx.summary;
+    let adapters = ctx.adapters();
     if json {
-        println!("{}", serde_json::to_string_pretty(s)?);
+        let mut v = serde_json::to_value(s)?;
+        v["adapters"] = serde_json::to_value(&adapters)?;
+        println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
+    println!("adapters found ({}):", adapters.len());
+    for a in &adapters {
+        println!(
+            "  {} ({}, {}, driver {})",
+            a.name, a.backend, a.device_type, a.driver
+        );
+    }
+    println!("in use:");
     println!("adapter:      {}", s.name);
     println!("backend:      {}", s.backend);
     println!("device type:  {}", s.device_type);

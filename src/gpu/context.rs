@@ -39,6 +39,16 @@ pub struct AdapterSummary {
     pub max_subgroup_size: u32,
 }
 
+/// One adapter the compiled backends found (`ingrid-gpu info` lists them all; the one in use
+/// is picked by `WGPU_ADAPTER_NAME`, else the high-performance one).
+#[derive(Debug, Clone, Serialize)]
+pub struct AdapterListing {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+}
+
 /// The device every stage runs on.
 pub struct GpuContext {
     /// Kept so that a window (the inspector) can share this device: its surfaces must come
@@ -136,6 +146,22 @@ impl GpuContext {
 
     pub fn has_feature(&self, feature: wgpu::Features) -> bool {
         self.device.features().contains(feature)
+    }
+
+    /// Every adapter of every compiled backend (`WGPU_BACKEND` narrows them).
+    pub fn adapters(&self) -> Vec<AdapterListing> {
+        let all = pollster::block_on(self.instance.enumerate_adapters(wgpu::Backends::all()));
+        all.iter()
+            .map(|a| {
+                let info = a.get_info();
+                AdapterListing {
+                    name: info.name,
+                    backend: info.backend.to_string(),
+                    device_type: format!("{:?}", info.device_type),
+                    driver: format!("{} {}", info.driver, info.driver_info),
+                }
+            })
+            .collect()
     }
 
     /// Blocks until all submitted work is done.
