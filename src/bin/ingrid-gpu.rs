@@ -33,7 +33,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print the GPU adapter, backend, limits and features.
+    /// Make this machine ready: where no GPU adapter is found, install Mesa's lavapipe
+    /// (software Vulkan) with apt-get (through sudo when not root), then print the adapter.
+    /// Every command does the same on its own; `.ci/run` calls this.
+    Setup,
+    /// Print every GPU adapter found, the one in use, its backend, limits and features.
     Info {
         /// One JSON object instead of text.
         #[arg(long)]
@@ -269,6 +273,7 @@ fn positive_count(s: &str) -> Result<usize, String> {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Setup => info(false),
         Command::Info { json } => info(json),
         Command::Update(args) => interaction::update(args),
         Command::Demo(args) => demo::demo(args),
@@ -284,7 +289,7 @@ fn run(cli: Cli) -> Result<()> {
             overrides,
             json,
         } => {
-            let ctx = GpuContext::new()?;
+            let ctx = GpuContext::new_installing_driver()?;
             let mut rows = ingrid::bench::raymarch(&ctx, size, views, repeats)?;
             rows.push(ingrid::bench::render(&scene, size, 10, repeats.min(3))?);
             if let Some(dir) = fit_data {
@@ -388,7 +393,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Visibility { run, data, frames } => {
             let data = Dataset::open(&data)?;
-            let ctx = GpuContext::new()?;
+            let ctx = GpuContext::new_installing_driver()?;
             let mut last = 0;
             let (_, summary) = ingrid::pipeline::run_visibility_stage(
                 &ctx,
@@ -429,7 +434,7 @@ fn run(cli: Cli) -> Result<()> {
             )
             .map_err(anyhow::Error::msg)?;
             let data = Dataset::open(&data)?;
-            let ctx = GpuContext::new()?;
+            let ctx = GpuContext::new_installing_driver()?;
             let (plan, inputs) =
                 ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings)?;
             if inputs.computed_visibility {
@@ -617,7 +622,7 @@ fn fit_command(
     run: &std::path::Path,
     settings: FitSettings,
 ) -> Result<()> {
-    let ctx = GpuContext::new()?;
+    let ctx = GpuContext::new_installing_driver()?;
     let data = Dataset::open(data_dir)?;
     let load = std::time::Instant::now();
     let rays = TrainingRays::from_dataset(&data)?;
@@ -689,7 +694,7 @@ fn render_field_command(
     overwrite: bool,
 ) -> Result<()> {
     use ingrid::data::Split;
-    let ctx = GpuContext::new()?;
+    let ctx = GpuContext::new_installing_driver()?;
     let file = load_field(&run.join("field.safetensors"))?;
     let data = Dataset::open(data_dir)?;
     let frames = if frames.is_empty() {
@@ -851,7 +856,7 @@ fn print_plan(plan: &ingrid::action::ActionPlan) {
 }
 
 fn info(json: bool) -> Result<()> {
-    let ctx = GpuContext::new()?;
+    let ctx = GpuContext::new_installing_driver()?;
     let s = &ctx.summary;
     let adapters = ctx.adapters();
     if json {

@@ -48,7 +48,7 @@ fn main() -> Result<()> {
             args.tab
         );
     };
-    let ctx = Arc::new(GpuContext::new()?);
+    let ctx = Arc::new(GpuContext::new_installing_driver()?);
     let mut options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1400.0, 900.0])

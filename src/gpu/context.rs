@@ -78,9 +78,26 @@ impl GpuContext {
         pollster::block_on(Self::new_async())
     }
 
+    /// `new`, and where no adapter is found on a machine that may get one, Mesa's lavapipe
+    /// installed first (`setup::install_lavapipe`, saying so) and the device opened again:
+    /// what the command line and the tests open.
+    pub fn new_installing_driver() -> Result<Self, GpuError> {
+        match Self::new() {
+            Err(GpuError::NoAdapter { detail }) if super::setup::may_install() => {
+                match super::setup::install_lavapipe() {
+                    Ok(()) => Self::new(),
+                    Err(why) => Err(GpuError::NoAdapter {
+                        detail: format!("{detail}; installing lavapipe failed: {why}"),
+                    }),
+                }
+            }
+            other => other,
+        }
+    }
+
     /// Opens the device for tests: buffers are poisoned.
     pub fn new_for_tests() -> Result<Self, GpuError> {
-        let mut ctx = Self::new()?;
+        let mut ctx = Self::new_installing_driver()?;
         ctx.poison_buffers = true;
         Ok(ctx)
     }

@@ -6,6 +6,7 @@ pub mod constants;
 pub mod context;
 pub mod harness;
 pub mod kernel;
+pub mod setup;
 pub mod shaders;
 pub mod split;
 pub mod timing;

@@ -58,7 +58,7 @@ pub fn update(a: UpdateArgs) -> Result<()> {
         bail!("--views must be at least 1");
     }
     let s = update_settings(method(&a.method)?, &a.overrides)?;
-    let ctx = GpuContext::new()?;
+    let ctx = GpuContext::new_installing_driver()?;
     eprintln!(
         "update: {} from {} new view(s) of {}",
         s.method.name(),
@@ -151,7 +151,7 @@ pub fn eval_settings(a: &EvalArgs) -> Result<EvalSettings> {
 
 pub fn eval(a: EvalArgs) -> Result<()> {
     let s = eval_settings(&a)?;
-    let ctx = GpuContext::new()?;
+    let ctx = GpuContext::new_installing_driver()?;
     let (report, md) = run_eval_and_report(
         &ctx,
         &a.run,

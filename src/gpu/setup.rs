@@ -1,0 +1,68 @@
+//! Set-up on a fresh machine: where no GPU adapter is found, Mesa's lavapipe (software Vulkan,
+//! runs on any CPU) is installed with the system's package manager, saying so, and the device
+//! is opened again. README's two commands (the demo and the tests) are a newcomer's first; on a
+//! fresh Debian or Ubuntu machine with only Rust they failed for want of a Vulkan driver.
+//! `.ci/run` calls the same set-up (`ingrid-gpu setup`).
+//!
+//! Never where the user asked for a particular adapter (`WGPU_ADAPTER_NAME`: that adapter is
+//! missing, not a driver), nor with `INGRID_NO_INSTALL=1`, nor without `apt-get`.
+
+use std::process::Command;
+use std::sync::Mutex;
+
+/// The Debian / Ubuntu packages of Mesa's lavapipe and the Vulkan loader.
+pub const LAVAPIPE_PACKAGES: [&str; 2] = ["mesa-vulkan-drivers", "libvulkan1"];
+
+/// Set to 1 to never install anything.
+pub const NO_INSTALL_ENV: &str = "INGRID_NO_INSTALL";
+
+/// Whether this process already tried (one try per process: tests open many devices).
+static TRIED: Mutex<bool> = Mutex::new(false);
+
+/// Whether a missing adapter may be fixed by installing lavapipe here.
+pub fn may_install() -> bool {
+    std::env::var_os("WGPU_ADAPTER_NAME").is_none()
+        && std::env::var(NO_INSTALL_ENV).map_or(true, |v| v != "1")
+        && cfg!(target_os = "linux")
+        && Command::new("apt-get").arg("--version").output().is_ok()
+}
+
+/// Installs `LAVAPIPE_PACKAGES` with apt-get (through sudo when not root), once per process,
+/// telling stderr what it runs. `Err` says why it could not.
+pub fn install_lavapipe() -> Result<(), String> {
+    let mut tried = TRIED.lock().unwrap_or_else(|e| e.into_inner());
+    if *tried {
+        return Err("the install was already tried in this run".into());
+    }
+    *tried = true;
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    let run = |args: &[&str]| -> Result<(), String> {
+        let (program, rest): (&str, Vec<&str>) = if root {
+            (args[0], args[1..].to_vec())
+        } else {
+            ("sudo", args.to_vec())
+        };
+        eprintln!("  $ {}{}", if root { "" } else { "sudo " }, args.join(" "));
+        let status = Command::new(program)
+            .args(&rest)
+            .env("DEBIAN_FRONTEND", "noninteractive")
+            .status()
+            .map_err(|e| format!("could not run {program}: {e}"))?;
+        if status.success() {
+            Ok(())
+        } else {
+            Err(format!("`{}` failed ({status})", args.join(" ")))
+        }
+    };
+    eprintln!(
+        "no GPU adapter found: installing Mesa's lavapipe (software Vulkan) with apt-get ({}; set {NO_INSTALL_ENV}=1 to never do this)",
+        LAVAPIPE_PACKAGES.join(", ")
+    );
+    run(&["apt-get", "update", "-qq"])?;
+    let mut install = vec!["apt-get", "install", "-y", "-qq"];
+    install.extend(LAVAPIPE_PACKAGES);
+    run(&install)
+}
