@@ -266,6 +266,7 @@ fn solve(
     points: &[Vec<Vec3>],
     starts: &[Vec<Mat4>],
     views: &[ObservedView],
+    executed: &[Vec3],
     s: &IdentifySettings,
 ) -> (Vec<Mat4>, chamfer::Objective) {
     // each instance takes the start that lowers the whole objective most, the others held at
@@ -332,7 +333,19 @@ fn solve(
             let t = shift.w_axis.truncate();
             Mat4::from_translation(Vec3::new(t.x, t.y, 0.0))
         };
-        let simpler = [Some(shift), Some(level), small.then_some(Mat4::IDENTITY)];
+        // what the robot did, when the fit is near it: the arm knows the displacement to a
+        // millimetre, while views that show the object near their border pull it inward
+        // (touching_blocks' mug: 7 mm short from 16 views, 2 mm from 2)
+        let as_executed = executed
+            .iter()
+            .find(|d| (shift.w_axis.truncate() - **d).length() <= s.snap_m)
+            .map(|&d| Mat4::from_translation(d));
+        let simpler = [
+            Some(shift),
+            Some(level),
+            as_executed,
+            small.then_some(Mat4::IDENTITY),
+        ];
         for candidate in simpler.into_iter().flatten() {
             let mut trial = t.clone();
             trial[i] = candidate;
@@ -535,7 +548,7 @@ pub fn identify(
         .iter()
         .map(|&n| piece_points(&work, &Piece::Node(n)))
         .collect();
-    let (mut t, mut o) = solve(&pts, &starts, views, s);
+    let (mut t, mut o) = solve(&pts, &starts, views, &displacements, s);
     let mut history = Vec::new();
     loop {
         let errors: Vec<f32> = o.instances.iter().map(|c| c.error_px() as f32).collect();
@@ -557,7 +570,7 @@ pub fn identify(
                         next_pts.push(piece_points(&work, piece));
                         starts.push(st.clone());
                     }
-                    let (nt, no) = solve(&next_pts, &starts, views, s);
+                    let (nt, no) = solve(&next_pts, &starts, views, &displacements, s);
                     // pieces that end with one motion are no evidence for the split (the gain
                     // came from re-solving the others)
                     let first = next_pts.len() - p.pieces.len();

@@ -412,8 +412,9 @@ fn a_cube_lifted_out_of_a_bowl_is_found_where_the_robot_held_it() {
             "a point {off} m from the cube's axis went with it"
         );
     }
+    // fitted near what the robot did, the motion is what the robot did
     let t = moved.new_from_old.w_axis.truncate();
-    assert!(t.distance(d) < 0.01, "the cube moved by {t}, truth {d}");
+    assert!(t.distance(d) < 1e-4, "the cube moved by {t}, truth {d}");
     let kinds: Vec<_> = id
         .history
         .iter()
