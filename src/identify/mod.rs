@@ -22,6 +22,7 @@ pub use file::{InstanceJson, InstancesFile, InstancesFileError, read_instances, 
 pub use views::{farthest_point_views, load_views};
 
 use glam::{Mat4, Vec3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::field::points::SurfacePoints;
@@ -275,6 +276,9 @@ fn solve(
     // charged to the bowl
     let mut t: Vec<Mat4> = starts.iter().map(|c| c[0]).collect();
     for i in 0..t.len() {
+        if starts[i].len() < 2 {
+            continue; // nothing to choose (and a whole objective to spare)
+        }
         let mut best = (f64::INFINITY, t[i]);
         for &c in &starts[i] {
             t[i] = c;
@@ -319,6 +323,7 @@ fn solve(
             }
         }
     }
+    let mut now = objective(points, &t, views, s.cap_px, false);
     // A rotation that explains the views hardly better than none is none (a symmetric
     // object's spin about its axis is invisible), and so is a small motion: few views leave
     // them loosely pinned, and a pasted copy would blur the object.
@@ -350,14 +355,12 @@ fn solve(
             let mut trial = t.clone();
             trial[i] = candidate;
             let o = objective(points, &trial, views, s.cap_px, false);
-            let now = objective(points, &t, views, s.cap_px, false);
             if o.instances[i].error_px() <= now.instances[i].error_px() * 1.1 + 0.05 {
-                t = trial;
+                (t, now) = (trial, o);
             }
         }
     }
-    let _ = current;
-    (t.clone(), objective(points, &t, views, s.cap_px, false))
+    (t, now)
 }
 
 /// One piece of a proposed split: a node of the tree, or a new node of the given members.
@@ -557,51 +560,54 @@ pub fn identify(
         // the paper splits "one of the nodes": every proposal is tried and the one that
         // lowers the whole Chamfer distance most is kept (an error charged to one instance
         // may come from a neighbour that moved)
-        let mut passed: Vec<Solved> = Vec::new();
         let any_moved = t.iter().any(Instance::moved_by);
+        let mut all: Vec<Proposal> = Vec::new();
         if (over || any_moved) && history.len() < s.max_splits {
             for i in 0..set.len() {
-                for p in proposals(&work, &set, &t, i, over) {
-                    let mut next_pts = pts.clone();
-                    next_pts.remove(p.index);
-                    let mut starts: Vec<Vec<Mat4>> = t.iter().map(|&m| vec![m]).collect();
-                    starts.remove(p.index);
-                    for (piece, st) in &p.pieces {
-                        next_pts.push(piece_points(&work, piece));
-                        starts.push(st.clone());
-                    }
-                    let (nt, no) = solve(&next_pts, &starts, views, &displacements, s);
-                    // pieces that end with one motion are no evidence for the split (the gain
-                    // came from re-solving the others)
-                    let first = next_pts.len() - p.pieces.len();
-                    if one_motion(&next_pts[first..], &nt[first..], s) {
-                        continue;
-                    }
-                    // in one interaction only what the robot moved moves: a piece split off
-                    // as moved must have gone where an executed action took something (not
-                    // 2 cm and 44 degrees, a fit to a few stray pixels), and no piece may go
-                    // farther than the few centimetres of the views' noise elsewhere
-                    let two = matches!(p.kind, "grasp" | "motion");
-                    let stray = |k: usize| {
-                        !went_as_executed(&next_pts[k], &nt[k], &displacements)
-                            && (k == first && two
-                                || centroid_shift(&next_pts[k], &nt[k]).length()
-                                    > answer::EXECUTED_MATCH_M)
-                    };
-                    if !displacements.is_empty() && (first..next_pts.len()).any(stray) {
-                        continue;
-                    }
-                    if no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64 {
-                        passed.push(Solved {
-                            proposal: p,
-                            points: next_pts,
-                            t: nt,
-                            objective: no,
-                        });
-                    }
-                }
+                all.extend(proposals(&work, &set, &t, i, over));
             }
         }
+        // each proposal solved on its own (in parallel; the order, and so the choice, is kept)
+        let passed: Vec<Solved> = all
+            .into_par_iter()
+            .filter_map(|p| {
+                let mut next_pts = pts.clone();
+                next_pts.remove(p.index);
+                let mut starts: Vec<Vec<Mat4>> = t.iter().map(|&m| vec![m]).collect();
+                starts.remove(p.index);
+                for (piece, st) in &p.pieces {
+                    next_pts.push(piece_points(&work, piece));
+                    starts.push(st.clone());
+                }
+                let (nt, no) = solve(&next_pts, &starts, views, &displacements, s);
+                // pieces that end with one motion are no evidence for the split (the gain
+                // came from re-solving the others)
+                let first = next_pts.len() - p.pieces.len();
+                if one_motion(&next_pts[first..], &nt[first..], s) {
+                    return None;
+                }
+                // in one interaction only what the robot moved moves: a piece split off
+                // as moved must have gone where an executed action took something (not
+                // 2 cm and 44 degrees, a fit to a few stray pixels), and no piece may go
+                // farther than the few centimetres of the views' noise elsewhere
+                let two = matches!(p.kind, "grasp" | "motion");
+                let stray = |k: usize| {
+                    !went_as_executed(&next_pts[k], &nt[k], &displacements)
+                        && (k == first && two
+                            || centroid_shift(&next_pts[k], &nt[k]).length()
+                                > answer::EXECUTED_MATCH_M)
+                };
+                if !displacements.is_empty() && (first..next_pts.len()).any(stray) {
+                    return None;
+                }
+                (no.chamfer_px < o.chamfer_px * (1.0 - s.min_split_gain) as f64).then_some(Solved {
+                    proposal: p,
+                    points: next_pts,
+                    t: nt,
+                    objective: no,
+                })
+            })
+            .collect();
         let best = choose_split(passed, s.min_split_gain as f64);
         history.push(SplitStep {
             instances: set.clone(),
