@@ -235,7 +235,6 @@ pub fn grasp_split(
     for (k, &i) in members.iter().enumerate() {
         if taken[k] { &mut follow } else { &mut stay }.push(i);
     }
-
     (follow.len() >= min_points && stay.len() >= min_points).then_some((follow, stay))
 }
 
