@@ -220,11 +220,11 @@ fn one_motion(pieces: &[Vec<Vec3>], t: &[Mat4], s: &IdentifySettings) -> bool {
 /// fingers that stops where the motion stops explaining pixels (touching_blocks: 0.751 px
 /// with the blocks' fine nodes, 0.756 px grown). Without a grasp split, the lowest wins.
 fn choose_split(passed: Vec<Solved>, tolerance: f64) -> Option<Solved> {
-    let lowest = |kinds: &[&str]| {
+    let lowest = |kind: fn(&str) -> bool| {
         passed
             .iter()
             .enumerate()
-            .filter(|(_, p)| kinds.contains(&p.proposal.kind))
+            .filter(|(_, p)| kind(p.proposal.kind))
             .min_by(|a, b| {
                 a.1.objective
                     .chamfer_px
@@ -232,9 +232,9 @@ fn choose_split(passed: Vec<Solved>, tolerance: f64) -> Option<Solved> {
             })
             .map(|(k, p)| (k, p.objective.chamfer_px))
     };
-    let grasp = lowest(&["grasp"]);
-    let tree = lowest(&["children", "children and remainder"]);
-    let any = lowest(&["grasp", "children", "children and remainder", "motion"]);
+    let grasp = lowest(|k| k == "grasp");
+    let tree = lowest(|k| k.starts_with("children"));
+    let any = lowest(|_| true);
     let pick = match (grasp, tree) {
         (Some((_, g)), Some((k, c))) if c <= g * (1.0 + tolerance) => Some(k),
         (Some((k, _)), _) => Some(k),

@@ -43,33 +43,40 @@ pub fn remainder(tree: &Tree, node: usize, min_points: usize) -> Option<Vec<u32>
     enough.then_some(rest)
 }
 
-/// Summed capped distance to the foreground of `x` over the views that see it, and how many.
-fn foreground_distance(x: Vec3, views: &[ObservedView], cap_px: f32) -> (f32, usize) {
-    let mut sum = 0.0;
-    let mut seen = 0;
-    for view in views {
+/// The distance (pixels) from `x`'s projection to the foreground in each view it falls in.
+fn distances_in_view(x: Vec3, views: &[ObservedView]) -> impl Iterator<Item = f32> + '_ {
+    views.iter().filter_map(move |view| {
         let k = view.camera.intrinsics;
         let (u, v, z) = view.camera.project(x);
-        if z > 1e-4 && u >= 0.0 && v >= 0.0 && u < k.w as f32 && v < k.h as f32 {
-            sum += view.distance.sample(u, v).0.min(cap_px);
-            seen += 1;
-        }
-    }
-    (sum, seen)
+        let inside = z > 1e-4 && u >= 0.0 && v >= 0.0 && u < k.w as f32 && v < k.h as f32;
+        inside.then(|| view.distance.sample(u, v).0)
+    })
 }
 
-/// Which side each of `members` takes when `moved` is tested against staying put:
-/// `Some(true)` follows the motion, `Some(false)` stays, `None` undecided. A point is decided
-/// where both its positions are inside every view it is checked in and one is closer to the
-/// foreground by `MOTION_MARGIN_PX` per view.
-fn sides(
+/// Summed capped distance to the foreground of `x` over the views that see it, and how many.
+fn foreground_distance(x: Vec3, views: &[ObservedView], cap_px: f32) -> (f32, usize) {
+    distances_in_view(x, views).fold((0.0, 0), |(sum, seen), d| (sum + d.min(cap_px), seen + 1))
+}
+
+/// The ways to split a node's members into those that follow `moved` and those that stay
+/// (identity), each group with at least `min_points`. A point is decided where both its
+/// positions are inside every view it is checked in and one is closer to the foreground by
+/// `MOTION_MARGIN_PX` per view. The undecided take the side of the nearest decided point, or
+/// all follow: a cube lifted out of a bowl projects into the bowl's silhouette where it was
+/// and onto its own where it went, so only the views' pixels left unexplained tell.
+pub fn motion_splits(
     points: &SurfacePoints,
     members: &[u32],
     moved: Mat4,
     views: &[ObservedView],
     cap_px: f32,
-) -> Vec<Option<bool>> {
-    members
+    min_points: usize,
+) -> Vec<(Vec<u32>, Vec<u32>)> {
+    if members.len() < 2 * min_points.max(1) {
+        return Vec::new();
+    }
+    // Some(true): follows the motion, Some(false): stays
+    let side: Vec<Option<bool>> = members
         .iter()
         .map(|&i| {
             let x = points.positions[i as usize];
@@ -88,25 +95,7 @@ fn sides(
                 None
             }
         })
-        .collect()
-}
-
-/// The ways to split a node's members into those that follow `moved` and those that stay
-/// (identity), each group with at least `min_points` (sides decided as `sides` says). The undecided take the side of the nearest decided point, or
-/// all follow: a cube lifted out of a bowl projects into the bowl's silhouette where it was
-/// and onto its own where it went, so only the views' pixels left unexplained tell.
-pub fn motion_splits(
-    points: &SurfacePoints,
-    members: &[u32],
-    moved: Mat4,
-    views: &[ObservedView],
-    cap_px: f32,
-    min_points: usize,
-) -> Vec<(Vec<u32>, Vec<u32>)> {
-    if members.len() < 2 * min_points.max(1) {
-        return Vec::new();
-    }
-    let side = sides(points, members, moved, views, cap_px);
+        .collect();
     let enough = |(follow, stay): &(Vec<u32>, Vec<u32>)| {
         follow.len() >= min_points && stay.len() >= min_points
     };
@@ -161,15 +150,11 @@ pub const ON_FOREGROUND_PX: f32 = 0.75;
 /// falls in, and falls in at least one.
 fn lands_on_foreground(x: Vec3, views: &[ObservedView]) -> bool {
     let mut inside = 0;
-    for view in views {
-        let k = view.camera.intrinsics;
-        let (u, v, z) = view.camera.project(x);
-        if z > 1e-4 && u >= 0.0 && v >= 0.0 && u < k.w as f32 && v < k.h as f32 {
-            if view.distance.sample(u, v).0 > ON_FOREGROUND_PX {
-                return false;
-            }
-            inside += 1;
+    for d in distances_in_view(x, views) {
+        if d > ON_FOREGROUND_PX {
+            return false;
         }
+        inside += 1;
     }
     inside > 0
 }
