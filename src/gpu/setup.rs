@@ -39,18 +39,18 @@ pub fn install_lavapipe() -> Result<(), String> {
         .arg("-u")
         .output()
         .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    // through `env`: sudo resets the environment, and apt must not stop to ask
     let run = |args: &[&str]| -> Result<(), String> {
-        let (program, rest): (&str, Vec<&str>) = if root {
-            (args[0], args[1..].to_vec())
-        } else {
-            ("sudo", args.to_vec())
-        };
-        eprintln!("  $ {}{}", if root { "" } else { "sudo " }, args.join(" "));
-        let status = Command::new(program)
-            .args(&rest)
-            .env("DEBIAN_FRONTEND", "noninteractive")
+        let mut line = vec!["env", "DEBIAN_FRONTEND=noninteractive"];
+        line.extend(args);
+        if !root {
+            line.insert(0, "sudo");
+        }
+        eprintln!("  $ {}", line.join(" "));
+        let status = Command::new(line[0])
+            .args(&line[1..])
             .status()
-            .map_err(|e| format!("could not run {program}: {e}"))?;
+            .map_err(|e| format!("could not run {}: {e}", line[0]))?;
         if status.success() {
             Ok(())
         } else {
