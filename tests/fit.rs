@@ -7,6 +7,7 @@ use std::path::Path;
 use ingrid::data::Dataset;
 use ingrid::field::feature_fit::FeatureSettings;
 use ingrid::field::fit::{self, FitError, FitSettings};
+use ingrid::field::geometry_step::GeometryField;
 use ingrid::field::io::load_field;
 use ingrid::field::training_rays::TrainingRays;
 use ingrid::world::Scene;
@@ -50,7 +51,7 @@ fn a_tiny_fit_learns_the_mug() {
     let untrained = fit::evaluate(
         &ctx,
         &data,
-        &ingrid::field::geometry_step::GeometryField::new(
+        &GeometryField::new(
             ingrid::field::GridParams::covering(
                 data.workspace_min,
                 data.workspace_max,
@@ -606,14 +607,8 @@ fn frozen_voxels_stay_bit_exact_while_the_rest_trains() {
         fitter.step(&rays, None);
     }
     let after = fitter.field().unwrap();
-    let channels = |f: &ingrid::field::geometry_step::GeometryField, x: usize| {
-        [
-            f.values[x],
-            f.values[v + 3 * x],
-            f.values[v + 3 * x + 1],
-            f.values[v + 3 * x + 2],
-        ]
-        .map(f32::to_bits)
+    let channels = |f: &GeometryField, x: usize| -> [u32; 4] {
+        std::array::from_fn(|c| f.values[GeometryField::element(v, x, c)].to_bits())
     };
     let (mut kept, mut moved) = (0, 0);
     for (x, &t) in trainable.iter().enumerate() {
