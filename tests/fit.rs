@@ -532,6 +532,28 @@ fn bad_fits_are_refused_with_reasons() {
     .err()
     .unwrap();
     assert!(matches!(err, FitError::Settings(_)), "{err}");
+
+    // Absurd voxel sizes are refused before the grid is allocated (they aborted in an
+    // allocation of petabytes, or wrapped to a tiny grid), with a size that fits.
+    let dir = tiny_dataset(&tmp.path().join("c"), "single_mug", 2, 1);
+    let data = Dataset::open(&dir).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    for voxel in [1e-4, 1e-9, 1e-30] {
+        let settings = FitSettings {
+            voxel,
+            ..tiny_settings()
+        };
+        let err = fit::Fitter::for_dataset(&ctx, &data, &rays, settings)
+            .err()
+            .unwrap();
+        let FitError::TooLarge { suggest, .. } = err else {
+            panic!("voxel {voxel}: {err}");
+        };
+        assert!(
+            suggest.is_finite() && suggest > 1e-3,
+            "voxel {voxel}: {suggest}"
+        );
+    }
 }
 
 #[test]

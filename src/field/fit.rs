@@ -50,7 +50,7 @@ pub enum FitError {
         dims: [u32; 3],
         channels: usize,
         bindings: u64,
-        needed_mib: u64,
+        needed_mib: u128,
         limit_mib: u64,
         suggest: f32,
     },
@@ -60,6 +60,46 @@ pub enum FitError {
 
 /// Steps between rebuilds of the occupancy grid (instant-ngp: 16).
 const OCCUPANCY_EVERY: u32 = 16;
+
+/// Refuses a grid whose fields would not fit the device's storage bindings, before anything is
+/// allocated (in u128: a voxel of 1e-9 m must not overflow the count), naming a voxel size that fits.
+fn check_size(
+    ctx: &GpuContext,
+    workspace: (Vec3, Vec3),
+    settings: &FitSettings,
+) -> Result<(), FitError> {
+    let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+    let extent = workspace.1 - workspace.0;
+    let limit = settings
+        .max_binding_bytes
+        .unwrap_or_else(|| SplitLayout::device_limit(ctx));
+    let voxels: u128 = grid.dims.iter().map(|&d| d as u128).product();
+    // Density and normals share one binding; the feature grids split across up to
+    // MAX_SPLIT_BINDINGS of them.
+    let feature_channels = LEVELS as usize * settings.features.dim;
+    for (channels, bindings) in [
+        (GeometryField::CHANNELS, 1),
+        (feature_channels, MAX_SPLIT_BINDINGS as u64),
+    ] {
+        let needed = voxels * channels as u128 * 4;
+        let limit = limit * bindings;
+        if needed > limit as u128 {
+            // from the workspace, not the grid: an absurd voxel size saturates the grid's dims
+            let volume = extent.x as f64 * extent.y as f64 * extent.z as f64;
+            let fits = (volume * channels as f64 * 4.0 / limit as f64).cbrt() as f32;
+            return Err(FitError::TooLarge {
+                voxel: settings.voxel,
+                dims: grid.dims,
+                channels,
+                bindings,
+                needed_mib: needed >> 20,
+                limit_mib: limit >> 20,
+                suggest: fits * 1.05,
+            });
+        }
+    }
+    Ok(())
+}
 /// Raw density given to carved voxels: alpha ~1e-6 per half-voxel step, below the occupancy
 /// threshold, so their cells are skipped from the first step.
 const CARVED_DENSITY: f32 = -8.0;
@@ -312,31 +352,7 @@ impl<'a> Fitter<'a> {
     ) -> Result<Self, FitError> {
         settings.check()?;
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
-        let limit = settings
-            .max_binding_bytes
-            .unwrap_or_else(|| SplitLayout::device_limit(ctx));
-        // Density and normals share one binding; the feature grids split across up to
-        // MAX_SPLIT_BINDINGS of them.
-        let feature_channels = LEVELS as usize * settings.features.dim;
-        for (channels, bindings) in [
-            (GeometryField::CHANNELS, 1),
-            (feature_channels, MAX_SPLIT_BINDINGS as u64),
-        ] {
-            let needed = grid.voxel_count() as u64 * channels as u64 * 4;
-            let limit = limit * bindings;
-            if needed > limit {
-                let ratio = (needed as f64 / limit as f64).cbrt() as f32;
-                return Err(FitError::TooLarge {
-                    voxel: settings.voxel,
-                    dims: grid.dims,
-                    channels,
-                    bindings,
-                    needed_mib: needed >> 20,
-                    limit_mib: limit >> 20,
-                    suggest: settings.voxel * ratio * 1.01,
-                });
-            }
-        }
+        check_size(ctx, workspace, &settings)?;
         let needed = grid.voxel_count() as u64 * GeometryField::CHANNELS as u64 * 4;
         let field = match init {
             Some(f) if f.grid == grid => f.clone(),
@@ -443,6 +459,8 @@ impl<'a> Fitter<'a> {
     ) -> Result<Self, FitError> {
         let workspace = (data.workspace_min, data.workspace_max);
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+        settings.check()?;
+        check_size(ctx, workspace, &settings)?;
         let mut init = GeometryField::new(grid, 0.0);
         if settings.carve_fraction > 0.0 {
             let carved = rays.carve(&grid, settings.carve_fraction);

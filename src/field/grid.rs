@@ -21,7 +21,11 @@ impl GridParams {
     /// the default workspace at 5 mm has 100 x 120 x 60 cells, 101 x 121 x 61 voxel centres.
     pub fn covering(min: Vec3, max: Vec3, voxel_size: f32) -> Self {
         // Round-off must not add a cell: 0.6 / 0.005 is 120.00001 in f32.
-        let n = ((max - min) / voxel_size - 1e-3).ceil().as_uvec3() + UVec3::ONE;
+        // Saturating: an absurd voxel size must give a huge grid (refused by its size), not wrap.
+        let n = ((max - min) / voxel_size - 1e-3)
+            .ceil()
+            .as_uvec3()
+            .saturating_add(UVec3::ONE);
         Self {
             origin: min.to_array(),
             voxel_size,
