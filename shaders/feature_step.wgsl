@@ -58,7 +58,8 @@ struct FeaturePair {
 @group(0) @binding(3) var<storage, read> pairs: array<FeaturePair>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
 @group(0) @binding(5) var<storage, read_write> losses: array<f32>;
-// 1 for every voxel that received a gradient this step (read and reset by adam_blocks.wgsl).
+// 1 for every voxel that received a gradient this step (read and reset by adam_blocks.wgsl);
+// TOUCHED_FROZEN for a voxel finetuning keeps (never listed, so never changed).
 @group(0) @binding(6) var<storage, read_write> touched: array<atomic<u32>>;
 // The touched voxels in the order they were first touched, and (length, workgroups x, y, z) of
 // the feature Adam's indirect dispatch over them; the args are cleared before each step.
@@ -108,9 +109,9 @@ fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
 }
 #endif
 
-// Flags voxel v and lists it the first time this step.
+// Flags voxel v and lists it the first time this step; a frozen voxel keeps its flag.
 fn touch(v: u32) {
-    if (atomicExchange(&touched[v], 1u) != 0u) {
+    if (atomicMax(&touched[v], 1u) != 0u) {
         return;
     }
     let n = atomicAdd(&touched_args[0], 1u) + 1u;

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use ingrid::data::Dataset;
 use ingrid::field::feature_fit::FeatureSettings;
+use ingrid::field::feature_step::FeatureField;
 use ingrid::field::fit::{self, FitError, FitSettings};
 use ingrid::field::geometry_step::GeometryField;
 use ingrid::field::io::load_field;
@@ -648,6 +649,60 @@ fn frozen_voxels_stay_bit_exact_while_the_rest_trains() {
     assert!(
         kept > v / 3 && moved > 500,
         "{kept} kept, {moved} trainable voxels moved"
+    );
+}
+
+/// The same contract for the feature fields, which finetuning starts from the pasted features:
+/// frozen voxels keep `set_features`' values bit for bit (the step never lists them for the
+/// sparse Adam), trainable ones move.
+#[test]
+fn frozen_feature_voxels_keep_their_initial_values_while_the_rest_trains() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "single_mug", 8, 1)).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    let mut settings = tiny_settings();
+    settings.features.start_fraction = 0.0;
+    let mut fitter = fit::Fitter::for_dataset(&ctx, &data, &rays, settings).unwrap();
+    for _ in 0..30 {
+        fitter.step(&rays, None);
+    }
+    let grid = fitter.grid();
+    let init = FeatureField::random(grid, settings.features.dim, 99);
+    let mut rng = ingrid::rng::Rng::new(7);
+    let trainable: Vec<u32> = (0..grid.voxel_count())
+        .map(|_| rng.chance(0.5) as u32)
+        .collect();
+    fitter.set_features(&init).unwrap();
+    fitter.set_trainable(&trainable).unwrap();
+    for _ in 0..20 {
+        fitter.step(&rays, None);
+    }
+    let after = fitter.features().unwrap().unwrap();
+    let block = 3 * init.dim;
+    let bits = |f: &FeatureField, v: usize| -> Vec<u32> {
+        f.values[v * block..][..block]
+            .iter()
+            .map(|x| x.to_bits())
+            .collect()
+    };
+    let (mut kept, mut moved) = (0, 0);
+    for (v, &t) in trainable.iter().enumerate() {
+        if t == 0 {
+            assert_eq!(bits(&init, v), bits(&after, v), "frozen voxel {v}");
+            kept += 1;
+        } else if bits(&init, v) != bits(&after, v) {
+            moved += 1;
+        }
+    }
+    assert!(
+        kept > grid.voxel_count() / 3 && moved > 100,
+        "{kept} kept, {moved} trainable voxels moved"
+    );
+    let wrong = FeatureField::random(grid, settings.features.dim + 1, 1);
+    assert!(
+        fitter.set_features(&wrong).is_err(),
+        "a feature grid of another shape"
     );
 }
 

@@ -202,6 +202,7 @@ fn masked_adam(step: &AdamStep, values: &mut [f32], grads: &[f32], m1: &mut [f32
 #[test]
 fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
     use ingrid::field::adam::{AdamBlocks, AdamBlocksParams, TouchedList, adam_blocks_cpu};
+    use ingrid::gpu::constants::TOUCHED_FROZEN;
     use ingrid::gpu::split::{SplitBuffer, SplitLayout};
     let ctx = common::gpu();
     let adam = AdamBlocks::new(&ctx).unwrap();
@@ -221,12 +222,20 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
     let touched_buf = buffers::zeroed(&ctx, "touched", blocks as u64 * 4).unwrap();
     let list = TouchedList::new(&ctx, blocks).unwrap();
     let settings = AdamSettings::default();
+    // Finetuning freezes some blocks: they receive gradient but are never listed or changed.
+    let frozen: Vec<bool> = (0..blocks).map(|_| rng.chance(0.05)).collect();
+    let is_frozen = |i: usize| frozen[i / block];
     for t in 1..=3u32 {
         // A tenth of the blocks receive gradient, some of its entries exactly zero.
-        let touched: Vec<u32> = (0..blocks).map(|_| rng.chance(0.1) as u32).collect();
+        let touched: Vec<u32> = (0..blocks)
+            .map(|b| match frozen[b] {
+                true => TOUCHED_FROZEN,
+                false => rng.chance(0.1) as u32,
+            })
+            .collect();
         let grads: Vec<f32> = (0..n)
             .map(|i| {
-                if touched[i / block] == 1 && !rng.chance(0.1) {
+                if touched[i / block] != 0 && !rng.chance(0.1) {
                     rng.range(-1.0, 1.0)
                 } else {
                     0.0
@@ -234,7 +243,10 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
             })
             .collect();
         let step = AdamStep::new(&settings, t);
-        masked_adam(&step, &mut dense, &grads, &mut dm1, &mut dm2);
+        let unfrozen: Vec<f32> = (0..n)
+            .map(|i| if is_frozen(i) { 0.0 } else { grads[i] })
+            .collect();
+        masked_adam(&step, &mut dense, &unfrozen, &mut dm1, &mut dm2);
         let (mut g, mut flags) = (grads.clone(), touched.clone());
         ctx.queue
             .write_buffer(&touched_buf, 0, bytemuck::cast_slice(&touched));
@@ -276,8 +288,9 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
         }
         ctx.queue.submit([encoder.finish()]);
         assert!(
-            g.iter().all(|x| *x == 0.0) && flags.iter().all(|f| *f == 0),
-            "the twin resets what it visits"
+            g.iter().enumerate().all(|(i, x)| *x == 0.0 || is_frozen(i))
+                && (0..blocks).all(|b| flags[b] == if frozen[b] { TOUCHED_FROZEN } else { 0 }),
+            "the twin resets what it visits, and only that"
         );
     }
     assert_eq!(
@@ -292,7 +305,13 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
     compare("m2", &m2.read_back(&ctx).unwrap(), &sm2, tol).unwrap();
     let left: Vec<f32> = grads_buf.read_back(&ctx).unwrap();
     assert!(
-        left.iter().all(|g| *g == 0.0),
+        left.iter()
+            .enumerate()
+            .all(|(i, g)| *g == 0.0 || is_frozen(i)),
         "the kernel resets the gradients it consumed"
+    );
+    assert!(
+        (0..n).all(|i| !is_frozen(i) || sparse[i] == start[i]),
+        "frozen blocks keep their values"
     );
 }

@@ -213,7 +213,8 @@ impl AdamBlocksParams {
     }
 }
 
-/// CPU twin of the sparse step: visits flagged blocks only and resets their flags and gradients.
+/// CPU twin of the sparse step: visits flagged blocks only (flag 1, not `TOUCHED_FROZEN`) and
+/// resets their flags and gradients.
 /// `values`, `grads` and the moments hold this range's blocks; `touched` is the whole array.
 /// In parallel over blocks.
 pub fn adam_blocks_cpu(
@@ -233,7 +234,8 @@ pub fn adam_blocks_cpu(
         .zip(m1.par_chunks_mut(block).zip(m2.par_chunks_mut(block)))
         .zip(flags.par_iter_mut());
     blocks.for_each(|(((values, grads), (m1, m2)), flag)| {
-        if *flag == 0 {
+        // the kernel visits the listed blocks: those flagged 1, not the frozen ones
+        if *flag != 1 {
             return;
         }
         *flag = 0;

@@ -8,7 +8,7 @@ use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
 use super::raymarch::MarchSettings;
 use super::training_rays::TrainingRays;
-use crate::gpu::constants::LEVELS;
+use crate::gpu::constants::{LEVELS, TOUCHED_FROZEN};
 use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::timing::GpuTimer;
 use crate::gpu::{GpuContext, GpuError, buffers};
@@ -57,6 +57,8 @@ pub struct FeatureFitter {
     adam_params: Vec<wgpu::Buffer>,
     step_groups: [wgpu::BindGroup; 2],
     adam_groups: Vec<wgpu::BindGroup>,
+    /// Per voxel: 0, 1 while listed this step, `TOUCHED_FROZEN` when finetuning keeps it.
+    touched: wgpu::Buffer,
     touched_list: TouchedList,
     batch: Vec<FeaturePair>,
     dim: usize,
@@ -146,11 +148,48 @@ impl FeatureFitter {
             adam_params,
             step_groups,
             adam_groups,
+            touched,
             touched_list,
             batch: Vec::with_capacity(max_pairs),
             dim: settings.dim,
             steps: 0,
         })
+    }
+
+    /// Starts from `init` (a finetuning run's pasted features) instead of random features.
+    pub fn set_features(
+        &mut self,
+        ctx: &GpuContext,
+        init: &FeatureField,
+    ) -> Result<(), FieldError> {
+        if init.grid != self.grid || init.dim != self.dim {
+            return Err(FieldError::GridMismatch(
+                "the initial features and the fit's feature grids (voxels or channels)",
+            ));
+        }
+        for (c, chunk) in self
+            .features
+            .chunks
+            .iter()
+            .enumerate()
+            .take(self.layout.used)
+        {
+            let values = &init.values[self.layout.range(c)];
+            ctx.queue
+                .write_buffer(chunk, 0, bytemuck::cast_slice(values));
+        }
+        Ok(())
+    }
+
+    /// From now on only voxels whose `trainable` entry is non-zero change: the others are
+    /// flagged frozen, so the step never lists them for Adam. Call before the first step.
+    pub fn set_trainable(&mut self, ctx: &GpuContext, trainable: &[u32]) {
+        let flags: Vec<u32> = trainable
+            .iter()
+            .map(|&t| if t == 0 { TOUCHED_FROZEN } else { 0 })
+            .collect();
+        ctx.queue
+            .write_buffer(&self.touched, 0, bytemuck::cast_slice(&flags));
     }
 
     fn shape(&self) -> FeatureField {

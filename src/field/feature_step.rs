@@ -339,7 +339,9 @@ pub fn feature_step_cpu_into(
         losses.push(loss);
         for (at, value) in splat {
             grads[at] += value;
-            touched[at / block] = 1;
+            // as the kernel's atomicMax: a frozen voxel keeps its flag
+            let flag = &mut touched[at / block];
+            *flag = (*flag).max(1);
         }
     }
     losses

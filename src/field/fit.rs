@@ -475,8 +475,8 @@ impl<'a> Fitter<'a> {
         self.grid
     }
 
-    /// From now on only voxels whose `trainable` entry is non-zero change (one per voxel);
-    /// Adam must be masked (the default) for the rest to stay exactly as they are.
+    /// From now on only voxels whose `trainable` entry is non-zero change (one per voxel), in
+    /// every field; Adam must be masked (the default) for the rest to stay exactly as they are.
     pub fn set_trainable(&mut self, trainable: &[u32]) -> Result<(), FitError> {
         if trainable.len() != self.grid.voxel_count() {
             return Err(FitError::Settings(format!(
@@ -488,7 +488,20 @@ impl<'a> Fitter<'a> {
         self.ctx
             .queue
             .write_buffer(&self.trainable, 0, bytemuck::cast_slice(trainable));
+        if let Some(f) = self.features.as_mut() {
+            f.set_trainable(self.ctx, trainable);
+        }
         Ok(())
+    }
+
+    /// Starts the feature fields from `init` instead of random features (finetuning).
+    pub fn set_features(&mut self, init: &FeatureField) -> Result<(), FitError> {
+        match self.features.as_mut() {
+            Some(f) => Ok(f.set_features(self.ctx, init)?),
+            None => Err(FitError::Settings(
+                "initial features given to a fit without feature fields (features.dim = 0)".into(),
+            )),
+        }
     }
 
     /// One optimisation step on a fresh random batch; `timer` gets the three passes.

@@ -13,6 +13,7 @@ pub mod paste;
 
 use serde::{Deserialize, Serialize};
 
+use crate::field::feature_step::FeatureField;
 use crate::field::fit::{FitError, FitSettings, Fitter};
 use crate::field::geometry_step::GeometryField;
 use crate::field::training_rays::TrainingRays;
@@ -59,6 +60,7 @@ impl Method {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct FinetuneSettings {
     /// Finetuning steps from 2 new views (both finetune methods); `steps_for` scales them
     /// with the number of views.
@@ -74,6 +76,9 @@ pub struct FinetuneSettings {
     pub region_pad_m: f32,
     /// Steps of the `scratch` baseline.
     pub scratch_iters: u32,
+    /// Contrastive pairs per level per finetuning step (the fit's 256 would double the
+    /// finetune's time; 0 leaves the features as pasted).
+    pub feature_pairs_per_level: usize,
 }
 
 impl Default for FinetuneSettings {
@@ -86,6 +91,7 @@ impl Default for FinetuneSettings {
             min_newly_visible: 10,
             region_pad_m: 0.02,
             scratch_iters: 400,
+            feature_pairs_per_level: 64,
         }
     }
 }
@@ -160,30 +166,38 @@ pub fn trainable_voxels(pasted: &Pasted, targets: &[bool], s: &FinetuneSettings)
         .collect()
 }
 
-/// Finetunes `init` with `rays` (the new images), only the `trainable` voxels when given;
-/// `settings` are `finetune_fit_settings`' (the run's losses and sampling, its features off:
-/// the feature grids keep their pasted values).
+/// Finetunes `init` (and `features`, when given and `settings` keep feature fields) with
+/// `rays` (the new images), only the `trainable` voxels when given; `settings` are
+/// `finetune_fit_settings`'. Returns the geometry and the features (as given when untrained).
 pub fn finetune(
     ctx: &GpuContext,
     workspace: (glam::Vec3, glam::Vec3),
     init: &GeometryField,
+    features: Option<&FeatureField>,
     rays: &TrainingRays,
-    settings: FitSettings,
+    mut settings: FitSettings,
     trainable: Option<&[u32]>,
-) -> Result<GeometryField, FitError> {
+) -> Result<(GeometryField, Option<FeatureField>), FitError> {
+    if features.is_none() {
+        settings.features.dim = 0;
+    }
     let mut fitter = Fitter::new(ctx, workspace, settings, Some(init))?;
+    if let Some(f) = features.filter(|_| settings.features.dim > 0) {
+        fitter.set_features(f)?;
+    }
     if let Some(t) = trainable {
         fitter.set_trainable(t)?;
     }
     for _ in 0..settings.iters {
         fitter.step(rays, None);
     }
-    fitter.field()
+    let trained = fitter.features()?;
+    Ok((fitter.field()?, trained.or_else(|| features.cloned())))
 }
 
 /// The fit settings of a finetuning run from `views` new views: the run's own losses, fewer
-/// rays, a lower rate, no features, the consistency term on from the start (the surface
-/// already exists), `s.steps_for(views)` steps.
+/// rays, a lower rate for every field, the consistency term and the features on from the start
+/// (the surface already exists), `s.steps_for(views)` steps.
 pub fn finetune_fit_settings(fit: &FitSettings, s: &FinetuneSettings, views: usize) -> FitSettings {
     let mut f = *fit;
     f.iters = s.steps_for(views);
@@ -191,7 +205,12 @@ pub fn finetune_fit_settings(fit: &FitSettings, s: &FinetuneSettings, views: usi
     f.lr_density = s.lr;
     f.lr_normal = s.lr;
     f.consistency_start_fraction = 0.0;
-    f.features.dim = 0;
+    f.features.start_fraction = 0.0;
+    f.features.lr = s.lr;
+    f.features.pairs_per_level = s.feature_pairs_per_level;
+    if s.feature_pairs_per_level == 0 {
+        f.features.dim = 0;
+    }
     f
 }
 

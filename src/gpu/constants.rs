@@ -25,6 +25,9 @@ pub const MIN_FEATURE_WEIGHT: f32 = 1e-4;
 /// that sample lies this many lattice steps inside (far above f32 rounding), so rounding can
 /// never skip a sample of the next cell.
 pub const LATTICE_MARGIN: f32 = 1e-3;
+/// A voxel's flag in the feature step's `touched` array: 0 untouched this step, 1 touched (listed
+/// for the sparse Adam, which resets it), FROZEN never listed, so finetuning leaves it as it is.
+pub const TOUCHED_FROZEN: u32 = 2;
 
 /// The WGSL declarations of the constants above.
 pub fn wgsl_prelude() -> String {
@@ -36,6 +39,7 @@ pub fn wgsl_prelude() -> String {
          const LEVELS: u32 = {LEVELS}u;\n\
          const MAX_SPLIT_BINDINGS: u32 = {MAX_SPLIT_BINDINGS}u;\n\
          const MIN_FEATURE_WEIGHT: f32 = {MIN_FEATURE_WEIGHT:e};\n\
-         const LATTICE_MARGIN: f32 = {LATTICE_MARGIN:e};\n"
+         const LATTICE_MARGIN: f32 = {LATTICE_MARGIN:e};\n\
+         const TOUCHED_FROZEN: u32 = {TOUCHED_FROZEN}u;\n"
     )
 }

@@ -289,14 +289,16 @@ pub fn update(
     )?;
     times.new_visibility_s = t.elapsed().as_secs_f64();
     let visibility = pasted.visibility.max_with(&seen_now);
-    let (mut geometry, mut finetuned, mut trainable_count) = (pasted.geometry.clone(), vec![], 0);
+    let (mut geometry, mut features) = (pasted.geometry.clone(), pasted.features.clone());
+    let (mut finetuned, mut trainable_count) = (vec![], 0);
     match s.method {
         Method::UpdateFinetune => {
             let t = Instant::now();
-            geometry = finetune(
+            (geometry, features) = finetune(
                 ctx,
                 workspace,
                 &pasted.geometry,
+                pasted.features.as_ref(),
                 &rays,
                 finetune_fit_settings(&state.fit, &s.finetune, views.len()),
                 None,
@@ -315,10 +317,11 @@ pub fn update(
                 let t = Instant::now();
                 let trainable = trainable_voxels(&pasted, &targets, &s.finetune);
                 trainable_count = trainable.iter().filter(|&&x| x != 0).count();
-                geometry = finetune(
+                (geometry, features) = finetune(
                     ctx,
                     workspace,
                     &pasted.geometry,
+                    pasted.features.as_ref(),
                     &rays,
                     finetune_fit_settings(&state.fit, &s.finetune, views.len()),
                     Some(&trainable),
@@ -341,7 +344,7 @@ pub fn update(
         views: views.to_vec(),
         identification: Some(id),
         geometry,
-        features: pasted.features,
+        features,
         visibility: Some(visibility),
         finetuned,
         trainable_voxels: trainable_count,
