@@ -219,3 +219,59 @@ fn an_unfinished_dataset_leaves_nothing_behind() {
     writer.finish().unwrap();
     assert!(dir.join("x.png").exists() && !dir.join("transforms.json").exists());
 }
+
+/// `--overwrite` replaces only what ingrid wrote, and never an input of the same command.
+#[test]
+fn overwrite_never_deletes_a_folder_ingrid_did_not_write() {
+    use ingrid::data::write::{OUTPUT_MARKER, check_not_an_input};
+    let tmp = tempfile::tempdir().unwrap();
+    // someone's folder: refused by name, left as it was
+    let theirs = tmp.path().join("theirs");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::fs::write(theirs.join("thesis.tex"), "precious").unwrap();
+    let err = DatasetWriter::create(&theirs, true)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("thesis.tex") && err.contains("theirs"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(theirs.join("thesis.tex")).unwrap(),
+        "precious"
+    );
+    // a file is not a folder ingrid wrote
+    let file = tmp.path().join("scene.json");
+    std::fs::write(&file, "{}").unwrap();
+    assert!(DatasetWriter::create(&file, true).is_err() && file.exists());
+
+    // what the writer wrote carries the marker and is replaced
+    let ours = tmp.path().join("ours");
+    let writer = DatasetWriter::create(&ours, false).unwrap();
+    writer.write_u16("a.png", 1, 1, &[1]).unwrap();
+    writer.finish().unwrap();
+    assert!(ours.join(OUTPUT_MARKER).is_file());
+    let writer = DatasetWriter::create(&ours, true).unwrap();
+    writer.write_u16("b.png", 1, 1, &[2]).unwrap();
+    writer.finish().unwrap();
+    assert!(ours.join("b.png").exists() && !ours.join("a.png").exists());
+
+    // a dataset written before the marker (only a dataset's entries) is replaced too
+    let legacy = small_dataset(&tmp.path().join("old"), 1);
+    std::fs::remove_file(legacy.join(OUTPUT_MARKER)).unwrap();
+    assert!(DatasetWriter::create(&legacy, true).is_ok());
+
+    // an output that is or holds an input is refused; one inside an input is fine
+    let run = tmp.path().join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    for out in [
+        run.clone(),
+        tmp.path().to_path_buf(),
+        run.join("..").join("run"),
+    ] {
+        let err = check_not_an_input(&out, &[("--run", &run)]).unwrap_err();
+        assert!(err.to_string().contains("--run"), "{err}");
+    }
+    assert!(check_not_an_input(&run.join("renders"), &[("--run", &run)]).is_ok());
+    assert!(check_not_an_input(&tmp.path().join("elsewhere"), &[("--run", &run)]).is_ok());
+}

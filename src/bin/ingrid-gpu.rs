@@ -694,6 +694,7 @@ fn render_field_command(
     overwrite: bool,
 ) -> Result<()> {
     use ingrid::data::Split;
+    data::write::check_not_an_input(out, &[("--run", run), ("--data", data_dir)])?;
     let ctx = GpuContext::new_installing_driver()?;
     let file = load_field(&run.join("field.safetensors"))?;
     let data = Dataset::open(data_dir)?;

@@ -14,8 +14,24 @@ pub struct DatasetWriter {
     staging: tempfile::TempDir,
 }
 
+/// The file in every folder the writer creates: `--overwrite` replaces only folders that hold
+/// it, so it never deletes a folder the project did not write.
+pub const OUTPUT_MARKER: &str = ".ingrid-output";
+
+/// What folders written before the marker existed hold: a dataset's entries, or render-field's
+/// frames; `--overwrite` replaces such a folder when it holds nothing else.
+const LEGACY_DATASET_ENTRIES: [&str; 6] = [
+    "transforms.json",
+    "images",
+    "depth",
+    "normals",
+    "masks",
+    "instances",
+];
+
 impl DatasetWriter {
-    /// Refuses a non-empty `target` unless `overwrite`.
+    /// Refuses a non-empty `target` unless `overwrite`, and with it refuses one the project did
+    /// not write (no `OUTPUT_MARKER`, or anything beside a dataset's or render-field's files).
     pub fn create(target: &Path, overwrite: bool) -> Result<Self, DataError> {
         let occupied = target.exists()
             && (!target.is_dir()
@@ -29,6 +45,19 @@ impl DatasetWriter {
                 "exists and is not empty (pass --overwrite to replace it)",
             ));
         }
+        if occupied {
+            written_by_the_project(target)?;
+        }
+        Self::staged(target)
+    }
+
+    /// A folder the project names inside its own run folder (`RUN/visibility/`,
+    /// `RUN/report/`): replaced whatever it holds.
+    pub fn replace_own(target: &Path) -> Result<Self, DataError> {
+        Self::staged(target)
+    }
+
+    fn staged(target: &Path) -> Result<Self, DataError> {
         let name = target
             .file_name()
             .and_then(|n| n.to_str())
@@ -49,6 +78,12 @@ impl DatasetWriter {
                     format!("cannot create a staging folder: {e}"),
                 )
             })?;
+        let marker = staging.path().join(OUTPUT_MARKER);
+        std::fs::write(
+            &marker,
+            "written by ingrid; --overwrite may replace this folder\n",
+        )
+        .map_err(|e| DataError::new(&marker, "--out", e.to_string()))?;
         Ok(Self {
             target: target.to_path_buf(),
             staging,
@@ -141,4 +176,66 @@ fn image_from<P: image::Pixel>(
 ) -> Result<ImageBuffer<P, Vec<P::Subpixel>>, DataError> {
     ImageBuffer::from_raw(w, h, raw)
         .ok_or_else(|| DataError::new(rel, "pixels", format!("buffer does not match {w} x {h}")))
+}
+
+/// Ok when `target` is a folder the project wrote: it holds `OUTPUT_MARKER`, or (written
+/// before the marker) only a dataset's or render-field's entries.
+fn written_by_the_project(target: &Path) -> Result<(), DataError> {
+    let refuse = |why: String| {
+        Err(DataError::new(
+            target,
+            "--out",
+            format!(
+                "{why}; --overwrite replaces only folders that ingrid wrote (move it away or choose another --out)"
+            ),
+        ))
+    };
+    if !target.is_dir() {
+        return refuse("is not a folder".into());
+    }
+    if target.join(OUTPUT_MARKER).is_file() {
+        return Ok(());
+    }
+    let entries =
+        std::fs::read_dir(target).map_err(|e| DataError::new(target, "--out", e.to_string()))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| DataError::new(target, "--out", e.to_string()))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let frame_png = name.starts_with("frame_") && name.ends_with(".png");
+        if !LEGACY_DATASET_ENTRIES.contains(&name.as_str()) && !frame_png {
+            return refuse(format!("holds `{name}`, which ingrid did not write"));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses an output folder that is or holds one of `inputs` (`(flag, path)`): replacing it
+/// would delete what the command reads (a folder inside an input, `RUN/renders`, is fine).
+pub fn check_not_an_input(out: &Path, inputs: &[(&str, &Path)]) -> Result<(), DataError> {
+    let out_abs = resolved(out);
+    for (flag, input) in inputs {
+        let input_abs = resolved(input);
+        if input_abs.starts_with(&out_abs) {
+            return Err(DataError::new(
+                out,
+                "--out",
+                format!(
+                    "overlaps {flag} {}: the output would replace what the command reads",
+                    input.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `p` made absolute with its links resolved, as far as it exists (the rest appended).
+fn resolved(p: &Path) -> PathBuf {
+    if let Ok(c) = p.canonicalize() {
+        return c;
+    }
+    match (p.parent(), p.file_name()) {
+        (Some(parent), Some(name)) if !parent.as_os_str().is_empty() => resolved(parent).join(name),
+        _ => std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()),
+    }
 }

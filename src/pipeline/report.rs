@@ -171,7 +171,7 @@ pub fn write_report(
     updated: Option<&GeometryField>,
 ) -> Result<std::path::PathBuf, StageError> {
     let run = &state.run;
-    let writer = DatasetWriter::create(&run.join("report"), true)?;
+    let writer = DatasetWriter::replace_own(&run.join("report"))?;
     let marcher = RayMarcher::new(ctx)?;
     let march = MarchSettings {
         shift: state.field.shift,

@@ -74,7 +74,7 @@ pub fn run_visibility_stage(
         shift: file.shift,
         ..MarchSettings::for_voxel(file.geometry.grid.voxel_size)
     };
-    let writer = DatasetWriter::create(&run.join("visibility"), true)?;
+    let writer = DatasetWriter::replace_own(&run.join("visibility"))?;
     let mut names = Vec::new();
     for &i in &frames {
         let frame = &data.frames[i];
