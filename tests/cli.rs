@@ -193,3 +193,51 @@ fn tree_refuses_runs_without_points_and_bad_points_files() {
     assert!(!ok && msg.contains("min_cluster_size"), "{msg}");
     assert!(!run.join("tree.json").exists(), "nothing written");
 }
+
+/// A fitted run is replaced only with --overwrite, and then nothing made from the old field
+/// stays beside the new one (a user's own file does).
+#[test]
+fn fit_into_a_fitted_run_needs_overwrite_and_removes_what_the_old_field_made() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let scene = common::scene_path("single_mug");
+    let (data_s, scene_s) = (data.to_str().unwrap(), scene.to_str().unwrap());
+    common::ingrid_ok(&[
+        "render", "--scene", scene_s, "--out", data_s, "--size", "32",
+    ]);
+    let run = tmp.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let fit = |extra: &[&str]| {
+        let mut args = vec!["fit", "--data", data_s, "--out", run_s, "--iters", "2"];
+        args.extend(extra);
+        args.extend(["--voxel", "0.02", "--feature-dim", "0"]);
+        ingrid(&args)
+    };
+    assert!(fit(&[]).status.success());
+    let stale = ["tree.json", "points.safetensors", "actions.json"];
+    for f in stale {
+        std::fs::write(run.join(f), "old").unwrap();
+    }
+    std::fs::create_dir_all(run.join("update")).unwrap();
+    std::fs::write(run.join("notes.txt"), "mine").unwrap();
+    let before = std::fs::read(run.join("field.safetensors")).unwrap();
+
+    let out = fit(&[]);
+    assert!(
+        !out.status.success() && text(&out).contains("--overwrite"),
+        "{}",
+        text(&out)
+    );
+    assert_eq!(
+        std::fs::read(run.join("field.safetensors")).unwrap(),
+        before
+    );
+    assert!(run.join("tree.json").exists(), "a refusal changes nothing");
+
+    let out = fit(&["--overwrite", "--seed", "3"]);
+    assert!(out.status.success(), "{}", text(&out));
+    for f in stale.iter().chain(&["update"]) {
+        assert!(!run.join(f).exists(), "{f} made from the old field is gone");
+    }
+    assert!(run.join("fit.json").exists() && run.join("notes.txt").exists());
+}

@@ -74,9 +74,10 @@ fn a_tiny_fit_learns_the_mug() {
     assert_eq!(logged.len(), 40);
     let late = logged[36..].iter().map(|l| l.1).sum::<f32>() / 4.0;
     assert!(late < 0.5 * logged[0].1, "the mask loss falls: {logged:?}");
-    assert!(eval.frames == 6 && eval.mask_iou > 0.7, "{eval:?}");
+    let (iou, depth) = (eval.mask_iou.unwrap(), eval.depth_l1_m.unwrap());
+    assert!(eval.frames == 6 && iou > 0.7, "{eval:?}");
     assert!(
-        eval.mask_iou > untrained.mask_iou + 0.3 && eval.depth_l1_m < 0.05,
+        iou > untrained.mask_iou.unwrap_or(0.0) + 0.3 && depth < 0.05,
         "{untrained:?} -> {eval:?}"
     );
     assert!(field.values.iter().all(|v| v.is_finite()));
@@ -96,7 +97,7 @@ fn a_tiny_fit_learns_the_mug() {
     assert!(
         figures
             .iter()
-            .all(|f| f.queries > 0 && f.references > 0 && f.nn_accuracy == 1.0),
+            .all(|f| f.queries > 0 && f.references > 0 && f.nn_accuracy == Some(1.0)),
         "{figures:?}"
     );
     // Features start after 30% of the steps, once the density has formed.
@@ -555,6 +556,33 @@ fn bad_fits_are_refused_with_reasons() {
             "voxel {voxel}: {suggest}"
         );
     }
+}
+
+/// A figure with nothing to measure is None (null in fit.json, "n/a" in text), never a 0 that
+/// reads as a perfect depth.
+#[test]
+fn figures_without_eval_frames_are_none() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "single_mug", 2, 0)).unwrap();
+    let grid =
+        ingrid::field::grid::GridParams::covering(data.workspace_min, data.workspace_max, 0.01);
+    let field = GeometryField::new(grid, 0.0);
+    let march = tiny_settings().march();
+    let eval = fit::evaluate(&ctx, &data, &field, &march).unwrap();
+    assert!(
+        eval.frames == 0
+            && eval.mask_iou.is_none()
+            && eval.depth_l1_m.is_none()
+            && eval.depth_median_l1_m.is_none(),
+        "{eval:?}"
+    );
+    let features = FeatureField::random(grid, 8, 1);
+    let figures = fit::evaluate_features(&ctx, &data, &field, &features, &march).unwrap();
+    assert!(
+        figures.iter().all(|f| f.nn_accuracy.is_none()),
+        "{figures:?}"
+    );
 }
 
 #[test]

@@ -79,6 +79,10 @@ enum Command {
         /// Run folder: receives field.safetensors and fit.json.
         #[arg(long)]
         out: PathBuf,
+        /// Replace a fitted run's field, removing every artifact made from the old one
+        /// (points, tree, visibility, actions, execution, update, eval).
+        #[arg(long)]
+        overwrite: bool,
         #[arg(long)]
         iters: Option<u32>,
         /// Voxel size, metres [default: 0.005].
@@ -327,6 +331,7 @@ fn run(cli: Cli) -> Result<()> {
             feature_dim,
             seed,
             overrides,
+            overwrite,
         } => {
             let defaults = FitSettings::default();
             let settings = FitSettings {
@@ -341,7 +346,7 @@ fn run(cli: Cli) -> Result<()> {
                 ..defaults
             }
             .with_overrides(&overrides)?;
-            fit_command(&data, &out, settings)
+            fit_command(&data, &out, settings, overwrite)
         }
         Command::RenderField {
             run,
@@ -621,7 +626,9 @@ fn fit_command(
     data_dir: &std::path::Path,
     run: &std::path::Path,
     settings: FitSettings,
+    overwrite: bool,
 ) -> Result<()> {
+    ingrid::pipeline::check_fit_target(run, overwrite)?;
     let ctx = GpuContext::new_installing_driver()?;
     let data = Dataset::open(data_dir)?;
     let load = std::time::Instant::now();
@@ -650,6 +657,9 @@ fn fit_command(
     let eval = fit::evaluate(&ctx, &data, &field, &settings.march())?;
     std::fs::create_dir_all(run)
         .with_context(|| format!("cannot create run folder {}", run.display()))?;
+    for stale in ingrid::pipeline::invalidate_run(run)? {
+        eprintln!("removed {} (made from the replaced field)", stale.display());
+    }
     let shift = settings.march().shift;
     save_field(
         &run.join("field.safetensors"),
@@ -663,8 +673,10 @@ fn fit_command(
         let figures = fit::evaluate_features(&ctx, &data, &field, f, &settings.march())?;
         for fig in &figures {
             eprintln!(
-                "features {}: 1-NN object accuracy {:.3} ({} queries)",
-                fig.level, fig.nn_accuracy, fig.queries
+                "features {}: 1-NN object accuracy {} ({} queries)",
+                fig.level,
+                figure(fig.nn_accuracy, 3),
+                fig.queries
             );
         }
         json["eval"]["features"] = serde_json::to_value(figures)?;
@@ -673,17 +685,22 @@ fn fit_command(
     ingrid::atomic::write(&path, serde_json::to_string_pretty(&json)?.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     println!(
-        "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {:.3}, depth L1 {:.4} m (median depth {:.4} m); wrote {}",
+        "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {}, depth L1 {} m (median depth {} m); wrote {}",
         report.iters,
         report.seconds,
         report.rays_per_second,
         eval.frames,
-        eval.mask_iou,
-        eval.depth_l1_m,
-        eval.depth_median_l1_m,
+        figure(eval.mask_iou, 3),
+        figure(eval.depth_l1_m, 4),
+        figure(eval.depth_median_l1_m, 4),
         run.display()
     );
     Ok(())
+}
+
+/// A figure to `decimals` places, or "n/a" when it could not be computed.
+fn figure(x: Option<f64>, decimals: usize) -> String {
+    x.map_or_else(|| "n/a".into(), |x| format!("{x:.decimals$}"))
 }
 
 fn render_field_command(

@@ -56,6 +56,15 @@ pub enum FitError {
     },
     #[error("{0}")]
     Settings(String),
+    #[error(
+        "training diverged: {count} values of the {what} grid are not finite after {step} \
+         steps; nothing was saved (lower lr_density / lr_normal or the loss weights with --set)"
+    )]
+    NonFiniteField {
+        step: u32,
+        what: &'static str,
+        count: usize,
+    },
 }
 
 /// Steps between rebuilds of the occupancy grid (instant-ngp: 16).
@@ -638,6 +647,17 @@ pub fn fit(
     }
     let field = fitter.field()?; // waits for the last step
     let seconds = start.elapsed().as_secs_f64();
+    let features = fitter.features()?;
+    let fields = [("density and normal", &field.values)]
+        .into_iter()
+        .chain(features.as_ref().map(|f| ("feature", &f.values)));
+    for (what, values) in fields {
+        let count = values.iter().filter(|x| !x.is_finite()).count();
+        if count > 0 {
+            let step = settings.iters;
+            return Err(FitError::NonFiniteField { step, what, count });
+        }
+    }
     let report = FitReport {
         iters: settings.iters,
         seconds,
@@ -648,20 +668,22 @@ pub fn fit(
         losses: last,
         history,
     };
-    Ok((field, fitter.features()?, report))
+    Ok((field, features, report))
 }
 
 /// Object-only figures on the eval frames (see `evaluate`).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct EvalFigures {
     /// IoU of (rendered opacity > 0.5) against the union of ground-truth object pixels.
-    pub mask_iou: f64,
+    /// None (null in fit.json) when no eval frame shows an object or is rendered opaque.
+    pub mask_iou: Option<f64>,
     /// Mean |rendered planar depth - true depth| over ground-truth object pixels, metres;
     /// rendered depth = sum(w t) / opacity along the ray, converted to planar depth.
-    pub depth_l1_m: f64,
+    /// None when no eval frame has a ground-truth object pixel with depth.
+    pub depth_l1_m: Option<f64>,
     /// The same with the median depth (where the opacity reaches 0.5; the expected depth on
     /// rays that never reach it), which faint fog along the ray does not shift.
-    pub depth_median_l1_m: f64,
+    pub depth_median_l1_m: Option<f64>,
     pub frames: usize,
 }
 
@@ -705,9 +727,9 @@ pub fn evaluate(
         }
     }
     Ok(EvalFigures {
-        mask_iou: inter as f64 / union.max(1) as f64,
-        depth_l1_m: depth_err / depth_n.max(1) as f64,
-        depth_median_l1_m: median_err / depth_n.max(1) as f64,
+        mask_iou: (union > 0).then(|| inter as f64 / union as f64),
+        depth_l1_m: (depth_n > 0).then(|| depth_err / depth_n as f64),
+        depth_median_l1_m: (depth_n > 0).then(|| median_err / depth_n as f64),
         frames,
     })
 }
@@ -719,7 +741,8 @@ pub struct FeatureFigures {
     /// 1-nearest-neighbour accuracy of the ground-truth object id: references are rendered
     /// features of object pixels of the training frames, queries those of the eval frames
     /// (pixels with opacity > 0.5 and a ground-truth object).
-    pub nn_accuracy: f64,
+    /// None (null) when there is no query or no reference pixel.
+    pub nn_accuracy: Option<f64>,
     pub references: usize,
     pub queries: usize,
 }
@@ -812,7 +835,8 @@ pub fn evaluate_features(
             .count();
         out.push(FeatureFigures {
             level: name,
-            nn_accuracy: correct as f64 / queries.len().max(1) as f64,
+            nn_accuracy: (!queries.is_empty() && !refs.is_empty())
+                .then(|| correct as f64 / queries.len() as f64),
             references: refs.len(),
             queries: queries.len(),
         });

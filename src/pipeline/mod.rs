@@ -3,6 +3,7 @@
 
 mod eval_stage;
 mod execute_stage;
+mod fit_stage;
 mod plan_stage;
 mod report;
 mod tree_stage;
@@ -13,6 +14,7 @@ pub use eval_stage::{
     EvalReport, EvalSettings, Table1Row, Table2Row, run_eval_and_report, run_eval_stage,
 };
 pub use execute_stage::{Execution, MAX_ACTIONS_TRIED, run_execute_stage};
+pub use fit_stage::{MADE_FROM_THE_FIELD, check_fit_target, invalidate_run};
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use report::palette;
 pub use tree_stage::{
