@@ -161,14 +161,15 @@ fn target_points(
     let (mut pos, mut nrm, mut other) = (Vec::new(), Vec::new(), Vec::new());
     let mut other_roots = Vec::new();
     for (i, (&p, &n)) in points.positions.iter().zip(&points.normals).enumerate() {
+        // a point no node holds (clustering noise) near the target probably belongs to it:
+        // as an obstacle it would block every approach to the target's own surface
+        let stray_of_target = !assigned[i] && near_target(p);
         if inside[i] {
             pos.push(p.as_dvec3());
             nrm.push(n.as_dvec3());
-        } else if !same_object[i] && !riding[i] {
+        } else if !same_object[i] && !riding[i] && !stray_of_target {
             other.push(p.as_dvec3());
         }
-        // a point no node holds (clustering noise) near the target probably belongs to it
-        let stray_of_target = !assigned[i] && near_target(p);
         if !in_root[i] && !stray_of_target && !riding[i] {
             other_roots.push(p.as_dvec3());
         }
@@ -231,8 +232,8 @@ fn component_groups(plan: &Value, tree: &Tree) -> Vec<(Vec<usize>, Vec<Candidate
 }
 
 /// The first action of `group` that has a reachable grasp and a collision-free plan, with
-/// the failures before it. A target without a reachable grasp has none for any displacement:
-/// its other actions are skipped, and its parent (the object a part such as a box's face or a
+/// the failures before it. A target without a grasp that can be reached, approached and lifted
+/// has none for any displacement: its other actions are skipped, and its parent (the object a part such as a box's face or a
 /// handle belongs to) is tried next with the same displacement, before any other target.
 fn first_feasible(
     plan: &Value,
@@ -264,7 +265,12 @@ fn first_feasible(
         match pick_and_place(&pos, &nrm, &others, &other_roots, d, base, settings) {
             Ok(p) => return (Some((c, p)), tried),
             Err(e) => {
-                if e == PickPlaceError::NoGrasp {
+                // no grasp, or none that can be reached, approached and lifted: no other
+                // displacement of this target can do better
+                if matches!(
+                    e,
+                    PickPlaceError::NoGrasp | PickPlaceError::NoUsableGrasp { .. }
+                ) {
                     ungraspable.insert(c.node);
                     if let Some(parent) = tree.nodes[c.node].parent {
                         queue.push_front(Candidate { node: parent, ..c });

@@ -79,6 +79,20 @@ pub enum PickPlaceError {
     NoGrasp,
     #[error("{tried} grasps tried; the last failed: {last}")]
     AllFailed { tried: usize, last: String },
+    /// Every grasp tried failed before the displacement matters (reaching, approaching or
+    /// lifting): no other displacement of this target can succeed.
+    #[error("{tried} grasps tried, none can be reached, approached and lifted; the last: {last}")]
+    NoUsableGrasp { tried: usize, last: String },
+}
+
+/// Grasps tried per action: a grasp that cannot be reached, approached or lifted fails in the
+/// cheap straight-line checks, before any planning, so more of them cost little.
+pub const MAX_GRASPS_TRIED: usize = 24;
+
+/// Why one grasp failed, and whether another displacement could change that.
+struct Failure {
+    message: String,
+    depends_on_displacement: bool,
 }
 
 /// Plans the whole pick and place of the target (`points`, `normals`) by `displacement`,
@@ -100,7 +114,9 @@ pub fn pick_and_place(
         return Err(PickPlaceError::NoGrasp);
     }
     let mut last = String::new();
-    for (k, grasp) in candidates.iter().enumerate().take(8) {
+    let mut displacement_mattered = false;
+    let tried = candidates.len().min(MAX_GRASPS_TRIED);
+    for (k, grasp) in candidates.iter().enumerate().take(tried) {
         match attempt(
             points,
             (others, carried_clear_of),
@@ -122,13 +138,17 @@ pub fn pick_and_place(
                     tracking_error_rms_rad: rms,
                 });
             }
-            Err(e) => last = e,
+            Err(e) => {
+                displacement_mattered |= e.depends_on_displacement;
+                last = e.message;
+            }
         }
     }
-    Err(PickPlaceError::AllFailed {
-        tried: candidates.len().min(8),
-        last,
-    })
+    if displacement_mattered {
+        Err(PickPlaceError::AllFailed { tried, last })
+    } else {
+        Err(PickPlaceError::NoUsableGrasp { tried, last })
+    }
 }
 
 /// TCP pose `world_from_tcp` translated by `offset`, as joints (seeded by `seed`).
@@ -150,16 +170,23 @@ fn attempt(
     base: &DMat4,
     grasp: &Grasp,
     s: &PickPlaceSettings,
-) -> Result<(Vec<Sample>, f64), String> {
+) -> Result<(Vec<Sample>, f64), Failure> {
+    // reaching, approaching and lifting do not depend on the displacement: checked first,
+    // cheapest first, so a grasp that fails there costs no planning
+    let early = |message: String| Failure {
+        message,
+        depends_on_displacement: false,
+    };
+    let late = |message: String| Failure {
+        message,
+        depends_on_displacement: true,
+    };
     let pose = &grasp.world_from_tcp;
     let back = -grasp.approach() * s.approach_m;
     let up = DVec3::Z * s.lift_m;
     let q_grasp = grasp.q;
-    let q_pre = joints_at(base, pose, back, &q_grasp, "pre-grasp")?;
-    let q_lift = joints_at(base, pose, up, &q_grasp, "lift")?;
-    let q_moved = joints_at(base, pose, up + d, &q_lift, "carry")?;
-    let q_place = joints_at(base, pose, d, &q_moved, "place")?;
-    let q_retreat = joints_at(base, pose, d + back, &q_place, "retreat")?;
+    let q_pre = joints_at(base, pose, back, &q_grasp, "pre-grasp").map_err(early)?;
+    let q_lift = joints_at(base, pose, up, &q_grasp, "lift").map_err(early)?;
 
     // the gripper opens only as far as the grasp needs (1 cm more than the grasp width)
     let half = (0.5 * (grasp.width + 0.01)).min(0.5 * GRIPPER_MAX);
@@ -230,33 +257,30 @@ fn attempt(
     let planned = |a: &Joints, b: &Joints, free: &dyn Fn(&Joints) -> bool, what: &str| {
         plan(a, b, free, &s.plan).map_err(|e| format!("{what}: {e}"))
     };
+    let approach = straight(&q_pre, &q_grasp, &free_hand, "approach").map_err(early)?;
+    let lift = straight(&q_grasp, &q_lift, &lift_free, "lift").map_err(early)?;
+    let to_pre = planned(&READY, &q_pre, &free_all, "to the pre-grasp").map_err(early)?;
+    let q_moved = joints_at(base, pose, up + d, &q_lift, "carry").map_err(late)?;
+    let q_place = joints_at(base, pose, d, &q_moved, "place").map_err(late)?;
+    let q_retreat = joints_at(base, pose, d + back, &q_place, "retreat").map_err(late)?;
     let segments: Vec<(Vec<Joints>, f64)> = vec![
+        (to_pre, GRIPPER_MAX),
+        (approach, GRIPPER_MAX),
+        (lift, grasp.width - 0.01),
         (
-            planned(&READY, &q_pre, &free_all, "to the pre-grasp")?,
-            GRIPPER_MAX,
-        ),
-        (
-            straight(&q_pre, &q_grasp, &free_hand, "approach")?,
-            GRIPPER_MAX,
-        ),
-        (
-            straight(&q_grasp, &q_lift, &lift_free, "lift")?,
+            planned(&q_lift, &q_moved, &carry_free, "carrying").map_err(late)?,
             grasp.width - 0.01,
         ),
         (
-            planned(&q_lift, &q_moved, &carry_free, "carrying")?,
+            straight(&q_moved, &q_place, &descent_free, "descent").map_err(late)?,
             grasp.width - 0.01,
         ),
         (
-            straight(&q_moved, &q_place, &descent_free, "descent")?,
-            grasp.width - 0.01,
-        ),
-        (
-            straight(&q_place, &q_retreat, &free_hand, "retreat")?,
+            straight(&q_place, &q_retreat, &free_hand, "retreat").map_err(late)?,
             GRIPPER_MAX,
         ),
         (
-            planned(&q_retreat, &READY, &free_after, "back to ready")?,
+            planned(&q_retreat, &READY, &free_after, "back to ready").map_err(late)?,
             GRIPPER_MAX,
         ),
     ];

@@ -324,6 +324,50 @@ mod pick_and_place_tests {
         );
         assert!(done.path_length_rad > 0.0);
     }
+
+    /// A failure that another displacement could avoid (the place is taken) is `AllFailed`;
+    /// one that no displacement can (the box cannot be lifted: a shelf hangs over it) is
+    /// `NoUsableGrasp`, which execute treats as a target it cannot pick.
+    #[test]
+    fn failures_say_whether_another_displacement_could_succeed() {
+        use super::super::pick_place::PickPlaceError;
+        let (points, normals) = cube((0.05, 0.0), 0.05);
+        let (taken, _) = cube((0.05, -0.15), 0.05);
+        let taken = Obstacles::new(taken.iter().copied(), 0.02);
+        let s = PickPlaceSettings::default();
+        let into_the_other_box = DVec3::new(0.0, -0.15, 0.0);
+        let err = pick_and_place(
+            &points,
+            &normals,
+            &taken,
+            &taken,
+            into_the_other_box,
+            &default_base(),
+            &s,
+        )
+        .unwrap_err();
+        assert!(matches!(err, PickPlaceError::AllFailed { .. }), "{err}");
+
+        // a shelf 3.5 cm over the box's top: the arm may pass it (it is not among the arm's
+        // obstacles here) but the lifted box may not
+        let shelf: Vec<DVec3> = (-30..=30)
+            .flat_map(|i| (-30..=30).map(move |j| (i, j)))
+            .map(|(i, j)| DVec3::new(0.05 + 0.005 * i as f64, 0.005 * j as f64, 0.085))
+            .collect();
+        let shelf = Obstacles::new(shelf.iter().copied(), 0.02);
+        let none = Obstacles::new(std::iter::empty(), 0.02);
+        let err = pick_and_place(
+            &points,
+            &normals,
+            &none,
+            &shelf,
+            DVec3::new(0.0, 0.15, 0.0),
+            &default_base(),
+            &s,
+        )
+        .unwrap_err();
+        assert!(matches!(err, PickPlaceError::NoUsableGrasp { .. }), "{err}");
+    }
 }
 
 mod world {
