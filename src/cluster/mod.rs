@@ -28,6 +28,11 @@ pub struct ClusterSettings {
     pub min_samples: usize,
     /// HDBSCAN's cluster_selection_epsilon, in standardised feature units.
     pub selection_epsilon: f64,
+    /// HDBSCAN may select the root (all points one cluster) when it is more stable than its
+    /// children. On by default: off, mug_behind_box's coarse and mid levels separate the box
+    /// from the mug (0.290 -> 0.739 / 0.838 box precision) but leave most of the box's points
+    /// as noise (mask recall 0), and INGRID's instances barely change (0.723 -> 0.739).
+    pub allow_single_cluster: bool,
     /// Points clustered by HDBSCAN; the others are assigned to the nearest cluster.
     pub max_points: usize,
     /// Two points of a cluster are connected when at most this many voxels apart (0: no split).
@@ -47,6 +52,7 @@ impl Default for ClusterSettings {
             min_cluster_size: 40,
             min_samples: 30,
             selection_epsilon: 0.0,
+            allow_single_cluster: true,
             max_points: 30_000,
             connect_voxels: 2,
             unit_length: true,
@@ -234,7 +240,7 @@ pub fn cluster_features(
         min_cluster_size: settings.min_cluster_size,
         min_samples: Some(settings.min_samples.min(sample.len())),
         cluster_selection_epsilon: settings.selection_epsilon,
-        allow_single_cluster: true,
+        allow_single_cluster: settings.allow_single_cluster,
         ..Default::default()
     };
     let mut sample_labels = Hdbscan::new(params)
