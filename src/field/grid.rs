@@ -34,6 +34,33 @@ impl GridParams {
         }
     }
 
+    /// Why a grid read from a file cannot be used, as (field, message): a voxel size that is
+    /// not a positive finite number, an origin that is not finite, fewer than 2 voxels along
+    /// an axis, or more voxels than a u32 index reaches (what every kernel indexes with).
+    pub fn problem(&self) -> Option<(&'static str, String)> {
+        if !(self.voxel_size.is_finite() && self.voxel_size > 0.0) {
+            let v = self.voxel_size;
+            return Some(("voxel_size", format!("{v} is not a positive finite size")));
+        }
+        if self.origin.iter().any(|x| !x.is_finite()) {
+            return Some(("origin", format!("{:?} is not finite", self.origin)));
+        }
+        if self.dims.iter().any(|&d| d < 2) {
+            return Some((
+                "dims",
+                format!("{:?}: at least 2 voxels per axis", self.dims),
+            ));
+        }
+        let voxels: u64 = self.dims.iter().map(|&d| d as u64).product();
+        if voxels > u32::MAX as u64 {
+            return Some((
+                "dims",
+                format!("{:?}: {voxels} voxels, more than 2^32", self.dims),
+            ));
+        }
+        None
+    }
+
     pub fn voxel_count(&self) -> usize {
         self.dims.iter().map(|&d| d as usize).product()
     }

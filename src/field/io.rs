@@ -213,11 +213,31 @@ pub fn load_field(path: &Path) -> Result<FieldFile, FieldFileError> {
         dims,
         _pad: 0,
     };
+    if let Some((key, message)) = grid.problem() {
+        return Err(err(path, &format!("__metadata__.{key}"), message));
+    }
+    if !shift.is_finite() {
+        return Err(err(path, "__metadata__.shift", "not finite"));
+    }
     let v = grid.voxel_count();
-    let tensor = |name: &str, count: usize| file.f32s(name, count);
+    let tensor = |name: &str, count: usize| -> Result<Vec<f32>, FieldFileError> {
+        let values = file.f32s(name, count)?;
+        match values.iter().position(|x| !x.is_finite()) {
+            Some(i) => Err(err(path, name, format!("value {i} is not finite"))),
+            None => Ok(values),
+        }
+    };
     let mut values = tensor("density", v)?;
     values.extend(tensor("normal", 3 * v)?);
     let features = match file.shape("features", 4) {
+        Some(dim) if dim == 0 || dim > crate::gpu::constants::MAX_FEATURE_DIM as usize => {
+            let max = crate::gpu::constants::MAX_FEATURE_DIM;
+            return Err(err(
+                path,
+                "features",
+                format!("{dim} channels per level; 1..={max} are supported"),
+            ));
+        }
         Some(dim) => Some(FeatureField {
             grid,
             dim,
@@ -259,5 +279,80 @@ mod tests {
         std::fs::write(&path, b"garbage").unwrap();
         let err = load_field(&path).err().unwrap().to_string();
         assert!(err.contains("field.safetensors"), "{err}");
+    }
+
+    /// A header is checked against itself and its data: each bad one is refused naming the
+    /// field, never accepted or left to panic a later stage.
+    #[test]
+    fn bad_headers_and_values_are_refused_by_field() {
+        let grid = GridParams::covering(Vec3::ZERO, Vec3::splat(0.03), 0.01);
+        let field = GeometryField::new(grid, -2.0);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("field.safetensors");
+        let bad_grids: [(&str, GridParams); 5] = [
+            (
+                "voxel_size",
+                GridParams {
+                    voxel_size: 0.0,
+                    ..grid
+                },
+            ),
+            (
+                "voxel_size",
+                GridParams {
+                    voxel_size: -0.01,
+                    ..grid
+                },
+            ),
+            (
+                "voxel_size",
+                GridParams {
+                    voxel_size: f32::NAN,
+                    ..grid
+                },
+            ),
+            (
+                "origin",
+                GridParams {
+                    origin: [f32::INFINITY, 0.0, 0.0],
+                    ..grid
+                },
+            ),
+            (
+                "dims",
+                GridParams {
+                    dims: [1, 4, 4],
+                    ..grid
+                },
+            ),
+        ];
+        for (key, g) in bad_grids {
+            let f = GeometryField {
+                grid: g,
+                values: vec![0.0; g.voxel_count() * GeometryField::CHANNELS],
+            };
+            save_field(&path, &f, None, -4.5).unwrap();
+            let err = load_field(&path).err().unwrap().to_string();
+            assert!(err.contains(&format!("__metadata__.{key}")), "{key}: {err}");
+        }
+        // dims that disagree with the data
+        let wrong = GeometryField {
+            grid: GridParams {
+                dims: [5, 4, 4],
+                ..grid
+            },
+            values: field.values.clone(),
+        };
+        save_field(&path, &wrong, None, -4.5).unwrap();
+        assert!(load_field(&path).is_err());
+        // a NaN density, a non-finite shift
+        let mut nan = field.clone();
+        nan.values[3] = f32::NAN;
+        save_field(&path, &nan, None, -4.5).unwrap();
+        let err = load_field(&path).err().unwrap().to_string();
+        assert!(err.contains("density") && err.contains("value 3"), "{err}");
+        save_field(&path, &field, None, f32::INFINITY).unwrap();
+        let err = load_field(&path).err().unwrap().to_string();
+        assert!(err.contains("shift"), "{err}");
     }
 }

@@ -51,6 +51,9 @@ pub fn load_visibility(path: &Path) -> Result<VisibilityField, FieldFileError> {
         dims,
         _pad: 0,
     };
+    if let Some((key, message)) = grid.problem() {
+        return Err(file.error(&format!("__metadata__.{key}"), message));
+    }
     let values = file.f32s("visibility", grid.voxel_count())?;
     if values
         .iter()
