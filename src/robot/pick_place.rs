@@ -201,11 +201,17 @@ fn attempt(
     let carried: Vec<DVec3> = points.iter().step_by(step).copied().collect();
     // points touching something (within CONTACT_REACH clearances: a field's surfaces are a
     // voxel or two thick) where they are picked up or put down are exempt on the way up
-    // (lift) and down (descent): they slide along that contact, leaving or making it
+    // (lift) and down (descent): they slide along that contact, leaving or making it. The
+    // table is something too: a fitted bottom reaches a few mm below it (bowl_with_cube's
+    // lowest point was at -6.4 mm, and no grasp could lift it)
+    let reach = CONTACT_REACH * s.carry_clearance_m;
     let touching_at = |shift: DVec3| -> Vec<bool> {
         carried
             .iter()
-            .map(|&p| carried_clear_of.near(p + shift, CONTACT_REACH * s.carry_clearance_m))
+            .map(|&p| {
+                let c = p + shift;
+                c.z < others.table_z + reach || carried_clear_of.near(c, reach)
+            })
             .collect()
     };
     let (at_pick, at_place) = (touching_at(DVec3::ZERO), touching_at(d));

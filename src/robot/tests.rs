@@ -325,6 +325,19 @@ mod pick_and_place_tests {
         assert!(done.path_length_rad > 0.0);
     }
 
+    /// A fitted bottom reaches a few mm into the table: its points touch the table and leave
+    /// it on the way up, as points touching another object do.
+    #[test]
+    fn a_box_whose_fitted_bottom_dips_below_the_table_is_still_lifted() {
+        let (points, normals) = cube((0.05, 0.0), 0.05);
+        let sunk: Vec<DVec3> = points.iter().map(|p| *p - DVec3::Z * 0.0065).collect();
+        let none = Obstacles::new(std::iter::empty(), 0.02);
+        let d = DVec3::new(0.0, 0.15, 0.0);
+        let s = PickPlaceSettings::default();
+        pick_and_place(&sunk, &normals, &none, &none, d, &default_base(), &s)
+            .expect("a pick and place");
+    }
+
     /// A failure that another displacement could avoid (the place is taken) is `AllFailed`;
     /// one that no displacement can (the box cannot be lifted: a shelf hangs over it) is
     /// `NoUsableGrasp`, which execute treats as a target it cannot pick.
