@@ -658,7 +658,7 @@ fn fit_command(
     std::fs::create_dir_all(run)
         .with_context(|| format!("cannot create run folder {}", run.display()))?;
     for stale in ingrid::pipeline::invalidate_run(run)? {
-        eprintln!("removed {} (made from the replaced field)", stale.display());
+        eprintln!("removed {} (of the replaced field)", stale.display());
     }
     let shift = settings.march().shift;
     save_field(
