@@ -30,7 +30,7 @@ pub struct ClusterSettings {
     pub selection_epsilon: f64,
     /// HDBSCAN may select the root (all points one cluster) when it is more stable than its
     /// children. On by default: off, mug_behind_box's coarse and mid levels separate the box
-    /// from the mug (0.290 -> 0.739 / 0.838 box precision) but leave most of the box's points
+    /// from the mug (Table II coarse / mid 0.290 -> 0.739 / 0.838) but leave most of the box's points
     /// as noise (mask recall 0), and INGRID's instances barely change (0.723 -> 0.739).
     pub allow_single_cluster: bool,
     /// Points clustered by HDBSCAN; the others are assigned to the nearest cluster.

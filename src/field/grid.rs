@@ -51,8 +51,8 @@ impl GridParams {
                 format!("{:?}: at least 2 voxels per axis", self.dims),
             ));
         }
-        let voxels: u64 = self.dims.iter().map(|&d| d as u64).product();
-        if voxels > u32::MAX as u64 {
+        let voxels: u128 = self.dims.iter().map(|&d| d as u128).product();
+        if voxels > u32::MAX as u128 {
             return Some((
                 "dims",
                 format!("{:?}: {voxels} voxels, more than 2^32", self.dims),
