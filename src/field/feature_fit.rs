@@ -167,17 +167,7 @@ impl FeatureFitter {
                 "the initial features and the fit's feature grids (voxels or channels)",
             ));
         }
-        for (c, chunk) in self
-            .features
-            .chunks
-            .iter()
-            .enumerate()
-            .take(self.layout.used)
-        {
-            let values = &init.values[self.layout.range(c)];
-            ctx.queue
-                .write_buffer(chunk, 0, bytemuck::cast_slice(values));
-        }
+        self.features.write(ctx, &init.values);
         Ok(())
     }
 

@@ -87,6 +87,14 @@ impl SplitBuffer {
         Ok(Self { layout, chunks })
     }
 
+    /// Overwrites the contents with `data` (the whole, unsplit array), chunk by chunk.
+    pub fn write(&self, ctx: &GpuContext, data: &[f32]) {
+        for (c, chunk) in self.chunks.iter().enumerate().take(self.layout.used) {
+            let part = &data[self.layout.range(c)];
+            ctx.queue.write_buffer(chunk, 0, bytemuck::cast_slice(part));
+        }
+    }
+
     pub fn bindings(&self) -> Vec<&wgpu::Buffer> {
         self.chunks.iter().collect()
     }

@@ -28,13 +28,17 @@ pub const MADE_FROM_THE_FIELD: [&str; 17] = [
     "report",
 ];
 
+/// Whether `run` holds a fitted field (or the record of one).
+fn is_fitted(run: &Path) -> bool {
+    ["field.safetensors", "fit.json"]
+        .iter()
+        .any(|f| run.join(f).exists())
+}
+
 /// Refuses to fit into `run` when it already holds a fitted field, unless `overwrite`.
 /// Called before training, so a refusal costs nothing.
 pub fn check_fit_target(run: &Path, overwrite: bool) -> Result<(), StageError> {
-    let fitted = ["field.safetensors", "fit.json"]
-        .iter()
-        .any(|f| run.join(f).exists());
-    if fitted && !overwrite {
+    if is_fitted(run) && !overwrite {
         return Err(StageError::Run {
             path: run.into(),
             message: "already holds a fitted field (field.safetensors / fit.json); pass \
@@ -58,10 +62,7 @@ pub fn check_fit_target(run: &Path, overwrite: bool) -> Result<(), StageError> {
 pub fn invalidate_run(run: &Path) -> Result<Vec<PathBuf>, StageError> {
     let mut removed = Vec::new();
     // a folder that never held a field holds nothing made from one (and may be the user's)
-    if !["field.safetensors", "fit.json"]
-        .iter()
-        .any(|f| run.join(f).exists())
-    {
+    if !is_fitted(run) {
         return Ok(removed);
     }
     for name in std::iter::once("fit.json").chain(MADE_FROM_THE_FIELD) {
