@@ -3,6 +3,7 @@
 mod common;
 
 use glam::Vec3;
+use ingrid::field::occupancy::occupancy_cpu;
 use ingrid::field::raymarch::{MarchSettings, RayMarcher, raymarch_cpu};
 use ingrid::field::splat::{SplatPoint, Splatter, splat_cpu};
 use ingrid::field::{DenseGrid, GpuRay, GridParams};
@@ -39,6 +40,34 @@ fn random_density(rng: &mut Rng, params: GridParams) -> DenseGrid {
     grid
 }
 
+/// The outside of the blobs in the grid's far half (x) as a fit empties space (alpha ~1e-11),
+/// so that marchers skip it.
+fn empty_far_half(rng: &mut Rng, density: &mut DenseGrid) {
+    let params = density.params;
+    let [nx, ny, nz] = params.dims;
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in nx / 2..nx {
+                let d = &mut density.data[params.index(x, y, z)];
+                if *d < 0.0 {
+                    *d = rng.range(-30.0, -20.0);
+                }
+            }
+        }
+    }
+}
+
+/// The march's occupancy grid of `density` has a real share of empty cells.
+fn assert_skips(density: &DenseGrid, settings: &MarchSettings) {
+    let occupancy = occupancy_cpu(&settings.occupancy_build(density.params), &density.data);
+    let empty = occupancy.iter().filter(|&&o| o == 0).count();
+    assert!(
+        5 * empty > occupancy.len(),
+        "{empty} of {} cells empty",
+        occupancy.len()
+    );
+}
+
 fn random_rays(rng: &mut Rng, params: GridParams, n: usize) -> Vec<GpuRay> {
     let centre = 0.5 * (params.min() + params.max());
     (0..n)
@@ -64,7 +93,8 @@ fn raymarch_matches_cpu_twin_on_random_grids() {
             Vec3::new(0.1, 0.08, 0.12),
             0.005,
         );
-        let density = random_density(&mut rng, params);
+        let mut density = random_density(&mut rng, params);
+        empty_far_half(&mut rng, &mut density);
         let channels = [0, 3, 8][trial];
         let values = (channels > 0).then(|| DenseGrid {
             params,
@@ -128,6 +158,28 @@ fn raymarch_matches_cpu_twin_on_random_grids() {
                 abs: 1e-3,
                 rel: 1e-3,
             },
+        )
+        .unwrap();
+        // Skipping really skips, and changes no figure by more than float noise: against a
+        // dense march (skip_alpha 0) of the same rays.
+        assert_skips(&density, &settings);
+        let dense = MarchSettings {
+            skip_alpha: 0.0,
+            ..settings
+        };
+        let cpu_dense = raymarch_cpu(&density, values.as_ref(), &rays, &dense).unwrap();
+        compare(
+            "opacity, skipping against dense",
+            &field(&cpu, |r| r.opacity),
+            &field(&cpu_dense, |r| r.opacity),
+            tol,
+        )
+        .unwrap();
+        compare(
+            "depth, skipping against dense",
+            &field(&cpu, |r| r.depth),
+            &field(&cpu_dense, |r| r.depth),
+            tol,
         )
         .unwrap();
         // Sample counts may differ by one only where transmittance sits on the stop threshold.
@@ -281,20 +333,51 @@ fn visibility_matches_cpu_twin_on_random_grids() {
     let kernel = VisibilityKernel::new(&ctx).unwrap();
     let mut rng = Rng::new(7);
     let params = GridParams::covering(Vec3::ZERO, Vec3::new(0.2, 0.16, 0.12), 0.005);
-    let density = random_density(&mut rng, params);
+    let mut density = random_density(&mut rng, params);
+    empty_far_half(&mut rng, &mut density);
     let rays = random_rays(&mut rng, params, 4000);
     let march = MarchSettings::for_voxel(params.voxel_size);
+    assert_skips(&density, &march);
     let gpu = kernel
         .run(&ctx, &density, &rays, &march, &mut |_, _| {})
         .unwrap();
-    let acc: Vec<AtomicU32> = (0..params.voxel_count())
-        .map(|_| AtomicU32::new(0))
-        .collect();
-    visibility_cpu(&density, &rays, &march, &acc);
-    let cpu: Vec<f32> = acc
-        .into_iter()
-        .map(|a| f32::from_bits(a.into_inner()))
-        .collect();
+    let twin = |march: &MarchSettings| -> Vec<f32> {
+        let acc: Vec<AtomicU32> = (0..params.voxel_count())
+            .map(|_| AtomicU32::new(0))
+            .collect();
+        visibility_cpu(&density, &rays, march, &acc);
+        acc.into_iter()
+            .map(|a| f32::from_bits(a.into_inner()))
+            .collect()
+    };
+    let cpu = twin(&march);
+    // Skipping changes no object voxel's visibility beyond float noise: against a dense march,
+    // on the voxels `mask_to_objects` keeps (alpha over a voxel >= 0.5).
+    let dense = twin(&MarchSettings {
+        skip_alpha: 0.0,
+        ..march
+    });
+    let on_objects = |u: &[f32]| -> Vec<f32> {
+        u.iter()
+            .zip(&density.data)
+            .map(|(&u, &d)| {
+                let alpha = 1.0 - (-ingrid::field::ray::softplus(d + march.shift)).exp();
+                if alpha >= 0.5 { u } else { -1.0 }
+            })
+            .collect()
+    };
+    let objects = on_objects(&cpu);
+    assert!(objects.iter().filter(|&&u| u > 0.01).count() > 100);
+    compare(
+        "visibility of object voxels, skipping against dense",
+        &objects,
+        &on_objects(&dense),
+        Tolerance {
+            abs: 1e-3,
+            rel: 1e-3,
+        },
+    )
+    .unwrap();
     let reached = cpu.iter().filter(|&&u| u > 0.01).count();
     assert!(
         reached > 1000,

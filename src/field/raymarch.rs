@@ -3,13 +3,21 @@
 //! Per ray, front to back at a fixed step inside the grid box: trilinear raw density, DVGO alpha
 //! `1 - exp(-softplus(raw + shift) * step / voxel_size)`, weight `w = T * alpha`, then
 //! opacity = sum w, depth = sum w t, values = sum w v, and `T *= 1 - alpha` until `T < t_stop`.
+//! Samples on the ray's lattice (`field::lattice`) whose occupancy cell (`field::occupancy`,
+//! built from the same density) has no voxel at or above `MarchSettings::skip_alpha` are
+//! jumped over: each would add at most that alpha, so a low threshold changes the figures by
+//! float noise while the march touches only the occupied cells.
 
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 use super::FieldError;
 use super::grid::{DenseGrid, GridParams};
-use super::ray::{GpuRay, clip_to_box, softplus};
+use super::lattice::Lattice;
+use super::occupancy::{
+    DEFAULT_CELL, OccupancyBuildParams, OccupancyBuilder, OccupancyParams, occupancy_cpu,
+};
+use super::ray::{GpuRay, softplus};
 use crate::gpu::constants::MAX_RAY_CHANNELS;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, GpuError, buffers};
@@ -24,7 +32,17 @@ pub struct MarchSettings {
     /// Early termination once transmittance drops below this.
     pub t_stop: f32,
     pub max_samples: u32,
+    /// Occupancy cells whose every voxel has an alpha (per step) below this are skipped by the
+    /// marchers that take an occupancy grid (ray marcher, visibility); 0 skips nothing.
+    pub skip_alpha: f32,
 }
+
+/// The default `skip_alpha`: a skipped sample adds under 1e-5 of opacity (a ray crosses about
+/// 150 lattice positions). Carved space (raw density -8: alpha about 2e-6 per half-voxel step)
+/// and the space a fit has emptied lie below it; the fog a fit leaves in the carved hull
+/// (1e-4 and up) does not. On a 1,000-step fit of noisy stacked_cups 17% of the cells are
+/// marched at 1e-5 (15% at the fit's own 1e-4, all of them at 1e-6).
+pub const DEFAULT_SKIP_ALPHA: f32 = 1e-5;
 
 impl MarchSettings {
     /// DVGO's defaults for a grid of `voxel_size`: half-voxel steps, alpha_init 1e-2.
@@ -34,6 +52,19 @@ impl MarchSettings {
             shift: (1.0f32 / (1.0 - 1e-2) - 1.0).ln(),
             t_stop: 1e-4,
             max_samples: 4096,
+            skip_alpha: DEFAULT_SKIP_ALPHA,
+        }
+    }
+
+    /// How the occupancy grid that these settings skip by is built from a density grid.
+    pub fn occupancy_build(&self, grid: GridParams) -> OccupancyBuildParams {
+        OccupancyBuildParams {
+            grid,
+            occ: OccupancyParams::for_grid(&grid, DEFAULT_CELL),
+            shift: self.shift,
+            interval: self.step / grid.voxel_size,
+            threshold: self.skip_alpha,
+            _pad: 0,
         }
     }
 }
@@ -43,6 +74,7 @@ impl MarchSettings {
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct MarchParams {
     pub grid: GridParams,
+    pub occ: OccupancyParams,
     pub n_rays: u32,
     pub channels: u32,
     pub step: f32,
@@ -51,7 +83,7 @@ pub struct MarchParams {
     pub max_samples: u32,
     pub _pad: [u32; 2],
 }
-const _: () = assert!(std::mem::size_of::<MarchParams>() == 64);
+const _: () = assert!(std::mem::size_of::<MarchParams>() == 80);
 
 /// Keep in sync with `RayResult` in shaders/raymarch.wgsl.
 #[repr(C)]
@@ -63,7 +95,7 @@ pub struct RayResult {
     pub depth: f32,
     /// Transmittance left after the last sample.
     pub transmittance: f32,
-    /// Samples taken before termination.
+    /// Lattice positions up to termination, skipped ones included (what a dense march takes).
     pub samples: u32,
     /// Where the opacity reaches 0.5 (metres along the ray, linear within the sample), 0 if
     /// it never does: the surface depth that fog in front of or behind it does not shift.
@@ -101,7 +133,8 @@ fn check_inputs(density: &DenseGrid, values: Option<&DenseGrid>) -> Result<usize
     Ok(v.channels)
 }
 
-/// CPU twin of the kernel: same operations in the same order, one ray at a time (rayon).
+/// CPU twin of the kernel: same operations in the same order, one ray at a time (rayon),
+/// skipping by `occupancy_cpu` of the same density.
 pub fn raymarch_cpu(
     density: &DenseGrid,
     values: Option<&DenseGrid>,
@@ -111,27 +144,30 @@ pub fn raymarch_cpu(
     use rayon::prelude::*;
     let channels = check_inputs(density, values)?;
     let g = &density.params;
+    let build = s.occupancy_build(*g);
+    let occupancy = occupancy_cpu(&build, &density.data);
+    let interval = s.step / g.voxel_size;
     let per_ray: Vec<(RayResult, Vec<f32>)> = rays
         .par_iter()
         .map(|ray| {
-            let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
-            let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
-            let (t0, t1) = (near.max(ray.t_min), far.min(ray.t_max));
-            let interval = s.step / g.voxel_size;
+            let ray_span = (Vec3::from(ray.origin), Vec3::from(ray.dir));
+            let walk = Lattice::for_ray(g, ray_span, (ray.t_min, ray.t_max), s.step, s.max_samples);
+            let next = |k: u32| walk.next_occupied(&build.occ, g, &occupancy, k).0;
             let mut acc = vec![0.0f32; channels];
             let mut r = RayResult {
                 opacity: 0.0,
                 depth: 0.0,
                 transmittance: 1.0,
-                samples: 0,
+                samples: walk.count,
                 median_depth: 0.0,
             };
-            let mut t = t0 + 0.5 * s.step;
-            while t < t1 && r.samples < s.max_samples {
-                let (index, weight) = g.trilinear_corners(origin + t * dir);
+            let mut k = next(0);
+            while k < walk.count {
+                let t = walk.t(k);
+                let (index, weight) = g.trilinear_corners(walk.point(k));
                 let mut raw = 0.0;
-                for k in 0..8 {
-                    raw += weight[k] * density.data[index[k]];
+                for j in 0..8 {
+                    raw += weight[j] * density.data[index[j]];
                 }
                 let alpha = 1.0 - (-softplus(raw + s.shift) * interval).exp();
                 let w = r.transmittance * alpha;
@@ -143,18 +179,18 @@ pub fn raymarch_cpu(
                 if let Some(v) = values {
                     for (c, a) in acc.iter_mut().enumerate() {
                         let mut x = 0.0;
-                        for k in 0..8 {
-                            x += weight[k] * v.data[index[k] * channels + c];
+                        for j in 0..8 {
+                            x += weight[j] * v.data[index[j] * channels + c];
                         }
                         *a += w * x;
                     }
                 }
                 r.transmittance *= 1.0 - alpha;
-                r.samples += 1;
-                t += s.step;
                 if r.transmittance < s.t_stop {
+                    r.samples = k + 1;
                     break;
                 }
+                k = next(k + 1);
             }
             (r, acc)
         })
@@ -173,10 +209,14 @@ pub fn raymarch_cpu(
 /// The GPU ray marcher.
 pub struct RayMarcher {
     kernel: Kernel,
+    occupancy: OccupancyBuilder,
 }
 
 /// Inputs uploaded once, outputs allocated: a job that can be dispatched repeatedly.
 pub struct MarchJob {
+    /// Builds the occupancy grid from the density (run before each march).
+    occupancy_group: wgpu::BindGroup,
+    cells: u32,
     bind_group: wgpu::BindGroup,
     results: wgpu::Buffer,
     ray_values: wgpu::Buffer,
@@ -194,6 +234,7 @@ impl RayMarcher {
     pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
         Ok(Self {
             kernel: Kernel::new(ctx, "raymarch")?,
+            occupancy: OccupancyBuilder::new(ctx)?,
         })
     }
 
@@ -207,8 +248,10 @@ impl RayMarcher {
     ) -> Result<MarchJob, FieldError> {
         let channels = check_inputs(density, values)?;
         let n_rays = u32::try_from(rays.len()).map_err(|_| FieldError::TooMany("rays"))?;
+        let build = s.occupancy_build(density.params);
         let params = MarchParams {
             grid: density.params,
+            occ: build.occ,
             n_rays,
             channels: channels as u32,
             step: s.step,
@@ -221,6 +264,12 @@ impl RayMarcher {
         let density_buf = buffers::upload(ctx, "density", &density.data)?;
         let values_buf = buffers::upload(ctx, "values", values.map_or(&[][..], |v| &v.data))?;
         let rays_buf = buffers::upload(ctx, "rays", rays)?;
+        let build_params = buffers::uniform(ctx, "occupancy build params", &build);
+        let cells = build.occ.cell_count();
+        let occupancy = buffers::zeroed(ctx, "occupancy", cells as u64 * 4)?;
+        let occupancy_group = self
+            .occupancy
+            .bind(ctx, &build_params, &density_buf, &occupancy);
         let results = buffers::output(
             ctx,
             "ray results",
@@ -237,9 +286,12 @@ impl RayMarcher {
                 &rays_buf,
                 &results,
                 &ray_values,
+                &occupancy,
             ],
         );
         Ok(MarchJob {
+            occupancy_group,
+            cells: cells as u32,
             bind_group,
             results,
             ray_values,
@@ -254,6 +306,8 @@ impl RayMarcher {
         job: &MarchJob,
         timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
+        self.occupancy
+            .encode(encoder, &job.occupancy_group, job.cells);
         self.kernel
             .dispatch_1d(encoder, &[&job.bind_group], job.n_rays, timestamps);
     }

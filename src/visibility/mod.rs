@@ -19,7 +19,9 @@ use rayon::prelude::*;
 use crate::field::FieldError;
 use crate::field::geometry_step::GeometryField;
 use crate::field::grid::{DenseGrid, GridParams};
-use crate::field::ray::{GpuRay, clip_to_box, softplus};
+use crate::field::lattice::Lattice;
+use crate::field::occupancy::{OccupancyBuilder, OccupancyParams, occupancy_cpu};
+use crate::field::ray::{GpuRay, softplus};
 use crate::field::raymarch::MarchSettings;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};
@@ -38,6 +40,7 @@ pub const RAYS_PER_DISPATCH: usize = 1 << 19;
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct VisibilityParams {
     grid: GridParams,
+    occ: OccupancyParams,
     n_rays: u32,
     step: f32,
     shift: f32,
@@ -45,7 +48,7 @@ struct VisibilityParams {
     max_samples: u32,
     _pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<VisibilityParams>() == 64);
+const _: () = assert!(std::mem::size_of::<VisibilityParams>() == 80);
 
 /// The visibility of every voxel of a grid (`NOT_OBJECT` off the objects).
 #[derive(Debug, Clone, PartialEq)]
@@ -96,32 +99,33 @@ impl VisibilityField {
     }
 }
 
-/// Raw per-voxel maxima of T over `rays` (no object mask), accumulated into `acc`.
+/// Raw per-voxel maxima of T over `rays` (no object mask), accumulated into `acc`; samples
+/// skipped by `occupancy_cpu` of the same density, as the kernel skips them.
 pub fn visibility_cpu(density: &DenseGrid, rays: &[GpuRay], s: &MarchSettings, acc: &[AtomicU32]) {
     let g = &density.params;
+    let build = s.occupancy_build(*g);
+    let occupancy = occupancy_cpu(&build, &density.data);
     let interval = s.step / g.voxel_size;
     rays.par_iter().for_each(|ray| {
-        let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
-        let (near, far) = clip_to_box(origin, dir, g.min(), g.max());
-        let t1 = far.min(ray.t_max);
+        let ray_span = (Vec3::from(ray.origin), Vec3::from(ray.dir));
+        let walk = Lattice::for_ray(g, ray_span, (ray.t_min, ray.t_max), s.step, s.max_samples);
+        let next = |k: u32| walk.next_occupied(&build.occ, g, &occupancy, k).0;
         let mut transmittance = 1.0f32;
-        let mut samples = 0;
-        let mut t = near.max(ray.t_min) + 0.5 * s.step;
-        while t < t1 && samples < s.max_samples {
-            let p = origin + t * dir;
+        let mut k = next(0);
+        while k < walk.count {
+            let p = walk.point(k);
             let (index, weight) = g.trilinear_corners(p);
             let mut raw = 0.0;
-            for k in 0..8 {
-                raw += weight[k] * density.data[index[k]];
+            for j in 0..8 {
+                raw += weight[j] * density.data[index[j]];
             }
             let sigma = softplus(raw + s.shift);
             acc[g.nearest_index(p)].fetch_max(transmittance.to_bits(), Ordering::Relaxed);
             transmittance *= (-sigma * interval).exp();
-            samples += 1;
-            t += s.step;
             if transmittance < s.t_stop {
                 break;
             }
+            k = next(k + 1);
         }
     });
 }
@@ -129,12 +133,14 @@ pub fn visibility_cpu(density: &DenseGrid, rays: &[GpuRay], s: &MarchSettings, a
 /// The GPU kernel.
 pub struct VisibilityKernel {
     kernel: Kernel,
+    occupancy: OccupancyBuilder,
 }
 
 impl VisibilityKernel {
     pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
         Ok(Self {
             kernel: Kernel::new(ctx, "visibility")?,
+            occupancy: OccupancyBuilder::new(ctx)?,
         })
     }
 
@@ -151,10 +157,22 @@ impl VisibilityKernel {
         let v = density.params.voxel_count();
         let density_buf = buffers::upload(ctx, "density", &density.data)?;
         let acc = buffers::zeroed(ctx, "visibility", v as u64 * 4)?;
+        let build = s.occupancy_build(density.params);
+        let cells = build.occ.cell_count();
+        let occupancy = buffers::zeroed(ctx, "occupancy", cells as u64 * 4)?;
+        let build_params = buffers::uniform(ctx, "occupancy build params", &build);
+        let occupancy_group = self
+            .occupancy
+            .bind(ctx, &build_params, &density_buf, &occupancy);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        self.occupancy
+            .encode(&mut encoder, &occupancy_group, cells as u32);
+        ctx.queue.submit([encoder.finish()]);
         for (k, chunk) in rays.chunks(RAYS_PER_DISPATCH).enumerate() {
             let n_rays = chunk.len() as u32;
             let params = VisibilityParams {
                 grid: density.params,
+                occ: build.occ,
                 n_rays,
                 step: s.step,
                 shift: s.shift,
@@ -164,9 +182,11 @@ impl VisibilityKernel {
             };
             let params = buffers::uniform(ctx, "visibility params", &params);
             let rays_buf = buffers::upload(ctx, "rays", chunk)?;
-            let group = self
-                .kernel
-                .bind(ctx, 0, &[&params, &density_buf, &rays_buf, &acc]);
+            let group = self.kernel.bind(
+                ctx,
+                0,
+                &[&params, &density_buf, &rays_buf, &acc, &occupancy],
+            );
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             self.kernel
                 .dispatch_1d(&mut encoder, &[&group], n_rays, None);
