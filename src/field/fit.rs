@@ -747,6 +747,34 @@ pub struct FeatureFigures {
     pub queries: usize,
 }
 
+/// Object pixels of some frames (every `stride`-th of a frame's): their ground-truth object
+/// ids and camera rays.
+struct ObjectPixels {
+    ids: Vec<u16>,
+    rays: Vec<GpuRay>,
+}
+
+impl ObjectPixels {
+    fn of(data: &Dataset, split: Split, stride: usize) -> Result<Self, FitError> {
+        let (mut ids, mut rays) = (Vec::new(), Vec::new());
+        for frame in data.frames_in(split) {
+            let images = data.load_images(frame)?;
+            let Some(instance) = images.instance else {
+                continue;
+            };
+            let all = frame_rays(frame);
+            for i in (0..instance.len())
+                .filter(|&i| instance[i] > 0)
+                .step_by(stride)
+            {
+                ids.push(instance[i]);
+                rays.push(GpuRay::new(all[i].0, all[i].1));
+            }
+        }
+        Ok(Self { ids, rays })
+    }
+}
+
 /// The density and how to march it, for rendering feature levels.
 struct DensityView<'a> {
     ctx: &'a GpuContext,
@@ -756,43 +784,34 @@ struct DensityView<'a> {
 }
 
 impl DensityView<'_> {
-    /// `values` rendered at object pixels of `split` frames (every `stride`-th), with the
-    /// pixel's ground-truth object id, where opacity exceeds 0.5.
-    fn object_pixels(
+    /// `values` rendered at `pixels`, with each pixel's object id, where opacity exceeds 0.5.
+    /// One march for all frames: a march per frame uploaded the whole value grid (24 MB at 8
+    /// channels) every time.
+    fn render(
         &self,
-        data: &Dataset,
+        pixels: &ObjectPixels,
         values: &DenseGrid,
-        split: Split,
-        stride: usize,
     ) -> Result<Vec<(u16, Vec<f32>)>, FitError> {
-        let mut out = Vec::new();
-        for frame in data.frames_in(split) {
-            let images = data.load_images(frame)?;
-            let Some(instance) = images.instance else {
-                continue;
-            };
-            let pixels: Vec<usize> = (0..instance.len())
-                .filter(|&i| instance[i] > 0)
-                .step_by(stride)
-                .collect();
-            let all = frame_rays(frame);
-            let rays: Vec<GpuRay> = pixels
-                .iter()
-                .map(|&i| GpuRay::new(all[i].0, all[i].1))
-                .collect();
-            let rendered =
-                self.marcher
-                    .march(self.ctx, &self.density, Some(values), &rays, &self.march)?;
-            for (k, &i) in pixels.iter().enumerate() {
-                if rendered.results[k].opacity > 0.5 {
-                    out.push((
-                        instance[i],
-                        rendered.values[k * values.channels..(k + 1) * values.channels].to_vec(),
-                    ));
-                }
-            }
-        }
-        Ok(out)
+        let rendered = self.marcher.march(
+            self.ctx,
+            &self.density,
+            Some(values),
+            &pixels.rays,
+            &self.march,
+        )?;
+        let channels = values.channels;
+        Ok(pixels
+            .ids
+            .iter()
+            .zip(
+                rendered
+                    .results
+                    .iter()
+                    .zip(rendered.values.chunks_exact(channels)),
+            )
+            .filter(|(_, (r, _))| r.opacity > 0.5)
+            .map(|(&id, (_, v))| (id, v.to_vec()))
+            .collect())
     }
 }
 
@@ -817,12 +836,16 @@ pub fn evaluate_features(
         density: field.density_grid(),
         march: *march,
     };
+    let (train, eval) = (
+        ObjectPixels::of(data, Split::Train, 7)?,
+        ObjectPixels::of(data, Split::Eval, 5)?,
+    );
     let mut out = Vec::new();
     for (level, name) in ["coarse", "mid", "fine"].into_iter().enumerate() {
         let values = features.level_grid(level);
         // Brute-force 1-NN: cap both sets (evenly thinned) to keep it to about a second.
-        let refs = thin(view.object_pixels(data, &values, Split::Train, 7)?, 20_000);
-        let queries = thin(view.object_pixels(data, &values, Split::Eval, 5)?, 5_000);
+        let refs = thin(view.render(&train, &values)?, 20_000);
+        let queries = thin(view.render(&eval, &values)?, 5_000);
         let correct = queries
             .par_iter()
             .filter(|(id, q)| {
