@@ -238,21 +238,45 @@ fn a_tiny_fit_learns_the_mug() {
     } else {
         assert!(execution["failure"].is_string());
     }
-    // a hand-edited plan whose displacements leave the workspace: a clear failure, exit non-zero
+    // executing again needs --overwrite; the refusal leaves the execution as it was
+    let first = std::fs::read(trained.join("execution.json")).unwrap();
+    let out = common::ingrid(&["execute", "--run", trained.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && common::text(&out).contains("--overwrite"),
+        "{}",
+        common::text(&out)
+    );
+    assert_eq!(
+        std::fs::read(trained.join("execution.json")).unwrap(),
+        first
+    );
+    // a hand-edited plan whose displacements leave the workspace: a clear failure, exit
+    // non-zero; it replaces a failed execution, and never a successful one
     let mut far = plan.clone();
     far["distances_m"] = serde_json::json!(vec![3.0; 20]);
     std::fs::write(trained.join("actions.json"), far.to_string()).unwrap();
-    let out = common::ingrid(&["execute", "--run", trained.to_str().unwrap()]);
+    let run_s = trained.to_str().unwrap();
+    let out = common::ingrid(&["execute", "--run", run_s, "--overwrite"]);
     assert!(!out.status.success(), "{}", common::text(&out));
+    let record = if success {
+        assert_eq!(
+            std::fs::read(trained.join("execution.json")).unwrap(),
+            first
+        );
+        assert!(common::text(&out).contains("kept as it was"));
+        "execution_failed.json"
+    } else {
+        "execution.json"
+    };
     let execution: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(trained.join("execution.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(trained.join(record)).unwrap()).unwrap();
     let why = execution["fallbacks"][0]["failure"].as_str().unwrap();
     assert!(why.contains("leaves the workspace"), "{why}");
     // a plan whose component names a node that is no root of tree.json: refused, named
     let mut stranger = plan.clone();
     stranger["components"][0]["roots"] = serde_json::json!([999]);
     std::fs::write(trained.join("actions.json"), stranger.to_string()).unwrap();
-    let out = common::ingrid(&["execute", "--run", trained.to_str().unwrap()]);
+    let out = common::ingrid(&["execute", "--run", run_s, "--overwrite"]);
     assert!(
         !out.status.success() && common::text(&out).contains("components[0].roots"),
         "{}",

@@ -208,6 +208,11 @@ enum Command {
         /// Fraction of the joint velocity limits the trajectory uses.
         #[arg(long, default_value_t = 0.5)]
         speed: f64,
+        /// Replace the run's execution (and --out, when ingrid wrote it), removing what was
+        /// made from the old one (instances.json, update/, eval.json, report.md). A failed
+        /// execution never replaces a successful one.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
@@ -462,6 +467,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             lift_m,
             speed,
+            overwrite,
         } => {
             if !((0.0..=0.5).contains(&lift_m) && lift_m > 0.0 && speed > 0.0 && speed <= 1.0) {
                 bail!(
@@ -471,9 +477,9 @@ fn run(cli: Cli) -> Result<()> {
             if out.is_some() && scene.is_none() {
                 bail!("--out needs --scene: without a simulated world there is nothing to render");
             }
-            if let Some(out) = out.as_ref().filter(|o| o.exists()) {
+            if let Some(out) = out.as_ref().filter(|o| o.exists() && !overwrite) {
                 bail!(
-                    "{}: already exists; choose a new folder for the after-dataset",
+                    "{}: already exists; choose a new folder for the after-dataset, or pass --overwrite",
                     out.display()
                 );
             }
@@ -488,6 +494,7 @@ fn run(cli: Cli) -> Result<()> {
                 out.as_deref(),
                 seed,
                 &settings,
+                overwrite,
             )?;
             let j = &e.json;
             if !e.success {

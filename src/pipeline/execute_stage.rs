@@ -316,7 +316,10 @@ pub fn run_execute_stage(
     out: Option<&Path>,
     seed: u64,
     settings: &PickPlaceSettings,
+    overwrite: bool,
 ) -> Result<Execution, StageError> {
+    let execution_path = run.join("execution.json");
+    let previous = previous_execution(&execution_path, overwrite)?;
     let actions_path = run.join("actions.json");
     let text = std::fs::read_to_string(&actions_path).map_err(|e| StageError::Run {
         path: actions_path.clone(),
@@ -421,11 +424,25 @@ pub fn run_execute_stage(
         .find(|a| a["success"] == json!(true))
         .cloned()
     else {
-        json["failure"] = json!(match actions.iter().find_map(|a| a["failure"].as_str()) {
+        let why = match actions.iter().find_map(|a| a["failure"].as_str()) {
             Some(why) => why.to_string(),
             None => "no feasible action in actions.json".to_string(),
-        });
-        super::write_json(&run.join("execution.json"), &json)?;
+        };
+        json["failure"] = json!(why);
+        if previous == Previous::Succeeded {
+            let failed = run.join(FAILED_EXECUTION);
+            super::write_json(&failed, &json)?;
+            return Err(StageError::Run {
+                path: execution_path,
+                message: format!(
+                    "kept as it was (a successful execution); this one failed ({why}), its \
+                     record is {}",
+                    failed.display()
+                ),
+            });
+        }
+        remove_made_from_the_execution(run)?;
+        super::write_json(&execution_path, &json)?;
         return Ok(Execution {
             json,
             success: false,
@@ -450,12 +467,7 @@ pub fn run_execute_stage(
             json[key] = first[key].clone();
         }
     }
-    if let Some(scene) = scene {
-        // the changed scene as a scene file, so that a next interaction can start from it
-        super::write_json(
-            &run.join("after_scene.json"),
-            &scene.file_with_absolute_paths(),
-        )?;
+    if let Some(scene) = &scene {
         json["after_scene"] = json!(run.join("after_scene.json").display().to_string());
         if let Some(out) = out {
             // as noisy as the dataset before the interaction, with a fresh seed
@@ -467,7 +479,7 @@ pub fn run_execute_stage(
                 Some((b, source)) => {
                     let s = SynthSettings::from_source(
                         source,
-                        &scene,
+                        scene,
                         b.frames.first().map_or(256, |f| f.camera.intrinsics.w),
                     );
                     SynthSettings {
@@ -477,12 +489,21 @@ pub fn run_execute_stage(
                 }
                 None => SynthSettings {
                     seed,
-                    ..SynthSettings::for_scene(&scene)
+                    ..SynthSettings::for_scene(scene)
                 },
             };
-            render_dataset(&scene, &synth, out, false, &|_, _| {})?;
+            render_dataset(scene, &synth, out, overwrite, &|_, _| {})?;
             json["after_dataset"] = json!(out.display().to_string());
         }
+    }
+    // written only now that the execution (and its after-dataset) is complete
+    remove_made_from_the_execution(run)?;
+    if let Some(scene) = &scene {
+        // the changed scene as a scene file, so that a next interaction can start from it
+        super::write_json(
+            &run.join("after_scene.json"),
+            &scene.file_with_absolute_paths(),
+        )?;
     }
     // trajectory.csv: the first action's; trajectory_2.csv, ...: the next components'
     for (k, p) in trajectories.iter().enumerate() {
@@ -493,11 +514,73 @@ pub fn run_execute_stage(
         };
         write_trajectory(&run.join(name), p)?;
     }
-    super::write_json(&run.join("execution.json"), &json)?;
+    super::write_json(&execution_path, &json)?;
     Ok(Execution {
         json,
         success: true,
     })
+}
+
+/// What the run held before this execution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Previous {
+    Nothing,
+    Succeeded,
+    Failed,
+}
+
+/// Refuses to execute into a run that holds an execution unless `overwrite`, and says whether
+/// that one succeeded (a failed execution never replaces a successful one).
+fn previous_execution(path: &Path, overwrite: bool) -> Result<Previous, StageError> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(Previous::Nothing);
+    };
+    if !overwrite {
+        return Err(StageError::Run {
+            path: path.into(),
+            message: "the run already holds an execution; pass --overwrite to replace it and \
+                      what was made from it (instances.json, update/, eval.json, report.md)"
+                .into(),
+        });
+    }
+    let succeeded =
+        serde_json::from_str::<Value>(&text).is_ok_and(|e| e["success"].as_bool() == Some(true));
+    Ok(if succeeded {
+        Previous::Succeeded
+    } else {
+        Previous::Failed
+    })
+}
+
+/// Where a failed execution is recorded when the run's execution.json holds a successful one
+/// (which it leaves in place).
+pub const FAILED_EXECUTION: &str = "execution_failed.json";
+
+/// The files of a run made from its execution (docs/run-folder.md): the execution's own
+/// (execution.json, after_scene.json, trajectory*.csv) and what the update and eval made of
+/// it. Removed before a new execution is written, so none of them outlives the execution it
+/// came from.
+pub const MADE_FROM_THE_EXECUTION: [&str; 10] = [
+    "execution.json",
+    FAILED_EXECUTION,
+    "after_scene.json",
+    "instances.json",
+    "update",
+    ".update.partial",
+    "eval.json",
+    "report.md",
+    "report",
+    "trajectory.csv",
+];
+
+fn remove_made_from_the_execution(run: &Path) -> Result<(), StageError> {
+    let names: Vec<String> = MADE_FROM_THE_EXECUTION
+        .iter()
+        .map(|n| n.to_string())
+        .chain(super::fit_stage::numbered_trajectories(run))
+        .collect();
+    super::fit_stage::remove_artifacts(run, names.iter().map(String::as_str))?;
+    Ok(())
 }
 
 /// time, q1..q7 (rad), qd1..qd7 (rad/s), gripper opening (m), one row per sample.

@@ -8,7 +8,7 @@ use super::StageError;
 
 /// The files and folders of a run made (directly or not) from its `field.safetensors`
 /// (docs/run-folder.md), removed when `fit --overwrite` replaces the field.
-pub const MADE_FROM_THE_FIELD: [&str; 17] = [
+pub const MADE_FROM_THE_FIELD: [&str; 18] = [
     "points.ply",
     "points.safetensors",
     "tree.json",
@@ -18,6 +18,7 @@ pub const MADE_FROM_THE_FIELD: [&str; 17] = [
     "visibility",
     "actions.json",
     "execution.json",
+    super::execute_stage::FAILED_EXECUTION,
     "trajectory.csv",
     "after_scene.json",
     "instances.json",
@@ -65,7 +66,33 @@ pub fn invalidate_run(run: &Path) -> Result<Vec<PathBuf>, StageError> {
     if !is_fitted(run) {
         return Ok(removed);
     }
-    for name in std::iter::once("fit.json").chain(MADE_FROM_THE_FIELD) {
+    let names = std::iter::once("fit.json").chain(MADE_FROM_THE_FIELD);
+    let trajectories = numbered_trajectories(run);
+    removed.extend(remove_artifacts(
+        run,
+        names.chain(trajectories.iter().map(String::as_str)),
+    )?);
+    Ok(removed)
+}
+
+/// The trajectories of an execution's later components (trajectory_2.csv, ...) in `run`.
+pub(super) fn numbered_trajectories(run: &Path) -> Vec<String> {
+    std::fs::read_dir(run)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("trajectory_") && n.ends_with(".csv"))
+        .collect()
+}
+
+/// Removes the files and folders `names` of `run` that exist; returns what it removed.
+pub(super) fn remove_artifacts<'a>(
+    run: &Path,
+    names: impl IntoIterator<Item = &'a str>,
+) -> Result<Vec<PathBuf>, StageError> {
+    let mut removed = Vec::new();
+    for name in names {
         let path = run.join(name);
         let Ok(meta) = std::fs::symlink_metadata(&path) else {
             continue;

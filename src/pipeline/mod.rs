@@ -13,7 +13,9 @@ mod visibility_stage;
 pub use eval_stage::{
     EvalReport, EvalSettings, Table1Row, Table2Row, run_eval_and_report, run_eval_stage,
 };
-pub use execute_stage::{Execution, MAX_ACTIONS_TRIED, run_execute_stage};
+pub use execute_stage::{
+    Execution, FAILED_EXECUTION, MADE_FROM_THE_EXECUTION, MAX_ACTIONS_TRIED, run_execute_stage,
+};
 pub use fit_stage::{MADE_FROM_THE_FIELD, check_fit_target, invalidate_run};
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use report::palette;

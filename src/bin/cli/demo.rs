@@ -186,6 +186,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
                 &s(&scene_file),
                 "--out",
                 &s(&after),
+                "--overwrite",
             ],
         )?;
         step(
