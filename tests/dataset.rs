@@ -77,6 +77,54 @@ fn a_rendered_dataset_reads_back_whole() {
         summary.levels[2].labels_mean >= summary.levels[0].labels_mean,
         "fine has at least as many labels as coarse"
     );
+    assert!(summary.warnings.is_empty(), "{:?}", summary.warnings);
+}
+
+#[test]
+fn check_data_warns_about_what_cannot_train() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = small_dataset(tmp.path(), 3);
+    // frame 1 turned around (it looks away from the table), frame 2 names frame 0's image
+    edit_json(&data, |v| {
+        let m = &mut v["frames"][1]["transform_matrix"];
+        for row in 0..3 {
+            let z = m[row][2].as_f64().unwrap();
+            m[row][2] = serde_json::json!(-z);
+            let x = m[row][0].as_f64().unwrap();
+            m[row][0] = serde_json::json!(-x);
+        }
+        v["frames"][2]["file_path"] = v["frames"][0]["file_path"].clone();
+    });
+    let warnings = check(&data).unwrap().warnings;
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("1 of 3 training cameras do not see the workspace: frames [1]")),
+        "{warnings:?}"
+    );
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("train_000.png is named by frames [0, 2]")),
+        "{warnings:?}"
+    );
+    // every mask level blank in every frame: fit would refuse it
+    let blank = image::GrayImage::new(32, 32);
+    for level in ["coarse", "mid", "fine"] {
+        for entry in std::fs::read_dir(data.join("masks").join(level)).unwrap() {
+            image::DynamicImage::ImageLuma8(blank.clone())
+                .into_luma16()
+                .save(entry.unwrap().path())
+                .unwrap();
+        }
+    }
+    let warnings = check(&data).unwrap().warnings;
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("no training pixel is labelled")),
+        "{warnings:?}"
+    );
 }
 
 #[test]

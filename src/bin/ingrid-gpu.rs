@@ -558,6 +558,9 @@ fn run(cli: Cli) -> Result<()> {
                 "  depth in {} frames, instances in {} frames, {} ground-truth objects",
                 summary.frames_with_depth, summary.frames_with_instances, summary.gt_objects
             );
+            for w in &summary.warnings {
+                println!("  warning: {w}");
+            }
             Ok(())
         }
         Command::Preview { dir, frame, out } => {
