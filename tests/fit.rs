@@ -358,6 +358,24 @@ fn a_tiny_fit_learns_the_mug() {
         "{}",
         common::text(&out)
     );
+    // new views recorded as of another scene, or rendered with another rig: refused, named
+    for (key, value, what) in [
+        ("scene", serde_json::json!("ycb_clutter"), "another scene"),
+        ("fov_deg", serde_json::json!(75.0), "another rig"),
+    ] {
+        let other = tmp.path().join(format!("after_{key}"));
+        copy_dir(&after_dir, &other);
+        let json = std::fs::read_to_string(other.join("transforms.json")).unwrap();
+        let mut t: serde_json::Value = serde_json::from_str(&json).unwrap();
+        t["ingrid"]["source"][key] = value;
+        std::fs::write(other.join("transforms.json"), t.to_string()).unwrap();
+        let out = common::ingrid(&["update", "--run", run_s, "--data", other.to_str().unwrap()]);
+        let text = common::text(&out);
+        assert!(
+            !out.status.success() && text.contains(what) && text.contains(key),
+            "{text}"
+        );
+    }
     assert_eq!(std::fs::read(&updated).unwrap(), before_bad);
     common::ingrid_ok(
         &[

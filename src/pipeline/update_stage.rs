@@ -140,8 +140,12 @@ impl RunState {
         })
     }
 
-    /// The workspace of `data`, checked to give this run's grid.
+    /// The workspace of `data`, checked to give this run's grid and, where both datasets say
+    /// where they came from (`ingrid.source`), to be of the run's scene and rig.
     pub fn workspace_of(&self, data: &Dataset) -> Result<(Vec3, Vec3), StageError> {
+        if let Some(before) = super::eval_stage::before_dataset(&self.run, None)? {
+            check_same_capture(&before, data)?;
+        }
         let ws = (data.workspace_min, data.workspace_max);
         let grid = GridParams::covering(ws.0, ws.1, self.field.geometry.grid.voxel_size);
         if grid != self.field.geometry.grid {
@@ -158,6 +162,35 @@ impl RunState {
         }
         Ok(ws)
     }
+}
+
+/// Refuses new views `after` of another scene or rig than the run's dataset `before`, by
+/// their `ingrid.source` records (datasets without one, such as captures, pass): the scene's
+/// name, and for rendered datasets the rig (image size, field of view, radius, target).
+fn check_same_capture(before: &Dataset, after: &Dataset) -> Result<(), StageError> {
+    let (Some(b), Some(a)) = (&before.meta.ingrid.source, &after.meta.ingrid.source) else {
+        return Ok(());
+    };
+    let rendered = |s: &serde_json::Value| s["generator"] == "ingrid-gpu render";
+    let keys: &[&str] = if rendered(a) && rendered(b) {
+        &["scene", "size", "fov_deg", "radius_m", "target"]
+    } else {
+        &["scene"]
+    };
+    for key in keys {
+        let (x, y) = (&b[*key], &a[*key]);
+        if !x.is_null() && !y.is_null() && x != y {
+            return Err(run_error(
+                &after.root.join("transforms.json"),
+                format!(
+                    "ingrid.source.{key} is {y}, but the run's dataset {} has {x}: the new views are of another {}",
+                    before.root.display(),
+                    if *key == "scene" { "scene" } else { "rig" }
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
