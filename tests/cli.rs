@@ -241,3 +241,88 @@ fn fit_into_a_fitted_run_needs_overwrite_and_removes_what_the_old_field_made() {
     }
     assert!(run.join("fit.json").exists() && run.join("notes.txt").exists());
 }
+
+/// A `fit` killed at any moment leaves the old complete run or one every later stage refuses:
+/// killed while training, nothing of it is written (a fitted run keeps its field, fit.json and
+/// what was made from them); killed after the field but before fit.json, the field has no
+/// fit.json and `points`, `tree`, `visibility` and `plan` refuse it.
+#[test]
+fn a_killed_fit_leaves_the_old_run_or_one_that_later_stages_refuse() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let scene = common::scene_path("single_mug");
+    let (data_s, scene_s) = (data.to_str().unwrap(), scene.to_str().unwrap());
+    common::ingrid_ok(&[
+        "render",
+        "--scene",
+        scene_s,
+        "--out",
+        data_s,
+        "--size",
+        "32",
+        "--views",
+        "8",
+        "--eval-views",
+        "2",
+    ]);
+    let run = tmp.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let small = ["--voxel", "0.02", "--feature-dim", "0"];
+    // killed once training has started (a progress line), into a new run and into a fitted one
+    let fit_and_kill = |extra: &[&str]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+            .args([
+                "fit", "--data", data_s, "--out", run_s, "--iters", "1000000",
+            ])
+            .args(small)
+            .args(extra)
+            .stderr(Stdio::piped())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        let stderr = BufReader::new(child.stderr.take().unwrap());
+        let training = stderr
+            .lines()
+            .map_while(Result::ok)
+            .any(|l| l.starts_with("step"));
+        assert!(training, "fit never reported a step");
+        child.kill().unwrap();
+        child.wait().unwrap();
+    };
+    fit_and_kill(&[]);
+    assert!(
+        !run.join("field.safetensors").exists() && !run.join("fit.json").exists(),
+        "a fit killed while training wrote nothing"
+    );
+    common::ingrid_ok(&[
+        "fit", "--data", data_s, "--out", run_s, "--iters", "2", small[0], small[1], small[2],
+        small[3],
+    ]);
+    std::fs::write(run.join("tree.json"), "made from the field").unwrap();
+    let kept: Vec<(&str, Vec<u8>)> = ["field.safetensors", "fit.json", "tree.json"]
+        .into_iter()
+        .map(|f| (f, std::fs::read(run.join(f)).unwrap()))
+        .collect();
+    fit_and_kill(&["--overwrite"]);
+    for (f, bytes) in &kept {
+        assert_eq!(&std::fs::read(run.join(f)).unwrap(), bytes, "{f} as it was");
+    }
+    // the moment between the new field and its fit.json
+    std::fs::remove_file(run.join("fit.json")).unwrap();
+    std::fs::remove_file(run.join("tree.json")).unwrap();
+    for stage in [
+        vec!["points", "--run", run_s],
+        vec!["tree", "--run", run_s],
+        vec!["visibility", "--run", run_s, "--data", data_s],
+        vec!["plan", "--run", run_s, "--data", data_s],
+    ] {
+        let out = ingrid(&stage);
+        assert!(
+            !out.status.success() && text(&out).contains("the fit did not finish"),
+            "{stage:?}: {}",
+            text(&out)
+        );
+    }
+}

@@ -118,6 +118,15 @@ fn a_tiny_fit_learns_the_mug() {
         shift,
     )
     .unwrap();
+    // a field without fit.json is an unfinished fit: every later stage refuses it
+    let out = common::ingrid(&["points", "--run", trained.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && common::text(&out).contains("the fit did not finish"),
+        "{}",
+        common::text(&out)
+    );
+    let fit_json = serde_json::json!({ "settings": settings });
+    std::fs::write(trained.join("fit.json"), fit_json.to_string()).unwrap();
     common::ingrid_ok(&["points", "--run", trained.to_str().unwrap()]);
     let ply = std::fs::read(trained.join("points.ply")).unwrap();
     assert!(
@@ -435,6 +444,7 @@ fn a_tiny_fit_learns_the_mug() {
     std::fs::create_dir_all(&empty).unwrap();
     for f in [
         "field.safetensors",
+        "fit.json",
         "points.safetensors",
         "visibility.safetensors",
     ] {

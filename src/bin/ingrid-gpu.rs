@@ -6,8 +6,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ingrid::data::{self, Dataset};
 use ingrid::field::feature_fit::FeatureSettings;
-use ingrid::field::fit::{self, FitSettings};
-use ingrid::field::io::{load_field, save_field};
+use ingrid::field::fit::FitSettings;
 use ingrid::field::points::{surface_points, write_ply, write_safetensors};
 use ingrid::field::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
@@ -364,7 +363,7 @@ fn run(cli: Cli) -> Result<()> {
             if !(alpha > 0.0 && alpha < 1.0) {
                 bail!("--alpha must lie in (0, 1), got {alpha}");
             }
-            let file = load_field(&run.join("field.safetensors"))?;
+            let file = ingrid::pipeline::load_run_field(&run)?;
             let points = surface_points(&file.geometry, file.features.as_ref(), file.shift, alpha);
             if points.positions.is_empty() {
                 bail!(
@@ -663,37 +662,28 @@ fn fit_command(
             l.mean_opacity
         );
     };
-    let (field, features, report) = fit::fit(&ctx, &data, &rays, settings, 50, &mut progress)?;
-    let eval = fit::evaluate(&ctx, &data, &field, &settings.march())?;
-    std::fs::create_dir_all(run)
-        .with_context(|| format!("cannot create run folder {}", run.display()))?;
-    for stale in ingrid::pipeline::invalidate_run(run)? {
+    let outcome = ingrid::pipeline::run_fit_stage(
+        &ctx,
+        &data,
+        &rays,
+        run,
+        settings,
+        overwrite,
+        50,
+        &mut progress,
+    )?;
+    for stale in &outcome.removed {
         eprintln!("removed {} (of the replaced field)", stale.display());
     }
-    let shift = settings.march().shift;
-    save_field(
-        &run.join("field.safetensors"),
-        &field,
-        features.as_ref(),
-        shift,
-    )?;
-    let mut json = serde_json::to_value(&report)?;
-    json["eval"] = serde_json::to_value(eval)?;
-    if let Some(f) = &features {
-        let figures = fit::evaluate_features(&ctx, &data, &field, f, &settings.march())?;
-        for fig in &figures {
-            eprintln!(
-                "features {}: 1-NN object accuracy {} ({} queries)",
-                fig.level,
-                figure(fig.nn_accuracy, 3),
-                fig.queries
-            );
-        }
-        json["eval"]["features"] = serde_json::to_value(figures)?;
+    for fig in outcome.features.iter().flatten() {
+        eprintln!(
+            "features {}: 1-NN object accuracy {} ({} queries)",
+            fig.level,
+            figure(fig.nn_accuracy, 3),
+            fig.queries
+        );
     }
-    let path = run.join("fit.json");
-    ingrid::atomic::write(&path, serde_json::to_string_pretty(&json)?.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))?;
+    let (report, eval) = (&outcome.report, &outcome.eval);
     println!(
         "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {}, depth L1 {} m (median depth {} m); wrote {}",
         report.iters,
@@ -723,7 +713,7 @@ fn render_field_command(
     use ingrid::data::Split;
     data::write::check_not_an_input(out, &[("--run", run), ("--data", data_dir)])?;
     let ctx = GpuContext::new_installing_driver()?;
-    let file = load_field(&run.join("field.safetensors"))?;
+    let file = ingrid::pipeline::load_run_field(run)?;
     let data = Dataset::open(data_dir)?;
     let frames = if frames.is_empty() {
         [Split::Train, Split::Eval]

@@ -1,10 +1,110 @@
-//! What `fit` does to an existing run folder: a fitted run is replaced only when asked, and
+//! The fit stage: a dataset's training rays -> RUN/field.safetensors and RUN/fit.json (the
+//! CLI's `fit` and the inspector's both run it). A fitted run is replaced only when asked, and
 //! then every artifact made from its field goes with it, so no later stage reads a tree, a
-//! visibility or a plan of another field.
+//! visibility or a plan of another field. `fit.json` is written last and removed first, so a
+//! field without it is an unfinished fit, which every later stage refuses (`load_run_field`).
 
 use std::path::{Path, PathBuf};
 
 use super::StageError;
+use crate::data::Dataset;
+use crate::field::fit::{
+    EvalFigures, FeatureFigures, FitReport, FitSettings, StepLosses, evaluate, evaluate_features,
+    fit,
+};
+use crate::field::io::{FieldFile, load_field, save_field};
+use crate::field::training_rays::TrainingRays;
+use crate::gpu::GpuContext;
+
+/// What one fit wrote into its run.
+pub struct FitOutcome {
+    pub report: FitReport,
+    pub eval: EvalFigures,
+    /// The 1-NN object accuracy of each feature level (when the fit trains features).
+    pub features: Option<Vec<FeatureFigures>>,
+    /// The artifacts of the replaced field that were removed (with `overwrite`).
+    pub removed: Vec<PathBuf>,
+}
+
+/// Fits `rays` (of `data`) with `settings` and writes `run`'s field.safetensors and fit.json
+/// (training report, eval figures on `data`'s eval frames, feature accuracy). Refuses a fitted
+/// `run` unless `overwrite` (before training); with it, the old field's artifacts are removed
+/// only once the new field is trained. `progress(step, losses, steps per second)` every
+/// `progress_every` steps.
+#[allow(clippy::too_many_arguments)]
+pub fn run_fit_stage(
+    ctx: &GpuContext,
+    data: &Dataset,
+    rays: &TrainingRays,
+    run: &Path,
+    settings: FitSettings,
+    overwrite: bool,
+    progress_every: u32,
+    progress: &mut dyn FnMut(u32, &StepLosses, f64),
+) -> Result<FitOutcome, StageError> {
+    check_fit_target(run, overwrite)?;
+    let (field, features, report) = fit(ctx, data, rays, settings, progress_every, progress)?;
+    let march = settings.march();
+    let eval = evaluate(ctx, data, &field, &march)?;
+    let feature_figures = features
+        .as_ref()
+        .map(|f| evaluate_features(ctx, data, &field, f, &march))
+        .transpose()?;
+    std::fs::create_dir_all(run).map_err(|e| StageError::Run {
+        path: run.into(),
+        message: format!("cannot create the run folder: {e}"),
+    })?;
+    let removed = invalidate_run(run)?;
+    save_field(
+        &run.join("field.safetensors"),
+        &field,
+        features.as_ref(),
+        march.shift,
+    )?;
+    let mut json = serde_json::to_value(&report).map_err(|e| fit_json_error(run, e))?;
+    json["eval"] = serde_json::to_value(eval).map_err(|e| fit_json_error(run, e))?;
+    if let Some(f) = &feature_figures {
+        json["eval"]["features"] = serde_json::to_value(f).map_err(|e| fit_json_error(run, e))?;
+    }
+    super::write_json(&run.join("fit.json"), &json)?;
+    Ok(FitOutcome {
+        report,
+        eval,
+        features: feature_figures,
+        removed,
+    })
+}
+
+fn fit_json_error(run: &Path, e: serde_json::Error) -> StageError {
+    StageError::Run {
+        path: run.join("fit.json"),
+        message: e.to_string(),
+    }
+}
+
+/// The field of `run` for a later stage: refused when it is an unfinished fit (no fit.json
+/// beside it; an updated run's folder has update.json instead).
+pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
+    let path = run.join("field.safetensors");
+    if !path.exists() {
+        return Err(StageError::Run {
+            path: run.into(),
+            message: "no field.safetensors: run `ingrid-gpu fit` first".into(),
+        });
+    }
+    if !["fit.json", "update.json"]
+        .iter()
+        .any(|f| run.join(f).exists())
+    {
+        return Err(StageError::Run {
+            path: run.join("fit.json"),
+            message: "missing beside field.safetensors: the fit did not finish (killed or \
+                      failed); fit again with --overwrite"
+                .into(),
+        });
+    }
+    Ok(load_field(&path)?)
+}
 
 /// The files and folders of a run made (directly or not) from its `field.safetensors`
 /// (docs/run-folder.md), removed when `fit --overwrite` replaces the field.
@@ -59,14 +159,16 @@ pub fn check_fit_target(run: &Path, overwrite: bool) -> Result<(), StageError> {
 
 /// Before a new field is written into a fitted `run`: removes its `fit.json` first (a run killed from
 /// here on has no fit.json, which says it is incomplete), then every artifact made from the
-/// old field. Returns what it removed.
+/// old field, then the old field. Returns what it removed.
 pub fn invalidate_run(run: &Path) -> Result<Vec<PathBuf>, StageError> {
     let mut removed = Vec::new();
     // a folder that never held a field holds nothing made from one (and may be the user's)
     if !is_fitted(run) {
         return Ok(removed);
     }
-    let names = std::iter::once("fit.json").chain(MADE_FROM_THE_FIELD);
+    let names = std::iter::once("fit.json")
+        .chain(MADE_FROM_THE_FIELD)
+        .chain(["field.safetensors"]);
     let trajectories = numbered_trajectories(run);
     removed.extend(remove_artifacts(
         run,

@@ -16,7 +16,10 @@ pub use eval_stage::{
 pub use execute_stage::{
     Execution, FAILED_EXECUTION, MADE_FROM_THE_EXECUTION, MAX_ACTIONS_TRIED, run_execute_stage,
 };
-pub use fit_stage::{MADE_FROM_THE_FIELD, check_fit_target, invalidate_run};
+pub use fit_stage::{
+    FitOutcome, MADE_FROM_THE_FIELD, check_fit_target, invalidate_run, load_run_field,
+    run_fit_stage,
+};
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use report::palette;
 pub use tree_stage::{

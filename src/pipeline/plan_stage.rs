@@ -8,7 +8,6 @@ use super::{
 };
 use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions};
 use crate::data::Dataset;
-use crate::field::io::load_field;
 use crate::field::points::DEFAULT_ALPHA;
 use crate::gpu::GpuContext;
 use crate::tree::read_tree;
@@ -33,7 +32,7 @@ pub fn run_plan_stage(
         return Err(StageError::Settings(format!("action settings: {message}")));
     }
     let mut inputs = PlanInputs::default();
-    let file = load_field(&run.join("field.safetensors"))?;
+    let file = super::load_run_field(run)?;
     let vis_path = run.join("visibility.safetensors");
     let vis = if vis_path.exists() {
         load_visibility(&vis_path)?

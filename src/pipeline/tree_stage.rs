@@ -10,7 +10,6 @@ use super::StageError;
 use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
 use crate::eval::{TreeEval, evaluate_tree};
-use crate::field::io::load_field;
 use crate::field::points::{
     POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points, write_ply, write_safetensors,
 };
@@ -38,15 +37,14 @@ pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), Stage
     if path.exists() {
         return Ok((read_safetensors(&path)?, false));
     }
-    let field_path = run.join("field.safetensors");
-    if !field_path.exists() {
+    if !run.join("field.safetensors").exists() {
         return Err(StageError::Run {
             path: run.into(),
             message: "neither points.safetensors nor field.safetensors: run `ingrid-gpu fit` first"
                 .into(),
         });
     }
-    let file = load_field(&field_path)?;
+    let file = super::load_run_field(run)?;
     let points = surface_points(
         &file.geometry,
         file.features.as_ref(),

@@ -14,7 +14,7 @@ use crate::data::{Dataset, Split};
 use crate::field::fit::{FitSettings, Fitter};
 use crate::field::geometry_step::GeometryField;
 use crate::field::grid::GridParams;
-use crate::field::io::{FieldFile, load_field, save_field};
+use crate::field::io::{FieldFile, save_field};
 use crate::field::points::{DEFAULT_ALPHA, SurfacePoints};
 use crate::field::training_rays::TrainingRays;
 use crate::finetune::paste::{cut_and_paste, instance_voxels};
@@ -93,7 +93,7 @@ fn executed_actions(e: &serde_json::Value) -> Vec<Executed> {
 
 impl RunState {
     pub fn load(run: &Path) -> Result<Self, StageError> {
-        let field = load_field(&run.join("field.safetensors"))?;
+        let field = super::load_run_field(run)?;
         let (points, _) = super::load_or_extract_points(run)?;
         let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
         let vis_path = run.join("visibility.safetensors");

@@ -8,7 +8,6 @@ use serde::Serialize;
 
 use super::StageError;
 use crate::data::{Dataset, DatasetWriter, Split};
-use crate::field::io::load_field;
 use crate::field::points::DEFAULT_ALPHA;
 use crate::field::raymarch::{MarchSettings, RayMarcher};
 use crate::gpu::GpuContext;
@@ -47,7 +46,7 @@ pub fn run_visibility_stage(
     pictures: &[usize],
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<(VisibilityField, VisibilitySummary), StageError> {
-    let file = load_field(&run.join("field.safetensors"))?;
+    let file = super::load_run_field(run)?;
     let frames = picture_frames(data, pictures)?;
     let rays = training_pixel_rays(data);
     if rays.is_empty() {

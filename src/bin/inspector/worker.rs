@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
 use ingrid::data::{Dataset, Frame, Split};
-use ingrid::field::fit::{FitSettings, StepLosses, fit};
-use ingrid::field::io::{FieldFile, save_field};
+use ingrid::field::fit::{FitSettings, StepLosses};
+use ingrid::field::io::FieldFile;
 use ingrid::field::raymarch::{MarchSettings, RayMarcher};
 use ingrid::field::render_field::render_frame;
 use ingrid::field::training_rays::TrainingRays;
@@ -134,7 +134,8 @@ fn render(ctx: &GpuContext, marcher: &RayMarcher, r: &RenderRequest) -> Result<V
     Ok(pixels.into_iter().flatten().collect())
 }
 
-/// Trains a field on `data` into `out`/field.safetensors, reporting progress through `send`.
+/// Trains a field on `data` into the run `out` (field.safetensors and fit.json, as `fit`
+/// writes them; a fitted run is refused), reporting progress through `send`.
 fn run_fit(
     ctx: &GpuContext,
     data: &Dataset,
@@ -143,20 +144,17 @@ fn run_fit(
     send: &dyn Fn(Message),
 ) -> Result<PathBuf, String> {
     let rays = TrainingRays::from_dataset(data).map_err(|e| e.to_string())?;
-    let (field, features, _) = fit(ctx, data, &rays, settings, 25, &mut |step, losses, sps| {
+    let mut progress = |step, losses: &_, sps| {
         send(Message::FitProgress {
             step,
             total: settings.iters,
             losses: *losses,
             steps_per_second: sps,
         })
-    })
-    .map_err(|e| e.to_string())?;
-    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
-    let path = out.join("field.safetensors");
-    save_field(&path, &field, features.as_ref(), settings.march().shift)
+    };
+    ingrid::pipeline::run_fit_stage(ctx, data, &rays, out, settings, false, 25, &mut progress)
         .map_err(|e| e.to_string())?;
-    Ok(path)
+    Ok(out.join("field.safetensors"))
 }
 
 /// Starts the worker thread; requests go in, messages come out (`wake` is called after each,
