@@ -68,11 +68,13 @@ enum Command {
         /// Fit settings for the training-step benchmark, as `fit --set`; repeatable.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Print the rows as JSON.
         #[arg(long)]
         json: bool,
     },
     /// Fit the geometry fields (density, normals) to a dataset's training frames.
     Fit {
+        /// The dataset folder (transforms.json; docs/dataset-format.md).
         #[arg(long)]
         data: PathBuf,
         /// Run folder: receives field.safetensors and fit.json.
@@ -82,6 +84,7 @@ enum Command {
         /// (points, tree, visibility, actions, execution, update, eval).
         #[arg(long)]
         overwrite: bool,
+        /// Training steps [default: 6000].
         #[arg(long)]
         iters: Option<u32>,
         /// Voxel size, metres [default: 0.005].
@@ -93,6 +96,7 @@ enum Command {
         /// Feature channels per level (coarse, mid, fine); 0 trains geometry only [default: 8].
         #[arg(long)]
         feature_dim: Option<usize>,
+        /// Seed of the ray batches and the initial features.
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Any other setting, KEY=VALUE with the keys of fit.json's `settings`
@@ -103,21 +107,26 @@ enum Command {
     /// Render a fitted field from dataset cameras: depth, opacity, normals and each feature
     /// level as PCA colour, as PNGs (FRAME_depth.png, ...).
     RenderField {
+        /// Run folder of a fitted field (`fit --out`).
         #[arg(long)]
         run: PathBuf,
+        /// Dataset whose cameras are rendered.
         #[arg(long)]
         data: PathBuf,
+        /// Folder for the PNGs (written atomically; neither --run nor --data).
         #[arg(long)]
         out: PathBuf,
         /// Frame indices in transforms.json [default: the first train and the first eval frame].
         #[arg(long, value_delimiter = ',')]
         frames: Vec<usize>,
+        /// Replace --out when ingrid wrote it (it holds a `.ingrid-output` marker).
         #[arg(long)]
         overwrite: bool,
     },
     /// Extract surface points (with normals and the three feature vectors) from a fitted run:
     /// writes RUN/points.ply and RUN/points.safetensors.
     Points {
+        /// Run folder of a fitted field (`fit --out`).
         #[arg(long)]
         run: PathBuf,
         /// Surface threshold: alpha over one voxel length.
@@ -129,6 +138,7 @@ enum Command {
     /// --data, scores the levels and the leaves against the dataset's objects in
     /// RUN/tree_eval.json.
     Tree {
+        /// Run folder of a fitted field (`fit --out`).
         #[arg(long)]
         run: PathBuf,
         /// Dataset with ground-truth objects and eval frames with instance images.
@@ -152,8 +162,10 @@ enum Command {
     /// rays: writes RUN/visibility.safetensors, RUN/visibility.json and PNG renders in
     /// RUN/visibility/ (yellow: unseen surface).
     Visibility {
+        /// Run folder of a fitted field (`fit --out`).
         #[arg(long)]
         run: PathBuf,
+        /// The dataset the run was fitted on: its training rays are the views that saw.
         #[arg(long)]
         data: PathBuf,
         /// Frame indices to render [default: four eval frames spread around the rig].
@@ -173,8 +185,10 @@ enum Command {
     /// unseen surface it reveals and choose one per connected component: writes
     /// RUN/actions.json (computing RUN/visibility.* and RUN/tree.json first when absent).
     Plan {
+        /// Run folder with a fitted field (its tree and visibility are made when absent).
         #[arg(long)]
         run: PathBuf,
+        /// The dataset the run was fitted on (for the tree and the visibility when absent).
         #[arg(long)]
         data: PathBuf,
         /// Score with the CPU twin instead of the GPU kernel.
@@ -191,6 +205,7 @@ enum Command {
     /// simulated world and render the after-dataset into --out. Falls back to the next-best
     /// action when one has no reachable grasp or plan.
     Execute {
+        /// Run folder holding actions.json (`plan`), tree.json and the points.
         #[arg(long)]
         run: PathBuf,
         /// The scene the run was captured from (simulation); without it, only plan.
@@ -199,6 +214,7 @@ enum Command {
         /// Where to render the after-dataset (with --scene).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Seed of the after-dataset's noise (added to the before-dataset's).
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Lift height before the move and descent after it, metres.
@@ -215,15 +231,20 @@ enum Command {
     },
     /// Validate a dataset folder and summarise it.
     CheckData {
+        /// The dataset folder (holding transforms.json).
         dir: PathBuf,
+        /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
     },
     /// Write a contact sheet of one frame: RGB, normals, coarse, mid and fine masks.
     Preview {
+        /// The dataset folder (holding transforms.json).
         dir: PathBuf,
+        /// Frame index in transforms.json.
         #[arg(long, default_value_t = 0)]
         frame: usize,
+        /// The PNG to write.
         #[arg(long)]
         out: PathBuf,
     },
@@ -231,8 +252,10 @@ enum Command {
 
 #[derive(clap::Args)]
 struct RenderArgs {
+    /// Scene file (assets/scenes/*.json, or one of your own; docs/scenes.md).
     #[arg(long)]
     scene: PathBuf,
+    /// The dataset folder to write (atomically).
     #[arg(long)]
     out: PathBuf,
     /// Image width and height in pixels.

@@ -14,6 +14,7 @@ use ingrid::pipeline::{
 
 #[derive(Args)]
 pub struct UpdateArgs {
+    /// Run folder with a fitted field, its tree, visibility and (optionally) execution.json.
     #[arg(long)]
     pub run: PathBuf,
     /// The dataset of the changed scene (e.g. `execute --out`).
@@ -109,6 +110,7 @@ pub fn update(a: UpdateArgs) -> Result<()> {
 
 #[derive(Args)]
 pub struct EvalArgs {
+    /// Run folder with a fitted field, its tree, visibility and execution.json.
     #[arg(long)]
     pub run: PathBuf,
     /// The dataset of the changed scene; its eval views (with depth and instance images) are
