@@ -106,9 +106,11 @@ pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
     Ok(load_field(&path)?)
 }
 
-/// The files and folders of a run made (directly or not) from its `field.safetensors`
-/// (docs/run-folder.md), removed when `fit --overwrite` replaces the field.
-pub const MADE_FROM_THE_FIELD: [&str; 18] = [
+/// The files and folders of a run made from its `field.safetensors` up to the plan
+/// (docs/run-folder.md); with them, everything made from the execution
+/// (`MADE_FROM_THE_EXECUTION`), which comes from the plan. Removed when `fit --overwrite`
+/// replaces the field.
+pub const MADE_FROM_THE_FIELD: [&str; 8] = [
     "points.ply",
     "points.safetensors",
     "tree.json",
@@ -117,16 +119,6 @@ pub const MADE_FROM_THE_FIELD: [&str; 18] = [
     "visibility.json",
     "visibility",
     "actions.json",
-    "execution.json",
-    super::execute_stage::FAILED_EXECUTION,
-    "trajectory.csv",
-    "after_scene.json",
-    "instances.json",
-    "update",
-    ".update.partial",
-    "eval.json",
-    "report.md",
-    "report",
 ];
 
 /// Whether `run` holds a fitted field (or the record of one).
@@ -168,6 +160,7 @@ pub fn invalidate_run(run: &Path) -> Result<Vec<PathBuf>, StageError> {
     }
     let names = std::iter::once("fit.json")
         .chain(MADE_FROM_THE_FIELD)
+        .chain(super::execute_stage::MADE_FROM_THE_EXECUTION)
         .chain(["field.safetensors"]);
     let trajectories = numbered_trajectories(run);
     removed.extend(remove_artifacts(
