@@ -232,7 +232,11 @@ enum Command {
     /// Validate a dataset folder and summarise it.
     CheckData {
         /// The dataset folder (holding transforms.json).
-        dir: PathBuf,
+        #[arg(required_unless_present = "data")]
+        dir: Option<PathBuf>,
+        /// The dataset folder, spelled as the other commands spell it (instead of DIR).
+        #[arg(long, conflicts_with = "dir")]
+        data: Option<PathBuf>,
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
@@ -240,7 +244,11 @@ enum Command {
     /// Write a contact sheet of one frame: RGB, normals, coarse, mid and fine masks.
     Preview {
         /// The dataset folder (holding transforms.json).
-        dir: PathBuf,
+        #[arg(required_unless_present = "data")]
+        dir: Option<PathBuf>,
+        /// The dataset folder, spelled as the other commands spell it (instead of DIR).
+        #[arg(long, conflicts_with = "dir")]
+        data: Option<PathBuf>,
         /// Frame index in transforms.json.
         #[arg(long, default_value_t = 0)]
         frame: usize,
@@ -551,7 +559,10 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Command::CheckData { dir, json } => {
+        Command::CheckData { dir, data, json } => {
+            let Some(dir) = dir.or(data) else {
+                bail!("a dataset folder is needed: DIR or --data DIR");
+            };
             let summary = data::check::check(&dir)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -585,7 +596,15 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Preview { dir, frame, out } => {
+        Command::Preview {
+            dir,
+            data,
+            frame,
+            out,
+        } => {
+            let Some(dir) = dir.or(data) else {
+                bail!("a dataset folder is needed: DIR or --data DIR");
+            };
             let data = Dataset::open(&dir)?;
             let f = data.frames.get(frame).with_context(|| {
                 format!(
