@@ -122,34 +122,18 @@ fn raymarch_matches_cpu_twin_on_random_grids() {
             abs: 2e-4,
             rel: 1e-3,
         };
-        let opacity = compare(
-            "opacity",
-            &field(&gpu, |r| r.opacity),
-            &field(&cpu, |r| r.opacity),
-            tol,
-        )
-        .unwrap();
-        compare(
-            "depth",
-            &field(&gpu, |r| r.depth),
-            &field(&cpu, |r| r.depth),
-            tol,
-        )
-        .unwrap();
-        compare(
-            "transmittance",
-            &field(&gpu, |r| r.transmittance),
-            &field(&cpu, |r| r.transmittance),
-            tol,
-        )
-        .unwrap();
-        compare(
-            "median depth",
-            &field(&gpu, |r| r.median_depth),
-            &field(&cpu, |r| r.median_depth),
-            tol,
-        )
-        .unwrap();
+        type PerRay = fn(&ingrid::field::raymarch::RayResult) -> f32;
+        let per_ray: [(&str, PerRay); 4] = [
+            ("opacity", |r| r.opacity),
+            ("depth", |r| r.depth),
+            ("transmittance", |r| r.transmittance),
+            ("median depth", |r| r.median_depth),
+        ];
+        let agreements: Vec<_> = per_ray
+            .iter()
+            .map(|(name, f)| compare(name, &field(&gpu, *f), &field(&cpu, *f), tol).unwrap())
+            .collect();
+        let opacity = &agreements[0];
         compare(
             "values",
             &gpu.values,
@@ -168,20 +152,10 @@ fn raymarch_matches_cpu_twin_on_random_grids() {
             ..settings
         };
         let cpu_dense = raymarch_cpu(&density, values.as_ref(), &rays, &dense).unwrap();
-        compare(
-            "opacity, skipping against dense",
-            &field(&cpu, |r| r.opacity),
-            &field(&cpu_dense, |r| r.opacity),
-            tol,
-        )
-        .unwrap();
-        compare(
-            "depth, skipping against dense",
-            &field(&cpu, |r| r.depth),
-            &field(&cpu_dense, |r| r.depth),
-            tol,
-        )
-        .unwrap();
+        for (name, f) in &per_ray[..2] {
+            let what = format!("{name}, skipping against dense");
+            compare(&what, &field(&cpu, *f), &field(&cpu_dense, *f), tol).unwrap();
+        }
         // Sample counts may differ by one only where transmittance sits on the stop threshold.
         let off = gpu
             .results
