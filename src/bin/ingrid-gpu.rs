@@ -302,6 +302,12 @@ fn main() {
     }
 }
 
+/// The dataset of `check-data` and `preview`: DIR or `--data DIR` (clap requires one).
+fn dataset_dir(dir: Option<PathBuf>, data: Option<PathBuf>) -> Result<PathBuf> {
+    dir.or(data)
+        .context("a dataset folder is needed: DIR or --data DIR")
+}
+
 /// A count of at least 1 (`bench --views`, `--repeats`).
 fn positive_count(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
@@ -561,9 +567,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::CheckData { dir, data, json } => {
-            let Some(dir) = dir.or(data) else {
-                bail!("a dataset folder is needed: DIR or --data DIR");
-            };
+            let dir = dataset_dir(dir, data)?;
             let summary = data::check::check(&dir)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -603,9 +607,7 @@ fn run(cli: Cli) -> Result<()> {
             frame,
             out,
         } => {
-            let Some(dir) = dir.or(data) else {
-                bail!("a dataset folder is needed: DIR or --data DIR");
-            };
+            let dir = dataset_dir(dir, data)?;
             let data = Dataset::open(&dir)?;
             let f = data.frames.get(frame).with_context(|| {
                 format!(

@@ -3,7 +3,7 @@
 //! simulated world is updated and rendered into an after-dataset. Obstacles are the run's own
 //! surface points (what a real robot would know), never ground truth.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 use serde_json::{Value, json};
@@ -573,14 +573,19 @@ pub const MADE_FROM_THE_EXECUTION: [&str; 10] = [
     "trajectory.csv",
 ];
 
-fn remove_made_from_the_execution(run: &Path) -> Result<(), StageError> {
-    let names: Vec<String> = MADE_FROM_THE_EXECUTION
-        .iter()
-        .map(|n| n.to_string())
-        .chain(super::fit_stage::numbered_trajectories(run))
+pub(super) fn remove_made_from_the_execution(run: &Path) -> Result<Vec<PathBuf>, StageError> {
+    // trajectory_2.csv, ...: the later components' trajectories
+    let numbered: Vec<String> = std::fs::read_dir(run)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("trajectory_") && n.ends_with(".csv"))
         .collect();
-    super::fit_stage::remove_artifacts(run, names.iter().map(String::as_str))?;
-    Ok(())
+    let names = MADE_FROM_THE_EXECUTION
+        .into_iter()
+        .chain(numbered.iter().map(String::as_str));
+    super::fit_stage::remove_artifacts(run, names)
 }
 
 /// time, q1..q7 (rad), qd1..qd7 (rad/s), gripper opening (m), one row per sample.

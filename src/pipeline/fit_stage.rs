@@ -158,27 +158,13 @@ pub fn invalidate_run(run: &Path) -> Result<Vec<PathBuf>, StageError> {
     if !is_fitted(run) {
         return Ok(removed);
     }
-    let names = std::iter::once("fit.json")
-        .chain(MADE_FROM_THE_FIELD)
-        .chain(super::execute_stage::MADE_FROM_THE_EXECUTION)
-        .chain(["field.safetensors"]);
-    let trajectories = numbered_trajectories(run);
     removed.extend(remove_artifacts(
         run,
-        names.chain(trajectories.iter().map(String::as_str)),
+        std::iter::once("fit.json").chain(MADE_FROM_THE_FIELD),
     )?);
+    removed.extend(super::execute_stage::remove_made_from_the_execution(run)?);
+    removed.extend(remove_artifacts(run, ["field.safetensors"])?);
     Ok(removed)
-}
-
-/// The trajectories of an execution's later components (trajectory_2.csv, ...) in `run`.
-pub(super) fn numbered_trajectories(run: &Path) -> Vec<String> {
-    std::fs::read_dir(run)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with("trajectory_") && n.ends_with(".csv"))
-        .collect()
 }
 
 /// Removes the files and folders `names` of `run` that exist; returns what it removed.
