@@ -87,6 +87,25 @@ fn render_then_check_data() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["frames_eval"], 33);
 
+    // a reader that went away (`check-data DIR | head -0`): a quiet end, not a panic
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_ingrid-gpu"))
+        .args(["check-data", out_dir.to_str().unwrap()])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !msg.contains("panicked") && out.status.code() != Some(101),
+        "{msg}"
+    );
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
+    }
+
     let sheet = tmp.path().join("sheet.png");
     let out = ingrid(&[
         "preview",

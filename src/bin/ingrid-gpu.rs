@@ -296,9 +296,22 @@ struct RenderArgs {
 }
 
 fn main() {
+    end_quietly_on_a_closed_pipe();
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+/// Rust ignores SIGPIPE, so `println!` to a closed pipe (`ingrid-gpu check-data DIR | head -1`)
+/// panics; with the signal's default action the process ends quietly at that write, as other
+/// command-line tools do (status 141 in a shell). Outputs are written to temporary paths and
+/// renamed, so an end at any write leaves them as a kill does.
+fn end_quietly_on_a_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: called first in main, before any thread exists; SIG_DFL is a valid handler
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
