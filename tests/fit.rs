@@ -292,6 +292,55 @@ fn a_tiny_fit_learns_the_mug() {
         common::text(&out)
     );
     std::fs::write(trained.join("actions.json"), plan.to_string()).unwrap();
+    // a re-run of an earlier stage (in a copy of the run's files): refused while the plan and
+    // the execution made from the old artifacts exist, and with --overwrite they go first
+    let copy = tmp.path().join("rerun");
+    std::fs::create_dir_all(&copy).unwrap();
+    for entry in std::fs::read_dir(&trained).unwrap().flatten() {
+        if entry.file_type().unwrap().is_file() {
+            std::fs::copy(entry.path(), copy.join(entry.file_name())).unwrap();
+        }
+    }
+    let copy_s = copy.to_str().unwrap();
+    let data_s = data_dir.to_str().unwrap();
+    let tree_before = std::fs::read(copy.join("tree.json")).unwrap();
+    for (stage, made) in [
+        (vec!["tree", "--run", copy_s], "actions.json"),
+        (vec!["points", "--run", copy_s], "tree.json"),
+        (
+            vec!["visibility", "--run", copy_s, "--data", data_s],
+            "actions.json",
+        ),
+        (
+            vec!["plan", "--run", copy_s, "--data", data_s],
+            "execution.json",
+        ),
+    ] {
+        let out = common::ingrid(&stage);
+        let msg = common::text(&out);
+        assert!(
+            !out.status.success() && msg.contains(made) && msg.contains("--overwrite"),
+            "{stage:?}: {msg}"
+        );
+    }
+    assert_eq!(std::fs::read(copy.join("tree.json")).unwrap(), tree_before);
+    assert!(copy.join("execution.json").exists() && copy.join("actions.json").exists());
+    let out = common::ingrid_ok(&["tree", "--run", copy_s, "--overwrite"]);
+    assert!(
+        common::text(&out).contains("removed") && common::text(&out).contains("execution.json"),
+        "{}",
+        common::text(&out)
+    );
+    assert!(!copy.join("execution.json").exists() && !copy.join("actions.json").exists());
+    common::ingrid_ok(&[
+        "plan",
+        "--run",
+        copy_s,
+        "--data",
+        data_s,
+        "--set",
+        "view_size=32",
+    ]);
     // `update` and `eval` from new views of the mug moved 6 cm (a tiny after-dataset)
     let after_dir = tmp.path().join("after");
     let mut scene = Scene::load(&common::scene_path("single_mug")).unwrap();

@@ -133,6 +133,10 @@ enum Command {
         /// Surface threshold: alpha over one voxel length.
         #[arg(long, default_value_t = ingrid::field::points::POINTS_ALPHA)]
         alpha: f32,
+        /// Replace RUN/points.* although the run holds artifacts made from it (the tree, the plan, the
+        /// execution and what came of it), removing those first.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Cluster the surface points per level (HDBSCAN) and build the instance candidate tree:
     /// writes RUN/tree.json (and RUN/points.* first if absent) and prints the tree; with
@@ -158,6 +162,10 @@ enum Command {
         /// the keys are those of tree.json's `clustering.settings` and `settings`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Replace RUN/tree.json although the run holds artifacts made from it (the plan, the
+        /// execution and what came of it), removing those first.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Compute the visibility field (paper Eq. 3) of a fitted run from the dataset's training
     /// rays: writes RUN/visibility.safetensors, RUN/visibility.json and PNG renders in
@@ -172,6 +180,10 @@ enum Command {
         /// Frame indices to render [default: four eval frames spread around the rig].
         #[arg(long, value_delimiter = ',')]
         frames: Vec<usize>,
+        /// Replace RUN/visibility.* although the run holds artifacts made from it (the plan, the
+        /// execution and what came of it), removing those first.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Identify the instances in new views of the changed scene (RUN/instances.json) and
     /// update the geometry by cut and paste and finetuning (RUN/update/).
@@ -199,6 +211,10 @@ enum Command {
         /// the keys are those of actions.json's `settings`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Replace RUN/actions.json although the run holds an execution made from it,
+        /// removing the execution and what came of it first.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Execute the best feasible action of RUN/actions.json with the simulated Franka Panda:
     /// grasp, plan and track the pick and place, write RUN/execution.json and
@@ -315,6 +331,29 @@ fn end_quietly_on_a_closed_pipe() {
     }
 }
 
+/// With `--overwrite`, what a rewrite of `what` will remove (`pipeline::made_from`).
+fn stale_before(run: &Path, what: ingrid::pipeline::Rewrite, overwrite: bool) -> Vec<PathBuf> {
+    if overwrite {
+        ingrid::pipeline::made_from(run, what)
+    } else {
+        Vec::new()
+    }
+}
+
+/// Says which of `stale` the stage removed.
+fn print_removed(stale: &[PathBuf], what: ingrid::pipeline::Rewrite) {
+    for p in stale
+        .iter()
+        .filter(|p| std::fs::symlink_metadata(p).is_err())
+    {
+        eprintln!(
+            "removed {} (made from the old {})",
+            p.display(),
+            what.file()
+        );
+    }
+}
+
 /// The dataset of `check-data` and `preview`: DIR or `--data DIR` (clap requires one).
 fn dataset_dir(dir: Option<PathBuf>, data: Option<PathBuf>) -> Result<PathBuf> {
     dir.or(data)
@@ -410,10 +449,15 @@ fn run(cli: Cli) -> Result<()> {
             frames,
             overwrite,
         } => render_field_command(&run, &data, &out, frames, overwrite),
-        Command::Points { run, alpha } => {
+        Command::Points {
+            run,
+            alpha,
+            overwrite,
+        } => {
             if !(alpha > 0.0 && alpha < 1.0) {
                 bail!("--alpha must lie in (0, 1), got {alpha}");
             }
+            ingrid::pipeline::check_rewrite(&run, ingrid::pipeline::Rewrite::Points, overwrite)?;
             let file = ingrid::pipeline::load_run_field(&run)?;
             let points = surface_points(&file.geometry, file.features.as_ref(), file.shift, alpha);
             if points.positions.is_empty() {
@@ -421,6 +465,11 @@ fn run(cli: Cli) -> Result<()> {
                     "{}: no voxel reaches alpha {alpha}: the field is empty (was it fitted?)",
                     run.display()
                 );
+            }
+            for stale in
+                ingrid::pipeline::remove_made_from(&run, ingrid::pipeline::Rewrite::Points)?
+            {
+                eprintln!("removed {} (made from the old points)", stale.display());
             }
             write_ply(&run.join("points.ply"), &points)?;
             write_safetensors(&run.join("points.safetensors"), &points)?;
@@ -439,6 +488,7 @@ fn run(cli: Cli) -> Result<()> {
             min_samples,
             selection_epsilon,
             overrides,
+            overwrite,
         } => {
             let mut settings = ingrid::settings::with_overrides(
                 &ingrid::pipeline::TreeStageSettings::default(),
@@ -449,17 +499,24 @@ fn run(cli: Cli) -> Result<()> {
             c.min_cluster_size = min_cluster_size.unwrap_or(c.min_cluster_size);
             c.min_samples = min_samples.unwrap_or(c.min_samples);
             c.selection_epsilon = selection_epsilon.unwrap_or(c.selection_epsilon);
-            tree_command(&run, data.as_deref(), &settings)
+            tree_command(&run, data.as_deref(), &settings, overwrite)
         }
-        Command::Visibility { run, data, frames } => {
+        Command::Visibility {
+            run,
+            data,
+            frames,
+            overwrite,
+        } => {
             let data = Dataset::open(&data)?;
             let ctx = GpuContext::new_installing_driver()?;
             let mut last = 0;
+            let stale = stale_before(&run, ingrid::pipeline::Rewrite::Visibility, overwrite);
             let (_, summary) = ingrid::pipeline::run_visibility_stage(
                 &ctx,
                 &run,
                 &data,
                 &frames,
+                overwrite,
                 &mut |done, total| {
                     let percent = 100 * done / total.max(1);
                     if percent >= last + 10 || done == total {
@@ -468,6 +525,7 @@ fn run(cli: Cli) -> Result<()> {
                     }
                 },
             )?;
+            print_removed(&stale, ingrid::pipeline::Rewrite::Visibility);
             println!(
                 "visibility of {} object voxels from {} training rays in {:.2} s on {}: mean {:.3}, {} voxels ({:.1}%) below {} -> {}",
                 summary.object_voxels,
@@ -487,6 +545,7 @@ fn run(cli: Cli) -> Result<()> {
             data,
             cpu,
             overrides,
+            overwrite,
         } => {
             let settings = ingrid::settings::with_overrides(
                 &ingrid::action::ActionSettings::default(),
@@ -495,8 +554,10 @@ fn run(cli: Cli) -> Result<()> {
             .map_err(anyhow::Error::msg)?;
             let data = Dataset::open(&data)?;
             let ctx = GpuContext::new_installing_driver()?;
+            let stale = stale_before(&run, ingrid::pipeline::Rewrite::Plan, overwrite);
             let (plan, inputs) =
-                ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings)?;
+                ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings, overwrite)?;
+            print_removed(&stale, ingrid::pipeline::Rewrite::Plan);
             if inputs.computed_visibility {
                 eprintln!(
                     "computed the visibility field first ({})",
@@ -827,11 +888,14 @@ fn tree_command(
     run: &Path,
     data: Option<&Path>,
     settings: &ingrid::pipeline::TreeStageSettings,
+    overwrite: bool,
 ) -> Result<()> {
     // open the dataset first: a bad --data fails before any work or output
     let data = data.map(Dataset::open).transpose()?;
     let start = std::time::Instant::now();
-    let stage = ingrid::pipeline::run_tree_stage(run, settings)?;
+    let stale = stale_before(run, ingrid::pipeline::Rewrite::Tree, overwrite);
+    let stage = ingrid::pipeline::run_tree_stage(run, settings, overwrite)?;
+    print_removed(&stale, ingrid::pipeline::Rewrite::Tree);
     if stage.extracted_points {
         eprintln!(
             "extracted {} surface points from the field -> {}",

@@ -573,19 +573,26 @@ pub const MADE_FROM_THE_EXECUTION: [&str; 10] = [
     "trajectory.csv",
 ];
 
-pub(super) fn remove_made_from_the_execution(run: &Path) -> Result<Vec<PathBuf>, StageError> {
-    // trajectory_2.csv, ...: the later components' trajectories
-    let numbered: Vec<String> = std::fs::read_dir(run)
+/// The names of `MADE_FROM_THE_EXECUTION` and of the later components' trajectories
+/// (trajectory_2.csv, ...) that `run` holds.
+pub(super) fn made_from_the_execution(run: &Path) -> Vec<String> {
+    let numbered = std::fs::read_dir(run)
         .into_iter()
         .flatten()
         .flatten()
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with("trajectory_") && n.ends_with(".csv"))
-        .collect();
-    let names = MADE_FROM_THE_EXECUTION
+        .filter(|n| n.starts_with("trajectory_") && n.ends_with(".csv"));
+    MADE_FROM_THE_EXECUTION
         .into_iter()
-        .chain(numbered.iter().map(String::as_str));
-    super::fit_stage::remove_artifacts(run, names)
+        .map(String::from)
+        .chain(numbered)
+        .filter(|n| std::fs::symlink_metadata(run.join(n)).is_ok())
+        .collect()
+}
+
+pub(super) fn remove_made_from_the_execution(run: &Path) -> Result<Vec<PathBuf>, StageError> {
+    let names = made_from_the_execution(run);
+    super::fit_stage::remove_artifacts(run, names.iter().map(String::as_str))
 }
 
 /// time, q1..q7 (rad), qd1..qd7 (rad/s), gripper opening (m), one row per sample.

@@ -5,6 +5,7 @@ mod eval_stage;
 mod execute_stage;
 mod fit_stage;
 mod plan_stage;
+mod provenance;
 mod report;
 mod tree_stage;
 mod update_stage;
@@ -21,6 +22,7 @@ pub use fit_stage::{
     run_fit_stage,
 };
 pub use plan_stage::{PlanInputs, run_plan_stage};
+pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
 pub use report::palette;
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,

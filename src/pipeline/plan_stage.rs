@@ -4,7 +4,8 @@
 use std::path::Path;
 
 use super::{
-    StageError, TreeStageSettings, load_or_extract_points, run_tree_stage, run_visibility_stage,
+    Rewrite, StageError, TreeStageSettings, load_or_extract_points, run_tree_stage,
+    run_visibility_stage,
 };
 use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions};
 use crate::data::Dataset;
@@ -21,16 +22,22 @@ pub struct PlanInputs {
 }
 
 /// Scores every action (GPU when `ctx` is given, else the CPU twin) and writes RUN/actions.json.
+/// A run holding an execution (or more) made from its old plan is refused unless `overwrite`,
+/// which removes them (`provenance`).
 pub fn run_plan_stage(
     ctx: &GpuContext,
     use_gpu: bool,
     run: &Path,
     data: &Dataset,
     settings: &ActionSettings,
+    overwrite: bool,
 ) -> Result<(ActionPlan, PlanInputs), StageError> {
     if let Some(message) = settings.problem() {
         return Err(StageError::Settings(format!("action settings: {message}")));
     }
+    super::check_rewrite(run, Rewrite::Plan, overwrite)?;
+    // past the check, what the visibility or the tree made first would make stale is only the
+    // plan this stage replaces
     let mut inputs = PlanInputs::default();
     let file = super::load_run_field(run)?;
     let vis_path = run.join("visibility.safetensors");
@@ -38,7 +45,7 @@ pub fn run_plan_stage(
         load_visibility(&vis_path)?
     } else {
         inputs.computed_visibility = true;
-        run_visibility_stage(ctx, run, data, &[], &mut |_, _| {})?.0
+        run_visibility_stage(ctx, run, data, &[], true, &mut |_, _| {})?.0
     };
     if vis.grid != file.geometry.grid {
         return Err(StageError::Run {
@@ -54,7 +61,7 @@ pub fn run_plan_stage(
         (points, tree)
     } else {
         inputs.computed_tree = true;
-        let stage = run_tree_stage(run, &TreeStageSettings::default())?;
+        let stage = run_tree_stage(run, &TreeStageSettings::default(), true)?;
         (stage.points, stage.tree)
     };
     let scene = SweepScene::build(
@@ -68,6 +75,7 @@ pub fn run_plan_stage(
     );
     let workspace = (data.workspace_min, data.workspace_max);
     let plan = plan_actions(use_gpu.then_some(ctx), &scene, &tree, workspace, settings)?;
+    super::remove_made_from(run, Rewrite::Plan)?;
     super::write_json(&run.join("actions.json"), &plan)?;
     Ok((plan, inputs))
 }

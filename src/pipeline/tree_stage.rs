@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::StageError;
+use super::{Rewrite, StageError};
 use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
 use crate::eval::{TreeEval, evaluate_tree};
@@ -58,9 +58,15 @@ pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), Stage
     Ok((points, true))
 }
 
-/// Clusters the run's surface points and writes RUN/tree.json.
-pub fn run_tree_stage(run: &Path, settings: &TreeStageSettings) -> Result<TreeStage, StageError> {
+/// Clusters the run's surface points and writes RUN/tree.json. A run holding a plan (or more)
+/// made from its old tree is refused unless `overwrite`, which removes them (`provenance`).
+pub fn run_tree_stage(
+    run: &Path,
+    settings: &TreeStageSettings,
+    overwrite: bool,
+) -> Result<TreeStage, StageError> {
     settings.cluster.check()?;
+    super::check_rewrite(run, Rewrite::Tree, overwrite)?;
     if let Some(message) = settings.tree.problem() {
         return Err(StageError::Settings(format!("tree settings: {message}")));
     }
@@ -73,6 +79,7 @@ pub fn run_tree_stage(run: &Path, settings: &TreeStageSettings) -> Result<TreeSt
         "settings": settings.cluster,
         "levels": levels,
     });
+    super::remove_made_from(run, Rewrite::Tree)?;
     write_tree(&run.join("tree.json"), &tree, clustering)?;
     Ok(TreeStage {
         points,

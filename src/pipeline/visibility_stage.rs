@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::StageError;
+use super::{Rewrite, StageError};
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::points::DEFAULT_ALPHA;
 use crate::field::raymarch::{MarchSettings, RayMarcher};
@@ -39,13 +39,17 @@ pub struct VisibilitySummary {
 
 /// Computes the visibility of the run's field from every training pixel of `data` and writes
 /// the artifacts; `pictures` are frame indices (default: four eval frames spread around).
+/// A run holding a plan (or more) made from its old visibility is refused unless `overwrite`,
+/// which removes them (`provenance`).
 pub fn run_visibility_stage(
     ctx: &GpuContext,
     run: &Path,
     data: &Dataset,
     pictures: &[usize],
+    overwrite: bool,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<(VisibilityField, VisibilitySummary), StageError> {
+    super::check_rewrite(run, Rewrite::Visibility, overwrite)?;
     let file = super::load_run_field(run)?;
     let frames = picture_frames(data, pictures)?;
     let rays = training_pixel_rays(data);
@@ -84,6 +88,7 @@ pub fn run_visibility_stage(
         names.push(format!("visibility/{name}"));
     }
     writer.finish()?;
+    super::remove_made_from(run, Rewrite::Visibility)?;
     save_visibility(&run.join("visibility.safetensors"), &field)?;
     let summary = VisibilitySummary {
         rays: rays.len(),

@@ -1,0 +1,138 @@
+//! Which artifacts of a run are made from which (docs/run-folder.md). A stage that rewrites an
+//! artifact refuses while the run holds artifacts made from the old one, or, told to
+//! overwrite, removes them first: no later stage reads a plan made from another tree, or an
+//! execution made from another plan.
+
+use std::path::{Path, PathBuf};
+
+use super::StageError;
+use super::execute_stage::made_from_the_execution;
+use super::fit_stage::remove_artifacts;
+
+/// An artifact that a stage after `fit` rewrites.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rewrite {
+    /// `points` (points.safetensors, points.ply)
+    Points,
+    /// `tree` (tree.json)
+    Tree,
+    /// `visibility` (visibility.safetensors)
+    Visibility,
+    /// `plan` (actions.json)
+    Plan,
+}
+
+impl Rewrite {
+    pub fn file(self) -> &'static str {
+        match self {
+            Self::Points => "points.safetensors",
+            Self::Tree => "tree.json",
+            Self::Visibility => "visibility.safetensors",
+            Self::Plan => "actions.json",
+        }
+    }
+
+    /// The artifacts made from this one before the execution; everything made from the
+    /// execution (`MADE_FROM_THE_EXECUTION`) comes from all of them through the plan.
+    fn made_from(self) -> &'static [&'static str] {
+        match self {
+            Self::Points => &["tree.json", "tree_eval.json", "actions.json"],
+            Self::Tree | Self::Visibility => &["actions.json"],
+            Self::Plan => &[],
+        }
+    }
+}
+
+/// The artifacts of `run` that are made from its `what` and would be stale once it is
+/// rewritten.
+pub fn made_from(run: &Path, what: Rewrite) -> Vec<PathBuf> {
+    let execution = made_from_the_execution(run);
+    what.made_from()
+        .iter()
+        .copied()
+        .chain(execution.iter().map(String::as_str))
+        .map(|name| run.join(name))
+        .filter(|p| std::fs::symlink_metadata(p).is_ok())
+        .collect()
+}
+
+/// Refuses to rewrite `what` in `run` while artifacts made from it exist, unless
+/// `overwrite`. Called before the stage's work, so a refusal costs nothing.
+pub fn check_rewrite(run: &Path, what: Rewrite, overwrite: bool) -> Result<(), StageError> {
+    let stale = made_from(run, what);
+    if overwrite || stale.is_empty() {
+        return Ok(());
+    }
+    let names: Vec<String> = stale
+        .iter()
+        .filter_map(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned())
+        .collect();
+    Err(StageError::Run {
+        path: run.into(),
+        message: format!(
+            "holds {} made from its {}; pass --overwrite to remove them and write a new {}, \
+             or work in a copy of the run",
+            names.join(", "),
+            what.file(),
+            what.file()
+        ),
+    })
+}
+
+/// Removes the artifacts made from `what` (right before the new one is written); returns
+/// what it removed.
+pub fn remove_made_from(run: &Path, what: Rewrite) -> Result<Vec<PathBuf>, StageError> {
+    let names: Vec<String> = made_from(run, what)
+        .iter()
+        .filter_map(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned())
+        .collect();
+    remove_artifacts(run, names.iter().map(String::as_str))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rewrite_refuses_while_later_artifacts_exist_and_overwrite_removes_only_them() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path();
+        for f in [
+            "tree.json",
+            "actions.json",
+            "execution.json",
+            "trajectory_2.csv",
+            "notes.txt",
+        ] {
+            std::fs::write(run.join(f), "x").unwrap();
+        }
+        std::fs::create_dir(run.join("update")).unwrap();
+        // nothing is made from the execution's own inputs but the execution's records
+        assert_eq!(
+            made_from(run, Rewrite::Plan).len(),
+            3,
+            "{:?}",
+            made_from(run, Rewrite::Plan)
+        );
+        let err = check_rewrite(run, Rewrite::Tree, false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("actions.json")
+                && err.contains("execution.json")
+                && err.contains("--overwrite"),
+            "{err}"
+        );
+        assert!(check_rewrite(run, Rewrite::Tree, true).is_ok());
+        let removed = remove_made_from(run, Rewrite::Tree).unwrap();
+        assert_eq!(removed.len(), 4, "{removed:?}");
+        for kept in ["tree.json", "notes.txt"] {
+            assert!(run.join(kept).exists(), "{kept}");
+        }
+        assert!(check_rewrite(run, Rewrite::Tree, false).is_ok());
+        // the points feed the tree too
+        assert!(check_rewrite(run, Rewrite::Points, false).is_err());
+    }
+}
