@@ -143,12 +143,21 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             a.out.join(format!("after_{interaction}"))
         };
         let r = s(&run);
+        // the stages after the fit run with --overwrite: a demo resumed in its --out re-does
+        // the loop from the fit, and the run's plan and execution are the demo's own
         if interaction == 1 {
             step(
                 k,
                 total,
                 "visibility",
-                &["visibility", "--run", &r, "--data", &s(&before)],
+                &[
+                    "visibility",
+                    "--run",
+                    &r,
+                    "--data",
+                    &s(&before),
+                    "--overwrite",
+                ],
             )?;
         } else {
             // the robot captured only the update's new views: the visibility is the update's
@@ -163,13 +172,13 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             k + 1,
             total,
             "cluster the instance tree",
-            &["tree", "--run", &r, "--data", &s(&before)],
+            &["tree", "--run", &r, "--data", &s(&before), "--overwrite"],
         )?;
         step(
             k + 2,
             total,
             "choose the action",
-            &["plan", "--run", &r, "--data", &s(&before)],
+            &["plan", "--run", &r, "--data", &s(&before), "--overwrite"],
         )?;
         if after.exists() {
             std::fs::remove_dir_all(&after).with_context(|| s(&after))?;

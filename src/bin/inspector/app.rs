@@ -104,6 +104,7 @@ pub struct Inspector {
     pub(super) selected: Option<usize>,
     pub(super) leaf: usize,
     pub(super) fit_iters: u32,
+    pub(super) fit_overwrite: bool,
     pub(super) fit_status: Option<String>,
     pub(super) status: String,
     pub(super) last_check: Instant,
@@ -142,6 +143,7 @@ impl Inspector {
             selected: None,
             leaf: 0,
             fit_iters: 1000,
+            fit_overwrite: false,
             fit_status: None,
             status: String::new(),
             last_check: Instant::now(),
@@ -317,6 +319,12 @@ impl Inspector {
         });
         ui.collapsing("fit from here", |ui| {
             ui.add(egui::Slider::new(&mut self.fit_iters, 50..=6000).text("steps"));
+            ui.checkbox(&mut self.fit_overwrite, "replace a fitted run")
+                .on_hover_text(
+                    "as `fit --overwrite`: the run's field and everything made from it \
+                     (points, tree, visibility, plan, execution, update) are removed once the \
+                     new field is trained",
+                );
             let can = self.files.dataset.is_some() && self.launch.run.is_some();
             if ui
                 .add_enabled(can, egui::Button::new("start fit"))
@@ -331,6 +339,7 @@ impl Inspector {
                     data: d,
                     out: run,
                     settings,
+                    overwrite: self.fit_overwrite,
                 });
                 self.fit_status = Some("fit starting".into());
             }

@@ -67,6 +67,8 @@ pub enum Request {
         data: Arc<Dataset>,
         out: PathBuf,
         settings: FitSettings,
+        /// Replace a fitted run and everything made from it (`fit --overwrite`).
+        overwrite: bool,
     },
 }
 
@@ -135,12 +137,13 @@ fn render(ctx: &GpuContext, marcher: &RayMarcher, r: &RenderRequest) -> Result<V
 }
 
 /// Trains a field on `data` into the run `out` (field.safetensors and fit.json, as `fit`
-/// writes them; a fitted run is refused), reporting progress through `send`.
+/// writes them; a fitted run is refused unless `overwrite`), reporting progress through `send`.
 fn run_fit(
     ctx: &GpuContext,
     data: &Dataset,
     out: &std::path::Path,
     settings: FitSettings,
+    overwrite: bool,
     send: &dyn Fn(Message),
 ) -> Result<PathBuf, String> {
     let rays = TrainingRays::from_dataset(data).map_err(|e| e.to_string())?;
@@ -152,8 +155,17 @@ fn run_fit(
             steps_per_second: sps,
         })
     };
-    ingrid::pipeline::run_fit_stage(ctx, data, &rays, out, settings, false, 25, &mut progress)
-        .map_err(|e| e.to_string())?;
+    ingrid::pipeline::run_fit_stage(
+        ctx,
+        data,
+        &rays,
+        out,
+        settings,
+        overwrite,
+        25,
+        &mut progress,
+    )
+    .map_err(|e| e.to_string())?;
     Ok(out.join("field.safetensors"))
 }
 
@@ -197,6 +209,7 @@ pub fn spawn(
                     data,
                     out,
                     settings,
+                    overwrite,
                 } => {
                     // its own thread: renders go on while it trains
                     let (ctx, tx, wake) = (ctx.clone(), msg_tx.clone(), wake.clone());
@@ -205,7 +218,7 @@ pub fn spawn(
                             let _ = tx.send(m);
                             wake();
                         };
-                        let result = run_fit(&ctx, &data, &out, settings, &send);
+                        let result = run_fit(&ctx, &data, &out, settings, overwrite, &send);
                         send(Message::FitDone(result));
                     });
                 }
