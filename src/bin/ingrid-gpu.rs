@@ -469,7 +469,10 @@ fn run(cli: Cli) -> Result<()> {
             for stale in
                 ingrid::pipeline::remove_made_from(&run, ingrid::pipeline::Rewrite::Points)?
             {
-                eprintln!("removed {} (made from the old points)", stale.display());
+                eprintln!(
+                    "removed {} (made from the old points.safetensors)",
+                    stale.display()
+                );
             }
             write_ply(&run.join("points.ply"), &points)?;
             write_safetensors(&run.join("points.safetensors"), &points)?;
