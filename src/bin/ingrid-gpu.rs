@@ -938,14 +938,14 @@ fn tree_command(
         );
         for m in &eval.methods {
             println!(
-                "{:<8} {:>9}  {:>9.3}  {:>6.3}  {:>11}  ({:.3} {:.3})",
+                "{:<8} {:>9}  {:>9}  {:>6}  {:>11}  ({} {})",
                 m.method,
                 m.instances,
-                m.precision,
-                m.recall,
+                ingrid::eval::figure(m.precision),
+                ingrid::eval::figure(m.recall),
                 ingrid::eval::figure(m.mask_recall),
-                m.precision_one_to_one,
-                m.recall_one_to_one
+                ingrid::eval::figure(m.precision_one_to_one),
+                ingrid::eval::figure(m.recall_one_to_one)
             );
         }
         println!(

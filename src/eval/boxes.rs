@@ -18,10 +18,12 @@ pub fn box_iou(a: (Vec3, Vec3), b: (Vec3, Vec3)) -> f32 {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct BoxScores {
-    pub precision: f32,
-    pub recall: f32,
-    pub precision_one_to_one: f32,
-    pub recall_one_to_one: f32,
+    /// `None` without predicted boxes (a mean over none).
+    pub precision: Option<f32>,
+    /// `None` without ground-truth boxes.
+    pub recall: Option<f32>,
+    pub precision_one_to_one: Option<f32>,
+    pub recall_one_to_one: Option<f32>,
 }
 
 pub fn box_scores(pred: &[(Vec3, Vec3)], gt: &[(Vec3, Vec3)]) -> BoxScores {
@@ -29,13 +31,7 @@ pub fn box_scores(pred: &[(Vec3, Vec3)], gt: &[(Vec3, Vec3)]) -> BoxScores {
         .iter()
         .map(|&p| gt.iter().map(|&g| box_iou(p, g)).collect())
         .collect();
-    let mean = |v: Vec<f32>| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v.iter().sum::<f32>() / v.len() as f32
-        }
-    };
+    let mean = |v: Vec<f32>| (!v.is_empty()).then(|| v.iter().sum::<f32>() / v.len() as f32);
     let best = |v: &mut dyn Iterator<Item = f32>| v.fold(0.0f32, f32::max);
     let precision = mean(
         ious.iter()
@@ -55,16 +51,8 @@ pub fn box_scores(pred: &[(Vec3, Vec3)], gt: &[(Vec3, Vec3)]) -> BoxScores {
     BoxScores {
         precision,
         recall,
-        precision_one_to_one: if pred.is_empty() {
-            0.0
-        } else {
-            matched / pred.len() as f32
-        },
-        recall_one_to_one: if gt.is_empty() {
-            0.0
-        } else {
-            matched / gt.len() as f32
-        },
+        precision_one_to_one: (!pred.is_empty()).then(|| matched / pred.len() as f32),
+        recall_one_to_one: (!gt.is_empty()).then(|| matched / gt.len() as f32),
     }
 }
 
@@ -199,11 +187,26 @@ mod tests {
         let c = (Vec3::splat(5.0), Vec3::splat(6.0));
         let s = box_scores(&[a, b], &[a, c]);
         // precision: (1 + 1/3) / 2; recall: (1 + 0) / 2
-        assert!((s.precision - 2.0 / 3.0).abs() < 1e-6, "{s:?}");
-        assert!((s.recall - 0.5).abs() < 1e-6, "{s:?}");
+        assert!((s.precision.unwrap() - 2.0 / 3.0).abs() < 1e-6, "{s:?}");
+        assert!((s.recall.unwrap() - 0.5).abs() < 1e-6, "{s:?}");
         // one-to-one: A-A (1) and B-C (0): 1 / 2 both ways
-        assert!((s.precision_one_to_one - 0.5).abs() < 1e-6, "{s:?}");
-        assert!((s.recall_one_to_one - 0.5).abs() < 1e-6, "{s:?}");
+        assert!(
+            (s.precision_one_to_one.unwrap() - 0.5).abs() < 1e-6,
+            "{s:?}"
+        );
+        assert!((s.recall_one_to_one.unwrap() - 0.5).abs() < 1e-6, "{s:?}");
+    }
+
+    #[test]
+    fn scores_over_no_boxes_are_none_not_zero() {
+        let a = (Vec3::ZERO, Vec3::ONE);
+        let s = box_scores(&[], &[a]);
+        assert_eq!((s.precision, s.precision_one_to_one), (None, None));
+        // no prediction matches the object: a recall that is computed, and 0
+        assert_eq!((s.recall, s.recall_one_to_one), (Some(0.0), Some(0.0)));
+        let s = box_scores(&[a], &[]);
+        assert_eq!((s.recall, s.recall_one_to_one), (None, None));
+        assert_eq!(s.precision, Some(0.0));
     }
 
     #[test]
@@ -211,8 +214,10 @@ mod tests {
         let gt = [(Vec3::ZERO, Vec3::ONE)];
         let pred = [gt[0], gt[0]];
         let s = box_scores(&pred, &gt);
-        assert!((s.precision - 1.0).abs() < 1e-6 && (s.recall - 1.0).abs() < 1e-6);
-        assert!((s.precision_one_to_one - 0.5).abs() < 1e-6);
-        assert!((s.recall_one_to_one - 1.0).abs() < 1e-6);
+        assert!(
+            (s.precision.unwrap() - 1.0).abs() < 1e-6 && (s.recall.unwrap() - 1.0).abs() < 1e-6
+        );
+        assert!((s.precision_one_to_one.unwrap() - 0.5).abs() < 1e-6);
+        assert!((s.recall_one_to_one.unwrap() - 1.0).abs() < 1e-6);
     }
 }

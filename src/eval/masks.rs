@@ -16,12 +16,13 @@ pub const MIN_GT_PIXELS: usize = 64;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct MaskRecall {
-    pub recall: f32,
+    /// `None` when no (view, object) pair was counted.
+    pub recall: Option<f32>,
     pub detected: usize,
     /// (view, object) pairs counted.
     pub total: usize,
     /// Mean over counted pairs of the best instance mask IoU.
-    pub mean_best_iou: f32,
+    pub mean_best_iou: Option<f32>,
 }
 
 /// Index of the nearest surface point per pixel (u32::MAX where none).
@@ -115,8 +116,10 @@ pub fn mask_recall(
             iou_sum += best;
         }
     }
-    out.recall = out.detected as f32 / out.total.max(1) as f32;
-    out.mean_best_iou = iou_sum / out.total.max(1) as f32;
+    if out.total > 0 {
+        out.recall = Some(out.detected as f32 / out.total as f32);
+        out.mean_best_iou = Some(iou_sum / out.total as f32);
+    }
     Ok(out)
 }
 

@@ -18,13 +18,14 @@ pub const PERFECT_GROUPING: &str = "perfect_grouping";
 pub struct MethodScores {
     pub method: String,
     pub instances: usize,
-    pub precision: f32,
-    pub recall: f32,
+    /// `None` where it cannot be computed (no instance; no ground-truth object for recall).
+    pub precision: Option<f32>,
+    pub recall: Option<f32>,
     /// `None` for the perfect grouping: it holds only the points some training view labels, so
     /// the other points hide its masks in the splat.
     pub mask_recall: Option<f32>,
-    pub precision_one_to_one: f32,
-    pub recall_one_to_one: f32,
+    pub precision_one_to_one: Option<f32>,
+    pub recall_one_to_one: Option<f32>,
     pub mask_mean_best_iou: Option<f32>,
 }
 
@@ -71,10 +72,10 @@ pub fn score_instances(
             instances: instances.len(),
             precision: b.precision,
             recall: b.recall,
-            mask_recall: masks.then_some(m.recall),
+            mask_recall: m.recall.filter(|_| masks),
             precision_one_to_one: b.precision_one_to_one,
             recall_one_to_one: b.recall_one_to_one,
-            mask_mean_best_iou: masks.then_some(m.mean_best_iou),
+            mask_mean_best_iou: m.mean_best_iou.filter(|_| masks),
         },
         m.total,
     ))

@@ -49,12 +49,13 @@ pub struct Table1Row {
 #[derive(Debug, Clone, Serialize)]
 pub struct Table2Row {
     pub method: String,
-    pub precision: f32,
-    pub recall: f32,
+    /// `null` where it cannot be computed (no instance, no ground-truth object).
+    pub precision: Option<f32>,
+    pub recall: Option<f32>,
     pub mask_recall: Option<f32>,
     pub instances: usize,
-    pub precision_one_to_one: f32,
-    pub recall_one_to_one: f32,
+    pub precision_one_to_one: Option<f32>,
+    pub recall_one_to_one: Option<f32>,
 }
 
 impl Table2Row {

@@ -147,13 +147,13 @@ fn table2_markdown(r: &EvalReport) -> String {
     for m in &r.table2 {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} |",
             m.method,
             m.instances,
-            m.precision,
-            m.recall,
-            m.precision_one_to_one,
-            m.recall_one_to_one,
+            crate::eval::figure(m.precision),
+            crate::eval::figure(m.recall),
+            crate::eval::figure(m.precision_one_to_one),
+            crate::eval::figure(m.recall_one_to_one),
             crate::eval::figure(m.mask_recall)
         );
     }

@@ -177,10 +177,10 @@ pub fn print_headline(r: &EvalReport) {
     }
     for m in &r.table2 {
         println!(
-            "table2 {:<8} precision {:.3}  recall {:.3}  mask recall {}  ({} instances)",
+            "table2 {:<8} precision {}  recall {}  mask recall {}  ({} instances)",
             m.method,
-            m.precision,
-            m.recall,
+            ingrid::eval::figure(m.precision),
+            ingrid::eval::figure(m.recall),
             ingrid::eval::figure(m.mask_recall),
             m.instances
         );
