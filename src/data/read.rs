@@ -153,6 +153,16 @@ impl Dataset {
         self.frames.iter().filter(move |f| f.split == split)
     }
 
+    /// Loads and checks one mask level of `frame` (0 coarse, 1 mid, 2 fine): 0 = unlabelled.
+    pub fn load_mask(&self, frame: &Frame, level: usize) -> Result<Vec<u16>, DataError> {
+        let (w, h) = (frame.camera.intrinsics.w, frame.camera.intrinsics.h);
+        let (path, field) = (&frame.masks[level], MASK_FIELDS[level]);
+        match open_image(path, w, h)? {
+            DynamicImage::ImageLuma16(img) => Ok(img.into_raw()),
+            other => Err(wrong_depth(path, field, "16-bit grayscale", other.color())),
+        }
+    }
+
     /// Loads and checks every image of `frame`.
     pub fn load_images(&self, frame: &Frame) -> Result<FrameImages, DataError> {
         let (w, h) = (frame.camera.intrinsics.w, frame.camera.intrinsics.h);
@@ -192,9 +202,9 @@ impl Dataset {
             }
         };
         let masks = [
-            gray16(&frame.masks[0], "mask_paths.coarse")?,
-            gray16(&frame.masks[1], "mask_paths.mid")?,
-            gray16(&frame.masks[2], "mask_paths.fine")?,
+            self.load_mask(frame, 0)?,
+            self.load_mask(frame, 1)?,
+            self.load_mask(frame, 2)?,
         ];
         let depth = frame
             .depth
@@ -217,6 +227,9 @@ impl Dataset {
         })
     }
 }
+
+/// The transforms.json field of each mask level, for errors.
+const MASK_FIELDS: [&str; 3] = ["mask_paths.coarse", "mask_paths.mid", "mask_paths.fine"];
 
 fn wrong_depth(path: &Path, field: &str, expected: &str, found: ColorType) -> DataError {
     DataError::new(

@@ -65,7 +65,10 @@ pub fn answer(tree: &Tree, id: &Identification) -> Vec<ComponentAnswer> {
                         .iter()
                         .any(|d| (t - *d).length() <= EXECUTED_MATCH_M)
             };
-            let resolved = mine.iter().any(|i| acted(i) || !roots.contains(&i.node));
+            // a mask split is no interaction: its parts answer for the instance they came from
+            let resolved = mine
+                .iter()
+                .any(|i| acted(i) || !roots.contains(&id.identified_node(tree, i.node)));
             let nodes = if resolved {
                 mine.iter().map(|i| i.node).collect()
             } else {

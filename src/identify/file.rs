@@ -37,6 +37,10 @@ pub struct InstancesFile {
     /// none of its children hold, or the points the new views show moved or in place.
     #[serde(default)]
     pub added_nodes: Vec<crate::tree::Node>,
+    /// The instances that the training views' mid masks split, each with the new nodes of
+    /// its parts; `null` where no before-dataset's masks were asked.
+    #[serde(default)]
+    pub mask_splits: Option<Vec<super::mask_split::MaskSplit>>,
 }
 
 pub const OBJECTIVE: &str = "per view: mean distance (pixels at settings.image_size, capped at \
@@ -87,6 +91,7 @@ impl InstancesFile {
             settings: serde_json::to_value(id.settings).unwrap_or_default(),
             objective: OBJECTIVE.into(),
             added_nodes: id.added_nodes.clone(),
+            mask_splits: id.mask_splits.clone(),
         }
     }
 }

@@ -14,6 +14,7 @@ mod answer;
 pub mod chamfer;
 pub mod distance;
 mod file;
+pub mod mask_split;
 pub mod split;
 mod views;
 
@@ -30,6 +31,7 @@ use crate::tree::Tree;
 use chamfer::{ObservedView, objective, perturb};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct IdentifySettings {
     /// Working resolution: the new masks are max-pooled to this width, pixels.
     pub image_size: u32,
@@ -52,6 +54,9 @@ pub struct IdentifySettings {
     /// explains the views nearly as well (10% + 0.05 px).
     pub snap_m: f32,
     pub snap_deg: f32,
+    /// Split every instance that the before-interaction training views' mid masks show as
+    /// several objects (`mask_split`), each part at least this many points; 0: never.
+    pub mask_split_min_points: usize,
 }
 
 impl Default for IdentifySettings {
@@ -67,6 +72,7 @@ impl Default for IdentifySettings {
             min_split_gain: 0.05,
             snap_m: 0.02,
             snap_deg: 10.0,
+            mask_split_min_points: 100,
         }
     }
 }
@@ -149,6 +155,9 @@ pub struct Identification {
     pub added_nodes: Vec<crate::tree::Node>,
     /// The executed displacements identification started from.
     pub executed: Vec<Vec3>,
+    /// The instances the training views' masks split (`mask_split`); `None` where that was
+    /// not asked (no before-dataset, or `mask_split` off).
+    pub mask_splits: Option<Vec<mask_split::MaskSplit>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -672,11 +681,24 @@ pub fn identify(
             seconds: start.elapsed().as_secs_f64(),
             added_nodes: work.nodes.split_off(tree.nodes.len()),
             executed: displacements,
+            mask_splits: None,
         });
     }
 }
 
 impl Identification {
+    /// The node identification accepted for `node`: a mask split's part answers for the
+    /// instance it was split from.
+    pub fn identified_node(&self, tree: &Tree, node: usize) -> usize {
+        match node
+            .checked_sub(tree.nodes.len())
+            .and_then(|k| self.added_nodes.get(k))
+        {
+            Some(n) if n.level == "masks" => n.parent.unwrap_or(node),
+            _ => node,
+        }
+    }
+
     /// `tree` with the nodes this identification added: the tree its instances index.
     pub fn extended_tree(&self, tree: &Tree) -> Tree {
         let mut t = tree.clone();

@@ -22,6 +22,7 @@ use crate::finetune::{
     FinetuneSettings, Method, finetune, finetune_fit_settings, newly_visible, trainable_voxels,
 };
 use crate::gpu::GpuContext;
+use crate::identify::mask_split::{MASK_LEVEL, point_labels, split_instances};
 use crate::identify::{
     Executed, Grasped, Identification, IdentifySettings, InstancesFile, identify, load_views,
     write_instances,
@@ -232,6 +233,28 @@ fn with_views(data: &Dataset, views: &[usize]) -> Dataset {
     sub
 }
 
+/// Splits the instances of `id` that the run's training views' mid masks show as several
+/// objects (`identify::mask_split`), when the run names its dataset (visibility.json) and
+/// `mask_split_min_points` is not 0; `id.mask_splits` stays `None` otherwise.
+fn split_by_training_masks(state: &RunState, id: &mut Identification) -> Result<(), StageError> {
+    let min_points = id.settings.mask_split_min_points;
+    if min_points == 0 {
+        return Ok(());
+    }
+    let Some(before) = super::eval_stage::before_dataset(&state.run, None)? else {
+        return Ok(());
+    };
+    let labels = point_labels(&before, &state.points, MASK_LEVEL)?;
+    id.mask_splits = Some(split_instances(
+        id,
+        &state.tree,
+        &state.points,
+        &labels,
+        min_points,
+    ));
+    Ok(())
+}
+
 /// One update of the run from the new training frames `views` of `after`.
 pub fn update(
     ctx: &GpuContext,
@@ -371,6 +394,12 @@ pub fn update(
         }
         Method::Update | Method::Scratch => {}
     }
+    // after the geometry: its parts keep the instance's motion, so the paste is the same, and
+    // the finetuning chooses whole bodies by what the new views newly see of them
+    let t = Instant::now();
+    let mut id = id;
+    split_by_training_masks(state, &mut id)?;
+    times.identify_s += t.elapsed().as_secs_f64();
     times.total_s = start.elapsed().as_secs_f64();
     Ok(UpdateResult {
         method: s.method,

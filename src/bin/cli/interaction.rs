@@ -80,6 +80,22 @@ pub fn update(a: UpdateArgs) -> Result<()> {
                     .map_or(String::new(), |n| format!(" -> split node {n}"))
             );
         }
+        match &id.mask_splits {
+            Some(splits) => {
+                for m in splits {
+                    eprintln!(
+                        "identify: the training views' mid masks show node {} as {} objects: nodes {:?}",
+                        m.node,
+                        m.parts.len(),
+                        m.parts
+                    );
+                }
+            }
+            None if id.settings.mask_split_min_points > 0 => eprintln!(
+                "identify: instances not checked against the training masks (visibility.json names no dataset)"
+            ),
+            None => {}
+        }
         for i in &id.instances {
             let (_, rot, t) = i.new_from_old.to_scale_rotation_translation();
             println!(

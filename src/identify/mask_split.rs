@@ -1,0 +1,588 @@
+//! Instances that the training views' masks show as several objects. An identified instance is
+//! one body to the new views, but what moved as one (a nested cup lifted with a rim of the cup
+//! it sat in) or stayed as one (a cup and the plate it touches, which no motion separates) can
+//! still be several objects, and the before-interaction training views' object-level (mid)
+//! masks say so in nearly every view. The feature fields learnt this from the same masks, but
+//! HDBSCAN often selects the root over them (nested_ycb_cups: one node at every level), so the
+//! masks are asked directly:
+//!
+//! 1. each surface point takes, per training view, the mask region it projects to where it is
+//!    the front surface (`labels_in_view`: a z-buffer of the points themselves, and a normal
+//!    that faces the camera);
+//! 2. a sample of the instance's points seen in `MIN_LABELLED_VIEWS` views is grouped bottom up
+//!    while the masks agree: two groups merge while, over all their pairs and the views that
+//!    label both, at least half say "same region" (mask merges, splits and wobbly boundaries
+//!    are each a minority of views);
+//! 3. every member joins the group whose region it is in, in most views; members no view
+//!    labels join their nearest labelled member, and a part under `min_part_points` points is a
+//!    mask artefact or a rim the grasp took, so its points rejoin their nearest part.
+//!
+//! Each part keeps the instance's motion (the new views fitted them as one body).
+
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::Identification;
+use crate::data::{DataError, Dataset, Split};
+use crate::field::points::SurfacePoints;
+use crate::tree::Tree;
+use crate::world::camera::Camera;
+
+/// The mask level asked: mid, objects (`docs/dataset-format.md`).
+pub const MASK_LEVEL: usize = 1;
+/// The points' z-buffer has cells of this many pixels square: the points lie about a voxel
+/// apart, so a pixel-sized buffer would let points behind show through the gaps.
+pub const ZBUFFER_CELL_PX: usize = 4;
+/// A point within this many voxels behind its cell's nearest point is front surface.
+pub const FRONT_TOLERANCE_VOXELS: f32 = 5.0;
+/// Points labelled in fewer views than this are not sampled for grouping.
+pub const MIN_LABELLED_VIEWS: usize = 5;
+/// Two groups are compared only over at least this many (pair, view) labels.
+pub const MIN_PAIR_LABELS: u32 = 5;
+/// Points sampled per instance for the grouping (its cost is cubic in them).
+pub const SAMPLES: usize = 600;
+/// A group of fewer samples than this, or than `MIN_GROUP_SHARE` of them, is a mask's noise.
+pub const MIN_GROUP_SAMPLES: usize = 10;
+pub const MIN_GROUP_SHARE: f32 = 0.02;
+/// A group's region in a view is its samples' majority label where at least this many of
+/// them are labelled there.
+pub const MIN_REGION_SAMPLES: usize = 3;
+
+/// Each surface point's mask label in each training view (0: not front surface there, or no
+/// region), view-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointLabels {
+    pub views: usize,
+    pub points: usize,
+    labels: Vec<u16>,
+}
+
+impl PointLabels {
+    pub fn new(per_view: Vec<Vec<u16>>, points: usize) -> Self {
+        Self {
+            views: per_view.len(),
+            points,
+            labels: per_view.concat(),
+        }
+    }
+
+    pub fn get(&self, view: usize, point: usize) -> u16 {
+        self.labels[view * self.points + point]
+    }
+
+    fn labelled_views(&self, point: usize) -> usize {
+        (0..self.views).filter(|&v| self.get(v, point) != 0).count()
+    }
+}
+
+/// The label of `mask` (row-major, the camera's size) under each point of `points` that is
+/// the front surface in `camera`'s view; 0 elsewhere.
+pub fn labels_in_view(camera: &Camera, mask: &[u16], points: &SurfacePoints) -> Vec<u16> {
+    let k = camera.intrinsics;
+    let (w, h) = (k.w as usize, k.h as usize);
+    let (cw, ch) = (w.div_ceil(ZBUFFER_CELL_PX), h.div_ceil(ZBUFFER_CELL_PX));
+    let eye = camera.world_from_camera.w_axis.truncate();
+    // (pixel, depth) of each point that faces the camera inside the image
+    let hits: Vec<Option<(usize, usize, f32)>> = points
+        .positions
+        .iter()
+        .zip(&points.normals)
+        .map(|(&p, &n)| {
+            let (u, v, z) = camera.project(p);
+            let inside = z > 1e-4 && u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32;
+            (inside && n.dot(eye - p) > 0.0).then(|| {
+                let (x, y) = (u as usize, v as usize);
+                (
+                    y * w + x,
+                    (y / ZBUFFER_CELL_PX) * cw + x / ZBUFFER_CELL_PX,
+                    z,
+                )
+            })
+        })
+        .collect();
+    let mut nearest = vec![f32::INFINITY; cw * ch];
+    for &(_, cell, z) in hits.iter().flatten() {
+        nearest[cell] = nearest[cell].min(z);
+    }
+    let tolerance = FRONT_TOLERANCE_VOXELS * points.voxel_size;
+    hits.iter()
+        .map(|hit| match *hit {
+            Some((pixel, cell, z)) if z <= nearest[cell] + tolerance => mask[pixel],
+            _ => 0,
+        })
+        .collect()
+}
+
+/// The labels of every point in the training views of `data` at mask `level`.
+pub fn point_labels(
+    data: &Dataset,
+    points: &SurfacePoints,
+    level: usize,
+) -> Result<PointLabels, DataError> {
+    let frames: Vec<_> = data.frames_in(Split::Train).collect();
+    let per_view = frames
+        .par_iter()
+        .map(|f| {
+            Ok(labels_in_view(
+                &f.camera,
+                &data.load_mask(f, level)?,
+                points,
+            ))
+        })
+        .collect::<Result<Vec<_>, DataError>>()?;
+    Ok(PointLabels::new(per_view, points.positions.len()))
+}
+
+/// Pooled same-region and other-region counts between groups of samples, symmetric.
+struct Agreement {
+    n: usize,
+    same: Vec<u32>,
+    other: Vec<u32>,
+}
+
+impl Agreement {
+    fn of(labels: &PointLabels, samples: &[u32]) -> Self {
+        let n = samples.len();
+        let (mut same, mut other) = (vec![0u32; n * n], vec![0u32; n * n]);
+        for v in 0..labels.views {
+            let l: Vec<u16> = samples.iter().map(|&p| labels.get(v, p as usize)).collect();
+            for i in 0..n {
+                if l[i] == 0 {
+                    continue;
+                }
+                for j in i + 1..n {
+                    if l[j] != 0 {
+                        let m = if l[i] == l[j] { &mut same } else { &mut other };
+                        m[i * n + j] += 1;
+                        m[j * n + i] += 1;
+                    }
+                }
+            }
+        }
+        Self { n, same, other }
+    }
+
+    /// The share of "same region" between `i` and `j`, when they have enough labels.
+    fn ratio(&self, i: usize, j: usize) -> Option<f32> {
+        let (s, o) = (self.same[i * self.n + j], self.other[i * self.n + j]);
+        (s + o >= MIN_PAIR_LABELS).then(|| s as f32 / (s + o) as f32)
+    }
+
+    /// Folds group `j` into group `i`.
+    fn merge(&mut self, i: usize, j: usize) {
+        let n = self.n;
+        for k in 0..n {
+            for m in [&mut self.same, &mut self.other] {
+                m[i * n + k] += m[j * n + k];
+                m[k * n + i] = m[i * n + k];
+                m[j * n + k] = 0;
+                m[k * n + j] = 0;
+            }
+        }
+    }
+}
+
+/// Groups `samples` bottom up while the masks agree (the module's step 2); each group as
+/// indices into `samples`, largest first.
+fn agreeing_groups(labels: &PointLabels, samples: &[u32]) -> Vec<Vec<usize>> {
+    let mut a = Agreement::of(labels, samples);
+    let mut groups: Vec<Vec<usize>> = (0..samples.len()).map(|i| vec![i]).collect();
+    loop {
+        let alive: Vec<usize> = (0..groups.len())
+            .filter(|&g| !groups[g].is_empty())
+            .collect();
+        let best = alive
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &i)| alive[k + 1..].iter().map(move |&j| (i, j)))
+            .filter_map(|(i, j)| a.ratio(i, j).map(|r| (i, j, r)))
+            .max_by(|x, y| x.2.total_cmp(&y.2).then(y.0.cmp(&x.0)).then(y.1.cmp(&x.1)));
+        let Some((i, j, r)) = best.filter(|b| b.2 >= 0.5) else {
+            break;
+        };
+        debug_assert!(r >= 0.5);
+        a.merge(i, j);
+        let moved = std::mem::take(&mut groups[j]);
+        groups[i].extend(moved);
+    }
+    groups.retain(|g| !g.is_empty());
+    groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
+    groups
+}
+
+/// The label most of `group`'s samples carry in `view`, if enough are labelled there.
+fn region(labels: &PointLabels, samples: &[u32], group: &[usize], view: usize) -> u16 {
+    let mut seen: Vec<u16> = group
+        .iter()
+        .map(|&s| labels.get(view, samples[s] as usize))
+        .filter(|&l| l != 0)
+        .collect();
+    if seen.len() < MIN_REGION_SAMPLES {
+        return 0;
+    }
+    seen.sort_unstable();
+    let mut best = (0, 0u16);
+    for run in seen.chunk_by(|a, b| a == b) {
+        if run.len() > best.0 {
+            best = (run.len(), run[0]);
+        }
+    }
+    best.1
+}
+
+/// Gives every member without a part (`None`) the part of its nearest member with one.
+fn join_nearest(points: &SurfacePoints, members: &[u32], part: &mut [Option<usize>]) {
+    let placed: Vec<(Vec3, usize)> = members
+        .iter()
+        .zip(part.iter())
+        .filter_map(|(&m, p)| p.map(|p| (points.positions[m as usize], p)))
+        .collect();
+    if placed.is_empty() {
+        return;
+    }
+    let nearest: Vec<Option<usize>> = members
+        .par_iter()
+        .zip(part.par_iter())
+        .map(|(&m, p)| {
+            p.or_else(|| {
+                let x = points.positions[m as usize];
+                placed
+                    .iter()
+                    .min_by(|a, b| a.0.distance_squared(x).total_cmp(&b.0.distance_squared(x)))
+                    .map(|a| a.1)
+            })
+        })
+        .collect();
+    part.copy_from_slice(&nearest);
+}
+
+/// The parts of `members` that the masks show as separate objects (the module's steps 2-3),
+/// each sorted, largest first; `members` alone when they are one.
+pub fn mask_parts(
+    points: &SurfacePoints,
+    labels: &PointLabels,
+    members: &[u32],
+    min_part_points: usize,
+) -> Vec<Vec<u32>> {
+    let whole = || vec![members.to_vec()];
+    let candidates: Vec<u32> = members
+        .iter()
+        .copied()
+        .filter(|&m| labels.labelled_views(m as usize) >= MIN_LABELLED_VIEWS)
+        .collect();
+    if candidates.len() < 2 * MIN_GROUP_SAMPLES {
+        return whole();
+    }
+    let stride = candidates.len().div_ceil(SAMPLES).max(1);
+    let samples: Vec<u32> = candidates.iter().copied().step_by(stride).collect();
+    let min_group = MIN_GROUP_SAMPLES.max((MIN_GROUP_SHARE * samples.len() as f32).ceil() as usize);
+    let groups: Vec<Vec<usize>> = agreeing_groups(labels, &samples)
+        .into_iter()
+        .filter(|g| g.len() >= min_group)
+        .collect();
+    if groups.len() < 2 {
+        return whole();
+    }
+    let regions: Vec<Vec<u16>> = groups
+        .iter()
+        .map(|g| {
+            (0..labels.views)
+                .map(|v| region(labels, &samples, g, v))
+                .collect()
+        })
+        .collect();
+    // each member votes, view by view, for the groups whose region it is in
+    let mut part: Vec<Option<usize>> = members
+        .iter()
+        .map(|&m| {
+            let votes = regions.iter().map(|r| {
+                (0..labels.views)
+                    .filter(|&v| r[v] != 0 && labels.get(v, m as usize) == r[v])
+                    .count()
+            });
+            let (g, n) = votes.enumerate().fold(
+                (0, 0),
+                |best, (g, n)| if n > best.1 { (g, n) } else { best },
+            );
+            (n > 0).then_some(g)
+        })
+        .collect();
+    join_nearest(points, members, &mut part);
+    let mut sizes = vec![0usize; groups.len()];
+    for p in part.iter().flatten() {
+        sizes[*p] += 1;
+    }
+    for p in part.iter_mut() {
+        if p.is_some_and(|g| sizes[g] < min_part_points) {
+            *p = None;
+        }
+    }
+    if sizes.iter().filter(|&&s| s >= min_part_points).count() < 2 {
+        return whole();
+    }
+    join_nearest(points, members, &mut part);
+    let mut parts: Vec<Vec<u32>> = (0..groups.len())
+        .map(|g| {
+            members
+                .iter()
+                .zip(&part)
+                .filter(|(_, p)| **p == Some(g))
+                .map(|(&m, _)| m)
+                .collect::<Vec<u32>>()
+        })
+        .filter(|p| !p.is_empty())
+        .collect();
+    for p in &mut parts {
+        p.sort_unstable();
+    }
+    parts.sort_by_key(|p| std::cmp::Reverse(p.len()));
+    parts
+}
+
+/// One instance that the masks split: its node and the new nodes of its parts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MaskSplit {
+    pub node: usize,
+    pub parts: Vec<usize>,
+}
+
+/// Replaces every instance of `id` that the masks show as several objects by its parts, new
+/// nodes (level "masks") with the instance's motion and errors; returns the splits.
+pub fn split_instances(
+    id: &mut Identification,
+    tree: &Tree,
+    points: &SurfacePoints,
+    labels: &PointLabels,
+    min_part_points: usize,
+) -> Vec<MaskSplit> {
+    let extended = id.extended_tree(tree);
+    let mut splits = Vec::new();
+    let mut instances = Vec::new();
+    for instance in std::mem::take(&mut id.instances) {
+        let members = &extended.nodes[instance.node].points;
+        let parts = mask_parts(points, labels, members, min_part_points);
+        if parts.len() < 2 {
+            instances.push(instance);
+            continue;
+        }
+        let mut ids = Vec::new();
+        for members in parts {
+            let node = tree.nodes.len() + id.added_nodes.len();
+            let mut n =
+                crate::tree::build::node(points, node, Some(instance.node), "masks", members);
+            n.provenance = Some(format!(
+                "the points of node {} that the training views' mid masks show as one object",
+                instance.node
+            ));
+            id.added_nodes.push(n);
+            ids.push(node);
+            instances.push(super::Instance { node, ..instance });
+        }
+        splits.push(MaskSplit {
+            node: instance.node,
+            parts: ids,
+        });
+    }
+    id.instances = instances;
+    splits
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use glam::{Mat4, Vec3};
+
+    use super::*;
+    use crate::world::Scene;
+    use crate::world::camera::{Intrinsics, RigSettings};
+    use crate::world::masks::{Groupings, MaskNoise, simulate_masks};
+    use crate::world::oracle::oracle_points;
+    use crate::world::render::Renderer;
+
+    /// A scene's oracle points, their object ids and their labels in `views` noisy mid masks.
+    fn labelled(name: &str, views: usize) -> (SurfacePoints, Vec<u16>, PointLabels) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("assets/scenes/{name}.json"));
+        let scene = Scene::load(&path).unwrap();
+        let (points, ids) = oracle_points(&scene, 0.005, 4, 0.05, 1);
+        let rig = RigSettings {
+            size: 96,
+            ..RigSettings::around(Vec3::new(-0.25, -0.3, 0.0), Vec3::new(0.25, 0.3, 0.3))
+        };
+        let all = rig.train_cameras();
+        let (renderer, groups) = (Renderer::new(&scene), Groupings::of(&scene));
+        let per_view = (0..views)
+            .map(|k| {
+                let camera = all[k * all.len() / views];
+                let view = renderer.render(&camera);
+                let masks = simulate_masks(
+                    &view,
+                    &renderer,
+                    &groups,
+                    MaskNoise { level: 0.5 },
+                    7,
+                    k as u64,
+                );
+                labels_in_view(&camera, &masks[MASK_LEVEL], &points)
+            })
+            .collect();
+        let n = points.positions.len();
+        (points, ids, PointLabels::new(per_view, n))
+    }
+
+    /// The share of `part` that is `object`'s.
+    fn share(part: &[u32], ids: &[u16], object: u16) -> f32 {
+        part.iter().filter(|&&p| ids[p as usize] == object).count() as f32 / part.len() as f32
+    }
+
+    #[test]
+    fn the_front_point_takes_the_label_and_what_hides_or_faces_away_does_not() {
+        let k = Intrinsics {
+            fl_x: 50.0,
+            fl_y: 50.0,
+            cx: 8.0,
+            cy: 8.0,
+            w: 16,
+            h: 16,
+        };
+        let camera = Camera::look_at(k, Vec3::new(0.0, 0.0, 1.0), Vec3::ZERO);
+        let mut points = SurfacePoints::bare(
+            vec![
+                Vec3::ZERO,                  // front, facing the camera (+Z)
+                Vec3::new(0.0, 0.0, -0.1),   // straight behind it: hidden
+                Vec3::new(0.0, 0.0, -0.001), // behind by less than the tolerance
+                Vec3::new(0.05, 0.0, 0.0),   // beside it, facing away
+                Vec3::new(5.0, 0.0, 0.0),    // outside the image
+            ],
+            0.002,
+        );
+        points.normals[3] = -Vec3::Z;
+        let mut mask = vec![0u16; 256];
+        mask[8 * 16 + 8] = 7;
+        mask[8 * 16 + 10] = 9;
+        let labels = labels_in_view(&camera, &mask, &points);
+        assert_eq!(labels, vec![7, 0, 7, 0, 0]);
+    }
+
+    #[test]
+    fn noisy_masks_split_a_mug_from_the_box_it_touches() {
+        let (points, ids, labels) = labelled("mug_behind_box", 16);
+        let all: Vec<u32> = (0..ids.len() as u32).collect();
+        let parts = mask_parts(&points, &labels, &all, 40);
+        assert_eq!(
+            parts.len(),
+            2,
+            "{:?}",
+            parts.iter().map(Vec::len).collect::<Vec<_>>()
+        );
+        let mut objects: Vec<u16> = ids.clone();
+        objects.sort_unstable();
+        objects.dedup();
+        for part in &parts {
+            let best = objects
+                .iter()
+                .map(|&o| share(part, &ids, o))
+                .fold(0.0, f32::max);
+            assert!(best > 0.9, "a part {best:.2} one object");
+        }
+        // every member lands in exactly one part
+        let mut union: Vec<u32> = parts.concat();
+        union.sort_unstable();
+        assert_eq!(union, all);
+    }
+
+    #[test]
+    fn one_object_or_touching_look_alikes_stay_whole() {
+        // the mid masks merge touching look-alikes, so the masks cannot tell the two blocks
+        // apart (the interaction must); and one object stays one through the masks' splits
+        let (points, ids, labels) = labelled("touching_blocks", 16);
+        let by_name = |name: &str| -> Vec<u32> {
+            let path =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/touching_blocks.json");
+            let scene = Scene::load(&path).unwrap();
+            let id = scene
+                .objects
+                .iter()
+                .find(|o| o.spec.name == name)
+                .unwrap()
+                .spec
+                .id;
+            (0..ids.len() as u32)
+                .filter(|&p| ids[p as usize] == id)
+                .collect()
+        };
+        let blocks: Vec<u32> = [by_name("block_left"), by_name("block_right")].concat();
+        assert_eq!(mask_parts(&points, &labels, &blocks, 40).len(), 1);
+        let mug = by_name("mug");
+        assert_eq!(mask_parts(&points, &labels, &mug, 40), vec![mug.clone()]);
+        // parts under the minimum rejoin: with a minimum above the smaller object, no split
+        let (points, ids, labels) = labelled("mug_behind_box", 16);
+        let all: Vec<u32> = (0..ids.len() as u32).collect();
+        let smaller = {
+            let parts = mask_parts(&points, &labels, &all, 40);
+            parts.iter().map(Vec::len).min().unwrap()
+        };
+        assert_eq!(mask_parts(&points, &labels, &all, smaller + 1).len(), 1);
+    }
+
+    #[test]
+    fn a_split_instance_keeps_its_motion_and_its_component_is_not_resolved_by_it() {
+        let (points, ids, labels) = labelled("mug_behind_box", 16);
+        let all: Vec<u32> = (0..ids.len() as u32).collect();
+        let tree = Tree {
+            nodes: vec![crate::tree::build::node(&points, 0, None, "coarse", all)],
+            roots: vec![0],
+            components: vec![vec![0]],
+            settings: Default::default(),
+        };
+        let still = super::super::Instance {
+            node: 0,
+            new_from_old: Mat4::IDENTITY,
+            error_px: 0.4,
+            forward_px: 0.3,
+            backward_px: 0.5,
+        };
+        let mut id = Identification {
+            instances: vec![still.clone()],
+            history: vec![],
+            converged: true,
+            chamfer_px: 0.4,
+            views: vec![0],
+            settings: Default::default(),
+            seconds: 0.0,
+            added_nodes: vec![],
+            executed: vec![],
+            mask_splits: None,
+        };
+        let splits = split_instances(&mut id, &tree, &points, &labels, 40);
+        assert_eq!(
+            splits,
+            vec![MaskSplit {
+                node: 0,
+                parts: vec![1, 2]
+            }]
+        );
+        assert_eq!(
+            id.instances.iter().map(|i| i.node).collect::<Vec<_>>(),
+            vec![1, 2]
+        );
+        for (i, n) in id.instances.iter().zip(&id.added_nodes) {
+            assert_eq!(
+                (i.new_from_old, i.error_px),
+                (still.new_from_old, still.error_px)
+            );
+            assert_eq!((n.parent, n.level.as_str()), (Some(0), "masks"));
+            assert!(
+                n.provenance
+                    .as_deref()
+                    .is_some_and(|p| p.contains("node 0"))
+            );
+            assert_eq!(id.identified_node(&tree, n.id), 0);
+        }
+        // nothing moved, so the masks alone did not resolve the component: the passive guess
+        let answer = super::super::answer(&tree, &id);
+        assert!(!answer[0].resolved);
+        assert_eq!(answer[0].nodes, vec![0]);
+    }
+}
