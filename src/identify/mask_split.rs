@@ -151,13 +151,19 @@ impl Agreement {
                 if l[i] == 0 {
                     continue;
                 }
+                // the upper triangle only, row by row (the lower is mirrored once below)
                 for j in i + 1..n {
                     if l[j] != 0 {
                         let m = if l[i] == l[j] { &mut same } else { &mut other };
                         m[i * n + j] += 1;
-                        m[j * n + i] += 1;
                     }
                 }
+            }
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                same[j * n + i] = same[i * n + j];
+                other[j * n + i] = other[i * n + j];
             }
         }
         Self { n, same, other }
@@ -184,27 +190,57 @@ impl Agreement {
 }
 
 /// Groups `samples` bottom up while the masks agree (the module's step 2); each group as
-/// indices into `samples`, largest first.
+/// indices into `samples`, largest first. Each group keeps its best partner (highest share,
+/// then lowest index), so a merge costs a row, not a scan of all pairs.
 fn agreeing_groups(labels: &PointLabels, samples: &[u32]) -> Vec<Vec<usize>> {
+    let n = samples.len();
     let mut a = Agreement::of(labels, samples);
-    let mut groups: Vec<Vec<usize>> = (0..samples.len()).map(|i| vec![i]).collect();
+    let mut groups: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
+    let better = |x: (usize, f32), y: Option<(usize, f32)>| {
+        y.is_none_or(|y| x.1 > y.1 || (x.1 == y.1 && x.0 < y.0))
+    };
+    let best_of = |a: &Agreement, groups: &[Vec<usize>], i: usize| {
+        let mut best: Option<(usize, f32)> = None;
+        for j in (0..n).filter(|&j| j != i && !groups[j].is_empty()) {
+            match a.ratio(i, j) {
+                Some(r) if better((j, r), best) => best = Some((j, r)),
+                _ => {}
+            }
+        }
+        best
+    };
+    let mut best: Vec<Option<(usize, f32)>> = (0..n).map(|i| best_of(&a, &groups, i)).collect();
     loop {
-        let alive: Vec<usize> = (0..groups.len())
-            .filter(|&g| !groups[g].is_empty())
-            .collect();
-        let best = alive
-            .iter()
-            .enumerate()
-            .flat_map(|(k, &i)| alive[k + 1..].iter().map(move |&j| (i, j)))
-            .filter_map(|(i, j)| a.ratio(i, j).map(|r| (i, j, r)))
-            .max_by(|x, y| x.2.total_cmp(&y.2).then(y.0.cmp(&x.0)).then(y.1.cmp(&x.1)));
-        let Some((i, j, r)) = best.filter(|b| b.2 >= 0.5) else {
+        let top = (0..n).filter_map(|i| best[i].map(|(j, r)| (i, j, r))).fold(
+            None,
+            |acc: Option<(usize, usize, f32)>, x| match acc {
+                Some(y) if !better((x.0, x.2), Some((y.0, y.2))) => Some(y),
+                _ => Some(x),
+            },
+        );
+        let Some((i, j, _)) = top.filter(|t| t.2 >= 0.5) else {
             break;
         };
-        debug_assert!(r >= 0.5);
+        let (i, j) = (i.min(j), i.max(j));
         a.merge(i, j);
         let moved = std::mem::take(&mut groups[j]);
         groups[i].extend(moved);
+        best[j] = None;
+        best[i] = best_of(&a, &groups, i);
+        for k in (0..n).filter(|&k| k != i && !groups[k].is_empty()) {
+            best[k] = match best[k] {
+                // the share with the merged group did not fall: it is still the best (the
+                // others are unchanged, and on a tie `i`, the lower of the two, wins)
+                Some((p, r)) if p == i || p == j => match a.ratio(k, i) {
+                    Some(now) if now >= r => Some((i, now)),
+                    _ => best_of(&a, &groups, k),
+                },
+                current => match a.ratio(k, i) {
+                    Some(r) if better((i, r), current) => Some((i, r)),
+                    _ => current,
+                },
+            };
+        }
     }
     groups.retain(|g| !g.is_empty());
     groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
@@ -434,6 +470,68 @@ mod tests {
     /// The share of `part` that is `object`'s.
     fn share(part: &[u32], ids: &[u16], object: u16) -> f32 {
         part.iter().filter(|&&p| ids[p as usize] == object).count() as f32 / part.len() as f32
+    }
+
+    /// `agreeing_groups` by scanning every pair at every merge (the definition).
+    fn agreeing_groups_by_scan(labels: &PointLabels, samples: &[u32]) -> Vec<Vec<usize>> {
+        let mut a = Agreement::of(labels, samples);
+        let mut groups: Vec<Vec<usize>> = (0..samples.len()).map(|i| vec![i]).collect();
+        loop {
+            let alive: Vec<usize> = (0..groups.len())
+                .filter(|&g| !groups[g].is_empty())
+                .collect();
+            let best = alive
+                .iter()
+                .enumerate()
+                .flat_map(|(k, &i)| alive[k + 1..].iter().map(move |&j| (i, j)))
+                .filter_map(|(i, j)| a.ratio(i, j).map(|r| (i, j, r)))
+                .max_by(|x, y| x.2.total_cmp(&y.2).then(y.0.cmp(&x.0)).then(y.1.cmp(&x.1)));
+            let Some((i, j, _)) = best.filter(|b| b.2 >= 0.5) else {
+                break;
+            };
+            a.merge(i, j);
+            let moved = std::mem::take(&mut groups[j]);
+            groups[i].extend(moved);
+        }
+        groups.retain(|g| !g.is_empty());
+        groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
+        groups
+    }
+
+    #[test]
+    fn cached_partners_group_as_scanning_every_pair_does() {
+        let mut rng = crate::rng::Rng::new(11);
+        for (points, views, regions, blank) in
+            [(60, 12, 3, 0.3), (120, 30, 2, 0.6), (40, 5, 6, 0.1)]
+        {
+            let per_view = (0..views)
+                .map(|_| {
+                    (0..points)
+                        .map(|p| {
+                            if rng.f32() < blank {
+                                0
+                            } else if rng.f32() < 0.8 {
+                                1 + (p * regions / points) as u16
+                            } else {
+                                1 + (rng.f32() * regions as f32) as u16
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let labels = PointLabels::new(per_view, points);
+            let samples: Vec<u32> = (0..points as u32).collect();
+            let (cached, scanned) = (
+                agreeing_groups(&labels, &samples),
+                agreeing_groups_by_scan(&labels, &samples),
+            );
+            assert_eq!(cached, scanned);
+            assert!(
+                cached.len() >= regions && cached.len() < points / 2,
+                "{} groups",
+                cached.len()
+            );
+        }
     }
 
     #[test]
