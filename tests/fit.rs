@@ -488,6 +488,49 @@ fn a_tiny_fit_learns_the_mug() {
             .contains("Table II")
     );
 
+    // more trials: Table II per trial (each from other new views) and the spread of both tables
+    common::ingrid_ok(
+        &[
+            &[
+                "eval", "--run", run_s, "--data", after_s, "--views", "2", "--trials", "2",
+            ][..],
+            &["--methods", "update"],
+            &quick,
+        ]
+        .concat(),
+    );
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("eval.json")).unwrap()).unwrap();
+    let trials = eval["table2_trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 2);
+    assert_ne!(trials[0]["frames"], trials[1]["frames"]);
+    for spread in eval["table2_spread"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(eval["table1_spread"].as_array().unwrap())
+    {
+        for (key, figure) in spread.as_object().unwrap() {
+            if let Some(f) = figure.as_object().filter(|f| f.contains_key("mean")) {
+                let (lo, mean, hi) = (f["min"].as_f64(), f["mean"].as_f64(), f["max"].as_f64());
+                if let (Some(lo), Some(mean), Some(hi)) = (lo, mean, hi) {
+                    assert!(lo <= mean && mean <= hi, "{key}: {f:?}");
+                    assert_eq!(f["trials"], 2, "{key}");
+                }
+            }
+        }
+    }
+    assert_eq!(
+        eval["table2_spread"][0]["method"], "ingrid",
+        "{}",
+        eval["table2_spread"]
+    );
+    assert!(
+        std::fs::read_to_string(trained.join("report.md"))
+            .unwrap()
+            .contains("Over 2 trials")
+    );
+
     // a tree with no nodes: an explicit empty result, not a crash
     let empty = tmp.path().join("empty_tree");
     std::fs::create_dir_all(&empty).unwrap();

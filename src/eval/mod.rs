@@ -8,6 +8,7 @@ mod instance_box;
 mod masks;
 mod methods;
 mod perfect;
+mod spread;
 
 pub use boxes::{BoxScores, box_iou, box_scores, hungarian_max};
 pub use geometry::{GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, score_geometry};
@@ -18,3 +19,4 @@ pub use methods::{
     score_instances,
 };
 pub use perfect::{DEPTH_TOLERANCE_VOXELS, ground_truth_labels, perfect_grouping};
+pub use spread::Spread;

@@ -14,7 +14,7 @@ use serde::Serialize;
 use super::{RunState, StageError, UpdateSettings, update};
 use crate::data::{Dataset, Split};
 use crate::eval::{
-    GeometryScores, MethodScores, PERFECT_GROUPING, perfect_grouping_of, score_geometry,
+    GeometryScores, MethodScores, PERFECT_GROUPING, Spread, perfect_grouping_of, score_geometry,
     score_instances,
 };
 use crate::field::raymarch::{MarchSettings, RayMarcher};
@@ -72,6 +72,33 @@ impl Table2Row {
     }
 }
 
+/// Table II's identified rows of one trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct Table2Trial {
+    pub trial: usize,
+    /// The new training frames identified from.
+    pub frames: Vec<usize>,
+    pub rows: Vec<Table2Row>,
+    pub components: Vec<ComponentAnswer>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Table2Spread {
+    pub method: String,
+    pub precision: Spread,
+    pub recall: Spread,
+    pub mask_recall: Spread,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Table1Spread {
+    pub method: String,
+    pub views: usize,
+    pub vsd_bop: Spread,
+    pub depth_l1_m: Spread,
+    pub mask_iou: Spread,
+}
+
 /// `RUN/eval.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
@@ -81,6 +108,13 @@ pub struct EvalReport {
     pub components: Vec<ComponentAnswer>,
     /// Means of table1 per (method, views) over trials.
     pub table1_means: Vec<Table1Row>,
+    /// Mean, lowest and highest of each figure of table1 per (method, views) over trials.
+    pub table1_spread: Vec<Table1Spread>,
+    /// Table II's identified rows (ingrid, identified) of every trial at the first number of
+    /// views: each trial identifies from other new views.
+    pub table2_trials: Vec<Table2Trial>,
+    /// Their mean, lowest and highest over the trials.
+    pub table2_spread: Vec<Table2Spread>,
     /// The run's field before any update, on the after-dataset's eval views.
     pub stale: GeometryScores,
     pub vsd_tau_m: f32,
@@ -119,14 +153,37 @@ pub(super) fn before_dataset(
         .map_err(Into::into)
 }
 
-/// Table II rows: INGRID's instances (the identified ones where an interaction resolved the
-/// component, a passive guess elsewhere: `identify::answer`), then each level's nodes, the
-/// leaves and the perfect grouping of the points; and the answer per component.
-fn table2(
-    state: &RunState,
-    before: &Dataset,
-    id: Option<&Identification>,
-) -> Result<(Vec<Table2Row>, Vec<ComponentAnswer>), StageError> {
+/// Named instance sets of Table II: (method, each instance's point indices).
+type InstanceSets = Vec<(String, Vec<Vec<u32>>)>;
+
+/// Table II's instance sets that one identification gives: INGRID's (the identified
+/// instances where an interaction resolved the component, a passive guess elsewhere:
+/// `identify::answer`) and the identified instances alone; and the answer per component.
+fn identified_sets(
+    tree: &crate::tree::Tree,
+    id: &Identification,
+) -> (InstanceSets, Vec<ComponentAnswer>) {
+    let extended = id.extended_tree(tree);
+    let components = answer(tree, id);
+    let points = |nodes: &mut dyn Iterator<Item = usize>| -> Vec<Vec<u32>> {
+        nodes.map(|n| extended.nodes[n].points.clone()).collect()
+    };
+    let sets = vec![
+        (
+            "ingrid".into(),
+            points(&mut components.iter().flat_map(|c| c.nodes.iter().copied())),
+        ),
+        (
+            "identified".into(),
+            points(&mut id.instances.iter().map(|i| i.node)),
+        ),
+    ];
+    (sets, components)
+}
+
+/// Table II's instance sets that need no interaction: each level's nodes, the leaves and the
+/// perfect grouping of the points.
+fn passive_sets(state: &RunState, before: &Dataset) -> Result<InstanceSets, StageError> {
     let tree = &state.tree;
     let members = |pick: &dyn Fn(&crate::tree::Node) -> bool| -> Vec<Vec<u32>> {
         tree.nodes
@@ -135,27 +192,7 @@ fn table2(
             .map(|n| n.points.clone())
             .collect()
     };
-    let mut sets: Vec<(String, Vec<Vec<u32>>)> = Vec::new();
-    let mut components = Vec::new();
-    if let Some(id) = id {
-        let extended = id.extended_tree(tree);
-        components = answer(tree, id);
-        sets.push((
-            "ingrid".into(),
-            components
-                .iter()
-                .flat_map(|c| &c.nodes)
-                .map(|&n| extended.nodes[n].points.clone())
-                .collect(),
-        ));
-        sets.push((
-            "identified".into(),
-            id.instances
-                .iter()
-                .map(|i| extended.nodes[i.node].points.clone())
-                .collect(),
-        ));
-    }
+    let mut sets: InstanceSets = Vec::new();
     for level in crate::world::masks::LEVELS {
         sets.push((
             level.into(),
@@ -166,18 +203,77 @@ fn table2(
     if let Some(groups) = perfect_grouping_of(before, &state.points)? {
         sets.push((PERFECT_GROUPING.into(), groups));
     }
+    Ok(sets)
+}
+
+/// Table II: the rows of trial 0 (INGRID's and the identified instances, then the passive
+/// sets) with its answer per component, every trial's identified rows, and their spread.
+struct Table2 {
+    rows: Vec<Table2Row>,
+    components: Vec<ComponentAnswer>,
+    trials: Vec<Table2Trial>,
+    spread: Vec<Table2Spread>,
+}
+
+/// One trial's identification from `trials` (trial, its new frames, the identification).
+fn table2(
+    state: &RunState,
+    before: &Dataset,
+    trials: &[(usize, Vec<usize>, Identification)],
+) -> Result<Table2, StageError> {
     let seen = state
         .visibility
         .seen_points(&state.points, super::LOW_VISIBILITY);
-    let rows = sets
-        .into_iter()
-        .map(|(name, instances)| {
-            let (scores, _) =
-                score_instances(before, &state.points, Some(&seen), &name, &instances)?;
-            Ok(Table2Row::of(scores))
+    let score = |sets: InstanceSets| -> Result<Vec<Table2Row>, StageError> {
+        sets.into_iter()
+            .map(|(name, instances)| {
+                let (scores, _) =
+                    score_instances(before, &state.points, Some(&seen), &name, &instances)?;
+                Ok(Table2Row::of(scores))
+            })
+            .collect()
+    };
+    let mut scored = Vec::new();
+    for (trial, frames, id) in trials {
+        let (sets, components) = identified_sets(&state.tree, id);
+        scored.push(Table2Trial {
+            trial: *trial,
+            frames: frames.clone(),
+            rows: score(sets)?,
+            components,
+        });
+    }
+    let (mut rows, components) = scored.first().map_or((Vec::new(), Vec::new()), |t| {
+        (t.rows.clone(), t.components.clone())
+    });
+    rows.extend(score(passive_sets(state, before)?)?);
+    let spread = rows
+        .iter()
+        .take(scored.first().map_or(0, |t| t.rows.len()))
+        .map(|r| {
+            let of = |pick: fn(&Table2Row) -> Option<f32>| {
+                Spread::of(scored.iter().map(|t| {
+                    t.rows
+                        .iter()
+                        .find(|x| x.method == r.method)
+                        .and_then(pick)
+                        .map(f64::from)
+                }))
+            };
+            Table2Spread {
+                method: r.method.clone(),
+                precision: of(|x| x.precision),
+                recall: of(|x| x.recall),
+                mask_recall: of(|x| x.mask_recall),
+            }
         })
-        .collect::<Result<_, StageError>>()?;
-    Ok((rows, components))
+        .collect();
+    Ok(Table2 {
+        rows,
+        components,
+        trials: scored,
+        spread,
+    })
 }
 
 /// Runs every (views, trial, method) update of `s` and scores it; `progress` gets one line
@@ -226,7 +322,7 @@ fn evaluate_run(
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let train = after.frames_in(Split::Train).count();
     let mut table1 = Vec::new();
-    let (mut table2_id, mut ingrid_field) = (None, None);
+    let (mut table2_ids, mut ingrid_field) = (Vec::new(), None);
     let total = s.views.len() * s.trials * s.methods.len();
     for &v in &s.views {
         for trial in 0..s.trials {
@@ -245,11 +341,13 @@ fn evaluate_run(
                     g.mask_iou,
                     r.times.total_s
                 ));
-                if trial == 0 && v == s.views[0] && method.uses_identification() {
-                    if table2_id.is_none() {
-                        table2_id = r.identification.clone();
+                if v == s.views[0] && method.uses_identification() {
+                    if !table2_ids.iter().any(|(t, _, _)| *t == trial)
+                        && let Some(id) = &r.identification
+                    {
+                        table2_ids.push((trial, frames.clone(), id.clone()));
                     }
-                    if method == Method::UpdateFinetuneVisibility {
+                    if trial == 0 && method == Method::UpdateFinetuneVisibility {
                         ingrid_field = Some(r.geometry.clone());
                     }
                 }
@@ -268,15 +366,23 @@ fn evaluate_run(
             }
         }
     }
-    let (table2, components) = match before {
-        Some(b) => table2(state, b, table2_id.as_ref())?,
-        None => (Vec::new(), Vec::new()),
+    let t2 = match before {
+        Some(b) => table2(state, b, &table2_ids)?,
+        None => Table2 {
+            rows: Vec::new(),
+            components: Vec::new(),
+            trials: Vec::new(),
+            spread: Vec::new(),
+        },
     };
     Ok(EvalReport {
         table1_means: means(&table1),
+        table1_spread: spreads(&table1),
         table1,
-        table2,
-        components,
+        table2: t2.rows,
+        components: t2.components,
+        table2_trials: t2.trials,
+        table2_spread: t2.spread,
         stale,
         vsd_tau_m: crate::eval::VSD_TAU_M,
         vsd_delta_m: crate::eval::VSD_DELTA_M,
@@ -285,7 +391,7 @@ fn evaluate_run(
             "depth_l1_m": "mean |rendered - true planar depth| over ground-truth object pixels",
             "mask_iou": "IoU of rendered opacity > 0.5 with the ground-truth object pixels, over all eval views",
             "seconds": "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)",
-            "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support",
+            "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0; every trial in table2_trials, their mean, lowest and highest in table2_spread) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support",
         }),
         data: after_dir.display().to_string(),
         before_data: before.map(|b| b.root.display().to_string()),
@@ -322,6 +428,27 @@ pub fn run_eval_and_report(
 
 /// Means over trials per (method, views), in first-seen order; `trial` holds the number of
 /// trials averaged.
+/// The spread of table1's figures per (method, views), in the order of `means`.
+fn spreads(rows: &[Table1Row]) -> Vec<Table1Spread> {
+    means(rows)
+        .iter()
+        .map(|m| {
+            let mine: Vec<&Table1Row> = rows
+                .iter()
+                .filter(|r| r.method == m.method && r.views == m.views)
+                .collect();
+            let of = |pick: fn(&Table1Row) -> f64| Spread::of(mine.iter().map(|r| Some(pick(r))));
+            Table1Spread {
+                method: m.method.clone(),
+                views: m.views,
+                vsd_bop: of(|r| r.vsd_bop),
+                depth_l1_m: of(|r| r.depth_l1_m),
+                mask_iou: of(|r| r.mask_iou),
+            }
+        })
+        .collect()
+}
+
 fn means(rows: &[Table1Row]) -> Vec<Table1Row> {
     let mut out: Vec<(Table1Row, usize)> = Vec::new();
     for r in rows {

@@ -106,10 +106,14 @@ fn table1_markdown(r: &EvalReport) -> String {
         let _ = write!(s, "| {method} |");
         for pick in [0, 1, 2] {
             for v in &views {
-                match rows.iter().find(|m| m.views == *v) {
+                match r
+                    .table1_spread
+                    .iter()
+                    .find(|m| m.method == method && m.views == *v)
+                {
                     Some(m) => {
                         let x = [m.vsd_bop, m.depth_l1_m, m.mask_iou][pick];
-                        let _ = write!(s, " {x:.4} |");
+                        let _ = write!(s, " {} |", x.text(4));
                     }
                     None => s += " |",
                 }
@@ -119,6 +123,29 @@ fn table1_markdown(r: &EvalReport) -> String {
         let _ = writeln!(s, " {secs:.1} |");
     }
     s
+}
+
+/// Table II's identified rows over the trials (each identified from other new views), when
+/// there is more than one.
+fn table2_spread_markdown(r: &EvalReport) -> String {
+    if r.table2_trials.len() < 2 {
+        return String::new();
+    }
+    let mut s = format!(
+        "Over {} trials (mean, lowest-highest), each identified from other new views:\n\n| method | precision | recall | mask recall |\n|---|---|---|---|\n",
+        r.table2_trials.len()
+    );
+    for m in &r.table2_spread {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            m.method,
+            m.precision.text(3),
+            m.recall.text(3),
+            m.mask_recall.text(3)
+        );
+    }
+    s + "\n"
 }
 
 /// Which connected components INGRID's instances resolved by interaction, which are a guess.
@@ -290,7 +317,7 @@ pub fn write_report(
     }
     let _ = writeln!(
         md,
-        "## Table I: geometry on the {} eval views (mean over trials)\n\nVSD with tau = {} m, delta = {} m. Unupdated field: VSD {:.4}, depth {:.4} m, IoU {:.3}.\n\n{}",
+        "## Table I: geometry on the {} eval views (mean over trials; lowest-highest in brackets)\n\nVSD with tau = {} m, delta = {} m. Unupdated field: VSD {:.4}, depth {:.4} m, IoU {:.3}.\n\n{}",
         report.stale.views,
         report.vsd_tau_m,
         report.vsd_delta_m,
@@ -301,12 +328,13 @@ pub fn write_report(
     );
     let _ = writeln!(
         md,
-        "## Table II: instances (before the interaction)\n\n{}\n{}",
+        "## Table II: instances (before the interaction)\n\n{}\n{}{}",
         if report.table2.is_empty() {
             "No before-dataset was found (pass `--before`).\n".to_string()
         } else {
             table2_markdown(report)
         },
+        table2_spread_markdown(report),
         components_markdown(report)
     );
     let path = run.join("report.md");

@@ -201,6 +201,18 @@ pub fn print_headline(r: &EvalReport) {
             m.instances
         );
     }
+    if r.table2_trials.len() > 1 {
+        for m in &r.table2_spread {
+            println!(
+                "table2 {:<8} over {} trials: precision {}  recall {}  mask recall {}",
+                m.method,
+                r.table2_trials.len(),
+                m.precision.text(3),
+                m.recall.text(3),
+                m.mask_recall.text(3)
+            );
+        }
+    }
     for c in &r.components {
         println!(
             "component {:?}: {} (nodes {:?})",
