@@ -66,6 +66,29 @@ fn render_then_check_data() {
     let out = ingrid(&args);
     assert!(out.status.success(), "{}", text(&out));
     assert!(text(&out).contains("50 train + 33 eval"), "{}", text(&out));
+    // off a terminal, progress is plain lines on stderr; --quiet leaves only the result
+    let progress = String::from_utf8_lossy(&out.stderr);
+    assert!(progress.contains("rendered 50/83 views"), "{progress}");
+    let quiet_dir = tmp.path().join("quiet");
+    let quiet_args: Vec<&str> = args
+        .iter()
+        .map(|&a| {
+            if a == out_dir.to_str().unwrap() {
+                quiet_dir.to_str().unwrap()
+            } else {
+                a
+            }
+        })
+        .chain(["--quiet"])
+        .collect();
+    let quiet = ingrid(&quiet_args);
+    assert!(quiet.status.success(), "{}", text(&quiet));
+    assert!(
+        quiet.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&quiet.stderr)
+    );
+    assert!(String::from_utf8_lossy(&quiet.stdout).contains("50 train + 33 eval"));
 
     let again = ingrid(&args);
     assert!(

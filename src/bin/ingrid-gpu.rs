@@ -18,6 +18,8 @@ use ingrid::world::synth::{SynthSettings, render_dataset};
 mod demo;
 #[path = "cli/interaction.rs"]
 mod interaction;
+#[path = "cli/progress.rs"]
+mod progress;
 
 #[derive(Parser)]
 #[command(
@@ -26,6 +28,9 @@ mod interaction;
     about = "INGRID on wgpu: find what is hidden on a cluttered table"
 )]
 struct Cli {
+    /// No progress bars or progress lines, only results and errors.
+    #[arg(long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -313,6 +318,7 @@ struct RenderArgs {
 
 fn main() {
     end_quietly_on_a_closed_pipe();
+    progress::init_logging();
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
@@ -370,6 +376,7 @@ fn positive_count(s: &str) -> Result<usize, String> {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    progress::set_quiet(cli.quiet);
     match cli.command {
         Command::Setup => info(false),
         Command::Info { json } => info(json),
@@ -512,7 +519,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let data = Dataset::open(&data)?;
             let ctx = GpuContext::new_installing_driver()?;
-            let mut last = 0;
+            let bar = std::cell::OnceCell::new();
             let stale = stale_before(&run, ingrid::pipeline::Rewrite::Visibility, overwrite);
             let (_, summary) = ingrid::pipeline::run_visibility_stage(
                 &ctx,
@@ -521,11 +528,15 @@ fn run(cli: Cli) -> Result<()> {
                 &frames,
                 overwrite,
                 &mut |done, total| {
-                    let percent = 100 * done / total.max(1);
-                    if percent >= last + 10 || done == total {
-                        eprintln!("visibility: {done} / {total} rays ({percent}%)");
-                        last = percent;
-                    }
+                    // a line per tenth of the rays where there is no bar
+                    let tenth = (total as u64 / 10).max(1);
+                    let bar = bar.get_or_init(|| {
+                        progress::Progress::new("visibility", total as u64, "rays", tenth)
+                    });
+                    bar.set(done as u64, "", || {
+                        let percent = 100 * done / total.max(1);
+                        format!("visibility: {done} / {total} rays ({percent}%)")
+                    });
                 },
             )?;
             print_removed(&stale, ingrid::pipeline::Rewrite::Visibility);
@@ -735,10 +746,10 @@ fn render(args: RenderArgs) -> Result<()> {
     let scene = Scene::load(&args.scene)?;
     let settings = settings_for(&scene, &args)?;
     let start = std::time::Instant::now();
+    let bar = std::cell::OnceCell::new();
     let progress = |done: usize, total: usize| {
-        if done.is_multiple_of(10) || done == total {
-            eprintln!("rendered {done}/{total} views");
-        }
+        bar.get_or_init(|| progress::Progress::new("render", total as u64, "views", 10))
+            .set(done as u64, "", || format!("rendered {done}/{total} views"));
     };
     let report = render_dataset(&scene, &settings, &args.out, args.overwrite, &progress)?;
     let secs = start.elapsed().as_secs_f64();
@@ -764,17 +775,17 @@ fn fit_command(
     let data = Dataset::open(data_dir)?;
     let load = std::time::Instant::now();
     let rays = TrainingRays::from_dataset(&data)?;
-    eprintln!(
+    let bar = progress::Progress::new("fit", settings.iters as u64, "steps", 50);
+    bar.println(&format!(
         "{} training rays ({} labelled) loaded in {:.1} s; fitting on {}",
         rays.rays.len(),
         rays.labelled,
         load.elapsed().as_secs_f64(),
         ctx.summary.name
-    );
+    ));
     let mut progress = |step: u32, l: &ingrid::field::fit::StepLosses, rate: f64| {
-        eprintln!(
-            "step {step:>6}/{}  {rate:6.1} it/s  mask {:.4}  normal {:.4}  background {:.5}  consistency {:.4}  distortion {:.4}  contrastive {:.4}  mean opacity {:.3}",
-            settings.iters,
+        let figures = format!(
+            "mask {:.4}  normal {:.4}  background {:.5}  consistency {:.4}  distortion {:.4}  contrastive {:.4}  mean opacity {:.3}",
             l.mask,
             l.normal,
             l.background,
@@ -783,6 +794,15 @@ fn fit_command(
             l.contrastive,
             l.mean_opacity
         );
+        bar.set(step as u64, &figures, || {
+            format!(
+                "step {step:>6}/{}  {rate:6.1} it/s  {figures}",
+                settings.iters
+            )
+        });
+        if step == settings.iters {
+            bar.println("trained; scoring the eval views and the feature fields");
+        }
     };
     let outcome = ingrid::pipeline::run_fit_stage(
         &ctx,

@@ -54,10 +54,10 @@ fn scene_path(name: &str) -> Result<PathBuf> {
 
 /// Runs one CLI command given as its words.
 fn step(k: usize, total: usize, what: &str, words: &[&str]) -> Result<()> {
-    eprintln!(
+    super::progress::note(&format!(
         "\n== demo {k}/{total}: {what}: ingrid-gpu {}",
         words.join(" ")
-    );
+    ));
     let cli =
         super::Cli::try_parse_from(std::iter::once("ingrid-gpu").chain(words.iter().copied()))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -101,10 +101,10 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let total = 2 + 6 * a.steps;
     let mut k = 1;
     if data.join("transforms.json").exists() {
-        eprintln!(
+        super::progress::note(&format!(
             "== demo {k}/{total}: {} exists, not rendered again",
             s(&data)
-        );
+        ));
     } else {
         step(
             k,
@@ -116,7 +116,10 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     k += 1;
     let mut run = a.out.join("run");
     if run.join("field.safetensors").exists() {
-        eprintln!("== demo {k}/{total}: {} exists, not fitted again", s(&run));
+        super::progress::note(&format!(
+            "== demo {k}/{total}: {} exists, not fitted again",
+            s(&run)
+        ));
     } else {
         let iters = a.fit_iters.to_string();
         step(
@@ -163,9 +166,9 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             // the robot captured only the update's new views: the visibility is the update's
             // (the old views' moved with the instances, plus the new views'), not one from all
             // of the after-dataset's cameras
-            eprintln!(
+            super::progress::note(&format!(
                 "\n== demo {k}/{total}: visibility: the previous update's (old views moved with their instances + the new views)"
-            );
+            ));
         }
         // after the visibility: Table II's boxes use only the surface the views saw
         step(

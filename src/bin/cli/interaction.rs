@@ -170,14 +170,21 @@ pub fn eval_settings(a: &EvalArgs) -> Result<EvalSettings> {
 pub fn eval(a: EvalArgs) -> Result<()> {
     let s = eval_settings(&a)?;
     let ctx = GpuContext::new_installing_driver()?;
+    let total = (s.views.len() * s.trials * s.methods.len()) as u64;
+    let bar = super::progress::Progress::new("eval", total, "updates", 1);
+    let mut done = 0;
     let (report, md) = run_eval_and_report(
         &ctx,
         &a.run,
         &a.data,
         a.before.as_deref(),
         &s,
-        &mut |line| eprintln!("{line}"),
+        &mut |line| {
+            done += 1;
+            bar.done_with(done, line);
+        },
     )?;
+    drop(bar);
     print_headline(&report);
     println!("report: {}", md.display());
     Ok(())
