@@ -337,21 +337,9 @@ fn end_quietly_on_a_closed_pipe() {
     }
 }
 
-/// With `--overwrite`, what a rewrite of `what` will remove (`pipeline::made_from`).
-fn stale_before(run: &Path, what: ingrid::pipeline::Rewrite, overwrite: bool) -> Vec<PathBuf> {
-    if overwrite {
-        ingrid::pipeline::made_from(run, what)
-    } else {
-        Vec::new()
-    }
-}
-
-/// Says which of `stale` the stage removed.
-fn print_removed(stale: &[PathBuf], what: ingrid::pipeline::Rewrite) {
-    for p in stale
-        .iter()
-        .filter(|p| std::fs::symlink_metadata(p).is_err())
-    {
+/// Says what a stage removed because it was made from the old `what` (`--overwrite`).
+fn print_removed(removed: &[PathBuf], what: ingrid::pipeline::Rewrite) {
+    for p in removed {
         eprintln!(
             "removed {} (made from the old {})",
             p.display(),
@@ -473,14 +461,9 @@ fn run(cli: Cli) -> Result<()> {
                     run.display()
                 );
             }
-            for stale in
-                ingrid::pipeline::remove_made_from(&run, ingrid::pipeline::Rewrite::Points)?
-            {
-                eprintln!(
-                    "removed {} (made from the old points.safetensors)",
-                    stale.display()
-                );
-            }
+            let removed =
+                ingrid::pipeline::remove_made_from(&run, ingrid::pipeline::Rewrite::Points)?;
+            print_removed(&removed, ingrid::pipeline::Rewrite::Points);
             write_ply(&run.join("points.ply"), &points)?;
             write_safetensors(&run.join("points.safetensors"), &points)?;
             println!(
@@ -520,7 +503,6 @@ fn run(cli: Cli) -> Result<()> {
             let data = Dataset::open(&data)?;
             let ctx = GpuContext::new_installing_driver()?;
             let bar = std::cell::OnceCell::new();
-            let stale = stale_before(&run, ingrid::pipeline::Rewrite::Visibility, overwrite);
             let (_, summary) = ingrid::pipeline::run_visibility_stage(
                 &ctx,
                 &run,
@@ -539,7 +521,7 @@ fn run(cli: Cli) -> Result<()> {
                     });
                 },
             )?;
-            print_removed(&stale, ingrid::pipeline::Rewrite::Visibility);
+            print_removed(&summary.removed, ingrid::pipeline::Rewrite::Visibility);
             println!(
                 "visibility of {} object voxels from {} training rays in {:.2} s on {}: mean {:.3}, {} voxels ({:.1}%) below {} -> {}",
                 summary.object_voxels,
@@ -568,10 +550,9 @@ fn run(cli: Cli) -> Result<()> {
             .map_err(anyhow::Error::msg)?;
             let data = Dataset::open(&data)?;
             let ctx = GpuContext::new_installing_driver()?;
-            let stale = stale_before(&run, ingrid::pipeline::Rewrite::Plan, overwrite);
             let (plan, inputs) =
                 ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings, overwrite)?;
-            print_removed(&stale, ingrid::pipeline::Rewrite::Plan);
+            print_removed(&inputs.removed, ingrid::pipeline::Rewrite::Plan);
             if inputs.computed_visibility {
                 eprintln!(
                     "computed the visibility field first ({})",
@@ -916,9 +897,8 @@ fn tree_command(
     // open the dataset first: a bad --data fails before any work or output
     let data = data.map(Dataset::open).transpose()?;
     let start = std::time::Instant::now();
-    let stale = stale_before(run, ingrid::pipeline::Rewrite::Tree, overwrite);
     let stage = ingrid::pipeline::run_tree_stage(run, settings, overwrite)?;
-    print_removed(&stale, ingrid::pipeline::Rewrite::Tree);
+    print_removed(&stage.removed, ingrid::pipeline::Rewrite::Tree);
     if stage.extracted_points {
         eprintln!(
             "extracted {} surface points from the field -> {}",

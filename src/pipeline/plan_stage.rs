@@ -19,6 +19,9 @@ use crate::visibility::load_visibility;
 pub struct PlanInputs {
     pub computed_visibility: bool,
     pub computed_tree: bool,
+    /// What was made from the old plan (or the stages run first) and removed (`--overwrite`,
+    /// `provenance`).
+    pub removed: Vec<std::path::PathBuf>,
 }
 
 /// Scores every action (GPU when `ctx` is given, else the CPU twin) and writes RUN/actions.json.
@@ -45,7 +48,9 @@ pub fn run_plan_stage(
         load_visibility(&vis_path)?
     } else {
         inputs.computed_visibility = true;
-        run_visibility_stage(ctx, run, data, &[], true, &mut |_, _| {})?.0
+        let (vis, summary) = run_visibility_stage(ctx, run, data, &[], true, &mut |_, _| {})?;
+        inputs.removed.extend(summary.removed);
+        vis
     };
     if vis.grid != file.geometry.grid {
         return Err(StageError::Run {
@@ -62,6 +67,7 @@ pub fn run_plan_stage(
     } else {
         inputs.computed_tree = true;
         let stage = run_tree_stage(run, &TreeStageSettings::default(), true)?;
+        inputs.removed.extend(stage.removed);
         (stage.points, stage.tree)
     };
     let scene = SweepScene::build(
@@ -75,7 +81,9 @@ pub fn run_plan_stage(
     );
     let workspace = (data.workspace_min, data.workspace_max);
     let plan = plan_actions(use_gpu.then_some(ctx), &scene, &tree, workspace, settings)?;
-    super::remove_made_from(run, Rewrite::Plan)?;
+    inputs
+        .removed
+        .extend(super::remove_made_from(run, Rewrite::Plan)?);
     super::write_json(&run.join("actions.json"), &plan)?;
     Ok((plan, inputs))
 }

@@ -28,6 +28,8 @@ pub struct TreeStage {
     pub tree: Tree,
     /// Whether the points were extracted from the field by this stage.
     pub extracted_points: bool,
+    /// What was made from the old tree and removed (`--overwrite`, `provenance`).
+    pub removed: Vec<std::path::PathBuf>,
 }
 
 /// RUN/points.safetensors, or the surface points of RUN/field.safetensors at `POINTS_ALPHA`
@@ -79,13 +81,14 @@ pub fn run_tree_stage(
         "settings": settings.cluster,
         "levels": levels,
     });
-    super::remove_made_from(run, Rewrite::Tree)?;
+    let removed = super::remove_made_from(run, Rewrite::Tree)?;
     write_tree(&run.join("tree.json"), &tree, clustering)?;
     Ok(TreeStage {
         points,
         levels,
         tree,
         extracted_points,
+        removed,
     })
 }
 

@@ -35,6 +35,9 @@ pub struct VisibilitySummary {
     pub definition: &'static str,
     /// The dataset the visibility was computed from (eval finds the before-dataset here).
     pub data: String,
+    /// What was made from the old visibility and removed (`--overwrite`, `provenance`).
+    #[serde(skip)]
+    pub removed: Vec<std::path::PathBuf>,
 }
 
 /// Computes the visibility of the run's field from every training pixel of `data` and writes
@@ -88,7 +91,7 @@ pub fn run_visibility_stage(
         names.push(format!("visibility/{name}"));
     }
     writer.finish()?;
-    super::remove_made_from(run, Rewrite::Visibility)?;
+    let removed = super::remove_made_from(run, Rewrite::Visibility)?;
     save_visibility(&run.join("visibility.safetensors"), &field)?;
     let summary = VisibilitySummary {
         rays: rays.len(),
@@ -108,6 +111,7 @@ pub fn run_visibility_stage(
             .unwrap_or_else(|_| data.root.clone())
             .display()
             .to_string(),
+        removed,
     };
     super::write_json(&run.join("visibility.json"), &summary)?;
     Ok((field, summary))
