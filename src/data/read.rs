@@ -155,12 +155,28 @@ impl Dataset {
 
     /// Loads and checks one mask level of `frame` (0 coarse, 1 mid, 2 fine): 0 = unlabelled.
     pub fn load_mask(&self, frame: &Frame, level: usize) -> Result<Vec<u16>, DataError> {
-        let (w, h) = (frame.camera.intrinsics.w, frame.camera.intrinsics.h);
-        let (path, field) = (&frame.masks[level], MASK_FIELDS[level]);
-        match open_image(path, w, h)? {
-            DynamicImage::ImageLuma16(img) => Ok(img.into_raw()),
-            other => Err(wrong_depth(path, field, "16-bit grayscale", other.color())),
-        }
+        gray16(frame, &frame.masks[level], MASK_FIELDS[level])
+    }
+
+    /// The ground-truth object ids of `frame`, when it has them (evaluation only).
+    pub fn load_instance(&self, frame: &Frame) -> Result<Option<Vec<u16>>, DataError> {
+        frame
+            .instance
+            .as_deref()
+            .map(|p| gray16(frame, p, "instance_path"))
+            .transpose()
+    }
+
+    /// The ground-truth planar depth of `frame` in metres (0 = no surface), when it has it.
+    pub fn load_depth(&self, frame: &Frame) -> Result<Option<Vec<f32>>, DataError> {
+        frame
+            .depth
+            .as_deref()
+            .map(|p| {
+                gray16(frame, p, "depth_file_path")
+                    .map(|mm| mm.iter().map(|&d| d as f32 * 1e-3).collect())
+            })
+            .transpose()
     }
 
     /// Loads and checks every image of `frame`.
@@ -195,29 +211,13 @@ impl Dataset {
                 ));
             }
         };
-        let gray16 = |path: &Path, field: &str| -> Result<Vec<u16>, DataError> {
-            match open_image(path, w, h)? {
-                DynamicImage::ImageLuma16(img) => Ok(img.into_raw()),
-                other => Err(wrong_depth(path, field, "16-bit grayscale", other.color())),
-            }
-        };
         let masks = [
             self.load_mask(frame, 0)?,
             self.load_mask(frame, 1)?,
             self.load_mask(frame, 2)?,
         ];
-        let depth = frame
-            .depth
-            .as_deref()
-            .map(|p| {
-                gray16(p, "depth_file_path").map(|mm| mm.iter().map(|&d| d as f32 * 1e-3).collect())
-            })
-            .transpose()?;
-        let instance = frame
-            .instance
-            .as_deref()
-            .map(|p| gray16(p, "instance_path"))
-            .transpose()?;
+        let depth = self.load_depth(frame)?;
+        let instance = self.load_instance(frame)?;
         Ok(FrameImages {
             rgb,
             normal,
@@ -225,6 +225,15 @@ impl Dataset {
             depth,
             instance,
         })
+    }
+}
+
+/// A 16-bit grayscale image of `frame`'s size (`field` names it in errors).
+fn gray16(frame: &Frame, path: &Path, field: &str) -> Result<Vec<u16>, DataError> {
+    let (w, h) = (frame.camera.intrinsics.w, frame.camera.intrinsics.h);
+    match open_image(path, w, h)? {
+        DynamicImage::ImageLuma16(img) => Ok(img.into_raw()),
+        other => Err(wrong_depth(path, field, "16-bit grayscale", other.color())),
     }
 }
 

@@ -106,7 +106,7 @@ pub fn mask_recall(
     let mut out = MaskRecall::default();
     let mut iou_sum = 0.0f32;
     for frame in data.frames_in(Split::Eval) {
-        let Some(truth) = data.load_images(frame)?.instance else {
+        let Some(truth) = data.load_instance(frame)? else {
             continue;
         };
         let front = splat_points(&frame.camera, points);

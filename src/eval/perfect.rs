@@ -23,8 +23,7 @@ pub fn ground_truth_labels(
     let mut views = 0;
     let tolerance = DEPTH_TOLERANCE_VOXELS * points.voxel_size;
     for frame in data.frames_in(Split::Train) {
-        let images = data.load_images(frame)?;
-        let (Some(depth), Some(ids)) = (images.depth, images.instance) else {
+        let (Some(depth), Some(ids)) = (data.load_depth(frame)?, data.load_instance(frame)?) else {
             continue;
         };
         views += 1;
