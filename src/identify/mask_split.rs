@@ -40,7 +40,7 @@ pub const FRONT_TOLERANCE_VOXELS: f32 = 5.0;
 pub const MIN_LABELLED_VIEWS: usize = 5;
 /// Two groups are compared only over at least this many (pair, view) labels.
 pub const MIN_PAIR_LABELS: u32 = 5;
-/// Points sampled per instance for the grouping (its cost is cubic in them).
+/// Points sampled per instance for the grouping (its memory and time grow with their square).
 pub const SAMPLES: usize = 600;
 /// A group of fewer samples than this, or than `MIN_GROUP_SHARE` of them, is a mask's noise.
 pub const MIN_GROUP_SAMPLES: usize = 10;
