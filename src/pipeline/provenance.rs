@@ -43,16 +43,16 @@ impl Rewrite {
     }
 }
 
-/// The artifacts of `run` that are made from its `what` and would be stale once it is
-/// rewritten.
-pub fn made_from(run: &Path, what: Rewrite) -> Vec<PathBuf> {
+/// The names of the artifacts of `run` that are made from its `what` and would be stale once
+/// it is rewritten.
+pub fn made_from(run: &Path, what: Rewrite) -> Vec<String> {
+    // the execution's records are listed only where they exist
     let execution = made_from_the_execution(run);
     what.made_from()
         .iter()
-        .copied()
-        .chain(execution.iter().map(String::as_str))
-        .map(|name| run.join(name))
-        .filter(|p| std::fs::symlink_metadata(p).is_ok())
+        .map(|&name| name.to_string())
+        .filter(|name| std::fs::symlink_metadata(run.join(name)).is_ok())
+        .chain(execution)
         .collect()
 }
 
@@ -63,17 +63,12 @@ pub fn check_rewrite(run: &Path, what: Rewrite, overwrite: bool) -> Result<(), S
     if overwrite || stale.is_empty() {
         return Ok(());
     }
-    let names: Vec<String> = stale
-        .iter()
-        .filter_map(|p| p.file_name())
-        .map(|n| n.to_string_lossy().into_owned())
-        .collect();
     Err(StageError::Run {
         path: run.into(),
         message: format!(
             "holds {} made from its {}; pass --overwrite to remove them and write a new {}, \
              or work in a copy of the run",
-            names.join(", "),
+            stale.join(", "),
             what.file(),
             what.file()
         ),
@@ -83,12 +78,7 @@ pub fn check_rewrite(run: &Path, what: Rewrite, overwrite: bool) -> Result<(), S
 /// Removes the artifacts made from `what` (right before the new one is written); returns
 /// what it removed.
 pub fn remove_made_from(run: &Path, what: Rewrite) -> Result<Vec<PathBuf>, StageError> {
-    let names: Vec<String> = made_from(run, what)
-        .iter()
-        .filter_map(|p| p.file_name())
-        .map(|n| n.to_string_lossy().into_owned())
-        .collect();
-    remove_artifacts(run, names.iter().map(String::as_str))
+    remove_artifacts(run, made_from(run, what).iter().map(String::as_str))
 }
 
 #[cfg(test)]
