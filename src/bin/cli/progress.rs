@@ -3,6 +3,7 @@
 //! every so often, as a log wants. Nothing with `--quiet`. Messages of the libraries (wgpu's
 //! warnings, the driver's) go through `tracing` to stderr, filtered by `RUST_LOG`.
 
+use std::cell::Cell;
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -45,9 +46,12 @@ pub fn init_logging() {
 /// The progress of one long piece of work of `total` units.
 pub struct Progress {
     bar: Option<ProgressBar>,
-    /// Where there is no bar: print every `every`-th unit (and the last).
+    /// Where there is no bar: print a line whenever the count passes a multiple of this (and
+    /// at the last unit), however the work is reported in chunks.
     lines_every: Option<u64>,
     total: u64,
+    /// The count at the last line printed.
+    printed: Cell<u64>,
 }
 
 impl Progress {
@@ -58,6 +62,7 @@ impl Progress {
                 bar: None,
                 lines_every: None,
                 total,
+                printed: Cell::new(0),
             };
         }
         if !std::io::stderr().is_terminal() {
@@ -65,6 +70,7 @@ impl Progress {
                 bar: None,
                 lines_every: Some(lines_every.max(1)),
                 total,
+                printed: Cell::new(0),
             };
         }
         let bar = ProgressBar::new(total);
@@ -81,6 +87,7 @@ impl Progress {
             bar: Some(bar),
             lines_every: None,
             total,
+            printed: Cell::new(0),
         }
     }
 
@@ -91,8 +98,9 @@ impl Progress {
             bar.set_position(done);
             bar.set_message(figures.to_string());
         } else if let Some(every) = self.lines_every
-            && (done.is_multiple_of(every) || done == self.total)
+            && (done / every > self.printed.get() / every || done == self.total)
         {
+            self.printed.set(done);
             eprintln!("{}", line());
         }
     }
@@ -109,8 +117,7 @@ impl Progress {
     pub fn println(&self, line: &str) {
         match &self.bar {
             Some(bar) => bar.println(line),
-            None if !quiet() => eprintln!("{line}"),
-            None => {}
+            None => note(line),
         }
     }
 }
