@@ -243,13 +243,11 @@ fn table2(
             components,
         });
     }
-    let (mut rows, components) = scored.first().map_or((Vec::new(), Vec::new()), |t| {
+    let (first_rows, components) = scored.first().map_or((Vec::new(), Vec::new()), |t| {
         (t.rows.clone(), t.components.clone())
     });
-    rows.extend(score(passive_sets(state, before)?)?);
-    let spread = rows
+    let spread = first_rows
         .iter()
-        .take(scored.first().map_or(0, |t| t.rows.len()))
         .map(|r| {
             let of = |pick: fn(&Table2Row) -> Option<f32>| {
                 Spread::of(scored.iter().map(|t| {
@@ -268,6 +266,8 @@ fn table2(
             }
         })
         .collect();
+    let mut rows = first_rows;
+    rows.extend(score(passive_sets(state, before)?)?);
     Ok(Table2 {
         rows,
         components,
