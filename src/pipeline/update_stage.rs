@@ -22,7 +22,7 @@ use crate::finetune::{
     FinetuneSettings, Method, finetune, finetune_fit_settings, newly_visible, trainable_voxels,
 };
 use crate::gpu::GpuContext;
-use crate::identify::mask_split::{MASK_LEVEL, point_labels, split_instances};
+use crate::identify::mask_split::{MASK_LEVEL, PointLabels, point_labels, split_instances};
 use crate::identify::{
     Executed, Grasped, Identification, IdentifySettings, InstancesFile, identify, load_views,
     write_instances,
@@ -43,6 +43,10 @@ pub struct RunState {
     /// The executed actions from execution.json (one per component acted on).
     pub executed: Vec<Executed>,
     pub fit: FitSettings,
+    /// The points' labels in the training views' mid masks (`identify::mask_split`), read on
+    /// the first update that asks and kept for the next (an eval runs many): `None` where the
+    /// run names no dataset.
+    mask_labels: std::cell::OnceCell<Option<PointLabels>>,
 }
 
 fn run_error(path: &Path, message: impl Into<String>) -> StageError {
@@ -138,6 +142,7 @@ impl RunState {
             visibility,
             executed,
             fit,
+            mask_labels: std::cell::OnceCell::new(),
         })
     }
 
@@ -241,17 +246,24 @@ fn split_by_training_masks(state: &RunState, id: &mut Identification) -> Result<
     if min_points == 0 {
         return Ok(());
     }
-    let Some(before) = super::eval_stage::before_dataset(&state.run, None)? else {
-        return Ok(());
+    let labels = match state.mask_labels.get() {
+        Some(labels) => labels,
+        None => {
+            let labels = super::eval_stage::before_dataset(&state.run, None)?
+                .map(|before| point_labels(&before, &state.points, MASK_LEVEL))
+                .transpose()?;
+            state.mask_labels.get_or_init(|| labels)
+        }
     };
-    let labels = point_labels(&before, &state.points, MASK_LEVEL)?;
-    id.mask_splits = Some(split_instances(
-        id,
-        &state.tree,
-        &state.points,
-        &labels,
-        min_points,
-    ));
+    if let Some(labels) = labels {
+        id.mask_splits = Some(split_instances(
+            id,
+            &state.tree,
+            &state.points,
+            labels,
+            min_points,
+        ));
+    }
     Ok(())
 }
 
