@@ -4,6 +4,8 @@
 // that can receive a gradient lies in an active cell). Cells are appended in any order, packed
 // as x | y << 10 | z << 20; `args` gets each list's length and its indirect dispatch size (one
 // workgroup per cell, folded into 2D past MAX_WORKGROUPS_PER_DIM). `args` is cleared before.
+// Under selective finetuning only cells that hold a trainable voxel are listed: total variation
+// and Adam would change nothing in the others (every cell of a fit holds one).
 // One invocation per cell. CPU twin: field::active_cells::active_cells_cpu.
 #import dispatch
 #import grid
@@ -15,6 +17,8 @@
 @group(0) @binding(2) var<storage, read_write> lists: array<u32>;
 // per list: (length, workgroups x, y, z)
 @group(0) @binding(3) var<storage, read_write> args: array<atomic<u32>, 8>;
+// per cell, CELL_HOLDS_TRAINABLE and CELL_NEAR_TRAINABLE (field::active_cells::trainable_cells)
+@group(0) @binding(4) var<storage, read> trainable_cells: array<u32>;
 
 fn append(list: u32, cell: u32) {
     let at = list * 4u;
@@ -30,7 +34,7 @@ fn append(list: u32, cell: u32) {
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = flat_index(gid, groups);
     let d = occ.dims;
-    if (i >= d.x * d.y * d.z) {
+    if (i >= d.x * d.y * d.z || (trainable_cells[i] & CELL_HOLDS_TRAINABLE) == 0u) {
         return;
     }
     let c = vec3<u32>(i % d.x, (i / d.x) % d.y, i / (d.x * d.y));

@@ -4,7 +4,9 @@
 // parameter whose gradient is exactly zero this step, keeps its value and its moments.
 // One workgroup per active cell of the cell list (active_cells.wgsl, indirect dispatch): every
 // voxel a gradient can reach lies in one, so the result equals a sweep over the whole grid and
-// the gradient buffer is all zeros again afterwards. CPU twin: field::adam::adam_cpu.
+// the gradient buffer is all zeros again afterwards (under selective finetuning, only in the
+// listed cells: the others hold no trainable voxel, and their gradient is never read).
+// CPU twin: field::adam::adam_cpu.
 #import dispatch
 #import grid
 #import occupancy

@@ -5,6 +5,7 @@ mod common;
 
 use glam::Vec3;
 use ingrid::field::GridParams;
+use ingrid::field::active_cells::{all_trainable, trainable_cells};
 use ingrid::field::geometry_step::{
     GeometryField, GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu,
     total_loss,
@@ -210,7 +211,8 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
             })
             .collect()
     };
-    let twin = live_rays_cpu(&p, &occupancy, &rays);
+    let every_cell = all_trainable(&occ);
+    let twin = live_rays_cpu(&p, &occupancy, &every_cell, &rays);
     let dead = rays.len() - twin.live;
     assert!(
         dead >= 300 && twin.order.len() == rays.len(),
@@ -222,7 +224,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         }
         let (losses, grads, live) = GeometryStep::new(&ctx, mode, rays.len())
             .unwrap()
-            .run(&ctx, &field, &p, &occupancy, &rays)
+            .run(&ctx, &field, &p, [&occupancy, &every_cell], &rays)
             .unwrap();
         assert_eq!(live as usize, twin.live, "live rays {mode:?}");
         compare(
@@ -250,6 +252,76 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         cpu_grads.iter().filter(|g| **g != 0.0).count() > grid.voxel_count(),
         "rays reach most voxels"
     );
+}
+
+/// Selective finetuning: with only a block of voxels trainable, the step marches only the rays
+/// that can send one of them gradient (live_rays against its twin), and the gradient of every
+/// trainable voxel is the one that marching every ray gives.
+#[test]
+fn a_partial_trainable_mask_skips_rays_and_keeps_the_trainable_gradient() {
+    let ctx = common::gpu();
+    let mut rng = Rng::new(12);
+    let grid = GridParams::covering(
+        Vec3::new(-0.05, -0.04, 0.0),
+        Vec3::new(0.05, 0.04, 0.06),
+        0.008,
+    );
+    let field = random_field(&mut rng, grid);
+    let rays = random_rays(&mut rng, grid, 1500);
+    let occ = OccupancyParams::for_grid(&grid, 2);
+    let occupancy: Vec<u32> = (0..occ.cell_count())
+        .map(|_| (rng.below(3) > 0) as u32)
+        .collect();
+    let weights = GeometryWeights {
+        consistency: 0.05,
+        distortion: 0.02,
+        ..GeometryWeights::default()
+    };
+    let settings = MarchSettings::for_voxel(grid.voxel_size);
+    let p = GeometryParams::new(grid, occ, &settings, &weights, &rays);
+    // the voxels of one corner block, a few of them left frozen
+    let [nx, ny, _] = grid.dims.map(|d| d as usize);
+    let v = grid.voxel_count();
+    let trainable: Vec<u32> = (0..v)
+        .map(|i| (i % nx < 4 && (i / nx) % ny < 4 && i % 7 != 0) as u32)
+        .collect();
+    let cells = trainable_cells(&grid, &occ, &trainable);
+    let every = live_rays_cpu(&p, &occupancy, &all_trainable(&occ), &rays);
+    let twin = live_rays_cpu(&p, &occupancy, &cells, &rays);
+    assert!(
+        twin.live > 20 && twin.live * 2 < every.live,
+        "{} of {} live rays kept",
+        twin.live,
+        every.live
+    );
+    let (_, cpu_grads) = geometry_step_cpu(&field, &p, &occupancy, &rays);
+    let at_trainable = |g: &[f32]| -> Vec<f32> {
+        (0..v)
+            .filter(|&i| trainable[i] != 0)
+            .flat_map(|i| [g[i], g[v + 3 * i], g[v + 3 * i + 1], g[v + 3 * i + 2]])
+            .collect()
+    };
+    let expected = at_trainable(&cpu_grads);
+    assert!(
+        expected.iter().filter(|g| **g != 0.0).count() > expected.len() / 2,
+        "rays reach the trainable block"
+    );
+    let scale = expected.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let (_, grads, live) = GeometryStep::new(&ctx, FloatAtomics::CompareExchange, rays.len())
+        .unwrap()
+        .run(&ctx, &field, &p, [&occupancy, &cells], &rays)
+        .unwrap();
+    assert_eq!(live as usize, twin.live);
+    compare(
+        "gradient of the trainable voxels",
+        &at_trainable(&grads),
+        &expected,
+        Tolerance {
+            abs: 1e-4 * scale,
+            rel: 1e-3,
+        },
+    )
+    .unwrap();
 }
 
 #[test]

@@ -6,7 +6,7 @@ mod common;
 
 use glam::Vec3;
 use ingrid::field::GridParams;
-use ingrid::field::active_cells::{CellLists, active_cells_cpu};
+use ingrid::field::active_cells::{CellLists, active_cells_cpu, all_trainable, trainable_cells};
 use ingrid::field::adam::{AdamSettings, AdamStep, adam_update};
 use ingrid::field::occupancy::{OccupancyParams, unpack_cell};
 use ingrid::gpu::GpuContext;
@@ -27,8 +27,18 @@ fn case(rng: &mut Rng) -> (GridParams, OccupancyParams, Vec<u32>) {
 }
 
 fn lists_on_device(ctx: &GpuContext, occ: &OccupancyParams, occupancy: &[u32]) -> CellLists {
+    masked_lists_on_device(ctx, occ, occupancy, &all_trainable(occ))
+}
+
+fn masked_lists_on_device(
+    ctx: &GpuContext,
+    occ: &OccupancyParams,
+    occupancy: &[u32],
+    trainable_cells: &[u32],
+) -> CellLists {
     let buf = buffers::upload(ctx, "occupancy", occupancy).unwrap();
-    let lists = CellLists::new(ctx, occ, &buf).unwrap();
+    let mask = buffers::upload(ctx, "trainable cells", trainable_cells).unwrap();
+    let lists = CellLists::new(ctx, occ, &buf, &mask).unwrap();
     let mut encoder = ctx.device.create_command_encoder(&Default::default());
     lists.encode(&mut encoder);
     ctx.queue.submit([encoder.finish()]);
@@ -52,7 +62,7 @@ fn cell_lists_match_cpu_twin_and_size_their_dispatch() {
     let ctx = common::gpu();
     let mut rng = Rng::new(4);
     let (_, occ, occupancy) = case(&mut rng);
-    let [occupied, active] = active_cells_cpu(&occ, &occupancy);
+    let [occupied, active] = active_cells_cpu(&occ, &occupancy, &all_trainable(&occ));
     assert!(!occupied.is_empty() && active.len() > occupied.len());
     assert!(
         active.len() < occ.cell_count(),
@@ -76,6 +86,59 @@ fn cell_lists_match_cpu_twin_and_size_their_dispatch() {
     let none = vec![0; occ.cell_count()];
     let [a, b] = lists_on_device(&ctx, &occ, &none).read_back(&ctx).unwrap();
     assert!(a.is_empty() && b.is_empty());
+}
+
+#[test]
+fn trainable_cells_mark_the_cells_that_hold_a_trainable_voxel_and_their_neighbours() {
+    use ingrid::gpu::constants::{CELL_HOLDS_TRAINABLE as HOLDS, CELL_NEAR_TRAINABLE as NEAR};
+    // 20 x 12 x 8 voxels in cells of 4: 5 x 3 x 2 cells; one trainable voxel, (9, 0, 5), in
+    // cell (2, 0, 1)
+    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.095, 0.055, 0.035), 0.005);
+    let occ = OccupancyParams::for_grid(&grid, 4);
+    assert_eq!((grid.dims, occ.dims), ([20, 12, 8], [5, 3, 2]));
+    let mut trainable = vec![0; grid.voxel_count()];
+    trainable[grid.index(9, 0, 5)] = 1;
+    let cells = trainable_cells(&grid, &occ, &trainable);
+    for z in 0..2u32 {
+        for y in 0..3u32 {
+            for x in 0..5u32 {
+                let expect = match (x, y, z) {
+                    (2, 0, 1) => HOLDS | NEAR,
+                    (1..=3, 0..=1, _) => NEAR,
+                    _ => 0,
+                };
+                let c = occ.cell_index(glam::UVec3::new(x, y, z));
+                assert_eq!(cells[c], expect, "cell ({x}, {y}, {z})");
+            }
+        }
+    }
+    assert!(all_trainable(&occ).iter().all(|&c| c == HOLDS | NEAR));
+}
+
+#[test]
+fn cell_lists_keep_to_the_cells_that_hold_a_trainable_voxel() {
+    let ctx = common::gpu();
+    let mut rng = Rng::new(6);
+    let (grid, occ, occupancy) = case(&mut rng);
+    let trainable: Vec<u32> = (0..grid.voxel_count())
+        .map(|_| (rng.below(300) == 0) as u32)
+        .collect();
+    let cells = trainable_cells(&grid, &occ, &trainable);
+    let [occupied, active] = active_cells_cpu(&occ, &occupancy, &cells);
+    let [_, every] = active_cells_cpu(&occ, &occupancy, &all_trainable(&occ));
+    assert!(
+        !occupied.is_empty() && active.len() * 2 < every.len(),
+        "{} of {} active cells",
+        active.len(),
+        every.len()
+    );
+    let [mut gpu_occupied, mut gpu_active] = masked_lists_on_device(&ctx, &occ, &occupancy, &cells)
+        .read_back(&ctx)
+        .unwrap();
+    gpu_occupied.sort_unstable();
+    gpu_active.sort_unstable();
+    assert_eq!(gpu_occupied, occupied);
+    assert_eq!(gpu_active, active);
 }
 
 #[test]
@@ -121,7 +184,7 @@ fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
     let mut rng = Rng::new(5);
     let (grid, occ, occupancy) = case(&mut rng);
     let v = grid.voxel_count();
-    let [_, active] = active_cells_cpu(&occ, &occupancy);
+    let [_, active] = active_cells_cpu(&occ, &occupancy, &all_trainable(&occ));
     let cells = lists_on_device(&ctx, &occ, &occupancy);
     let trainable: Vec<u32> = (0..v).map(|_| (rng.below(10) < 7) as u32).collect();
     let mut values = random_vec(&mut rng, 4 * v, -1.0, 1.0);

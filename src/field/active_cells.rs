@@ -2,13 +2,16 @@
 //! `active_cells_cpu` is its twin. After each occupancy rebuild the device lists the occupied
 //! cells (the domain of total variation) and the active cells (occupied or next to one: every
 //! voxel a gradient can reach), with the indirect dispatch size of each list, so that the
-//! optimiser passes run one workgroup per listed cell and never sweep the empty grid.
+//! optimiser passes run one workgroup per listed cell and never sweep the empty grid. Under
+//! selective finetuning (`trainable_cells`) only cells that hold a trainable voxel are listed:
+//! about a tenth of the active cells after an interaction.
 
 use glam::{IVec3, UVec3};
 
 use super::FieldError;
+use super::grid::GridParams;
 use super::occupancy::{OccupancyParams, pack_cell};
-use crate::gpu::constants::MAX_WORKGROUPS_PER_DIM;
+use crate::gpu::constants::{CELL_HOLDS_TRAINABLE, CELL_NEAR_TRAINABLE, MAX_WORKGROUPS_PER_DIM};
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};
 
@@ -22,14 +25,62 @@ pub enum CellList {
 /// Cells per axis a packed cell can hold (10 bits).
 pub const MAX_CELLS_PER_AXIS: u32 = 1024;
 
-/// CPU twin: the two lists in ascending cell order (the device appends in any order).
-pub fn active_cells_cpu(o: &OccupancyParams, occupancy: &[u32]) -> [Vec<u32>; 2] {
+/// The trainable-cell mask of a fit that trains every voxel.
+pub fn all_trainable(o: &OccupancyParams) -> Vec<u32> {
+    vec![CELL_HOLDS_TRAINABLE | CELL_NEAR_TRAINABLE; o.cell_count()]
+}
+
+/// Per occupancy cell, `CELL_HOLDS_TRAINABLE` where one of its voxels is trainable (non-zero in
+/// `trainable`, one entry per voxel of `grid`) and `CELL_NEAR_TRAINABLE` where one of its own
+/// or its 26 neighbours' voxels is.
+pub fn trainable_cells(grid: &GridParams, o: &OccupancyParams, trainable: &[u32]) -> Vec<u32> {
+    let [nx, ny, _] = grid.dims.map(|d| d as usize);
+    let mut cells = vec![0u32; o.cell_count()];
+    for (v, _) in trainable.iter().enumerate().filter(|(_, t)| **t != 0) {
+        let voxel = UVec3::new(
+            (v % nx) as u32,
+            ((v / nx) % ny) as u32,
+            (v / (nx * ny)) as u32,
+        );
+        cells[o.cell_of_voxel(voxel)] = CELL_HOLDS_TRAINABLE;
+    }
+    let d = UVec3::from(o.dims).as_ivec3();
+    let holds = cells.clone();
+    for z in 0..d.z {
+        for y in 0..d.y {
+            for x in 0..d.x {
+                let c = IVec3::new(x, y, z);
+                let near = (0..27).any(|k| {
+                    let n = c + IVec3::new(k % 3, (k / 3) % 3, k / 9) - IVec3::ONE;
+                    n.cmpge(IVec3::ZERO).all()
+                        && n.cmplt(d).all()
+                        && holds[o.cell_index(n.as_uvec3())] != 0
+                });
+                if near {
+                    cells[o.cell_index(c.as_uvec3())] |= CELL_NEAR_TRAINABLE;
+                }
+            }
+        }
+    }
+    cells
+}
+
+/// CPU twin: the two lists in ascending cell order (the device appends in any order), of the
+/// cells that `trainable_cells` says hold a trainable voxel.
+pub fn active_cells_cpu(
+    o: &OccupancyParams,
+    occupancy: &[u32],
+    trainable_cells: &[u32],
+) -> [Vec<u32>; 2] {
     let d = UVec3::from(o.dims);
     let (mut occupied, mut active) = (Vec::new(), Vec::new());
     for z in 0..d.z {
         for y in 0..d.y {
             for x in 0..d.x {
                 let c = UVec3::new(x, y, z);
+                if trainable_cells[o.cell_index(c)] & CELL_HOLDS_TRAINABLE == 0 {
+                    continue;
+                }
                 if occupancy[o.cell_index(c)] != 0 {
                     occupied.push(pack_cell(c));
                 }
@@ -48,7 +99,7 @@ pub fn active_cells_cpu(o: &OccupancyParams, occupancy: &[u32]) -> [Vec<u32>; 2]
     [occupied, active]
 }
 
-/// The lists on the device, rebuilt from one occupancy buffer.
+/// The lists on the device, rebuilt from one occupancy buffer and one trainable-cell mask.
 pub struct CellLists {
     kernel: Kernel,
     group: wgpu::BindGroup,
@@ -65,6 +116,7 @@ impl CellLists {
         ctx: &GpuContext,
         occ: &OccupancyParams,
         occupancy: &wgpu::Buffer,
+        trainable_cells: &wgpu::Buffer,
     ) -> Result<Self, FieldError> {
         if occ.dims.iter().any(|&d| d >= MAX_CELLS_PER_AXIS) {
             return Err(FieldError::TooManyCells {
@@ -83,7 +135,11 @@ impl CellLists {
             usage: buffers::storage_usage() | wgpu::BufferUsages::INDIRECT,
             mapped_at_creation: false,
         });
-        let group = kernel.bind(ctx, 0, &[&params, occupancy, &lists, &args]);
+        let group = kernel.bind(
+            ctx,
+            0,
+            &[&params, occupancy, &lists, &args, trainable_cells],
+        );
         Ok(Self {
             kernel,
             group,
@@ -94,7 +150,8 @@ impl CellLists {
         })
     }
 
-    /// Records the rebuild of both lists from the occupancy as it is when this runs.
+    /// Records the rebuild of both lists from the occupancy and the mask as they are when this
+    /// runs.
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.clear_buffer(&self.args, 0, None);
         self.kernel

@@ -42,6 +42,20 @@ impl Default for FeatureSettings {
     }
 }
 
+/// `init` when it has the fit's voxels and channels.
+fn check_shape(
+    init: &FeatureField,
+    grid: GridParams,
+    dim: usize,
+) -> Result<&FeatureField, FieldError> {
+    if init.grid != grid || init.dim != dim {
+        return Err(FieldError::GridMismatch(
+            "the initial features and the fit's feature grids (voxels or channels)",
+        ));
+    }
+    Ok(init)
+}
+
 pub struct FeatureFitter {
     settings: FeatureSettings,
     grid: GridParams,
@@ -67,20 +81,29 @@ pub struct FeatureFitter {
 
 impl FeatureFitter {
     /// Feature buffers beside the geometry fit's `field` and `occupancy` buffers, split across
-    /// bindings of at most `max_binding` bytes (default: the device's limit).
+    /// bindings of at most `max_binding` bytes (default: the device's limit), starting from
+    /// `init` when given (its grid and channels must match), else from random features of
+    /// `seed`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         grid: GridParams,
         occ: OccupancyParams,
         settings: FeatureSettings,
-        seed: u64,
+        (seed, init): (u64, Option<&FeatureField>),
         field: &wgpu::Buffer,
         occupancy: &wgpu::Buffer,
         max_binding: Option<u64>,
     ) -> Result<Self, FieldError> {
-        let init = FeatureField::random(grid, settings.dim, seed ^ 0xFEA7);
-        let layout = FeatureStep::layout(ctx, &init, max_binding)?;
+        let random;
+        let init = match init {
+            Some(f) => check_shape(f, grid, settings.dim)?,
+            None => {
+                random = FeatureField::random(grid, settings.dim, seed ^ 0xFEA7);
+                &random
+            }
+        };
+        let layout = FeatureStep::layout(ctx, init, max_binding)?;
         let features = SplitBuffer::upload(ctx, "features", layout, &init.values)?;
         let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
         let m1 = SplitBuffer::zeroed(ctx, "feature m1", layout)?;
@@ -95,7 +118,7 @@ impl FeatureFitter {
             ctx,
             "feature params",
             &FeatureParams::new(
-                &init,
+                init,
                 occ,
                 &MarchSettings::for_voxel(grid.voxel_size),
                 1.0,
@@ -162,11 +185,7 @@ impl FeatureFitter {
         ctx: &GpuContext,
         init: &FeatureField,
     ) -> Result<(), FieldError> {
-        if init.grid != self.grid || init.dim != self.dim {
-            return Err(FieldError::GridMismatch(
-                "the initial features and the fit's feature grids (voxels or channels)",
-            ));
-        }
+        check_shape(init, self.grid, self.dim)?;
         self.features.write(ctx, &init.values);
         Ok(())
     }

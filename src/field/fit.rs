@@ -8,7 +8,7 @@ use glam::Vec3;
 use serde::Serialize;
 
 use super::FieldError;
-use super::active_cells::CellLists;
+use super::active_cells::{CellLists, all_trainable, trainable_cells};
 use super::adam::{Adam, AdamParams, AdamSettings};
 use super::feature_fit::{FeatureFitter, FeatureSettings};
 use super::feature_step::FeatureField;
@@ -343,6 +343,10 @@ pub struct Fitter<'a> {
     cells: CellLists,
     /// One u32 per voxel, 0 where selective finetuning keeps the voxel fixed.
     trainable: wgpu::Buffer,
+    /// Per occupancy cell, whether it holds or is near a trainable voxel: the optimiser's cell
+    /// lists and the live rays keep to those.
+    trainable_cells: wgpu::Buffer,
+    grads: wgpu::Buffer,
     features: Option<FeatureFitter>,
     occupancy_builder: OccupancyBuilder,
     occupancy_group: wgpu::BindGroup,
@@ -352,12 +356,25 @@ pub struct Fitter<'a> {
 }
 
 impl<'a> Fitter<'a> {
-    /// A fitter over `workspace`, starting from `init` when given (its grid must match).
+    /// A fitter over `workspace`, starting from `init` when given (its grid must match) and
+    /// from random features.
     pub fn new(
         ctx: &'a GpuContext,
         workspace: (Vec3, Vec3),
         settings: FitSettings,
         init: Option<&GeometryField>,
+    ) -> Result<Self, FitError> {
+        Self::with_features(ctx, workspace, settings, init, None)
+    }
+
+    /// As `new`, with the feature fields starting from `features` when given (a finetuning
+    /// run's pasted features; drawing random ones first took 0.4 s of each update).
+    pub fn with_features(
+        ctx: &'a GpuContext,
+        workspace: (Vec3, Vec3),
+        settings: FitSettings,
+        init: Option<&GeometryField>,
+        features: Option<&FeatureField>,
     ) -> Result<Self, FitError> {
         settings.check()?;
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
@@ -390,9 +407,11 @@ impl<'a> Fitter<'a> {
         let tv = TotalVariation::new(ctx)?;
         let adam = Adam::new(ctx)?;
         let occupancy = buffers::upload(ctx, "occupancy", &occ.all_occupied())?;
+        let trainable_cells = buffers::upload(ctx, "trainable cells", &all_trainable(&occ))?;
         let step_groups = step_kernel.bind(
             ctx,
             [&params, &field_buf, &rays, &losses, &occupancy],
+            &trainable_cells,
             &grads,
         );
         let march = settings.march();
@@ -407,7 +426,7 @@ impl<'a> Fitter<'a> {
         let occupancy_builder = OccupancyBuilder::new(ctx)?;
         let build = buffers::uniform(ctx, "occupancy params", &build);
         let occupancy_group = occupancy_builder.bind(ctx, &build, &field_buf, &occupancy);
-        let cells = CellLists::new(ctx, &occ, &occupancy)?;
+        let cells = CellLists::new(ctx, &occ, &occupancy, &trainable_cells)?;
         let trainable = buffers::upload(ctx, "trainable voxels", &vec![1u32; v])?;
         let tv_params = TvParams::new(&grid, occ, settings.w_tv);
         let tv_params = buffers::uniform(ctx, "tv params", &tv_params);
@@ -424,7 +443,7 @@ impl<'a> Fitter<'a> {
                 grid,
                 occ,
                 settings.features,
-                settings.seed,
+                (settings.seed, features),
                 &field_buf,
                 &occupancy,
                 settings.max_binding_bytes,
@@ -449,6 +468,8 @@ impl<'a> Fitter<'a> {
             occupancy,
             cells,
             trainable,
+            trainable_cells,
+            grads,
             features,
             occupancy_builder,
             occupancy_group,
@@ -486,6 +507,10 @@ impl<'a> Fitter<'a> {
 
     /// From now on only voxels whose `trainable` entry is non-zero change (one per voxel), in
     /// every field; Adam must be masked (the default) for the rest to stay exactly as they are.
+    /// Total variation and Adam then visit only the cells that hold a trainable voxel, and the
+    /// geometry step marches only the rays that can reach one: the same updates, a fraction of
+    /// the work. The gradient of the cells left out is never read, so it is no longer cleared;
+    /// it is cleared here, so that a later mask starts from zeros.
     pub fn set_trainable(&mut self, trainable: &[u32]) -> Result<(), FitError> {
         if trainable.len() != self.grid.voxel_count() {
             return Err(FitError::Settings(format!(
@@ -494,9 +519,15 @@ impl<'a> Fitter<'a> {
                 self.grid.voxel_count()
             )));
         }
-        self.ctx
-            .queue
-            .write_buffer(&self.trainable, 0, bytemuck::cast_slice(trainable));
+        let q = &self.ctx.queue;
+        q.write_buffer(&self.trainable, 0, bytemuck::cast_slice(trainable));
+        let cells = trainable_cells(&self.grid, &self.occ, trainable);
+        q.write_buffer(&self.trainable_cells, 0, bytemuck::cast_slice(&cells));
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        encoder.clear_buffer(&self.grads, 0, None);
+        // the lists follow the mask at once, not at the next occupancy rebuild
+        self.cells.encode(&mut encoder);
+        q.submit([encoder.finish()]);
         if let Some(f) = self.features.as_mut() {
             f.set_trainable(self.ctx, trainable);
         }

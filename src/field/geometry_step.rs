@@ -512,17 +512,21 @@ impl GeometryStep {
         })
     }
 
-    /// Bind groups over (params, field, rays, losses, occupancy) and the gradient.
+    /// Bind groups over (params, field, rays, losses, occupancy), the optimiser's trainable
+    /// cells (`active_cells::trainable_cells`) and the gradient.
     pub fn bind(
         &self,
         ctx: &GpuContext,
         inputs: [&wgpu::Buffer; 5],
+        trainable_cells: &wgpu::Buffer,
         grads: &wgpu::Buffer,
     ) -> StepGroups {
         let [params, field, rays, losses, occupancy] = inputs;
         let (order, first) = (&self.live.order, &self.live.first);
         StepGroups {
-            live: self.live.bind(ctx, params, rays, occupancy),
+            live: self
+                .live
+                .bind(ctx, [params, rays, occupancy], trainable_cells),
             step: self.kernel.bind(
                 ctx,
                 &[params, field, rays, losses, occupancy, order, first],
@@ -553,7 +557,7 @@ impl GeometryStep {
         ctx: &GpuContext,
         field: &GeometryField,
         p: &GeometryParams,
-        occupancy: &[u32],
+        [occupancy, trainable_cells]: [&[u32]; 2],
         rays: &[TrainRay],
     ) -> Result<(Vec<RayLoss>, Vec<f32>, u32), FieldError> {
         if rays.len() > self.max_rays {
@@ -564,6 +568,7 @@ impl GeometryStep {
         }
         let params = buffers::uniform(ctx, "geometry params", p);
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
+        let trainable_cells = buffers::upload(ctx, "trainable cells", trainable_cells)?;
         let field_buf = buffers::upload(ctx, "geometry field", &field.values)?;
         let rays_buf = buffers::upload(ctx, "train rays", rays)?;
         let losses = buffers::output(
@@ -573,7 +578,7 @@ impl GeometryStep {
         )?;
         let grads = buffers::zeroed(ctx, "geometry grads", field.values.len() as u64 * 4)?;
         let inputs = [&params, &field_buf, &rays_buf, &losses, &occupancy];
-        let groups = self.bind(ctx, inputs, &grads);
+        let groups = self.bind(ctx, inputs, &trainable_cells, &grads);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         self.encode(&mut encoder, &groups, rays.len() as u32, None);
         ctx.queue.submit([encoder.finish()]);

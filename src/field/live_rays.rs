@@ -1,18 +1,28 @@
 //! The order of a batch for the geometry step: owns shaders/live_rays.wgsl; `live_rays_cpu` is
 //! its twin. Live rays (whose lattice meets an occupied cell) come first and dead ones after,
 //! so that the step's SIMD groups hold one kind only; each ray's first occupied lattice index
-//! comes with it, so the step starts its walk there. Nothing a ray computes changes.
+//! comes with it, so the step starts its walk there. Nothing a ray computes changes, except
+//! under selective finetuning: a ray whose occupied samples are all far from every trainable
+//! voxel (no `CELL_NEAR_TRAINABLE` cell) is dead as well, its gradient changing nothing.
 
 use glam::Vec3;
 
 use super::FieldError;
 use super::geometry_step::{GeometryParams, TrainRay};
 use super::lattice::Lattice;
+use crate::gpu::constants::CELL_NEAR_TRAINABLE;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};
 
-/// Each ray's first occupied lattice index (its lattice's length when there is none).
-pub fn first_occupied(p: &GeometryParams, occupancy: &[u32], ray: &TrainRay) -> (u32, u32) {
+/// Each ray's first occupied lattice index, and its lattice's length: the length for a ray
+/// with no occupied sample or none in a cell that `trainable_cells` marks near a trainable
+/// voxel.
+pub fn first_occupied(
+    p: &GeometryParams,
+    occupancy: &[u32],
+    trainable_cells: &[u32],
+    ray: &TrainRay,
+) -> (u32, u32) {
     let walk = Lattice::for_ray(
         &p.grid,
         (Vec3::from(ray.origin), Vec3::from(ray.dir)),
@@ -20,10 +30,22 @@ pub fn first_occupied(p: &GeometryParams, occupancy: &[u32], ray: &TrainRay) -> 
         p.step,
         p.max_samples,
     );
-    (
-        walk.next_occupied(&p.occ, &p.grid, occupancy, 0).0,
-        walk.count,
-    )
+    let first = walk.next_occupied(&p.occ, &p.grid, occupancy, 0).0;
+    let mut useful = first;
+    while useful < walk.count {
+        let c = p.occ.cell_coords(&p.grid, walk.point(useful));
+        if trainable_cells[p.occ.cell_index(c)] & CELL_NEAR_TRAINABLE != 0 {
+            break;
+        }
+        let next = walk.after_cell(&p.occ, &p.grid, c, useful);
+        useful = walk.next_occupied(&p.occ, &p.grid, occupancy, next).0;
+    }
+    let first = if useful < walk.count {
+        first
+    } else {
+        walk.count
+    };
+    (first, walk.count)
 }
 
 /// What the pass computes for a batch.
@@ -39,10 +61,15 @@ pub struct LiveOrder {
 }
 
 /// CPU twin.
-pub fn live_rays_cpu(p: &GeometryParams, occupancy: &[u32], rays: &[TrainRay]) -> LiveOrder {
+pub fn live_rays_cpu(
+    p: &GeometryParams,
+    occupancy: &[u32],
+    trainable_cells: &[u32],
+    rays: &[TrainRay],
+) -> LiveOrder {
     let walks: Vec<(u32, u32)> = rays
         .iter()
-        .map(|r| first_occupied(p, occupancy, r))
+        .map(|r| first_occupied(p, occupancy, trainable_cells, r))
         .collect();
     let is_live = |i: &u32| walks[*i as usize].0 < walks[*i as usize].1;
     let all = 0..rays.len() as u32;
@@ -78,13 +105,13 @@ impl LiveRays {
         })
     }
 
-    /// Bind group over the geometry step's (params, rays, occupancy) and this pass's outputs.
+    /// Bind group over the geometry step's (params, rays, occupancy), this pass's outputs and
+    /// the optimiser's trainable-cell mask.
     pub fn bind(
         &self,
         ctx: &GpuContext,
-        params: &wgpu::Buffer,
-        rays: &wgpu::Buffer,
-        occupancy: &wgpu::Buffer,
+        [params, rays, occupancy]: [&wgpu::Buffer; 3],
+        trainable_cells: &wgpu::Buffer,
     ) -> wgpu::BindGroup {
         let all = [
             params,
@@ -93,6 +120,7 @@ impl LiveRays {
             &self.order,
             &self.first,
             &self.counts,
+            trainable_cells,
         ];
         self.kernel.bind(ctx, 0, &all)
     }

@@ -181,10 +181,8 @@ pub fn finetune(
     if features.is_none() {
         settings.features.dim = 0;
     }
-    let mut fitter = Fitter::new(ctx, workspace, settings, Some(init))?;
-    if let Some(f) = features.filter(|_| settings.features.dim > 0) {
-        fitter.set_features(f)?;
-    }
+    let features_init = features.filter(|_| settings.features.dim > 0);
+    let mut fitter = Fitter::with_features(ctx, workspace, settings, Some(init), features_init)?;
     if let Some(t) = trainable {
         fitter.set_trainable(t)?;
     }

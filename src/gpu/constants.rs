@@ -28,6 +28,12 @@ pub const LATTICE_MARGIN: f32 = 1e-3;
 /// A voxel's flag in the feature step's `touched` array: 0 untouched this step, 1 touched (listed
 /// for the sparse Adam, which resets it), FROZEN never listed, so finetuning leaves it as it is.
 pub const TOUCHED_FROZEN: u32 = 2;
+/// Bits of an occupancy cell in the geometry optimiser's trainable-cell mask (selective
+/// finetuning): the cell holds a trainable voxel (total variation and Adam visit it), or a
+/// trainable voxel lies in it or in one of its 26 neighbours (a sample in it can send a
+/// trainable voxel gradient: its trilinear corners reach one voxel past the cell).
+pub const CELL_HOLDS_TRAINABLE: u32 = 1;
+pub const CELL_NEAR_TRAINABLE: u32 = 2;
 
 /// The WGSL declarations of the constants above.
 pub fn wgsl_prelude() -> String {
@@ -40,6 +46,8 @@ pub fn wgsl_prelude() -> String {
          const MAX_SPLIT_BINDINGS: u32 = {MAX_SPLIT_BINDINGS}u;\n\
          const MIN_FEATURE_WEIGHT: f32 = {MIN_FEATURE_WEIGHT:e};\n\
          const LATTICE_MARGIN: f32 = {LATTICE_MARGIN:e};\n\
-         const TOUCHED_FROZEN: u32 = {TOUCHED_FROZEN}u;\n"
+         const TOUCHED_FROZEN: u32 = {TOUCHED_FROZEN}u;\n\
+         const CELL_HOLDS_TRAINABLE: u32 = {CELL_HOLDS_TRAINABLE}u;\n\
+         const CELL_NEAR_TRAINABLE: u32 = {CELL_NEAR_TRAINABLE}u;\n"
     )
 }
