@@ -208,10 +208,12 @@ pub fn render(
     ))
 }
 
-/// Training steps on a dataset's rays, in two phases: geometry only (after `warm_up` untimed
-/// steps), then with the contrastive feature step. Each phase gives the GPU passes by timestamps and the wall clock of a whole step
-/// (encode, submit, wait for completion); then the CPU twins of one step with features, by wall
-/// clock, and what the rays' lattice walk does (`MarchCounters`).
+/// Training steps on a dataset's rays, in three phases: geometry only (after `warm_up` untimed
+/// steps), then with the contrastive feature step, then with features and only the middle
+/// ninth of the voxels trainable (selective finetuning's masked step). Each phase gives the
+/// GPU passes by timestamps and the wall clock of a whole step (encode, submit, wait for
+/// completion); then the CPU twins of one step with features, by wall clock, and what the
+/// rays' lattice walk does (`MarchCounters`).
 pub fn fit_step(
     ctx: &GpuContext,
     data: &crate::data::Dataset,
@@ -313,6 +315,18 @@ pub fn fit_step(
         FEATURE_WARM_UP,
         &features,
     )?);
+    // Selective finetuning trains a few percent of the voxels (40,000-130,000 of 745,000 after
+    // the built-in scenes' interactions): here the middle third of the grid along x and y.
+    let grid = fitter.grid();
+    let [nx, ny, _] = grid.dims.map(|d| d as usize);
+    let middle = |i: usize, n: usize| (n / 3..n - n / 3).contains(&i);
+    let trainable: Vec<u32> = (0..grid.voxel_count())
+        .map(|v| (middle(v % nx, nx) && middle((v / nx) % ny, ny)) as u32)
+        .collect();
+    fitter.set_trainable(&trainable)?;
+    let share = 100.0 * trainable.iter().sum::<u32>() as f64 / trainable.len() as f64;
+    let label = format!("selective finetuning, {share:.0}% of voxels trainable");
+    rows.extend(phase(&mut fitter, &label, FEATURE_WARM_UP, &features)?);
     let (twin, counters) = twin_step(&fitter, &rays, &settings)?;
     rows.push(twin);
     Ok((rows, counters))

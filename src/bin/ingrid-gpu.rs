@@ -63,8 +63,9 @@ enum Command {
         /// Scene for the renderer benchmark.
         #[arg(long, default_value = "assets/scenes/ycb_clutter.json")]
         scene: PathBuf,
-        /// Also time training steps on this dataset: geometry only, then with features
-        /// (also spelled `--data`, as the other commands spell a dataset).
+        /// Also time training steps on this dataset: geometry only, with features, and with
+        /// features and a ninth of the voxels trainable (selective finetuning) (also spelled
+        /// `--data`, as the other commands spell a dataset).
         #[arg(long, alias = "data")]
         fit_data: Option<PathBuf>,
         /// Untimed training steps before the timed ones (32: past the first occupancy
