@@ -12,6 +12,7 @@ pub mod field;
 pub mod finetune;
 pub mod gpu;
 pub mod identify;
+pub mod input;
 pub mod pipeline;
 pub mod rng;
 pub mod robot;

@@ -115,8 +115,8 @@ pub struct SafeTensors {
 
 impl SafeTensors {
     pub fn read(path: &Path) -> Result<Self, FieldFileError> {
-        let mut bytes =
-            std::fs::read(path).map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
+        let mut bytes = crate::input::read(path)
+            .map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
         let n = bytes
             .get(..8)
             .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
@@ -135,16 +135,36 @@ impl SafeTensors {
         })
     }
 
-    /// The raw bytes of tensor `name`, checked to hold `count` values of `dtype` (4 bytes each).
+    /// The raw bytes of tensor `name`, checked to hold `count` values of `dtype` (4 bytes each),
+    /// with a shape of that many values and offsets inside the file.
     fn bytes(&self, name: &str, dtype: &str, count: usize) -> Result<&[u8], FieldFileError> {
         let path = &self.path;
-        let range: [usize; 2] =
-            serde_json::from_value(self.header[name]["data_offsets"].clone())
-                .map_err(|e| err(path, name, format!("missing or malformed: {e}")))?;
+        let tensor = &self.header[name];
+        let range: [usize; 2] = serde_json::from_value(tensor["data_offsets"].clone())
+            .map_err(|e| err(path, name, format!("missing or malformed: {e}")))?;
+        if tensor["dtype"] != dtype {
+            let message = format!("dtype {}, expected {dtype}", tensor["dtype"]);
+            return Err(err(path, &format!("{name}.dtype"), message));
+        }
+        let shape: Option<Vec<u64>> = tensor["shape"]
+            .as_array()
+            .and_then(|s| s.iter().map(Value::as_u64).collect());
+        let values = shape
+            .as_ref()
+            .and_then(|s| s.iter().try_fold(1u64, |a, &d| a.checked_mul(d)));
+        if values != Some(count as u64) {
+            let message = format!(
+                "{} holds {} values, expected {count} (the grid or point count the file's \
+                 metadata gives)",
+                tensor["shape"],
+                values.map_or("an unknown number of".into(), |v| v.to_string())
+            );
+            return Err(err(path, &format!("{name}.shape"), message));
+        }
         let fits = range[0] <= range[1] && range[1] <= self.data.len();
-        if self.header[name]["dtype"] != dtype || !fits || range[1] - range[0] != 4 * count {
+        if !fits || range[1] - range[0] != 4 * count {
             let message = format!("expected {count} {dtype} values inside the file");
-            return Err(err(path, name, message));
+            return Err(err(path, &format!("{name}.data_offsets"), message));
         }
         Ok(&self.data[range[0]..range[1]])
     }
@@ -354,5 +374,22 @@ mod tests {
         save_field(&path, &field, None, f32::INFINITY).unwrap();
         let err = load_field(&path).err().unwrap().to_string();
         assert!(err.contains("shift"), "{err}");
+        // a tensor's shape or dtype that disagrees with the data it points to
+        for (key, value, field_name) in [
+            ("shape", serde_json::json!([1000000, 4, 4]), "density.shape"),
+            ("shape", serde_json::json!("big"), "density.shape"),
+            ("dtype", serde_json::json!("F64"), "density.dtype"),
+        ] {
+            save_field(&path, &field, None, -4.5).unwrap();
+            let mut file = SafeTensors::read(&path).unwrap();
+            file.header["density"][key] = value;
+            let header = serde_json::to_string(&file.header).unwrap();
+            let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+            bytes.extend(header.as_bytes());
+            bytes.extend(&file.data);
+            std::fs::write(&path, bytes).unwrap();
+            let err = load_field(&path).err().unwrap().to_string();
+            assert!(err.contains(field_name), "{key}: {err}");
+        }
     }
 }

@@ -119,7 +119,7 @@ pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, Instan
         path: path.into(),
         message,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
     let f: InstancesFile = serde_json::from_str(&text).map_err(|e| fail(e.to_string()))?;
     for (k, n) in f.added_nodes.iter().enumerate() {
         if n.id != nodes + k {

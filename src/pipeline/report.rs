@@ -250,9 +250,10 @@ pub fn write_report(
             "report/visibility.png".into(),
         ));
     }
-    let execution: Option<serde_json::Value> = std::fs::read_to_string(run.join("execution.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok());
+    let execution: Option<serde_json::Value> =
+        crate::input::read_to_string(run.join("execution.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
     let node = execution
         .as_ref()
         .and_then(|e| e["node"].as_u64())

@@ -384,7 +384,7 @@ pub fn load_mesh_file(path: &Path) -> Result<TriMesh, MeshError> {
 }
 
 fn read(path: &Path) -> Result<Vec<u8>, MeshError> {
-    std::fs::read(path).map_err(|error| MeshError::Io {
+    crate::input::read(path).map_err(|error| MeshError::Io {
         path: path.to_path_buf(),
         error,
     })

@@ -145,7 +145,7 @@ pub struct Scene {
 
 impl Scene {
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|error| SceneError::Io {
+        let text = crate::input::read_to_string(path).map_err(|error| SceneError::Io {
             path: path.into(),
             error,
         })?;
