@@ -187,6 +187,64 @@ fn bad_poses_and_intrinsics_are_refused() {
 }
 
 #[test]
+fn distorted_cameras_are_refused_not_fitted_as_pinholes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = small_dataset(tmp.path(), 2);
+    // OPENCV with zero distortion is a pinhole
+    edit_json(&dir, |v| {
+        v["camera_model"] = "OPENCV".into();
+        v["k1"] = 0.0.into();
+    });
+    Dataset::open(&dir).unwrap();
+    edit_json(&dir, |v| v["frames"][1]["k1"] = 0.2.into());
+    let err = open_err(&dir);
+    assert!(
+        err.contains("frames[1].k1") && err.contains("undistort"),
+        "{err}"
+    );
+    edit_json(&dir, |v| {
+        v["frames"][1]["k1"] = 0.0.into();
+        v["p2"] = (-0.01).into();
+    });
+    assert!(open_err(&dir).contains("p2"));
+    edit_json(&dir, |v| {
+        v.as_object_mut().unwrap().remove("p2");
+        v["camera_model"] = "OPENCV_FISHEYE".into();
+    });
+    let err = open_err(&dir);
+    assert!(
+        err.contains("camera_model") && err.contains("OPENCV_FISHEYE"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_data_warns_about_no_training_frame_and_a_grid_too_large() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = small_dataset(tmp.path(), 2);
+    edit_json(&data, |v| {
+        v["ingrid"]["workspace_min"] = serde_json::json!([-1000.0, -1000.0, 0.0]);
+        v["ingrid"]["workspace_max"] = serde_json::json!([1000.0, 1000.0, 1.0]);
+        for f in v["frames"].as_array_mut().unwrap() {
+            f["split"] = "eval".into();
+        }
+    });
+    let warnings = check(&data).unwrap().warnings;
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("no frame has split \"train\"")),
+        "{warnings:?}"
+    );
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("MiB") && w.contains("coarser --voxel")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
 fn images_of_the_wrong_size_or_bit_depth_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = small_dataset(tmp.path(), 2);

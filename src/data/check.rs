@@ -73,6 +73,13 @@ pub fn check(dir: &Path) -> Result<DataSummary, DataError> {
         })
         .collect();
     let mut warnings = label_warnings(&data, &per_frame);
+    if data.frames_in(Split::Train).next().is_none() {
+        warnings.insert(
+            0,
+            "no frame has split \"train\": `fit` refuses this dataset".into(),
+        );
+    }
+    warnings.extend(grid_warnings(&data));
     warnings.extend(camera_warnings(&data));
     warnings.extend(duplicate_warnings(&data));
     let k = data.frames[0].camera.intrinsics;
@@ -116,6 +123,28 @@ fn label_warnings(data: &Dataset, per_frame: &[[(usize, usize); 3]]) -> Vec<Stri
         .collect()
 }
 
+/// A workspace whose grid at the default voxel size is too large to fit (as `fit` would
+/// refuse it, before allocating).
+fn grid_warnings(data: &Dataset) -> Vec<String> {
+    let voxel = crate::field::fit::FitSettings::default().voxel;
+    let grid = crate::field::GridParams::covering(data.workspace_min, data.workspace_max, voxel);
+    let voxels = grid.dims.iter().map(|&d| d as f64).product::<f64>();
+    // the density and normal grids alone, 4 floats a voxel, before features and Adam moments
+    let mib = voxels * 16.0 / (1024.0 * 1024.0);
+    const LIMIT_MIB: f64 = 4096.0;
+    if mib <= LIMIT_MIB {
+        return Vec::new();
+    }
+    vec![format!(
+        "the workspace {:?}..{:?} m at the default {voxel} m voxels is a {:?} grid whose density \
+         and normals alone need {mib:.0} MiB: `fit` refuses it; shrink the workspace to the table \
+         or fit with a coarser --voxel",
+        data.workspace_min.to_array(),
+        data.workspace_max.to_array(),
+        grid.dims
+    )]
+}
+
 /// Training cameras whose image shows none of the workspace box (its corners and centre all
 /// behind the camera or outside the image).
 fn camera_warnings(data: &Dataset) -> Vec<String> {
@@ -157,7 +186,7 @@ fn camera_warnings(data: &Dataset) -> Vec<String> {
 }
 
 /// Image files that more than one frame (or one frame twice) names.
-fn duplicate_warnings(data: &Dataset) -> Vec<String> {
+pub fn duplicate_warnings(data: &Dataset) -> Vec<String> {
     let mut users: std::collections::BTreeMap<&Path, Vec<usize>> = Default::default();
     for f in &data.frames {
         let paths = [&f.rgb, &f.normal]

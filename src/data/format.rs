@@ -48,7 +48,41 @@ pub struct IntrinsicsJson {
     pub w: Option<u32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h: Option<u32>,
+    /// nerfstudio's lens distortion (OPENCV: k1, k2, p1, p2; OPENCV_FISHEYE: k1..k4). Only
+    /// zeros are accepted: the cameras are pinholes, so distorted images must be undistorted
+    /// first (`Dataset::open` refuses them rather than fit them wrongly).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k1: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k2: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k3: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k4: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p1: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p2: Option<f32>,
 }
+
+impl IntrinsicsJson {
+    /// The first distortion coefficient that is given and not zero, as (key, value).
+    pub fn distortion(&self) -> Option<(&'static str, f32)> {
+        [
+            ("k1", self.k1),
+            ("k2", self.k2),
+            ("k3", self.k3),
+            ("k4", self.k4),
+            ("p1", self.p1),
+            ("p2", self.p2),
+        ]
+        .into_iter()
+        .find_map(|(key, v)| v.filter(|v| *v != 0.0).map(|v| (key, v)))
+    }
+}
+
+/// The `camera_model` values a dataset may give: pinholes (OPENCV with zero distortion is one).
+pub const PINHOLE_MODELS: [&str; 2] = ["PINHOLE", "OPENCV"];
 
 /// 16-bit grayscale label images, 0 = unlabelled, labels per view.
 #[derive(Debug, Clone, Serialize, Deserialize)]

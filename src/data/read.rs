@@ -32,6 +32,18 @@ pub struct Dataset {
     pub gt_objects: Vec<GtObject>,
     pub frames: Vec<Frame>,
     pub meta: TransformsJson,
+    /// FNV-1a (64 bits, hex) of transforms.json as read: what a run records of the dataset it
+    /// was fitted on, so that a later stage given another dataset refuses it.
+    pub fingerprint: String,
+}
+
+/// FNV-1a, 64 bits, as 16 hex digits: enough to tell two datasets' transforms.json apart (not
+/// a defence against forgery).
+pub fn fingerprint(bytes: &[u8]) -> String {
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    format!("{hash:016x}")
 }
 
 /// One frame's pixels, row-major from the top-left.
@@ -50,7 +62,7 @@ pub struct FrameImages {
 impl Dataset {
     pub fn open(dir: &Path) -> Result<Self, DataError> {
         let json_path = dir.join("transforms.json");
-        let text = std::fs::read_to_string(&json_path)
+        let text = crate::input::read_to_string(&json_path)
             .map_err(|e| DataError::new(&json_path, "(file)", format!("cannot read: {e}")))?;
         let meta: TransformsJson = serde_json::from_str(&text).map_err(|e| {
             DataError::new(
@@ -74,6 +86,30 @@ impl Dataset {
         }
         if meta.frames.is_empty() {
             return Err(bad("frames".into(), "no frames".into()));
+        }
+        let undistort = "the cameras are pinholes: undistort the images first (nerfstudio's \
+                         ns-process-data or COLMAP's image_undistorter write PINHOLE datasets)";
+        if let Some(model) = meta.camera_model.as_deref()
+            && !super::format::PINHOLE_MODELS.contains(&model)
+        {
+            return Err(bad(
+                "camera_model".into(),
+                format!("`{model}` is not supported; {undistort}"),
+            ));
+        }
+        let distorted = std::iter::once(("".to_string(), &meta.intrinsics)).chain(
+            meta.frames
+                .iter()
+                .enumerate()
+                .map(|(i, f)| (format!("frames[{i}]."), &f.intrinsics)),
+        );
+        for (prefix, intrinsics) in distorted {
+            if let Some((key, value)) = intrinsics.distortion() {
+                return Err(bad(
+                    format!("{prefix}{key}"),
+                    format!("{value}: lens distortion is not modelled; {undistort}"),
+                ));
+            }
         }
         let mut frames = Vec::with_capacity(meta.frames.len());
         for (i, f) in meta.frames.iter().enumerate() {
@@ -146,6 +182,7 @@ impl Dataset {
             gt_objects: meta.ingrid.gt_objects.clone(),
             frames,
             meta,
+            fingerprint: fingerprint(text.as_bytes()),
         })
     }
 

@@ -166,6 +166,7 @@ pub fn render_dataset(
             cy: Some(k.cy),
             w: Some(k.w),
             h: Some(k.h),
+            ..IntrinsicsJson::default()
         },
         frames,
         ingrid: IngridMeta {
