@@ -263,6 +263,11 @@ fn a_tiny_fit_learns_the_mug() {
     // non-zero; it replaces a failed execution, and never a successful one
     let mut far = plan.clone();
     far["distances_m"] = serde_json::json!(vec![3.0; 20]);
+    for c in far["components"].as_array_mut().unwrap() {
+        let a = c["direction_deg"].as_f64().unwrap().to_radians();
+        c["distance_m"] = serde_json::json!(3.0);
+        c["displacement"] = serde_json::json!([3.0 * a.cos(), 3.0 * a.sin(), 0.0]);
+    }
     std::fs::write(trained.join("actions.json"), far.to_string()).unwrap();
     let run_s = trained.to_str().unwrap();
     let out = common::ingrid(&["execute", "--run", run_s, "--overwrite"]);
@@ -282,6 +287,30 @@ fn a_tiny_fit_learns_the_mug() {
     let why = execution["fallbacks"][0]["failure"].as_str().unwrap();
     assert!(why.contains("leaves the workspace"), "{why}");
     // a plan whose component names a node that is no root of tree.json: refused, named
+    // a component whose choice is not one the sweep scored: refused, named
+    let feasible = plan["components"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .position(|c| c["feasible"] == true);
+    if let Some(k) = feasible {
+        for (key, value) in [
+            ("distance_m", serde_json::json!(0.123456)),
+            ("node", serde_json::json!(999)),
+            ("displacement", serde_json::json!([100.0, 0.0, 0.0])),
+        ] {
+            let mut edited = plan.clone();
+            edited["components"][k][key] = value;
+            std::fs::write(trained.join("actions.json"), edited.to_string()).unwrap();
+            let out = common::ingrid(&["execute", "--run", run_s, "--overwrite"]);
+            let field = format!("components[{k}].{key}");
+            assert!(
+                !out.status.success() && common::text(&out).contains(&field),
+                "{key}: {}",
+                common::text(&out)
+            );
+        }
+    }
     let mut stranger = plan.clone();
     stranger["components"][0]["roots"] = serde_json::json!([999]);
     std::fs::write(trained.join("actions.json"), stranger.to_string()).unwrap();

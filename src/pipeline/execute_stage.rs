@@ -69,6 +69,77 @@ fn candidates(plan: &Value) -> Vec<Candidate> {
     firsts.into_iter().chain(rest).collect()
 }
 
+/// The first field of actions.json that does not hold what `plan` wrote there, as (field,
+/// message): the arrays of the sweep and every component's choice (an existing node, one of
+/// the swept directions and distances, a displacement that is that move). Without this check
+/// a hand-edited or truncated plan made execute fall back to some other action silently.
+fn plan_problem(plan: &Value, tree: &Tree) -> Option<(String, String)> {
+    let numbers = |key: &str| -> Option<Vec<f64>> {
+        plan[key].as_array()?.iter().map(Value::as_f64).collect()
+    };
+    let bad = |field: String, message: &str| Some((field, message.to_string()));
+    let (Some(dirs), Some(dists)) = (numbers("directions_deg"), numbers("distances_m")) else {
+        return bad(
+            "directions_deg / distances_m".into(),
+            "missing or not arrays of numbers",
+        );
+    };
+    for key in ["workspace_min", "workspace_max"] {
+        if numbers(key).is_none_or(|v| v.len() != 3 || v.iter().any(|x| !x.is_finite())) {
+            return bad(key.into(), "missing or not 3 finite numbers");
+        }
+    }
+    let (Some(leaves), Some(table)) = (plan["leaves"].as_array(), plan["q_table"].as_array())
+    else {
+        return bad("leaves / q_table".into(), "missing or not arrays");
+    };
+    if leaves.len() != table.len() {
+        return bad("q_table".into(), "needs one table per entry of `leaves`");
+    }
+    if let Some(k) = leaves
+        .iter()
+        .position(|n| n.as_u64().is_none_or(|n| n as usize >= tree.nodes.len()))
+    {
+        return bad(format!("leaves[{k}]"), "not a node of tree.json");
+    }
+    let Some(components) = plan["components"].as_array() else {
+        return bad("components".into(), "missing or not an array");
+    };
+    for (k, c) in components.iter().enumerate() {
+        let field = |key: &str| format!("components[{k}].{key}");
+        if c["feasible"].as_bool() != Some(true) {
+            continue;
+        }
+        if c["node"]
+            .as_u64()
+            .is_none_or(|n| n as usize >= tree.nodes.len())
+        {
+            return bad(field("node"), "not a node of tree.json");
+        }
+        let Some(direction) = c["direction_deg"].as_f64().filter(|d| dirs.contains(d)) else {
+            return bad(field("direction_deg"), "not one of directions_deg");
+        };
+        let Some(distance) = c["distance_m"].as_f64().filter(|d| dists.contains(d)) else {
+            return bad(field("distance_m"), "not one of distances_m");
+        };
+        let a = direction.to_radians();
+        let expected = [distance * a.cos(), distance * a.sin(), 0.0];
+        let given: Option<Vec<f64>> = c["displacement"]
+            .as_array()
+            .and_then(|d| d.iter().map(Value::as_f64).collect());
+        let agrees = given.is_some_and(|g| {
+            g.len() == 3 && g.iter().zip(expected).all(|(g, e)| (g - e).abs() < 1e-4)
+        });
+        if !agrees {
+            return bad(
+                field("displacement"),
+                "not 3 numbers equal to distance_m along direction_deg",
+            );
+        }
+    }
+    None
+}
+
 /// Why the target's points moved by `d` leave the plan's workspace (horizontally), if they do.
 /// The sweep already rules such actions out; this guards hand-edited or foreign plans.
 fn outside_workspace(plan: &Value, points: &[DVec3], d: DVec3) -> Option<String> {
@@ -321,7 +392,7 @@ pub fn run_execute_stage(
     let execution_path = run.join("execution.json");
     let previous = previous_execution(&execution_path, overwrite)?;
     let actions_path = run.join("actions.json");
-    let text = std::fs::read_to_string(&actions_path).map_err(|e| StageError::Run {
+    let text = crate::input::read_to_string(&actions_path).map_err(|e| StageError::Run {
         path: actions_path.clone(),
         message: format!("cannot read ({e}): run `ingrid-gpu plan` first"),
     })?;
@@ -335,6 +406,12 @@ pub fn run_execute_stage(
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let (mut points, _) = load_or_extract_points(run)?;
     let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
+    if let Some((field, message)) = plan_problem(&plan, &tree) {
+        return Err(StageError::Run {
+            path: actions_path,
+            message: format!("{field}: {message}"),
+        });
+    }
     if let Some(c) = candidates(&plan)
         .iter()
         .find(|c| c.node >= tree.nodes.len())
@@ -532,7 +609,7 @@ enum Previous {
 /// Refuses to execute into a run that holds an execution unless `overwrite`, and says whether
 /// that one succeeded (a failed execution never replaces a successful one).
 fn previous_execution(path: &Path, overwrite: bool) -> Result<Previous, StageError> {
-    let Ok(text) = std::fs::read_to_string(path) else {
+    let Ok(text) = crate::input::read_to_string(path) else {
         return Ok(Previous::Nothing);
     };
     if !overwrite {

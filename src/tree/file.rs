@@ -50,7 +50,8 @@ pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError>
         field,
         message,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| fail("(file)".into(), e.to_string()))?;
+    let text =
+        crate::input::read_to_string(path).map_err(|e| fail("(file)".into(), e.to_string()))?;
     let json: TreeJson =
         serde_json::from_str(&text).map_err(|e| fail("(json)".into(), e.to_string()))?;
     let tree = json.tree;
@@ -73,6 +74,18 @@ pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError>
             return Err(fail(
                 field("parent"),
                 format!("{p} is not an earlier node (parents come before their children)"),
+            ));
+        }
+        let levels = crate::world::masks::LEVELS;
+        let named = std::iter::once(("level", &node.level))
+            .chain(node.also_levels.iter().map(|l| ("also_levels", l)));
+        if let Some((key, l)) = named
+            .into_iter()
+            .find(|(_, l)| !levels.contains(&l.as_str()))
+        {
+            return Err(fail(
+                field(key),
+                format!("`{l}` is not a mask level ({})", levels.join(", ")),
             ));
         }
         if node.points.is_empty() {

@@ -254,4 +254,15 @@ fn tree_json_round_trips_and_broken_links_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(err.contains(&format!("nodes[{child}].points")), "{err}");
+    // a level that is not a mask level
+    let mut unknown = tree.clone();
+    unknown.nodes[child].also_levels.push("ultra".into());
+    write_tree(&path, &unknown, serde_json::Value::Null).unwrap();
+    let err = read_tree(&path, points.positions.len())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(&format!("nodes[{child}].also_levels")) && err.contains("ultra"),
+        "{err}"
+    );
 }
