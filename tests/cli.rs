@@ -284,6 +284,71 @@ fn fit_into_a_fitted_run_needs_overwrite_and_removes_what_the_old_field_made() {
     assert!(run.join("fit.json").exists() && run.join("notes.txt").exists());
 }
 
+/// `fit` writes a run only into a new, empty or run folder, never into the dataset or a folder
+/// of the user's; a fitted run's later stages refuse another dataset than the one it was fitted
+/// on (fit.json's `data_fingerprint`), so another scene's views never read as its own.
+#[test]
+fn fit_keeps_to_run_folders_and_stages_refuse_another_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, other) = (tmp.path().join("data"), tmp.path().join("other"));
+    let scene = common::scene_path("single_mug");
+    let (data_s, other_s, scene_s) = (
+        data.to_str().unwrap(),
+        other.to_str().unwrap(),
+        scene.to_str().unwrap(),
+    );
+    for (out, seed) in [(data_s, "0"), (other_s, "1")] {
+        common::ingrid_ok(&[
+            "render", "--scene", scene_s, "--out", out, "--size", "32", "--seed", seed,
+        ]);
+    }
+    let fit = |out: &str| {
+        ingrid(&[
+            "fit",
+            "--data",
+            data_s,
+            "--out",
+            out,
+            "--iters",
+            "2",
+            "--voxel",
+            "0.02",
+            "--feature-dim",
+            "0",
+        ])
+    };
+    let before = std::fs::read(data.join("transforms.json")).unwrap();
+    let out = fit(data_s);
+    assert!(
+        !out.status.success() && text(&out).contains("overlaps --data"),
+        "{}",
+        text(&out)
+    );
+    let mine = tmp.path().join("mine");
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("thesis.tex"), "x").unwrap();
+    let out = fit(mine.to_str().unwrap());
+    assert!(
+        !out.status.success() && text(&out).contains("thesis.tex"),
+        "{}",
+        text(&out)
+    );
+    assert!(!mine.join("field.safetensors").exists() && !data.join("field.safetensors").exists());
+    assert_eq!(std::fs::read(data.join("transforms.json")).unwrap(), before);
+
+    let run = tmp.path().join("run");
+    let run_s = run.to_str().unwrap();
+    assert!(fit(run_s).status.success());
+    let out = ingrid(&["visibility", "--run", run_s, "--data", other_s]);
+    assert!(
+        !out.status.success() && text(&out).contains("not the dataset this run was fitted on"),
+        "{}",
+        text(&out)
+    );
+    assert!(!run.join("visibility.safetensors").exists());
+    common::ingrid_ok(&["visibility", "--run", run_s, "--data", data_s]);
+}
+
 /// A `fit` killed at any moment leaves the old complete run or one every later stage refuses:
 /// killed while training, nothing of it is written (a fitted run keeps its field, fit.json and
 /// what was made from them); killed after the field but before fit.json, the field has no

@@ -283,7 +283,7 @@ enum Command {
 
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Scene file (assets/scenes/*.json, or one of your own; docs/scenes.md).
+    /// Scene file (assets/scenes/*.json, or one of your own; docs/dataset-format.md, "Scene files").
     #[arg(long)]
     scene: PathBuf,
     /// The dataset folder to write (atomically).
@@ -298,7 +298,7 @@ struct RenderArgs {
     /// Evaluation views at 30, 45 and 60 degrees elevation.
     #[arg(long, default_value_t = 33)]
     eval_views: u32,
-    /// Mask noise level: 0 exact, 1 strong SAM-like noise.
+    /// Mask noise level in [0, 1]: 0 exact, 1 strong SAM-like noise.
     #[arg(long, default_value_t = 0.5)]
     mask_noise: f32,
     /// Angular noise on normals, degrees (standard deviation).
@@ -423,6 +423,10 @@ fn run(cli: Cli) -> Result<()> {
             overrides,
             overwrite,
         } => {
+            // a NaN would reach the overrides as JSON null and be reported as a bad --set
+            if let Some(v) = voxel.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                bail!("--voxel must be a positive finite number of metres, got {v}");
+            }
             let defaults = FitSettings::default();
             let settings = FitSettings {
                 iters: iters.unwrap_or(defaults.iters),
@@ -703,6 +707,12 @@ fn settings_for(scene: &Scene, args: &RenderArgs) -> Result<SynthSettings> {
     if !non_negative(args.mask_noise) || !non_negative(args.normal_noise_deg) {
         bail!("--mask-noise and --normal-noise-deg must be finite and >= 0");
     }
+    if args.mask_noise > 1.0 {
+        bail!(
+            "--mask-noise {}: the level lies in [0, 1] (0 exact, 1 strong SAM-like noise)",
+            args.mask_noise
+        );
+    }
     let mut settings = SynthSettings::for_scene(scene);
     let rig = &mut settings.rig;
     rig.size = args.size;
@@ -752,9 +762,13 @@ fn fit_command(
     settings: FitSettings,
     overwrite: bool,
 ) -> Result<()> {
-    ingrid::pipeline::check_fit_target(run, overwrite)?;
+    ingrid::pipeline::check_fit_target(run, data_dir, overwrite)?;
     let ctx = GpuContext::new_installing_driver()?;
     let data = Dataset::open(data_dir)?;
+    // a frame named twice trains twice as often: worth saying, even with --quiet
+    for w in ingrid::data::check::duplicate_warnings(&data) {
+        eprintln!("warning: {w}");
+    }
     let load = std::time::Instant::now();
     let rays = TrainingRays::from_dataset(&data)?;
     let bar = progress::Progress::new("fit", settings.iters as u64, "steps", 50);

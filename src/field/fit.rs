@@ -217,18 +217,17 @@ impl FitSettings {
 
     fn check(&self) -> Result<(), FitError> {
         let positive = [
-            self.voxel,
-            self.samples_per_voxel,
-            self.alpha_init,
-            self.lr_density,
-            self.lr_normal,
+            ("iters (--iters)", self.iters as f32),
+            ("rays_per_step (--rays)", self.rays_per_step as f32),
+            ("voxel (--voxel, metres)", self.voxel),
+            ("samples_per_voxel", self.samples_per_voxel),
+            ("alpha_init", self.alpha_init),
+            ("lr_density", self.lr_density),
+            ("lr_normal", self.lr_normal),
         ];
-        if self.iters == 0
-            || self.rays_per_step == 0
-            || positive.iter().any(|v| !(v.is_finite() && *v > 0.0))
-        {
+        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(FitError::Settings(format!(
-                "iterations, rays, voxel size and learning rates must be positive: {self:?}"
+                "{name} must be a positive finite number, got {v}"
             )));
         }
         if self.alpha_init >= 1.0 {

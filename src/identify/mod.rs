@@ -20,7 +20,7 @@ mod views;
 
 pub use answer::{ComponentAnswer, PASSIVE_LEVEL, answer};
 pub use file::{InstanceJson, InstancesFile, InstancesFileError, read_instances, write_instances};
-pub use views::{farthest_point_views, load_views};
+pub use views::{farthest_point_views, load_views, views_problem};
 
 use glam::{Mat4, Vec3};
 use rayon::prelude::*;

@@ -8,6 +8,21 @@ use super::chamfer::ObservedView;
 use crate::data::{DataError, Dataset, Frame, Split};
 use crate::world::camera::{Camera, Intrinsics};
 
+/// Why `count` new views starting from the `first`-th training frame cannot be taken from
+/// `data`: more views than it has training frames (they would silently be fewer), or a first
+/// past them.
+pub fn views_problem(data: &Dataset, count: usize, first: usize) -> Option<String> {
+    let train = data.frames_in(Split::Train).count();
+    if count > train {
+        return Some(format!(
+            "{count} new views asked for, the dataset has {train} training frames"
+        ));
+    }
+    (first >= train).then(|| {
+        format!("first view {first}: the dataset has {train} training frames (0..{train})")
+    })
+}
+
 /// `count` training frames of `data` spread by farthest-point sampling over camera positions,
 /// starting from the `first`-th training frame (trials use different firsts). Frame indices.
 pub fn farthest_point_views(data: &Dataset, count: usize, first: usize) -> Vec<usize> {

@@ -142,15 +142,17 @@ pub(super) fn before_dataset(
 ) -> Result<Option<Dataset>, StageError> {
     let dir: Option<PathBuf> = match before {
         Some(b) => Some(b.into()),
-        None => std::fs::read_to_string(run.join("visibility.json"))
+        None => crate::input::read_to_string(run.join("visibility.json"))
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .and_then(|v| v["data"].as_str().map(PathBuf::from))
             .filter(|p| p.join("transforms.json").exists()),
     };
-    dir.map(|d| Dataset::open(&d))
-        .transpose()
-        .map_err(Into::into)
+    let data = dir.map(|d| Dataset::open(&d)).transpose()?;
+    if let Some(d) = &data {
+        super::fit_stage::check_fitted_on(run, d, "--before")?;
+    }
+    Ok(data)
 }
 
 /// Named instance sets of Table II: (method, each instance's point indices).
@@ -321,6 +323,12 @@ fn evaluate_run(
     let stale = score_geometry(ctx, &marcher, after, &state.field.geometry, &march)
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let train = after.frames_in(Split::Train).count();
+    if let Some(&v) = s.views.iter().find(|&&v| v > train) {
+        return Err(StageError::Settings(format!(
+            "--views {v}: the after-dataset {} has {train} training frames",
+            after_dir.display()
+        )));
+    }
     let mut table1 = Vec::new();
     let (mut table2_ids, mut ingrid_field) = (Vec::new(), None);
     let total = s.views.len() * s.trials * s.methods.len();

@@ -42,7 +42,7 @@ pub fn run_fit_stage(
     progress_every: u32,
     progress: &mut dyn FnMut(u32, &StepLosses, f64),
 ) -> Result<FitOutcome, StageError> {
-    check_fit_target(run, overwrite)?;
+    check_fit_target(run, &data.root, overwrite)?;
     let (field, features, report) = fit(ctx, data, rays, settings, progress_every, progress)?;
     let march = settings.march();
     let eval = evaluate(ctx, data, &field, &march)?;
@@ -66,6 +66,8 @@ pub fn run_fit_stage(
     if let Some(f) = &feature_figures {
         json["eval"]["features"] = serde_json::to_value(f).map_err(|e| fit_json_error(run, e))?;
     }
+    json["data"] = serde_json::json!(data.root.display().to_string());
+    json["data_fingerprint"] = serde_json::json!(data.fingerprint);
     super::write_json(&run.join("fit.json"), &json)?;
     Ok(FitOutcome {
         report,
@@ -106,6 +108,35 @@ pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
     Ok(load_field(&path)?)
 }
 
+/// Refuses `data` for a stage of `run` when fit.json records another dataset (its
+/// `data_fingerprint`): the visibility or the Table II of another scene's views would read as
+/// this run's. Runs fitted before the record accept any dataset.
+pub fn check_fitted_on(
+    run: &Path,
+    data: &crate::data::Dataset,
+    flag: &str,
+) -> Result<(), StageError> {
+    let path = run.join("fit.json");
+    let recorded = crate::input::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let Some(fit) = recorded else {
+        return Ok(());
+    };
+    match fit["data_fingerprint"].as_str() {
+        Some(f) if f != data.fingerprint => Err(StageError::Run {
+            path: data.root.join("transforms.json"),
+            message: format!(
+                "{flag}: not the dataset this run was fitted on ({}, transforms.json \
+                 fingerprint {f}; this one's is {})",
+                fit["data"].as_str().unwrap_or("unknown"),
+                data.fingerprint
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// The files and folders of a run made from its `field.safetensors` up to the plan
 /// (docs/run-folder.md); with them, everything made from the execution
 /// (`MADE_FROM_THE_EXECUTION`), which comes from the plan. Removed when `fit --overwrite`
@@ -128,9 +159,11 @@ fn is_fitted(run: &Path) -> bool {
         .any(|f| run.join(f).exists())
 }
 
-/// Refuses to fit into `run` when it already holds a fitted field, unless `overwrite`.
-/// Called before training, so a refusal costs nothing.
-pub fn check_fit_target(run: &Path, overwrite: bool) -> Result<(), StageError> {
+/// Refuses to fit into `run` when it already holds a fitted field, unless `overwrite`; when it
+/// is or holds the dataset `data`; and when, not fitted, it holds files no stage writes (a
+/// folder of the user's: `fit` would mix its run into it). Called before training, so a refusal costs nothing.
+pub fn check_fit_target(run: &Path, data: &Path, overwrite: bool) -> Result<(), StageError> {
+    crate::data::write::check_not_an_input(run, &[("--data", data)])?;
     if is_fitted(run) && !overwrite {
         return Err(StageError::Run {
             path: run.into(),
@@ -146,7 +179,36 @@ pub fn check_fit_target(run: &Path, overwrite: bool) -> Result<(), StageError> {
             message: "is not a folder".into(),
         });
     }
+    // a fitted run may hold the user's additions (render-field's PNGs): --overwrite keeps them
+    let foreign = std::fs::read_dir(run)
+        .into_iter()
+        .filter(|_| !is_fitted(run))
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .find(|name| !is_run_entry(name));
+    if let Some(name) = foreign {
+        return Err(StageError::Run {
+            path: run.into(),
+            message: format!(
+                "holds `{name}`, which no stage of a run writes: fit into a new or empty \
+                 folder (--out)"
+            ),
+        });
+    }
     Ok(())
+}
+
+/// Whether `name` is something a run's stages write (docs/run-folder.md), or its partial file.
+fn is_run_entry(name: &str) -> bool {
+    let numbered = name.starts_with("trajectory_") && name.ends_with(".csv");
+    ["fit.json", "field.safetensors"]
+        .iter()
+        .chain(&MADE_FROM_THE_FIELD)
+        .chain(&super::execute_stage::MADE_FROM_THE_EXECUTION)
+        .any(|n| *n == name)
+        || numbered
+        || name.ends_with(".partial")
 }
 
 /// Before a new field is written into a fitted `run`: removes its `fit.json` first (a run killed from

@@ -115,14 +115,14 @@ impl RunState {
                 "its grid differs from field.safetensors",
             ));
         }
-        let executed = std::fs::read_to_string(run.join("execution.json"))
+        let executed = crate::input::read_to_string(run.join("execution.json"))
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .filter(|e| e["success"].as_bool() == Some(true))
             .map(|e| executed_actions(&e))
             .unwrap_or_default();
         let fit_path = run.join("fit.json");
-        let fit = match std::fs::read_to_string(&fit_path) {
+        let fit = match crate::input::read_to_string(&fit_path) {
             Ok(text) => {
                 let v: serde_json::Value =
                     serde_json::from_str(&text).map_err(|e| run_error(&fit_path, e.to_string()))?;
@@ -438,6 +438,11 @@ pub fn run_update_stage(
 ) -> Result<UpdateResult, StageError> {
     let state = RunState::load(run)?;
     let after = Dataset::open(after_dir)?;
+    if let Some(problem) = crate::identify::views_problem(&after, views, first_view) {
+        return Err(StageError::Settings(format!(
+            "--views / --first-view: {problem}"
+        )));
+    }
     let frames = crate::identify::farthest_point_views(&after, views, first_view);
     let result = update(ctx, &state, &after, &frames, s)?;
     // everything is written into a staging folder first, then moved into place

@@ -53,6 +53,7 @@ pub fn run_visibility_stage(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<(VisibilityField, VisibilitySummary), StageError> {
     super::check_rewrite(run, Rewrite::Visibility, overwrite)?;
+    super::fit_stage::check_fitted_on(run, data, "--data")?;
     let file = super::load_run_field(run)?;
     let frames = picture_frames(data, pictures)?;
     let rays = training_pixel_rays(data);

@@ -92,8 +92,20 @@ fn s(p: &Path) -> String {
 }
 
 pub fn demo(a: DemoArgs) -> Result<()> {
-    if a.steps == 0 {
-        bail!("--steps must be at least 1");
+    // checked before anything is written: the steps would refuse them one by one, after the
+    // render and the fit
+    if a.steps == 0 || a.fit_iters == 0 || a.trials == 0 {
+        bail!("--steps, --fit-iters and --trials must be at least 1");
+    }
+    let views_ok = a
+        .views
+        .split(',')
+        .all(|v| v.trim().parse::<usize>().is_ok_and(|v| v >= 1));
+    if !views_ok {
+        bail!(
+            "--views {}: expected numbers of at least 1, as 2,16",
+            a.views
+        );
     }
     let scene = scene_path(&a.scene)?;
     std::fs::create_dir_all(&a.out).with_context(|| s(&a.out))?;
@@ -250,10 +262,23 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             for (from, to) in [
                 ("update/field.safetensors", "field.safetensors"),
                 ("update/visibility.safetensors", "visibility.safetensors"),
-                ("fit.json", "fit.json"),
             ] {
                 std::fs::copy(run.join(from), next.join(to)).with_context(|| s(&run.join(from)))?;
             }
+            // the updated field belongs to the after-dataset now: its fit.json says so, or the
+            // next interaction's stages would refuse that dataset as another scene's
+            let fit_path = run.join("fit.json");
+            let mut fit: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(&fit_path).with_context(|| s(&fit_path))?)
+                    .with_context(|| s(&fit_path))?;
+            let after_data = ingrid::data::Dataset::open(&after)?;
+            fit["data"] = serde_json::json!(s(&after_data.root));
+            fit["data_fingerprint"] = serde_json::json!(after_data.fingerprint);
+            ingrid::atomic::write(
+                &next.join("fit.json"),
+                serde_json::to_string_pretty(&fit)?.as_bytes(),
+            )
+            .with_context(|| s(&next.join("fit.json")))?;
             // visibility.json names the dataset the run's views belong to (eval's and
             // execute's before-dataset)
             let summary = serde_json::json!({
