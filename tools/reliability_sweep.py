@@ -30,6 +30,7 @@ import signal
 import struct
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -472,6 +473,18 @@ def refit(c):
 
 
 BINARY = None
+FIRST_RUN = (
+    'The first run (2026-12-20, 253 cases) found 1 hang (`render --scene /dev/zero` read the '
+    'device forever), 1 damaged output (`demo --fit-iters 0` rendered a dataset before refusing), '
+    "26 silent acceptances (and 5 verdicts that were the harness's own mistakes, corrected); all "
+    'were fixed the same day (only regular files '
+    'are read; safetensors shapes and dtypes checked against their data; `fit --out` refuses the '
+    "dataset and folders of the user's; fit.json records its dataset, and `visibility --data` and "
+    '`eval --before` refuse another; distorted camera models refused; `update`/`eval` refuse more '
+    'views than the after-dataset has; `render --mask-noise` above 1, unknown tree levels and '
+    "actions.json components that are not the sweep's choices refused; `check-data` warns where "
+    '`fit` would refuse; `fit` warns about an image named by two frames).'
+)
 
 
 def verdict(case, rc, out, err, before, after, left_output):
@@ -566,16 +579,7 @@ def main():
         "Totals: " + ", ".join(f"{v} {n}" for v, n in sorted(counts.items())) + f" ({len(rows)} cases), "
         + f"run on {time.strftime('%Y-%m-%d')} with `{BINARY.name}` built from `{commit()}`.",
         "",
-        "The first run (2026-12-20, 253 cases) found 1 hang (`render --scene /dev/zero` read the",
-        "device forever), 1 damaged output (`demo --fit-iters 0` rendered a dataset before refusing),",
-        "26 silent acceptances (and 5 verdicts that were the harness's own mistakes, corrected); all",
-        "were fixed the same day (only regular files",
-        "are read; safetensors shapes and dtypes checked against their data; `fit --out` refuses the",
-        "dataset and folders of the user's; fit.json records its dataset, and `visibility --data` and",
-        "`eval --before` refuse another; distorted camera models refused; `update`/`eval` refuse more",
-        "views than the after-dataset has; `render --mask-noise` above 1, unknown tree levels and",
-        "actions.json components that are not the sweep's choices refused; `check-data` warns where",
-        "`fit` would refuse; `fit` warns about an image named by two frames).",
+        *textwrap.wrap(FIRST_RUN, 96),
         "",
         "| # | group | input | command | exit | verdict | message (first line) | output left |",
         "|---|---|---|---|---|---|---|---|",
