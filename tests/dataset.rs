@@ -28,6 +28,14 @@ fn edit_json(dir: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
     std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
 }
 
+/// `warnings` (check-data's) hold one that contains `text`.
+fn assert_warns(warnings: &[String], text: &str) {
+    assert!(
+        warnings.iter().any(|w| w.contains(text)),
+        "{text}: {warnings:?}"
+    );
+}
+
 /// Opens and loads every frame; returns the error text.
 fn open_err(dir: &Path) -> String {
     let result = Dataset::open(dir).and_then(|d| {
@@ -96,18 +104,11 @@ fn check_data_warns_about_what_cannot_train() {
         v["frames"][2]["file_path"] = v["frames"][0]["file_path"].clone();
     });
     let warnings = check(&data).unwrap().warnings;
-    assert!(
-        warnings
-            .iter()
-            .any(|w| w.contains("1 of 3 training cameras do not see the workspace: frames [1]")),
-        "{warnings:?}"
+    assert_warns(
+        &warnings,
+        "1 of 3 training cameras do not see the workspace: frames [1]",
     );
-    assert!(
-        warnings
-            .iter()
-            .any(|w| w.contains("train_000.png is named by frames [0, 2]")),
-        "{warnings:?}"
-    );
+    assert_warns(&warnings, "train_000.png is named by frames [0, 2]");
     // every mask level blank in every frame: fit would refuse it
     let blank = image::GrayImage::new(32, 32);
     for level in ["coarse", "mid", "fine"] {
@@ -119,12 +120,7 @@ fn check_data_warns_about_what_cannot_train() {
         }
     }
     let warnings = check(&data).unwrap().warnings;
-    assert!(
-        warnings
-            .iter()
-            .any(|w| w.contains("no training pixel is labelled")),
-        "{warnings:?}"
-    );
+    assert_warns(&warnings, "no training pixel is labelled");
 }
 
 #[test]
@@ -230,18 +226,8 @@ fn check_data_warns_about_no_training_frame_and_a_grid_too_large() {
         }
     });
     let warnings = check(&data).unwrap().warnings;
-    assert!(
-        warnings
-            .iter()
-            .any(|w| w.contains("no frame has split \"train\"")),
-        "{warnings:?}"
-    );
-    assert!(
-        warnings
-            .iter()
-            .any(|w| w.contains("MiB") && w.contains("coarser --voxel")),
-        "{warnings:?}"
-    );
+    assert_warns(&warnings, "no frame has split \"train\"");
+    assert_warns(&warnings, "MiB: `fit` refuses it");
 }
 
 #[test]

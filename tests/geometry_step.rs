@@ -25,6 +25,24 @@ fn random_field(rng: &mut Rng, grid: GridParams) -> GeometryField {
     field
 }
 
+/// A 10 x 8 x 6 cm grid of 8 mm voxels.
+fn small_grid() -> GridParams {
+    GridParams::covering(
+        Vec3::new(-0.05, -0.04, 0.0),
+        Vec3::new(0.05, 0.04, 0.06),
+        0.008,
+    )
+}
+
+/// Occupancy cells of 2 voxels, two thirds of them occupied at random.
+fn two_thirds_occupied(rng: &mut Rng, grid: &GridParams) -> (OccupancyParams, Vec<u32>) {
+    let occ = OccupancyParams::for_grid(grid, 2);
+    let occupancy = (0..occ.cell_count())
+        .map(|_| (rng.below(3) > 0) as u32)
+        .collect();
+    (occ, occupancy)
+}
+
 fn random_rays(rng: &mut Rng, grid: GridParams, n: usize) -> Vec<TrainRay> {
     let centre = 0.5 * (grid.min() + grid.max());
     let size = (grid.max() - grid.min()).length();
@@ -162,11 +180,7 @@ fn normal_loss_can_be_kept_from_the_density() {
 fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     let ctx = common::gpu();
     let mut rng = Rng::new(3);
-    let grid = GridParams::covering(
-        Vec3::new(-0.05, -0.04, 0.0),
-        Vec3::new(0.05, 0.04, 0.06),
-        0.008,
-    );
+    let grid = small_grid();
     let field = random_field(&mut rng, grid);
     let mut rays = random_rays(&mut rng, grid, 2000);
     // Rays that miss the grid, among the others: dead rays, which the step orders last.
@@ -177,10 +191,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
     }
     let settings = MarchSettings::for_voxel(grid.voxel_size);
     // A third of the occupancy cells empty: skipped samples must be skipped alike.
-    let occ = OccupancyParams::for_grid(&grid, 2);
-    let occupancy: Vec<u32> = (0..occ.cell_count())
-        .map(|_| (rng.below(3) > 0) as u32)
-        .collect();
+    let (occ, occupancy) = two_thirds_occupied(&mut rng, &grid);
     let weights = GeometryWeights {
         consistency: 0.05,
         distortion: 0.02,
@@ -261,17 +272,10 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
 fn a_partial_trainable_mask_skips_rays_and_keeps_the_trainable_gradient() {
     let ctx = common::gpu();
     let mut rng = Rng::new(12);
-    let grid = GridParams::covering(
-        Vec3::new(-0.05, -0.04, 0.0),
-        Vec3::new(0.05, 0.04, 0.06),
-        0.008,
-    );
+    let grid = small_grid();
     let field = random_field(&mut rng, grid);
     let rays = random_rays(&mut rng, grid, 1500);
-    let occ = OccupancyParams::for_grid(&grid, 2);
-    let occupancy: Vec<u32> = (0..occ.cell_count())
-        .map(|_| (rng.below(3) > 0) as u32)
-        .collect();
+    let (occ, occupancy) = two_thirds_occupied(&mut rng, &grid);
     let weights = GeometryWeights {
         consistency: 0.05,
         distortion: 0.02,

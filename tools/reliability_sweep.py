@@ -416,6 +416,8 @@ def cases():
     case("re-runs", "visibility again without --overwrite", ["visibility", "--run", R, "--data", D], watch=["run/visibility.safetensors"])
     case("re-runs", "plan again without --overwrite", ["plan", "--run", R, "--data", D], watch=["run/actions.json"])
     case("re-runs", "visibility with another dataset than the fit's", ["visibility", "--run", R, "--data", O, "--overwrite"], watch=["run/visibility.safetensors"])
+    case("re-runs", "tree scored against another dataset than the fit's", ["tree", "--run", R, "--data", O, "--overwrite"], watch=["run/tree_eval.json"])
+    case("re-runs", "plan with another dataset than the fit's", ["plan", "--run", R, "--data", O, "--overwrite"], watch=["run/actions.json"])
     case("re-runs", "update without execution.json", ["update", "--run", R, "--data", A], expect="ok",
          prepare=lambda c: (c / "run/execution.json").unlink())
     case("re-runs", "eval without execution.json", ["eval", "--run", R, "--data", A, "--views", "2", "--trials", "1", "--methods", "update"],

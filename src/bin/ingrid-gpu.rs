@@ -283,7 +283,8 @@ enum Command {
 
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Scene file (assets/scenes/*.json, or one of your own; docs/dataset-format.md, "Scene files").
+    /// Scene file (assets/scenes/*.json, or one of your own; docs/dataset-format.md, "Scene
+    /// files").
     #[arg(long)]
     scene: PathBuf,
     /// The dataset folder to write (atomically).

@@ -161,7 +161,8 @@ fn is_fitted(run: &Path) -> bool {
 
 /// Refuses to fit into `run` when it already holds a fitted field, unless `overwrite`; when it
 /// is or holds the dataset `data`; and when, not fitted, it holds files no stage writes (a
-/// folder of the user's: `fit` would mix its run into it). Called before training, so a refusal costs nothing.
+/// folder of the user's: `fit` would mix its run into it). Called before training, so a
+/// refusal costs nothing.
 pub fn check_fit_target(run: &Path, data: &Path, overwrite: bool) -> Result<(), StageError> {
     crate::data::write::check_not_an_input(run, &[("--data", data)])?;
     if is_fitted(run) && !overwrite {

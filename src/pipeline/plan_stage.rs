@@ -39,6 +39,7 @@ pub fn run_plan_stage(
         return Err(StageError::Settings(format!("action settings: {message}")));
     }
     super::check_rewrite(run, Rewrite::Plan, overwrite)?;
+    super::fit_stage::check_fitted_on(run, data, "--data")?;
     // past the check, what the visibility or the tree made first would make stale is only the
     // plan this stage replaces
     let mut inputs = PlanInputs::default();

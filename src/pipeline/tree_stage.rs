@@ -99,6 +99,7 @@ pub fn write_tree_eval(
     data: &Dataset,
     stage: &TreeStage,
 ) -> Result<TreeEval, StageError> {
+    super::fit_stage::check_fitted_on(run, data, "--data")?;
     let vis_path = run.join("visibility.safetensors");
     let seen = if vis_path.exists() {
         let vis = crate::visibility::load_visibility(&vis_path)?;
