@@ -3,8 +3,9 @@
 //! cells (the domain of total variation) and the active cells (occupied or next to one: every
 //! voxel a gradient can reach), with the indirect dispatch size of each list, so that the
 //! optimiser passes run one workgroup per listed cell and never sweep the empty grid. Under
-//! selective finetuning (`trainable_cells`) only cells that hold a trainable voxel are listed:
-//! about a tenth of the active cells after an interaction.
+//! selective finetuning (`trainable_cells`) only cells that hold a trainable voxel are listed
+//! (total variation and Adam 3.1-3.4x faster on stacked_cups after its interaction;
+//! BENCHMARKS.md, 2026-12-20).
 
 use glam::{IVec3, UVec3};
 
