@@ -347,6 +347,36 @@ fn fit_keeps_to_run_folders_and_stages_refuse_another_dataset() {
     );
     assert!(!run.join("visibility.safetensors").exists());
     common::ingrid_ok(&["visibility", "--run", run_s, "--data", data_s]);
+    // more new views than the after-dataset has training frames, a first view past them
+    for (flag, value) in [("--views", "1000"), ("--first-view", "1000")] {
+        let out = ingrid(&["update", "--run", run_s, "--data", data_s, flag, value]);
+        assert!(
+            !out.status.success() && text(&out).contains("training frames"),
+            "{flag}: {}",
+            text(&out)
+        );
+    }
+    assert!(!run.join("instances.json").exists() && !run.join("update").exists());
+    // flags a later step would refuse are refused before anything is written
+    let r = tmp.path().join("r");
+    let demo = tmp.path().join("demo");
+    for args in [
+        vec![
+            "render",
+            "--scene",
+            scene_s,
+            "--out",
+            r.to_str().unwrap(),
+            "--mask-noise",
+            "5",
+        ],
+        vec!["demo", "--fit-iters", "0", "--out", demo.to_str().unwrap()],
+        vec!["demo", "--views", "2,x", "--out", demo.to_str().unwrap()],
+    ] {
+        let out = ingrid(&args);
+        assert!(!out.status.success(), "{args:?}: {}", text(&out));
+    }
+    assert!(!r.exists() && !demo.exists(), "a refusal writes nothing");
 }
 
 /// A `fit` killed at any moment leaves the old complete run or one every later stage refuses:

@@ -436,13 +436,14 @@ pub fn run_update_stage(
     first_view: usize,
     s: &UpdateSettings,
 ) -> Result<UpdateResult, StageError> {
-    let state = RunState::load(run)?;
+    // the flags first: a refusal should not wait for the run to load
     let after = Dataset::open(after_dir)?;
     if let Some(problem) = crate::identify::views_problem(&after, views, first_view) {
         return Err(StageError::Settings(format!(
             "--views / --first-view: {problem}"
         )));
     }
+    let state = RunState::load(run)?;
     let frames = crate::identify::farthest_point_views(&after, views, first_view);
     let result = update(ctx, &state, &after, &frames, s)?;
     // everything is written into a staging folder first, then moved into place
