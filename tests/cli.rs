@@ -357,6 +357,14 @@ fn fit_keeps_to_run_folders_and_stages_refuse_another_dataset() {
         );
     }
     assert!(!run.join("instances.json").exists() && !run.join("update").exists());
+    // eval checks its views before it loads the run (which has no tree yet)
+    let out = ingrid(&["eval", "--run", run_s, "--data", data_s, "--views", "1000"]);
+    assert!(
+        !out.status.success() && text(&out).contains("training frames"),
+        "{}",
+        text(&out)
+    );
+    assert!(!run.join("eval.json").exists());
     // flags a later step would refuse are refused before anything is written
     let r = tmp.path().join("r");
     let demo = tmp.path().join("demo");

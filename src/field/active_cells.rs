@@ -45,25 +45,28 @@ pub fn trainable_cells(grid: &GridParams, o: &OccupancyParams, trainable: &[u32]
         );
         cells[o.cell_of_voxel(voxel)] = CELL_HOLDS_TRAINABLE;
     }
-    let d = UVec3::from(o.dims).as_ivec3();
+    let d = UVec3::from(o.dims);
     let holds = cells.clone();
     for z in 0..d.z {
         for y in 0..d.y {
             for x in 0..d.x {
-                let c = IVec3::new(x, y, z);
-                let near = (0..27).any(|k| {
-                    let n = c + IVec3::new(k % 3, (k / 3) % 3, k / 9) - IVec3::ONE;
-                    n.cmpge(IVec3::ZERO).all()
-                        && n.cmplt(d).all()
-                        && holds[o.cell_index(n.as_uvec3())] != 0
-                });
-                if near {
-                    cells[o.cell_index(c.as_uvec3())] |= CELL_NEAR_TRAINABLE;
+                let c = UVec3::new(x, y, z);
+                if any_neighbour(o, c, |n| holds[n] != 0) {
+                    cells[o.cell_index(c)] |= CELL_NEAR_TRAINABLE;
                 }
             }
         }
     }
     cells
+}
+
+/// Whether `test` holds for the index of cell `c` or of one of its 26 neighbours in the grid.
+fn any_neighbour(o: &OccupancyParams, c: UVec3, test: impl Fn(usize) -> bool) -> bool {
+    let d = UVec3::from(o.dims).as_ivec3();
+    (0..27).any(|k| {
+        let n = c.as_ivec3() + IVec3::new(k % 3, (k / 3) % 3, k / 9) - IVec3::ONE;
+        n.cmpge(IVec3::ZERO).all() && n.cmplt(d).all() && test(o.cell_index(n.as_uvec3()))
+    })
 }
 
 /// CPU twin: the two lists in ascending cell order (the device appends in any order), of the
@@ -85,13 +88,7 @@ pub fn active_cells_cpu(
                 if occupancy[o.cell_index(c)] != 0 {
                     occupied.push(pack_cell(c));
                 }
-                let near = (0..27).any(|k| {
-                    let n = c.as_ivec3() + IVec3::new(k % 3, (k / 3) % 3, k / 9) - IVec3::ONE;
-                    n.cmpge(IVec3::ZERO).all()
-                        && n.cmplt(d.as_ivec3()).all()
-                        && occupancy[o.cell_index(n.as_uvec3())] != 0
-                });
-                if near {
+                if any_neighbour(o, c, |n| occupancy[n] != 0) {
                     active.push(pack_cell(c));
                 }
             }

@@ -278,6 +278,30 @@ fn table2(
     })
 }
 
+/// Why `after` cannot be evaluated with `s` (no ground truth, too few training frames),
+/// checked before the run is loaded.
+fn after_problem(after: &Dataset, s: &EvalSettings) -> Result<(), StageError> {
+    let after_dir = after.root.as_path();
+    if !after
+        .frames_in(Split::Eval)
+        .any(|f| f.depth.is_some() && f.instance.is_some())
+    {
+        return Err(StageError::Run {
+            path: after_dir.join("transforms.json"),
+            message: "no eval frame has depth and instance images: Table I needs ground truth"
+                .into(),
+        });
+    }
+    let train = after.frames_in(Split::Train).count();
+    if let Some(&v) = s.views.iter().find(|&&v| v > train) {
+        return Err(StageError::Settings(format!(
+            "--views {v}: the after-dataset {} has {train} training frames",
+            after_dir.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Runs every (views, trial, method) update of `s` and scores it; `progress` gets one line
 /// per update.
 pub fn run_eval_stage(
@@ -288,8 +312,9 @@ pub fn run_eval_stage(
     s: &EvalSettings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<EvalReport, StageError> {
-    let state = RunState::load(run)?;
     let after = Dataset::open(after_dir)?;
+    after_problem(&after, s)?;
+    let state = RunState::load(run)?;
     let before = before_dataset(run, before)?;
     evaluate_run(ctx, &state, &after, before.as_ref(), s, progress)
 }
@@ -304,17 +329,6 @@ fn evaluate_run(
     progress: &mut dyn FnMut(&str),
 ) -> Result<EvalReport, StageError> {
     let start = std::time::Instant::now();
-    let after_dir = after.root.as_path();
-    if !after
-        .frames_in(Split::Eval)
-        .any(|f| f.depth.is_some() && f.instance.is_some())
-    {
-        return Err(StageError::Run {
-            path: after_dir.join("transforms.json"),
-            message: "no eval frame has depth and instance images: Table I needs ground truth"
-                .into(),
-        });
-    }
     let marcher = RayMarcher::new(ctx)?;
     let march = MarchSettings {
         shift: state.field.shift,
@@ -323,12 +337,6 @@ fn evaluate_run(
     let stale = score_geometry(ctx, &marcher, after, &state.field.geometry, &march)
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let train = after.frames_in(Split::Train).count();
-    if let Some(&v) = s.views.iter().find(|&&v| v > train) {
-        return Err(StageError::Settings(format!(
-            "--views {v}: the after-dataset {} has {train} training frames",
-            after_dir.display()
-        )));
-    }
     let mut table1 = Vec::new();
     let (mut table2_ids, mut ingrid_field) = (Vec::new(), None);
     let total = s.views.len() * s.trials * s.methods.len();
@@ -401,7 +409,7 @@ fn evaluate_run(
             "seconds": "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)",
             "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0; every trial in table2_trials, their mean, lowest and highest in table2_spread) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support",
         }),
-        data: after_dir.display().to_string(),
+        data: after.root.display().to_string(),
         before_data: before.map(|b| b.root.display().to_string()),
         device: ctx.summary.name.clone(),
         seconds: start.elapsed().as_secs_f64(),
@@ -418,8 +426,9 @@ pub fn run_eval_and_report(
     s: &EvalSettings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(EvalReport, PathBuf), StageError> {
-    let state = RunState::load(run)?;
     let after = Dataset::open(after_dir)?;
+    after_problem(&after, s)?;
+    let state = RunState::load(run)?;
     let before = before_dataset(run, before)?;
     let report = evaluate_run(ctx, &state, &after, before.as_ref(), s, progress)?;
     super::write_json(&run.join("eval.json"), &report)?;
