@@ -33,6 +33,24 @@ pub fn read_to_string(path: impl AsRef<Path>) -> io::Result<String> {
     std::fs::read_to_string(path)
 }
 
+/// `text` as JSON of a `T`, with an error that names the field where it went wrong
+/// (`components[2].node: invalid type: string "x", expected usize at line 9 column 20`), not
+/// only the line and column.
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        if path == "." {
+            inner.to_string()
+        } else {
+            format!("{path}: {inner}")
+        }
+    })?;
+    de.end().map_err(|e| e.to_string())?;
+    Ok(value)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -50,5 +68,40 @@ mod tests {
         let err = read("/dev/zero").unwrap_err();
         assert!(err.to_string().contains("not a regular file"), "{err}");
         assert!(read(dir.path().join("missing")).is_err());
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    struct Plan {
+        #[allow(dead_code)]
+        components: Vec<Component>,
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    struct Component {
+        #[allow(dead_code)]
+        node: usize,
+    }
+
+    #[test]
+    fn json_errors_name_the_field() {
+        let err = parse_json::<Plan>(r#"{"components": [{"node": 1}, {"node": "x"}]}"#);
+        assert!(
+            err.unwrap_err()
+                .starts_with("components[1].node: invalid type")
+        );
+        let err = parse_json::<Plan>(r#"{"components": [{}]}"#).unwrap_err();
+        assert!(
+            err.contains("components[0]") && err.contains("missing field `node`"),
+            "{err}"
+        );
+        let err = parse_json::<Plan>(r#"{"components": []} x"#).unwrap_err();
+        assert!(err.contains("trailing characters"), "{err}");
+        assert_eq!(
+            parse_json::<Plan>(r#"{"components": []}"#)
+                .unwrap()
+                .components
+                .len(),
+            0
+        );
     }
 }

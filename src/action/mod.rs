@@ -9,6 +9,7 @@
 //! connected component of the tree is chosen.
 
 pub mod collision;
+mod file;
 pub mod plan;
 pub mod scene;
 pub mod sweep;
@@ -16,6 +17,7 @@ pub mod sweep;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+pub use file::{ActionPlanFileError, read_action_plan};
 pub use plan::{ActionPlan, ComponentAction, plan_actions};
 pub use scene::SweepScene;
 

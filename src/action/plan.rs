@@ -3,7 +3,9 @@
 use std::time::Instant;
 
 use glam::Vec3;
-use serde::Serialize;
+use std::borrow::Cow;
+
+use serde::{Deserialize, Serialize};
 
 use super::ActionSettings;
 use super::collision::CollisionMaps;
@@ -18,7 +20,7 @@ use crate::world::Camera;
 use crate::world::camera::RigSettings;
 
 /// The chosen action of one connected component of the tree.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ComponentAction {
     /// The roots of the component.
     pub roots: Vec<usize>,
@@ -33,27 +35,30 @@ pub struct ComponentAction {
     /// q minus the value of the unmoved scene.
     pub gain: Option<f32>,
     /// The other targets that move with it (tree node ids: what rests on it, and its parts).
+    #[serde(default)]
     pub carries: Vec<usize>,
     /// Why nothing was chosen.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
 }
 
-/// `RUN/actions.json`.
-#[derive(Debug, Clone, Serialize)]
+/// `RUN/actions.json` (read back by `action::read_action_plan`, which checks it).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ActionPlan {
+    /// One per connected component of the tree.
     pub components: Vec<ComponentAction>,
     /// Tree node ids of the leaves, in `q_table` order.
     pub leaves: Vec<usize>,
     /// Per leaf, the other leaves that move with it (node ids: what rests on it, its parts),
     /// as the sweep moved them; `execute` carries them too.
+    #[serde(default)]
     pub carried: Vec<Vec<usize>>,
     pub directions_deg: Vec<f32>,
     pub distances_m: Vec<f32>,
     /// Q per leaf x direction x distance; null = -infinity (collision or outside the workspace).
     pub q_table: Vec<Vec<Vec<Option<f32>>>>,
     /// Why each infeasible action is, in the same layout (null where feasible).
-    pub infeasible: Vec<Vec<Vec<Option<&'static str>>>>,
+    pub infeasible: Vec<Vec<Vec<Option<Cow<'static, str>>>>>,
     /// Q of the unmoved scene (the same sum with no leaf displaced).
     pub baseline_q: f32,
     pub actions: usize,
@@ -65,7 +70,7 @@ pub struct ActionPlan {
     pub render_seconds: f64,
     pub device: String,
     pub settings: ActionSettings,
-    pub formula: &'static str,
+    pub formula: Cow<'static, str>,
     /// The workspace box (world, metres) that moved targets must stay in.
     pub workspace_min: [f32; 3],
     pub workspace_max: [f32; 3],
@@ -220,7 +225,11 @@ pub fn plan_actions(
         .map(|k| {
             layout(k)
                 .into_iter()
-                .map(|row| row.into_iter().map(|a| infeasible[a]).collect())
+                .map(|row| {
+                    row.into_iter()
+                        .map(|a| infeasible[a].map(Cow::Borrowed))
+                        .collect()
+                })
                 .collect()
         })
         .collect();
@@ -243,7 +252,7 @@ pub fn plan_actions(
         render_seconds,
         device,
         settings: *s,
-        formula: FORMULA,
+        formula: Cow::Borrowed(FORMULA),
         workspace_min: workspace.0.to_array(),
         workspace_max: workspace.1.to_array(),
     })

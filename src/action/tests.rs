@@ -137,13 +137,16 @@ fn colliding_and_escaping_actions_score_minus_infinity() {
     // direction 0 is +x: the left block runs into the right one at 1 cm
     assert_eq!(plan.q_table[left][0][0], None);
     assert_eq!(
-        plan.infeasible[left][0][0],
+        plan.infeasible[left][0][0].as_deref(),
         Some("collides with another object")
     );
     // direction 6 is -x: the right block runs into the left one
     assert_eq!(plan.q_table[right][6][0], None);
     // 40 cm towards -y from y = 0 leaves the 60 cm deep workspace (|y| <= 0.3)
-    assert_eq!(plan.infeasible[left][9][19], Some("leaves the workspace"));
+    assert_eq!(
+        plan.infeasible[left][9][19].as_deref(),
+        Some("leaves the workspace")
+    );
     // and moving away is feasible
     assert!(plan.q_table[left][6][5].is_some());
     assert!(plan.feasible_actions < plan.actions);

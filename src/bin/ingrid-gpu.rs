@@ -608,36 +608,39 @@ fn run(cli: Cli) -> Result<()> {
                 &settings,
                 overwrite,
             )?;
-            let j = &e.json;
-            if !e.success {
+            let f = &e.file;
+            let path = run.join("execution.json");
+            let Some(m) = f.first.as_ref().filter(|_| e.success) else {
                 bail!(
                     "execution failed: {} (see {})",
-                    j["failure"].as_str().unwrap_or("unknown"),
-                    run.join("execution.json").display()
+                    f.failure.as_deref().unwrap_or("unknown"),
+                    path.display()
                 );
-            }
+            };
+            let grasp = m.grasp.as_ref();
             println!(
                 "moved node #{} by {:.0} cm at {:.0} deg: grasp at {} (width {:.3} m), {:.1} s of motion planned in {:.2} s, PD tracking error max {:.4} rad{}{} -> {}",
-                j["node"],
-                100.0 * j["distance_m"].as_f64().unwrap_or(0.0),
-                j["direction_deg"].as_f64().unwrap_or(0.0),
-                j["grasp"]["position"],
-                j["grasp"]["width"].as_f64().unwrap_or(0.0),
-                j["duration_s"].as_f64().unwrap_or(0.0),
-                j["planning_seconds"].as_f64().unwrap_or(0.0),
-                j["tracking_error_max_rad"].as_f64().unwrap_or(0.0),
-                if j["fallbacks"].as_array().is_some_and(|f| !f.is_empty()) {
-                    format!(
-                        ", after {} fallbacks",
-                        j["fallbacks"].as_array().map_or(0, |f| f.len())
-                    )
-                } else {
+                m.node,
+                100.0 * m.distance_m,
+                m.direction_deg,
+                grasp.map_or("unknown".into(), |g| {
+                    let [x, y, z] = g.position;
+                    format!("({x:.3}, {y:.3}, {z:.3}) m")
+                }),
+                grasp.map_or(0.0, |g| g.width),
+                m.duration_s,
+                m.planning_seconds,
+                m.tracking_error_max_rad,
+                if f.fallbacks.is_empty() {
                     String::new()
+                } else {
+                    format!(", after {} fallbacks", f.fallbacks.len())
                 },
-                j.get("moved_object_ids")
-                    .map(|m| format!(", moved objects {m}"))
+                m.moved_object_ids
+                    .as_ref()
+                    .map(|ids| format!(", moved objects {ids:?}"))
                     .unwrap_or_default(),
-                run.join("execution.json").display()
+                path.display()
             );
             Ok(())
         }

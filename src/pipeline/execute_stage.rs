@@ -6,12 +6,15 @@
 use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
-use serde_json::{Value, json};
 
 use super::{StageError, load_or_extract_points};
+use crate::action::{ActionPlan, read_action_plan};
 use crate::field::points::SurfacePoints;
 use crate::robot::collision::Obstacles;
 use crate::robot::default_base;
+use crate::robot::execution::{
+    ComponentExecution, ExecutionFile, ExecutionSettings, GraspRecord, Move, TriedAction,
+};
 use crate::robot::pick_place::{PickPlace, PickPlaceError, PickPlaceSettings, pick_and_place};
 use crate::robot::world_update::{apply_displacement, moved_objects};
 use crate::tree::{Tree, read_tree};
@@ -25,34 +28,30 @@ pub const MAX_ACTIONS_TRIED: usize = 10;
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
     node: usize,
-    direction_deg: f64,
-    distance_m: f64,
-    q: f64,
+    direction_deg: f32,
+    distance_m: f32,
+    q: f32,
 }
 
-fn candidates(plan: &Value) -> Vec<Candidate> {
-    let (Some(leaves), Some(table)) = (plan["leaves"].as_array(), plan["q_table"].as_array())
-    else {
-        return Vec::new();
-    };
-    let dirs: Vec<f64> = plan["directions_deg"]
-        .as_array()
-        .map_or(vec![], |a| a.iter().filter_map(Value::as_f64).collect());
-    let dists: Vec<f64> = plan["distances_m"]
-        .as_array()
-        .map_or(vec![], |a| a.iter().filter_map(Value::as_f64).collect());
+impl Candidate {
+    fn displacement(&self) -> DVec3 {
+        DVec3::from_array(ActionPlan::displacement(
+            self.direction_deg,
+            self.distance_m,
+        ))
+    }
+}
+
+/// Every feasible action of the plan, best first: one try per target first (the best action
+/// of each), then the rest in order.
+fn candidates(plan: &ActionPlan) -> Vec<Candidate> {
     let mut out = Vec::new();
-    for (k, rows) in table.iter().enumerate() {
-        let Some(node) = leaves.get(k).and_then(Value::as_u64) else {
-            continue;
-        };
-        for (i, row) in rows.as_array().into_iter().flatten().enumerate() {
-            for (j, q) in row.as_array().into_iter().flatten().enumerate() {
-                if let (Some(q), Some(&direction_deg), Some(&distance_m)) =
-                    (q.as_f64(), dirs.get(i), dists.get(j))
-                {
+    for (&node, table) in plan.leaves.iter().zip(&plan.q_table) {
+        for (row, &direction_deg) in table.iter().zip(&plan.directions_deg) {
+            for (q, &distance_m) in row.iter().zip(&plan.distances_m) {
+                if let Some(q) = *q {
                     out.push(Candidate {
-                        node: node as usize,
+                        node,
                         direction_deg,
                         distance_m,
                         q,
@@ -62,92 +61,17 @@ fn candidates(plan: &Value) -> Vec<Candidate> {
         }
     }
     out.sort_by(|a, b| b.q.total_cmp(&a.q));
-    // one try per target first (the best action of each), then the rest in order
     let mut seen = std::collections::HashSet::new();
     let (firsts, rest): (Vec<Candidate>, Vec<Candidate>) =
         out.into_iter().partition(|c| seen.insert(c.node));
     firsts.into_iter().chain(rest).collect()
 }
 
-/// The first field of actions.json that does not hold what `plan` wrote there, as (field,
-/// message): the arrays of the sweep and every component's choice (an existing node, one of
-/// the swept directions and distances, a displacement that is that move). Without this check
-/// a hand-edited or truncated plan made execute fall back to some other action silently.
-fn plan_problem(plan: &Value, tree: &Tree) -> Option<(String, String)> {
-    let numbers = |key: &str| -> Option<Vec<f64>> {
-        plan[key].as_array()?.iter().map(Value::as_f64).collect()
-    };
-    let bad = |field: String, message: &str| Some((field, message.to_string()));
-    let (Some(dirs), Some(dists)) = (numbers("directions_deg"), numbers("distances_m")) else {
-        return bad(
-            "directions_deg / distances_m".into(),
-            "missing or not arrays of numbers",
-        );
-    };
-    for key in ["workspace_min", "workspace_max"] {
-        if numbers(key).is_none_or(|v| v.len() != 3 || v.iter().any(|x| !x.is_finite())) {
-            return bad(key.into(), "missing or not 3 finite numbers");
-        }
-    }
-    let (Some(leaves), Some(table)) = (plan["leaves"].as_array(), plan["q_table"].as_array())
-    else {
-        return bad("leaves / q_table".into(), "missing or not arrays");
-    };
-    if leaves.len() != table.len() {
-        return bad("q_table".into(), "needs one table per entry of `leaves`");
-    }
-    if let Some(k) = leaves
-        .iter()
-        .position(|n| n.as_u64().is_none_or(|n| n as usize >= tree.nodes.len()))
-    {
-        return bad(format!("leaves[{k}]"), "not a node of tree.json");
-    }
-    let Some(components) = plan["components"].as_array() else {
-        return bad("components".into(), "missing or not an array");
-    };
-    for (k, c) in components.iter().enumerate() {
-        let field = |key: &str| format!("components[{k}].{key}");
-        if c["feasible"].as_bool() != Some(true) {
-            continue;
-        }
-        if c["node"]
-            .as_u64()
-            .is_none_or(|n| n as usize >= tree.nodes.len())
-        {
-            return bad(field("node"), "not a node of tree.json");
-        }
-        let Some(direction) = c["direction_deg"].as_f64().filter(|d| dirs.contains(d)) else {
-            return bad(field("direction_deg"), "not one of directions_deg");
-        };
-        let Some(distance) = c["distance_m"].as_f64().filter(|d| dists.contains(d)) else {
-            return bad(field("distance_m"), "not one of distances_m");
-        };
-        let a = direction.to_radians();
-        let expected = [distance * a.cos(), distance * a.sin(), 0.0];
-        let given: Option<Vec<f64>> = c["displacement"]
-            .as_array()
-            .and_then(|d| d.iter().map(Value::as_f64).collect());
-        let agrees = given.is_some_and(|g| {
-            g.len() == 3 && g.iter().zip(expected).all(|(g, e)| (g - e).abs() < 1e-4)
-        });
-        if !agrees {
-            return bad(
-                field("displacement"),
-                "not 3 numbers equal to distance_m along direction_deg",
-            );
-        }
-    }
-    None
-}
-
 /// Why the target's points moved by `d` leave the plan's workspace (horizontally), if they do.
 /// The sweep already rules such actions out; this guards hand-edited or foreign plans.
-fn outside_workspace(plan: &Value, points: &[DVec3], d: DVec3) -> Option<String> {
-    let corner = |key: &str| -> Option<DVec3> {
-        let a = plan[key].as_array()?;
-        Some(DVec3::new(a.first()?.as_f64()?, a.get(1)?.as_f64()?, 0.0))
-    };
-    let (lo, hi) = (corner("workspace_min")?, corner("workspace_max")?);
+fn outside_workspace(plan: &ActionPlan, points: &[DVec3], d: DVec3) -> Option<String> {
+    let corner = |c: [f32; 3]| DVec3::new(c[0].into(), c[1].into(), 0.0);
+    let (lo, hi) = (corner(plan.workspace_min), corner(plan.workspace_max));
     let margin = 0.01;
     points.iter().map(|&p| p + d).find_map(|p| {
         (p.x < lo.x - margin || p.y < lo.y - margin || p.x > hi.x + margin || p.y > hi.y + margin)
@@ -158,23 +82,6 @@ fn outside_workspace(plan: &Value, points: &[DVec3], d: DVec3) -> Option<String>
                 )
             })
     })
-}
-
-/// The nodes that move with target `node` (actions.json's `carried`; none for a node that is
-/// not a target, such as a part's parent tried as a fallback, whose subtree holds them).
-fn carried_with(plan: &Value, node: usize) -> Vec<usize> {
-    let Some(k) = plan["leaves"]
-        .as_array()
-        .and_then(|l| l.iter().position(|n| n.as_u64() == Some(node as u64)))
-    else {
-        return Vec::new();
-    };
-    plan["carried"][k]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|n| n.as_u64().map(|n| n as usize))
-        .collect()
 }
 
 /// Per point (of `count`): whether it belongs to one of `nodes` (ids past the tree's are
@@ -255,47 +162,34 @@ fn target_points(
 
 /// What the stage reports (also written as RUN/execution.json).
 pub struct Execution {
-    pub json: Value,
+    pub file: ExecutionFile,
     pub success: bool,
 }
 
 /// The actions to try per connected component, in the order of their chosen actions' Q: the
 /// component's choice of actions.json first, then its other targets' best actions, then the
-/// rest. A plan without `components` (older files) is one group of every action.
-fn component_groups(plan: &Value, tree: &Tree) -> Vec<(Vec<usize>, Vec<Candidate>)> {
+/// rest.
+fn component_groups(plan: &ActionPlan, tree: &Tree) -> Vec<(Vec<usize>, Vec<Candidate>)> {
     let all = candidates(plan);
-    let Some(components) = plan["components"].as_array() else {
-        return vec![(Vec::new(), all)];
-    };
-    let mut groups: Vec<(f64, Vec<usize>, Vec<Candidate>)> = components
+    let mut groups: Vec<(f32, Vec<usize>, Vec<Candidate>)> = plan
+        .components
         .iter()
-        .filter(|c| c["feasible"].as_bool() == Some(true))
+        .filter(|c| c.feasible)
         .map(|c| {
-            let roots: Vec<usize> = c["roots"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(|r| r.as_u64().map(|r| r as usize))
-                .collect();
-            let chosen = (
-                c["node"].as_u64(),
-                c["direction_deg"].as_f64(),
-                c["distance_m"].as_f64(),
-            );
             let mut mine: Vec<Candidate> = all
                 .iter()
                 .copied()
-                .filter(|a| a.node < tree.nodes.len() && roots.contains(&tree.root_of(a.node)))
+                .filter(|a| a.node < tree.nodes.len() && c.roots.contains(&tree.root_of(a.node)))
                 .collect();
             if let Some(k) = mine.iter().position(|a| {
-                chosen.0 == Some(a.node as u64)
-                    && chosen.1.is_some_and(|d| (d - a.direction_deg).abs() < 1e-6)
-                    && chosen.2.is_some_and(|d| (d - a.distance_m).abs() < 1e-6)
+                c.node == Some(a.node)
+                    && c.direction_deg == Some(a.direction_deg)
+                    && c.distance_m == Some(a.distance_m)
             }) {
                 let first = mine.remove(k);
                 mine.insert(0, first);
             }
-            (c["q"].as_f64().unwrap_or(f64::NEG_INFINITY), roots, mine)
+            (c.q.unwrap_or(f32::NEG_INFINITY), c.roots.clone(), mine)
         })
         .collect();
     groups.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -307,13 +201,13 @@ fn component_groups(plan: &Value, tree: &Tree) -> Vec<(Vec<usize>, Vec<Candidate
 /// has none for any displacement: its other actions are skipped, and its parent (the object a part such as a box's face or a
 /// handle belongs to) is tried next with the same displacement, before any other target.
 fn first_feasible(
-    plan: &Value,
+    plan: &ActionPlan,
     points: &SurfacePoints,
     tree: &Tree,
     group: &[Candidate],
     base: &glam::DMat4,
     settings: &PickPlaceSettings,
-) -> (Option<(Candidate, PickPlace)>, Vec<Value>) {
+) -> (Option<(Candidate, PickPlace)>, Vec<TriedAction>) {
     let mut tried = Vec::new();
     let mut ungraspable = std::collections::HashSet::new();
     let mut queue: std::collections::VecDeque<Candidate> = group.iter().copied().collect();
@@ -324,11 +218,16 @@ fn first_feasible(
         if tried.len() >= MAX_ACTIONS_TRIED {
             break;
         }
-        let a = c.direction_deg.to_radians();
-        let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
-        let riders = carried_with(plan, c.node);
+        let d = c.displacement();
+        let riders = plan.carried_with(c.node);
         let (pos, nrm, others, other_roots) = target_points(points, tree, c.node, &riders);
-        let record = |why: String| json!({"node": c.node, "direction_deg": c.direction_deg, "distance_m": c.distance_m, "q": c.q, "failure": why});
+        let record = |failure: String| TriedAction {
+            node: c.node,
+            direction_deg: c.direction_deg,
+            distance_m: c.distance_m,
+            q: c.q,
+            failure,
+        };
         if let Some(why) = outside_workspace(plan, &pos, d) {
             tried.push(record(why));
             continue;
@@ -354,25 +253,30 @@ fn first_feasible(
     (None, tried)
 }
 
-/// One executed action's entry of execution.json.
-fn action_json(c: &Candidate, p: &PickPlace) -> Value {
-    let a = c.direction_deg.to_radians();
-    let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
+/// What one planned action moves and how (an entry of execution.json).
+fn planned_move(c: &Candidate, p: &PickPlace) -> Move {
+    let d = c.displacement();
     let q = p.grasp.orientation();
-    json!({
-        "success": true,
-        "node": c.node,
-        "direction_deg": c.direction_deg,
-        "distance_m": c.distance_m,
-        "displacement": [d.x, d.y, 0.0],
-        "q": c.q,
-        "grasp": {"position": p.grasp.position().to_array(), "orientation": [q.x, q.y, q.z, q.w], "width": p.grasp.width, "score": p.grasp.score, "grasps_tried": p.grasps_tried},
-        "planning_seconds": p.planning_seconds,
-        "path_length_rad": p.path_length_rad,
-        "duration_s": p.trajectory.last().map_or(0.0, |s| s.point.t),
-        "tracking_error_max_rad": p.tracking_error_max_rad,
-        "tracking_error_rms_rad": p.tracking_error_rms_rad,
-    })
+    Move {
+        node: c.node,
+        direction_deg: c.direction_deg,
+        distance_m: c.distance_m,
+        displacement: [d.x, d.y, 0.0],
+        q: c.q,
+        grasp: Some(GraspRecord {
+            position: p.grasp.position().to_array(),
+            orientation: [q.x, q.y, q.z, q.w],
+            width: p.grasp.width,
+            score: p.grasp.score,
+            grasps_tried: p.grasps_tried,
+        }),
+        planning_seconds: p.planning_seconds,
+        path_length_rad: p.path_length_rad,
+        duration_s: p.trajectory.last().map_or(0.0, |s| s.point.t),
+        tracking_error_max_rad: p.tracking_error_max_rad,
+        tracking_error_rms_rad: p.tracking_error_rms_rad,
+        moved_object_ids: None,
+    }
 }
 
 /// Plans (and with `scene` executes) one action per connected component of the run: each
@@ -391,124 +295,106 @@ pub fn run_execute_stage(
 ) -> Result<Execution, StageError> {
     let execution_path = run.join("execution.json");
     let previous = previous_execution(&execution_path, overwrite)?;
-    let actions_path = run.join("actions.json");
-    let text = crate::input::read_to_string(&actions_path).map_err(|e| StageError::Run {
-        path: actions_path.clone(),
-        message: format!("cannot read ({e}): run `ingrid-gpu plan` first"),
-    })?;
-    let plan: Value = serde_json::from_str(&text).map_err(|e| StageError::Run {
-        path: actions_path.clone(),
-        message: e.to_string(),
-    })?;
     let mut scene = scene
         .map(Scene::load)
         .transpose()
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let (mut points, _) = load_or_extract_points(run)?;
     let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
-    if let Some((field, message)) = plan_problem(&plan, &tree) {
-        return Err(StageError::Run {
-            path: actions_path,
-            message: format!("{field}: {message}"),
-        });
-    }
-    if let Some(c) = candidates(&plan)
-        .iter()
-        .find(|c| c.node >= tree.nodes.len())
-    {
-        return Err(StageError::Run {
-            path: actions_path,
-            message: format!("leaves: node {} is not in tree.json", c.node),
-        });
-    }
-    if let Some((k, r)) = plan["components"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .enumerate()
-        .flat_map(|(k, c)| {
-            let roots = c["roots"].as_array().cloned().unwrap_or_default();
-            roots.into_iter().map(move |r| (k, r))
-        })
-        .find(|(_, r)| {
-            r.as_u64()
-                .is_none_or(|r| !tree.roots.contains(&(r as usize)))
-        })
-    {
-        return Err(StageError::Run {
-            path: actions_path,
-            message: format!("components[{k}].roots: {r} is not a root of tree.json"),
-        });
-    }
+    let plan = read_action_plan(&run.join("actions.json"), &tree)?;
     let base = default_base();
-    let mut json = json!({
-        "success": false,
-        "robot_base": base.w_axis.truncate().to_array(),
-        "settings": {"lift_m": settings.lift_m, "approach_m": settings.approach_m, "speed": settings.speed, "dt_s": settings.dt},
-    });
-    let (mut actions, mut all_tried, mut displacements) = (Vec::new(), Vec::new(), Vec::new());
+    let mut file = ExecutionFile {
+        success: false,
+        robot_base: base.w_axis.truncate().to_array(),
+        settings: ExecutionSettings {
+            lift_m: settings.lift_m,
+            approach_m: settings.approach_m,
+            speed: settings.speed,
+            dt_s: settings.dt,
+        },
+        fallbacks: Vec::new(),
+        actions: Vec::new(),
+        displacements: Vec::new(),
+        failure: None,
+        after_scene: None,
+        after_dataset: None,
+        first: None,
+    };
+    let mut actions: Vec<ComponentExecution> = Vec::new();
     let mut trajectories: Vec<PickPlace> = Vec::new();
     for (roots, group) in component_groups(&plan, &tree) {
         let (done, tried) = first_feasible(&plan, &points, &tree, &group, &base, settings);
-        all_tried.extend(tried.iter().cloned());
+        file.fallbacks.extend(tried.iter().cloned());
         let Some((c, p)) = done else {
-            actions.push(json!({"roots": roots, "success": false, "fallbacks": tried,
-                "failure": if tried.is_empty() { "no feasible action".to_string() } else {
-                    format!("none of the {} best actions has a reachable grasp and a collision-free plan", tried.len()) }}));
+            let failure = if tried.is_empty() {
+                "no feasible action".to_string()
+            } else {
+                format!(
+                    "none of the {} best actions has a reachable grasp and a collision-free plan",
+                    tried.len()
+                )
+            };
+            actions.push(ComponentExecution {
+                success: false,
+                roots,
+                fallbacks: tried,
+                failure: Some(failure),
+                planned: None,
+            });
             continue;
         };
-        let mut entry = action_json(&c, &p);
-        entry["roots"] = json!(roots);
-        entry["fallbacks"] = json!(tried);
-        let a = c.direction_deg.to_radians();
-        let d = c.distance_m * DVec3::new(a.cos(), a.sin(), 0.0);
+        let mut entry = ComponentExecution {
+            success: true,
+            roots,
+            fallbacks: tried,
+            failure: None,
+            planned: Some(planned_move(&c, &p)),
+        };
+        let d = c.displacement();
         if let Some(scene) = scene.as_mut() {
             let centre = p.grasp.position().as_vec3();
             match moved_objects(scene, centre, 0.03) {
                 Ok(moved) => {
-                    entry["moved_object_ids"] = json!(
-                        moved
-                            .iter()
-                            .map(|&i| scene.objects[i].spec.id)
-                            .collect::<Vec<_>>()
-                    );
+                    if let Some(m) = entry.planned.as_mut() {
+                        m.moved_object_ids =
+                            Some(moved.iter().map(|&i| scene.objects[i].spec.id).collect());
+                    }
                     apply_displacement(scene, &moved, Vec3::new(d.x as f32, d.y as f32, 0.0));
                 }
                 Err(message) => {
-                    entry["success"] = json!(false);
-                    entry["failure"] = json!(message);
+                    entry.success = false;
+                    entry.failure = Some(message);
                     actions.push(entry);
                     continue;
                 }
             }
         }
         // the next component is planned around where this target is now
-        let mut moving = carried_with(&plan, c.node);
+        let mut moving = plan.carried_with(c.node);
         moving.push(c.node);
         let moved = subtrees_mask(&tree, &moving, points.positions.len());
         for (x, _) in points.positions.iter_mut().zip(&moved).filter(|(_, m)| **m) {
             *x += d.as_vec3();
         }
-        displacements.push([d.x, d.y, 0.0]);
+        file.displacements.push([d.x, d.y, 0.0]);
         actions.push(entry);
         trajectories.push(p);
     }
-    json["fallbacks"] = json!(all_tried);
-    json["actions"] = json!(actions);
-    json["displacements"] = json!(displacements);
-    let Some(first) = actions
+    file.first = actions
         .iter()
-        .find(|a| a["success"] == json!(true))
-        .cloned()
-    else {
-        let why = match actions.iter().find_map(|a| a["failure"].as_str()) {
+        .find(|a| a.success)
+        .and_then(|a| a.planned.clone());
+    file.success = file.first.is_some();
+    file.actions = actions;
+    if !file.success {
+        let why = match file.actions.iter().find_map(|a| a.failure.as_deref()) {
             Some(why) => why.to_string(),
             None => "no feasible action in actions.json".to_string(),
         };
-        json["failure"] = json!(why);
+        file.failure = Some(why.clone());
         if previous == Previous::Succeeded {
             let failed = run.join(FAILED_EXECUTION);
-            super::write_json(&failed, &json)?;
+            super::write_json(&failed, &file)?;
             return Err(StageError::Run {
                 path: execution_path,
                 message: format!(
@@ -519,33 +405,14 @@ pub fn run_execute_stage(
             });
         }
         remove_made_from_the_execution(run)?;
-        super::write_json(&execution_path, &json)?;
+        super::write_json(&execution_path, &file)?;
         return Ok(Execution {
-            json,
+            file,
             success: false,
         });
-    };
-    for key in [
-        "success",
-        "node",
-        "direction_deg",
-        "distance_m",
-        "displacement",
-        "q",
-        "grasp",
-        "planning_seconds",
-        "path_length_rad",
-        "duration_s",
-        "tracking_error_max_rad",
-        "tracking_error_rms_rad",
-        "moved_object_ids",
-    ] {
-        if !first[key].is_null() {
-            json[key] = first[key].clone();
-        }
     }
     if let Some(scene) = &scene {
-        json["after_scene"] = json!(run.join("after_scene.json").display().to_string());
+        file.after_scene = Some(run.join("after_scene.json").display().to_string());
         if let Some(out) = out {
             // as noisy as the dataset before the interaction, with a fresh seed
             let before = super::eval_stage::before_dataset(run, None)?;
@@ -570,7 +437,7 @@ pub fn run_execute_stage(
                 },
             };
             render_dataset(scene, &synth, out, overwrite, &|_, _| {})?;
-            json["after_dataset"] = json!(out.display().to_string());
+            file.after_dataset = Some(out.display().to_string());
         }
     }
     // written only now that the execution (and its after-dataset) is complete
@@ -591,9 +458,9 @@ pub fn run_execute_stage(
         };
         write_trajectory(&run.join(name), p)?;
     }
-    super::write_json(&execution_path, &json)?;
+    super::write_json(&execution_path, &file)?;
     Ok(Execution {
-        json,
+        file,
         success: true,
     })
 }
@@ -620,8 +487,8 @@ fn previous_execution(path: &Path, overwrite: bool) -> Result<Previous, StageErr
                 .into(),
         });
     }
-    let succeeded =
-        serde_json::from_str::<Value>(&text).is_ok_and(|e| e["success"].as_bool() == Some(true));
+    // an unreadable record is no successful execution to protect
+    let succeeded = crate::input::parse_json::<ExecutionFile>(&text).is_ok_and(|e| e.success);
     Ok(if succeeded {
         Previous::Succeeded
     } else {

@@ -43,6 +43,10 @@ pub enum StageError {
     #[error(transparent)]
     TreeFile(#[from] crate::tree::TreeFileError),
     #[error(transparent)]
+    ActionPlanFile(#[from] crate::action::ActionPlanFileError),
+    #[error(transparent)]
+    ExecutionFile(#[from] crate::robot::execution::ExecutionFileError),
+    #[error(transparent)]
     Data(#[from] crate::data::DataError),
     #[error(transparent)]
     Field(#[from] crate::field::FieldError),

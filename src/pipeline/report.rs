@@ -13,6 +13,7 @@ use crate::field::geometry_step::GeometryField;
 use crate::field::raymarch::{MarchSettings, RayMarcher};
 use crate::field::render_field::render_frame;
 use crate::gpu::GpuContext;
+use crate::robot::execution::read_execution;
 use crate::visibility::render_visibility;
 
 /// A distinct colour per index (golden-ratio hues).
@@ -250,14 +251,10 @@ pub fn write_report(
             "report/visibility.png".into(),
         ));
     }
-    let execution: Option<serde_json::Value> =
-        crate::input::read_to_string(run.join("execution.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
-    let node = execution
-        .as_ref()
-        .and_then(|e| e["node"].as_u64())
-        .map(|n| n as usize);
+    // the report shows what it can: an unreadable execution.json is a picture without a target
+    let execution = read_execution(&run.join("execution.json")).ok();
+    let moves = execution.as_ref().map(|e| e.moves()).unwrap_or_default();
+    let node = moves.first().map(|m| m.node);
     let action = action_picture(
         state,
         node,
@@ -298,20 +295,17 @@ pub fn write_report(
         report.device,
         report.seconds
     );
-    if let Some(e) = &execution {
-        // one action per connected component (older files: the one top-level action)
-        let one = [e.clone()];
-        let actions = e["actions"].as_array().map_or(&one[..], |a| &a[..]);
-        for a in actions.iter().filter(|a| a["success"] == true) {
-            let _ = writeln!(
-                md,
-                "Executed action: node {} moved {:.3} m at {:.0} degrees (ground-truth objects {}).\n",
-                a["node"],
-                a["distance_m"].as_f64().unwrap_or(0.0),
-                a["direction_deg"].as_f64().unwrap_or(0.0),
-                a["moved_object_ids"]
-            );
-        }
+    // one action per connected component (older files: the one top-level action)
+    for m in &moves {
+        let ids = m
+            .moved_object_ids
+            .as_ref()
+            .map_or("unknown".into(), |ids| format!("{ids:?}"));
+        let _ = writeln!(
+            md,
+            "Executed action: node {} moved {:.3} m at {:.0} degrees (ground-truth objects {ids}).\n",
+            m.node, m.distance_m, m.direction_deg,
+        );
     }
     for (caption, path) in &pictures {
         let _ = writeln!(md, "![{caption}]({path})  \n*{caption}*\n");

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use serde::Serialize;
 
 use super::StageError;
@@ -27,6 +27,7 @@ use crate::identify::{
     Executed, Grasped, Identification, IdentifySettings, InstancesFile, identify, load_views,
     write_instances,
 };
+use crate::robot::execution::{ExecutionFile, read_execution};
 use crate::tree::Tree;
 use crate::tree::read_tree;
 use crate::visibility::{
@@ -56,44 +57,19 @@ fn run_error(path: &Path, message: impl Into<String>) -> StageError {
     }
 }
 
-/// execution.json's successful `actions[]` (displacement and grasp), else its `displacements`
-/// or its one `displacement` (files of one action, which name no grasp).
-fn executed_actions(e: &serde_json::Value) -> Vec<Executed> {
-    let vec3 = |d: &serde_json::Value| -> Option<Vec3> {
-        let d = d.as_array()?;
-        Some(Vec3::new(
-            d.first()?.as_f64()? as f32,
-            d.get(1)?.as_f64()? as f32,
-            d.get(2)?.as_f64()? as f32,
-        ))
-    };
-    if let Some(actions) = e["actions"].as_array() {
-        return actions
-            .iter()
-            .filter(|a| a["success"].as_bool() == Some(true))
-            .filter_map(|a| {
-                let grasp = &a["grasp"];
-                Some(Executed {
-                    displacement: vec3(&a["displacement"])?,
-                    grasp: vec3(&grasp["position"]).map(|position| Grasped {
-                        position,
-                        width: grasp["width"].as_f64().unwrap_or(0.0) as f32,
-                    }),
-                })
-            })
-            .collect();
-    }
-    match e["displacements"].as_array() {
-        Some(all) => all
-            .iter()
-            .filter_map(vec3)
-            .map(Executed::moved_by)
-            .collect(),
-        None => vec3(&e["displacement"])
-            .map(Executed::moved_by)
-            .into_iter()
-            .collect(),
-    }
+/// The executed moves of execution.json (displacement and, where recorded, grasp).
+fn executed_actions(e: &ExecutionFile) -> Vec<Executed> {
+    let vec3 = |d: [f64; 3]| DVec3::from_array(d).as_vec3();
+    e.moves()
+        .into_iter()
+        .map(|m| Executed {
+            displacement: vec3(m.displacement),
+            grasp: m.grasp.as_ref().map(|g| Grasped {
+                position: vec3(g.position),
+                width: g.width as f32,
+            }),
+        })
+        .collect()
 }
 
 impl RunState {
@@ -115,12 +91,14 @@ impl RunState {
                 "its grid differs from field.safetensors",
             ));
         }
-        let executed = crate::input::read_to_string(run.join("execution.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .filter(|e| e["success"].as_bool() == Some(true))
-            .map(|e| executed_actions(&e))
-            .unwrap_or_default();
+        let execution_path = run.join("execution.json");
+        let executed = match execution_path.exists() {
+            true => Some(read_execution(&execution_path)?),
+            false => None,
+        }
+        .filter(|e| e.success)
+        .map(|e| executed_actions(&e))
+        .unwrap_or_default();
         let fit_path = run.join("fit.json");
         let fit = match crate::input::read_to_string(&fit_path) {
             Ok(text) => {

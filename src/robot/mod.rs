@@ -4,6 +4,7 @@
 //! so far; pick and place and the simulated world update follow (issue "The robot").
 
 pub mod collision;
+pub mod execution;
 pub mod grasp;
 pub mod ik;
 pub mod panda;
