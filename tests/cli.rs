@@ -347,6 +347,26 @@ fn fit_keeps_to_run_folders_and_stages_refuse_another_dataset() {
     );
     assert!(!run.join("visibility.safetensors").exists());
     common::ingrid_ok(&["visibility", "--run", run_s, "--data", data_s]);
+    // a fit.json that does not parse is refused, naming the field, not taken as no record
+    let fit_json = std::fs::read_to_string(run.join("fit.json")).unwrap();
+    let mut broken: serde_json::Value = serde_json::from_str(&fit_json).unwrap();
+    broken["eval"] = serde_json::json!(3);
+    std::fs::write(run.join("fit.json"), broken.to_string()).unwrap();
+    let args = [
+        "visibility",
+        "--run",
+        run_s,
+        "--data",
+        data_s,
+        "--overwrite",
+    ];
+    let out = ingrid(&args);
+    assert!(
+        !out.status.success() && text(&out).contains("fit.json: eval: invalid type"),
+        "{}",
+        text(&out)
+    );
+    std::fs::write(run.join("fit.json"), fit_json).unwrap();
     // more new views than the after-dataset has training frames, a first view past them
     for (flag, value) in [("--views", "1000"), ("--first-view", "1000")] {
         let out = ingrid(&["update", "--run", run_s, "--data", data_s, flag, value]);

@@ -90,7 +90,7 @@ fn a_tiny_fit_learns_the_mug() {
     let figures =
         fit::evaluate_features(&ctx, &data, &field, &features, &settings.march()).unwrap();
     assert_eq!(
-        figures.iter().map(|f| f.level).collect::<Vec<_>>(),
+        figures.iter().map(|f| &*f.level).collect::<Vec<_>>(),
         ["coarse", "mid", "fine"]
     );
     // One object: every query's nearest reference is that object.
@@ -125,8 +125,16 @@ fn a_tiny_fit_learns_the_mug() {
         "{}",
         common::text(&out)
     );
-    let fit_json = serde_json::json!({ "settings": settings });
-    std::fs::write(trained.join("fit.json"), fit_json.to_string()).unwrap();
+    let fit_file = ingrid::pipeline::fit_file::FitFile {
+        report,
+        eval: ingrid::pipeline::fit_file::FitEval {
+            figures: eval,
+            features: Some(figures),
+        },
+        data: None,
+        data_fingerprint: None,
+    };
+    ingrid::pipeline::fit_file::write_fit(&trained.join("fit.json"), &fit_file).unwrap();
     common::ingrid_ok(&["points", "--run", trained.to_str().unwrap()]);
     let ply = std::fs::read(trained.join("points.ply")).unwrap();
     assert!(

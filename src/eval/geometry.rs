@@ -8,7 +8,7 @@
 //! ground-truth objects; the error is the fraction of their union not covered by both with a
 //! depth difference below tau. `vsd_bop` is the mean over views (0 is perfect).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::data::{DataError, Dataset, Split};
 use crate::field::FieldError;
@@ -21,7 +21,7 @@ use crate::gpu::GpuContext;
 pub const VSD_TAU_M: f32 = 0.02;
 pub const VSD_DELTA_M: f32 = 0.015;
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct GeometryScores {
     pub vsd_bop: f64,
     /// Mean |rendered - true planar depth| over ground-truth object pixels, metres.

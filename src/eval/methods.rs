@@ -3,7 +3,7 @@
 //! beside the perfect grouping of the same points (`perfect.rs`), the bound of any grouping.
 
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{box_scores, ground_truth_labels, instance_box, mask_recall, perfect_grouping};
 use crate::cluster::LevelClusters;
@@ -14,7 +14,7 @@ use crate::tree::Tree;
 /// The method name of the perfect-grouping bound in Table II.
 pub const PERFECT_GROUPING: &str = "perfect_grouping";
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MethodScores {
     pub method: String,
     pub instances: usize,

@@ -1,9 +1,9 @@
 //! A figure over the trials of an evaluation: its mean with its spread (the lowest and highest
 //! trial), over the trials where it could be computed.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
     /// `null` where no trial could compute the figure.
     pub mean: Option<f64>,

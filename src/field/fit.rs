@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::FieldError;
 use super::active_cells::{CellLists, all_trainable, trainable_cells};
@@ -266,7 +266,7 @@ impl FitSettings {
 }
 
 /// Per-step loss means, as logged.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct StepLosses {
     pub step: u32,
     pub mask: f32,
@@ -308,7 +308,7 @@ impl StepLosses {
     }
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FitReport {
     pub iters: u32,
     pub seconds: f64,
@@ -702,7 +702,7 @@ pub fn fit(
 }
 
 /// Object-only figures on the eval frames (see `evaluate`).
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct EvalFigures {
     /// IoU of (rendered opacity > 0.5) against the union of ground-truth object pixels.
     /// None (null in fit.json) when no eval frame shows an object or is rendered opaque.
@@ -765,9 +765,9 @@ pub fn evaluate(
 }
 
 /// How well one feature level tells ground-truth objects apart.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FeatureFigures {
-    pub level: &'static str,
+    pub level: std::borrow::Cow<'static, str>,
     /// 1-nearest-neighbour accuracy of the ground-truth object id: references are rendered
     /// features of object pixels of the training frames, queries those of the eval frames
     /// (pixels with opacity > 0.5 and a ground-truth object).
@@ -887,7 +887,7 @@ pub fn evaluate_features(
             })
             .count();
         out.push(FeatureFigures {
-            level: name,
+            level: name.into(),
             nn_accuracy: (!queries.is_empty() && !refs.is_empty())
                 .then(|| correct as f64 / queries.len() as f64),
             references: refs.len(),

@@ -6,7 +6,7 @@
 //! mid level's nodes, the level the paper found best, or the root where the subtree has
 //! none (the report says which components are which).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::Identification;
 use crate::tree::Tree;
@@ -18,7 +18,7 @@ pub const PASSIVE_LEVEL: &str = "mid";
 /// motion of a few millimetres elsewhere is the new views' noise, not an interaction).
 pub const EXECUTED_MATCH_M: f32 = 0.05;
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ComponentAnswer {
     /// The component's roots (tree.json's `components` entry).
     pub roots: Vec<usize>,

@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::Mat4;
 use serde::{Deserialize, Serialize};
 
-use super::{Identification, Instance};
+use super::{Identification, IdentifySettings, Instance, SplitStep};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct InstanceJson {
@@ -24,14 +24,14 @@ pub struct InstanceJson {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct InstancesFile {
     pub instances: Vec<InstanceJson>,
-    pub history: Vec<serde_json::Value>,
+    pub history: Vec<SplitStep>,
     pub converged: bool,
     pub chamfer_px: f32,
     /// Frame indices of the new views used.
     pub views: Vec<usize>,
     pub data: String,
     pub seconds: f64,
-    pub settings: serde_json::Value,
+    pub settings: IdentifySettings,
     pub objective: String,
     /// Nodes the splits added to tree.json's (ids on from its last): a node's points that
     /// none of its children hold, or the points the new views show moved or in place.
@@ -78,17 +78,13 @@ impl InstancesFile {
     pub fn of(id: &Identification, data: &Path) -> Self {
         Self {
             instances: id.instances.iter().map(InstanceJson::of).collect(),
-            history: id
-                .history
-                .iter()
-                .map(|h| serde_json::to_value(h).unwrap_or_default())
-                .collect(),
+            history: id.history.clone(),
             converged: id.converged,
             chamfer_px: id.chamfer_px,
             views: id.views.clone(),
             data: data.display().to_string(),
             seconds: id.seconds,
-            settings: serde_json::to_value(id.settings).unwrap_or_default(),
+            settings: id.settings,
             objective: OBJECTIVE.into(),
             added_nodes: id.added_nodes.clone(),
             mask_splits: id.mask_splits.clone(),
@@ -120,7 +116,7 @@ pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, Instan
         message,
     };
     let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let f: InstancesFile = serde_json::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    let f: InstancesFile = crate::input::parse_json(&text).map_err(fail)?;
     for (k, n) in f.added_nodes.iter().enumerate() {
         if n.id != nodes + k {
             return Err(fail(format!(

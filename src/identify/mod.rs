@@ -126,11 +126,12 @@ impl Instance {
 }
 
 /// One solve of the split history.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitStep {
     pub instances: Vec<usize>,
     pub errors_px: Vec<f32>,
     /// Each instance's worst error over the views it shows in (the split criterion).
+    #[serde(default)]
     pub worst_view_px: Vec<f32>,
     pub chamfer_px: f32,
     /// The node replaced after this solve, and how: "children", "children and remainder"

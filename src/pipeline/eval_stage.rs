@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{RunState, StageError, UpdateSettings, update};
 use crate::data::{Dataset, Split};
@@ -31,7 +31,7 @@ pub struct EvalSettings {
     pub update: UpdateSettings,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table1Row {
     pub method: String,
     pub views: usize,
@@ -46,7 +46,7 @@ pub struct Table1Row {
     pub times: super::UpdateTimes,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table2Row {
     pub method: String,
     /// `null` where it cannot be computed (no instance, no ground-truth object).
@@ -73,7 +73,7 @@ impl Table2Row {
 }
 
 /// Table II's identified rows of one trial.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table2Trial {
     pub trial: usize,
     /// The new training frames identified from.
@@ -82,7 +82,7 @@ pub struct Table2Trial {
     pub components: Vec<ComponentAnswer>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table2Spread {
     pub method: String,
     pub precision: Spread,
@@ -90,7 +90,7 @@ pub struct Table2Spread {
     pub mask_recall: Spread,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table1Spread {
     pub method: String,
     pub views: usize,
@@ -100,7 +100,7 @@ pub struct Table1Spread {
 }
 
 /// `RUN/eval.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalReport {
     pub table1: Vec<Table1Row>,
     pub table2: Vec<Table2Row>,
@@ -135,6 +135,23 @@ fn first_view(train_frames: usize, views: usize, trial: usize, trials: usize) ->
     trial * gap / trials.max(1)
 }
 
+/// The key of visibility.json that names the dataset of the run's views (the visibility
+/// stage's summary has it, and so has the demo's record of an updated run's visibility).
+#[derive(Deserialize)]
+struct NamesItsData {
+    data: String,
+}
+
+/// Reads RUN/eval.json.
+pub fn read_eval(path: &Path) -> Result<EvalReport, StageError> {
+    let fail = |message: String| StageError::Run {
+        path: path.into(),
+        message,
+    };
+    let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    crate::input::parse_json(&text).map_err(fail)
+}
+
 /// The before-interaction dataset: `before` when given, else the one visibility.json names.
 pub(super) fn before_dataset(
     run: &Path,
@@ -144,8 +161,8 @@ pub(super) fn before_dataset(
         Some(b) => Some(b.into()),
         None => crate::input::read_to_string(run.join("visibility.json"))
             .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["data"].as_str().map(PathBuf::from))
+            .and_then(|t| crate::input::parse_json::<NamesItsData>(&t).ok())
+            .map(|v| PathBuf::from(v.data))
             .filter(|p| p.join("transforms.json").exists()),
     };
     let data = dir.map(|d| Dataset::open(&d)).transpose()?;

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use super::StageError;
+use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
 use crate::data::Dataset;
 use crate::field::fit::{
     EvalFigures, FeatureFigures, FitReport, FitSettings, StepLosses, evaluate, evaluate_features,
@@ -61,27 +62,22 @@ pub fn run_fit_stage(
         features.as_ref(),
         march.shift,
     )?;
-    let mut json = serde_json::to_value(&report).map_err(|e| fit_json_error(run, e))?;
-    json["eval"] = serde_json::to_value(eval).map_err(|e| fit_json_error(run, e))?;
-    if let Some(f) = &feature_figures {
-        json["eval"]["features"] = serde_json::to_value(f).map_err(|e| fit_json_error(run, e))?;
-    }
-    json["data"] = serde_json::json!(data.root.display().to_string());
-    json["data_fingerprint"] = serde_json::json!(data.fingerprint);
-    super::write_json(&run.join("fit.json"), &json)?;
+    let file = FitFile {
+        report: report.clone(),
+        eval: FitEval {
+            figures: eval,
+            features: feature_figures.clone(),
+        },
+        data: Some(data.root.display().to_string()),
+        data_fingerprint: Some(data.fingerprint.clone()),
+    };
+    write_fit(&run.join("fit.json"), &file)?;
     Ok(FitOutcome {
         report,
         eval,
         features: feature_figures,
         removed,
     })
-}
-
-fn fit_json_error(run: &Path, e: serde_json::Error) -> StageError {
-    StageError::Run {
-        path: run.join("fit.json"),
-        message: e.to_string(),
-    }
 }
 
 /// The field of `run` for a later stage: refused when it is an unfinished fit (no fit.json
@@ -117,19 +113,17 @@ pub fn check_fitted_on(
     flag: &str,
 ) -> Result<(), StageError> {
     let path = run.join("fit.json");
-    let recorded = crate::input::read_to_string(&path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-    let Some(fit) = recorded else {
+    if !path.exists() {
         return Ok(());
-    };
-    match fit["data_fingerprint"].as_str() {
+    }
+    let fit = read_fit(&path)?;
+    match fit.data_fingerprint.as_deref() {
         Some(f) if f != data.fingerprint => Err(StageError::Run {
             path: data.root.join("transforms.json"),
             message: format!(
                 "{flag}: not the dataset this run was fitted on ({}, transforms.json \
                  fingerprint {f}; this one's is {})",
-                fit["data"].as_str().unwrap_or("unknown"),
+                fit.data.as_deref().unwrap_or("unknown"),
                 data.fingerprint
             ),
         }),

@@ -3,6 +3,7 @@
 
 mod eval_stage;
 mod execute_stage;
+pub mod fit_file;
 mod fit_stage;
 mod plan_stage;
 mod provenance;
@@ -12,7 +13,7 @@ mod update_stage;
 mod visibility_stage;
 
 pub use eval_stage::{
-    EvalReport, EvalSettings, Table1Row, Table2Row, run_eval_and_report, run_eval_stage,
+    EvalReport, EvalSettings, Table1Row, Table2Row, read_eval, run_eval_and_report, run_eval_stage,
 };
 pub use execute_stage::{
     Execution, FAILED_EXECUTION, MADE_FROM_THE_EXECUTION, MAX_ACTIONS_TRIED, run_execute_stage,
@@ -44,6 +45,8 @@ pub enum StageError {
     TreeFile(#[from] crate::tree::TreeFileError),
     #[error(transparent)]
     ActionPlanFile(#[from] crate::action::ActionPlanFileError),
+    #[error(transparent)]
+    FitFile(#[from] fit_file::FitFileError),
     #[error(transparent)]
     ExecutionFile(#[from] crate::robot::execution::ExecutionFileError),
     #[error(transparent)]

@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use glam::{DVec3, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::StageError;
+use super::fit_file::read_fit;
 use crate::data::{Dataset, Split};
 use crate::field::fit::{FitSettings, Fitter};
 use crate::field::geometry_step::GeometryField;
@@ -100,14 +101,10 @@ impl RunState {
         .map(|e| executed_actions(&e))
         .unwrap_or_default();
         let fit_path = run.join("fit.json");
-        let fit = match crate::input::read_to_string(&fit_path) {
-            Ok(text) => {
-                let v: serde_json::Value =
-                    serde_json::from_str(&text).map_err(|e| run_error(&fit_path, e.to_string()))?;
-                serde_json::from_value(v["settings"].clone())
-                    .map_err(|e| run_error(&fit_path, format!("settings: {e}")))?
-            }
-            Err(_) => FitSettings {
+        // an updated run's folder has update.json instead: the defaults at the field's voxel
+        let fit = match fit_path.exists() {
+            true => read_fit(&fit_path)?.report.settings,
+            false => FitSettings {
                 voxel: field.geometry.grid.voxel_size,
                 ..FitSettings::default()
             },
@@ -185,7 +182,7 @@ pub struct UpdateSettings {
 }
 
 /// Seconds per stage of one update.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UpdateTimes {
     pub load_views_s: f64,
     pub identify_s: f64,

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
+use ingrid::pipeline::fit_file::{read_fit, write_fit};
 
 /// The scene the demo uses by default: two touching blocks (one node until one is moved) and
 /// a mug.
@@ -66,24 +67,13 @@ fn step(k: usize, total: usize, what: &str, words: &[&str]) -> Result<()> {
 
 /// The roots of the components that the run's last interaction did not resolve (eval.json's
 /// `components`).
-fn unresolved_components(run: &Path) -> Result<Vec<Vec<u64>>> {
-    let path = run.join("eval.json");
-    let eval: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&path).with_context(|| s(&path))?)
-            .with_context(|| s(&path))?;
-    Ok(eval["components"]
-        .as_array()
+fn unresolved_components(run: &Path) -> Result<Vec<Vec<usize>>> {
+    let eval = ingrid::pipeline::read_eval(&run.join("eval.json"))?;
+    Ok(eval
+        .components
         .into_iter()
-        .flatten()
-        .filter(|c| c["resolved"] == false)
-        .map(|c| {
-            c["roots"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(|r| r.as_u64())
-                .collect()
-        })
+        .filter(|c| !c.resolved)
+        .map(|c| c.roots)
         .collect())
 }
 
@@ -267,18 +257,11 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             }
             // the updated field belongs to the after-dataset now: its fit.json says so, or the
             // next interaction's stages would refuse that dataset as another scene's
-            let fit_path = run.join("fit.json");
-            let mut fit: serde_json::Value =
-                serde_json::from_slice(&std::fs::read(&fit_path).with_context(|| s(&fit_path))?)
-                    .with_context(|| s(&fit_path))?;
+            let mut fit = read_fit(&run.join("fit.json"))?;
             let after_data = ingrid::data::Dataset::open(&after)?;
-            fit["data"] = serde_json::json!(s(&after_data.root));
-            fit["data_fingerprint"] = serde_json::json!(after_data.fingerprint);
-            ingrid::atomic::write(
-                &next.join("fit.json"),
-                serde_json::to_string_pretty(&fit)?.as_bytes(),
-            )
-            .with_context(|| s(&next.join("fit.json")))?;
+            fit.data = Some(s(&after_data.root));
+            fit.data_fingerprint = Some(after_data.fingerprint);
+            write_fit(&next.join("fit.json"), &fit)?;
             // visibility.json names the dataset the run's views belong to (eval's and
             // execute's before-dataset)
             let summary = serde_json::json!({

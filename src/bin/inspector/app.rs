@@ -503,21 +503,15 @@ impl Inspector {
         }
         // the chosen action of each component, as an arrow from the target's centroid
         if let (Some(a), Some(tree)) = (&self.files.actions, &self.files.tree) {
-            for c in a["components"].as_array().into_iter().flatten() {
-                let (Some(node), Some(d)) = (c["node"].as_u64(), c["displacement"].as_array())
-                else {
+            for c in &a.components {
+                let (Some(node), Some(d)) = (c.node, c.displacement) else {
                     continue;
                 };
-                let Some(n) = tree.nodes.get(node as usize) else {
+                let Some(n) = tree.nodes.get(node) else {
                     continue;
                 };
                 let from = Vec3::from(n.centroid);
-                let to = from
-                    + Vec3::new(
-                        d.first().and_then(|x| x.as_f64()).unwrap_or(0.0) as f32,
-                        d.get(1).and_then(|x| x.as_f64()).unwrap_or(0.0) as f32,
-                        0.0,
-                    );
+                let to = from + Vec3::new(d[0], d[1], 0.0);
                 if let (Some(p), Some(q)) = (to_screen(from), to_screen(to)) {
                     painter.arrow(p, q - p, Stroke::new(3.0, Color32::from_rgb(40, 120, 255)));
                 }

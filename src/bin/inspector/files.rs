@@ -5,10 +5,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::SystemTime;
 
+use ingrid::action::{ActionPlan, read_action_plan};
 use ingrid::data::Dataset;
 use ingrid::field::io::{FieldFile, load_field};
 use ingrid::field::points::{SurfacePoints, read_safetensors};
 use ingrid::identify::{InstancesFile, read_instances};
+use ingrid::pipeline::{EvalReport, read_eval};
 use ingrid::tree::{Tree, read_tree};
 use ingrid::visibility::{VisibilityField, load_visibility};
 
@@ -32,22 +34,16 @@ pub struct RunFiles {
     pub dataset: Option<Arc<Dataset>>,
     pub run: Option<PathBuf>,
     pub field: Option<Arc<FieldFile>>,
-    pub fit: Option<serde_json::Value>,
     pub points: Option<Arc<SurfacePoints>>,
     pub tree: Option<Tree>,
     pub visibility: Option<Arc<VisibilityField>>,
-    pub actions: Option<serde_json::Value>,
-    pub execution: Option<serde_json::Value>,
+    pub actions: Option<ActionPlan>,
     pub instances: Option<InstancesFile>,
     pub updated: Option<Arc<FieldFile>>,
-    pub eval: Option<serde_json::Value>,
+    pub eval: Option<EvalReport>,
     /// Why a file that exists could not be read.
     pub problems: Vec<String>,
     stamps: Vec<Option<SystemTime>>,
-}
-
-fn json(path: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
 
 fn stamps(run: Option<&Path>) -> Vec<Option<SystemTime>> {
@@ -80,7 +76,6 @@ impl RunFiles {
                 Err(e) => keep(e.to_string()),
             }
         }
-        out.fit = json(&run.join("fit.json"));
         if exists("points.safetensors") {
             match read_safetensors(&run.join("points.safetensors")) {
                 Ok(p) => out.points = Some(Arc::new(p)),
@@ -99,8 +94,12 @@ impl RunFiles {
                 Err(e) => keep(e.to_string()),
             }
         }
-        out.actions = json(&run.join("actions.json"));
-        out.execution = json(&run.join("execution.json"));
+        if let (true, Some(t)) = (exists("actions.json"), &out.tree) {
+            match read_action_plan(&run.join("actions.json"), t) {
+                Ok(a) => out.actions = Some(a),
+                Err(e) => keep(e.to_string()),
+            }
+        }
         if let (true, Some(t)) = (exists("instances.json"), &out.tree) {
             match read_instances(&run.join("instances.json"), t.nodes.len()) {
                 Ok(i) => out.instances = Some(i),
@@ -113,7 +112,12 @@ impl RunFiles {
                 Err(e) => keep(e.to_string()),
             }
         }
-        out.eval = json(&run.join("eval.json"));
+        if exists("eval.json") {
+            match read_eval(&run.join("eval.json")) {
+                Ok(e) => out.eval = Some(e),
+                Err(e) => keep(e.to_string()),
+            }
+        }
         out
     }
 

@@ -10,12 +10,7 @@ impl Inspector {
         let Some(a) = self.files.actions.clone() else {
             return;
         };
-        let leaves: Vec<u64> = a["leaves"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|x| x.as_u64())
-            .collect();
+        let leaves = &a.leaves;
         if leaves.is_empty() {
             ui.label("actions.json has no targets");
             return;
@@ -29,33 +24,18 @@ impl Inspector {
                     .clicked()
                 {
                     self.leaf = k;
-                    self.selected = Some(*n as usize);
+                    self.selected = Some(*n);
                 }
             }
         });
-        let table = &a["q_table"][self.leaf];
-        let dirs: Vec<f64> = a["directions_deg"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|x| x.as_f64())
-            .collect();
-        let dists: Vec<f64> = a["distances_m"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|x| x.as_f64())
-            .collect();
+        let table = &a.q_table[self.leaf];
+        let dirs: Vec<f64> = a.directions_deg.iter().map(|&d| d.into()).collect();
+        let dists: Vec<f64> = a.distances_m.iter().map(|&d| d.into()).collect();
         let values: Vec<f64> = table
-            .as_array()
-            .into_iter()
+            .iter()
             .flatten()
-            .flat_map(|r| {
-                r.as_array()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|q| q.as_f64())
-            })
+            .flatten()
+            .map(|&q| q.into())
             .collect();
         let (lo, hi) = values
             .iter()
@@ -70,7 +50,7 @@ impl Inspector {
         let step = 360.0 / dirs.len().max(1) as f64;
         for (i, &dir) in dirs.iter().enumerate() {
             for (j, &dist) in dists.iter().enumerate() {
-                let q = table[i][j].as_f64();
+                let q = table[i][j].map(f64::from);
                 let colour = match q {
                     Some(q) => heat(((q - lo) / (hi - lo).max(1e-9)) as f32),
                     None => Color32::from_gray(60),
@@ -102,12 +82,13 @@ impl Inspector {
             }
         }
         // the chosen action of this target's component
-        for c in a["components"].as_array().into_iter().flatten() {
-            if c["node"].as_u64() == Some(leaves[self.leaf]) {
-                let (dir, dist) = (
-                    c["direction_deg"].as_f64().unwrap_or(0.0),
-                    c["distance_m"].as_f64().unwrap_or(0.0),
-                );
+        for c in a
+            .components
+            .iter()
+            .filter(|c| c.node == Some(leaves[self.leaf]))
+        {
+            if let (Some(dir), Some(dist)) = (c.direction_deg, c.distance_m) {
+                let (dir, dist) = (f64::from(dir), f64::from(dist));
                 let r = dist / max_d * max_r;
                 let p = centre
                     + Vec2::new(
@@ -117,7 +98,7 @@ impl Inspector {
                 painter.circle_stroke(p, 7.0, Stroke::new(3.0, Color32::WHITE));
                 ui.label(format!(
                     "chosen: {dist:.3} m at {dir:.0} deg, Q {:.1}",
-                    c["q"].as_f64().unwrap_or(0.0)
+                    c.q.unwrap_or(f32::NAN)
                 ));
             }
         }
@@ -149,20 +130,15 @@ impl Inspector {
         ui.separator();
         ui.label("split history");
         for h in &i.history {
-            let errors: Vec<String> = h["errors_px"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .map(|e| format!("{:.2}", e.as_f64().unwrap_or(f64::NAN)))
-                .collect();
-            let split = h["split"]
-                .as_u64()
+            let errors: Vec<String> = h.errors_px.iter().map(|e| format!("{e:.2}")).collect();
+            let split = h
+                .split
                 .map_or(String::new(), |n| format!(" -> split node {n}"));
             ui.label(format!(
-                "instances {}: errors [{}] px, Chamfer {:.2} px{split}",
-                h["instances"],
+                "instances {:?}: errors [{}] px, Chamfer {:.2} px{split}",
+                h.instances,
                 errors.join(", "),
-                h["chamfer_px"].as_f64().unwrap_or(f64::NAN)
+                h.chamfer_px
             ));
         }
     }
@@ -182,11 +158,11 @@ impl Inspector {
                 ui.strong(h);
             }
             ui.end_row();
-            for r in e["table1_means"].as_array().into_iter().flatten() {
-                ui.label(r["method"].as_str().unwrap_or(""));
-                ui.label(r["views"].to_string());
-                for k in ["vsd_bop", "depth_l1_m", "mask_iou", "seconds"] {
-                    ui.label(format!("{:.4}", r[k].as_f64().unwrap_or(f64::NAN)));
+            for r in &e.table1_means {
+                ui.label(&r.method);
+                ui.label(r.views.to_string());
+                for v in [r.vsd_bop, r.depth_l1_m, r.mask_iou, r.seconds] {
+                    ui.label(format!("{v:.4}"));
                 }
                 ui.end_row();
             }
@@ -198,10 +174,10 @@ impl Inspector {
                 ui.strong(h);
             }
             ui.end_row();
-            for r in e["table2"].as_array().into_iter().flatten() {
-                ui.label(r["method"].as_str().unwrap_or(""));
-                for k in ["precision", "recall", "mask_recall"] {
-                    ui.label(r[k].as_f64().map_or("n/a".into(), |v| format!("{v:.3}")));
+            for r in &e.table2 {
+                ui.label(&r.method);
+                for v in [r.precision, r.recall, r.mask_recall] {
+                    ui.label(v.map_or("n/a".into(), |v| format!("{v:.3}")));
                 }
                 ui.end_row();
             }
