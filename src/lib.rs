@@ -3,6 +3,7 @@
 //! The data flow, stage by stage, is in ARCHITECTURE.md.
 
 pub mod action;
+pub mod artifact;
 pub mod atomic;
 pub mod bench;
 pub mod cluster;

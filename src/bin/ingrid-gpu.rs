@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use ingrid::artifact;
 use ingrid::data::{self, Dataset};
 use ingrid::field::feature_fit::FeatureSettings;
 use ingrid::field::fit::FitSettings;
-use ingrid::field::points::{surface_points, write_ply, write_safetensors};
 use ingrid::field::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 use ingrid::world::Scene;
@@ -455,28 +455,13 @@ fn run(cli: Cli) -> Result<()> {
             alpha,
             overwrite,
         } => {
-            if !(alpha > 0.0 && alpha < 1.0) {
-                bail!("--alpha must lie in (0, 1), got {alpha}");
-            }
-            ingrid::pipeline::check_rewrite(&run, ingrid::pipeline::Rewrite::Points, overwrite)?;
-            let file = ingrid::pipeline::load_run_field(&run)?;
-            let points = surface_points(&file.geometry, file.features.as_ref(), file.shift, alpha);
-            if points.positions.is_empty() {
-                bail!(
-                    "{}: no voxel reaches alpha {alpha}: the field is empty (was it fitted?)",
-                    run.display()
-                );
-            }
-            let removed =
-                ingrid::pipeline::remove_made_from(&run, ingrid::pipeline::Rewrite::Points)?;
-            print_removed(&removed, ingrid::pipeline::Rewrite::Points);
-            write_ply(&run.join("points.ply"), &points)?;
-            write_safetensors(&run.join("points.safetensors"), &points)?;
+            let stage = ingrid::pipeline::run_points_stage(&run, alpha, overwrite)?;
+            print_removed(&stage.removed, ingrid::pipeline::Rewrite::Points);
             println!(
                 "{} surface points ({} feature channels per level) -> {}",
-                points.positions.len(),
-                points.dim,
-                run.join("points.ply").display()
+                stage.points.positions.len(),
+                stage.points.dim,
+                run.join(artifact::POINTS_PLY).display()
             );
             Ok(())
         }
@@ -538,7 +523,7 @@ fn run(cli: Cli) -> Result<()> {
                 summary.low_voxels,
                 100.0 * summary.low_fraction,
                 summary.low_threshold,
-                run.join("visibility.safetensors").display()
+                run.join(artifact::VISIBILITY).display()
             );
             Ok(())
         }
@@ -562,14 +547,17 @@ fn run(cli: Cli) -> Result<()> {
             if inputs.computed_visibility {
                 eprintln!(
                     "computed the visibility field first ({})",
-                    run.join("visibility.safetensors").display()
+                    run.join(artifact::VISIBILITY).display()
                 );
             }
             if inputs.computed_tree {
-                eprintln!("built the tree first ({})", run.join("tree.json").display());
+                eprintln!(
+                    "built the tree first ({})",
+                    run.join(artifact::TREE).display()
+                );
             }
             print_plan(&plan);
-            println!("-> {}", run.join("actions.json").display());
+            println!("-> {}", run.join(artifact::ACTIONS).display());
             Ok(())
         }
         Command::Execute {
@@ -609,7 +597,7 @@ fn run(cli: Cli) -> Result<()> {
                 overwrite,
             )?;
             let f = &e.file;
-            let path = run.join("execution.json");
+            let path = run.join(artifact::EXECUTION);
             let Some(m) = f.first.as_ref().filter(|_| e.success) else {
                 bail!(
                     "execution failed: {} (see {})",
@@ -922,7 +910,7 @@ fn tree_command(
         eprintln!(
             "extracted {} surface points from the field -> {}",
             stage.points.positions.len(),
-            run.join("points.safetensors").display()
+            run.join(artifact::POINTS).display()
         );
     }
     for l in &stage.levels {
@@ -948,7 +936,7 @@ fn tree_command(
         tree.leaves().count(),
         tree.components.len(),
         start.elapsed().as_secs_f64(),
-        run.join("tree.json").display()
+        run.join(artifact::TREE).display()
     );
     if let Some(data) = data {
         let eval = ingrid::pipeline::write_tree_eval(run, &data, &stage)?;
@@ -970,7 +958,7 @@ fn tree_command(
         println!(
             "({} view-object pairs for mask recall) -> {}",
             eval.mask_pairs,
-            run.join("tree_eval.json").display()
+            run.join(artifact::TREE_EVAL).display()
         );
     }
     Ok(())

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{RunState, StageError, UpdateSettings, update};
+use crate::artifact;
 use crate::data::{Dataset, Split};
 use crate::eval::{
     GeometryScores, MethodScores, PERFECT_GROUPING, Spread, perfect_grouping_of, score_geometry,
@@ -159,7 +160,7 @@ pub(super) fn before_dataset(
 ) -> Result<Option<Dataset>, StageError> {
     let dir: Option<PathBuf> = match before {
         Some(b) => Some(b.into()),
-        None => crate::input::read_to_string(run.join("visibility.json"))
+        None => crate::input::read_to_string(run.join(artifact::VISIBILITY_SUMMARY))
             .ok()
             .and_then(|t| crate::input::parse_json::<NamesItsData>(&t).ok())
             .map(|v| PathBuf::from(v.data))
@@ -448,7 +449,7 @@ pub fn run_eval_and_report(
     let state = RunState::load(run)?;
     let before = before_dataset(run, before)?;
     let report = evaluate_run(ctx, &state, &after, before.as_ref(), s, progress)?;
-    super::write_json(&run.join("eval.json"), &report)?;
+    super::write_json(&run.join(artifact::EVAL), &report)?;
     let md = super::report::write_report(
         ctx,
         &state,

@@ -9,6 +9,7 @@ use glam::{DVec3, Vec3};
 
 use super::{StageError, load_or_extract_points};
 use crate::action::{ActionPlan, read_action_plan};
+use crate::artifact;
 use crate::field::points::SurfacePoints;
 use crate::robot::collision::Obstacles;
 use crate::robot::default_base;
@@ -293,15 +294,15 @@ pub fn run_execute_stage(
     settings: &PickPlaceSettings,
     overwrite: bool,
 ) -> Result<Execution, StageError> {
-    let execution_path = run.join("execution.json");
+    let execution_path = run.join(artifact::EXECUTION);
     let previous = previous_execution(&execution_path, overwrite)?;
     let mut scene = scene
         .map(Scene::load)
         .transpose()
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let (mut points, _) = load_or_extract_points(run)?;
-    let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
-    let plan = read_action_plan(&run.join("actions.json"), &tree)?;
+    let tree = read_tree(&run.join(artifact::TREE), points.positions.len())?;
+    let plan = read_action_plan(&run.join(artifact::ACTIONS), &tree)?;
     let base = default_base();
     let mut file = ExecutionFile {
         success: false,
@@ -412,7 +413,7 @@ pub fn run_execute_stage(
         });
     }
     if let Some(scene) = &scene {
-        file.after_scene = Some(run.join("after_scene.json").display().to_string());
+        file.after_scene = Some(run.join(artifact::AFTER_SCENE).display().to_string());
         if let Some(out) = out {
             // as noisy as the dataset before the interaction, with a fresh seed
             let before = super::eval_stage::before_dataset(run, None)?;
@@ -445,14 +446,14 @@ pub fn run_execute_stage(
     if let Some(scene) = &scene {
         // the changed scene as a scene file, so that a next interaction can start from it
         super::write_json(
-            &run.join("after_scene.json"),
+            &run.join(artifact::AFTER_SCENE),
             &scene.file_with_absolute_paths(),
         )?;
     }
     // trajectory.csv: the first action's; trajectory_2.csv, ...: the next components'
     for (k, p) in trajectories.iter().enumerate() {
         let name = if k == 0 {
-            "trajectory.csv".to_string()
+            artifact::TRAJECTORY.to_string()
         } else {
             format!("trajectory_{}.csv", k + 1)
         };
@@ -505,16 +506,16 @@ pub const FAILED_EXECUTION: &str = "execution_failed.json";
 /// it. Removed before a new execution is written, so none of them outlives the execution it
 /// came from.
 pub const MADE_FROM_THE_EXECUTION: [&str; 10] = [
-    "execution.json",
+    artifact::EXECUTION,
     FAILED_EXECUTION,
-    "after_scene.json",
-    "instances.json",
+    artifact::AFTER_SCENE,
+    artifact::INSTANCES,
     "update",
     ".update.partial",
-    "eval.json",
-    "report.md",
+    artifact::EVAL,
+    artifact::REPORT,
     "report",
-    "trajectory.csv",
+    artifact::TRAJECTORY,
 ];
 
 /// The names of `MADE_FROM_THE_EXECUTION` and of the later components' trajectories

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use super::StageError;
 use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
+use crate::artifact;
 use crate::data::Dataset;
 use crate::field::fit::{
     EvalFigures, FeatureFigures, FitReport, FitSettings, StepLosses, evaluate, evaluate_features,
@@ -57,7 +58,7 @@ pub fn run_fit_stage(
     })?;
     let removed = invalidate_run(run)?;
     save_field(
-        &run.join("field.safetensors"),
+        &run.join(artifact::FIELD),
         &field,
         features.as_ref(),
         march.shift,
@@ -71,7 +72,7 @@ pub fn run_fit_stage(
         data: Some(data.root.display().to_string()),
         data_fingerprint: Some(data.fingerprint.clone()),
     };
-    write_fit(&run.join("fit.json"), &file)?;
+    write_fit(&run.join(artifact::FIT), &file)?;
     Ok(FitOutcome {
         report,
         eval,
@@ -83,19 +84,19 @@ pub fn run_fit_stage(
 /// The field of `run` for a later stage: refused when it is an unfinished fit (no fit.json
 /// beside it; an updated run's folder has update.json instead).
 pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
-    let path = run.join("field.safetensors");
+    let path = run.join(artifact::FIELD);
     if !path.exists() {
         return Err(StageError::Run {
             path: run.into(),
             message: "no field.safetensors: run `ingrid-gpu fit` first".into(),
         });
     }
-    if !["fit.json", "update.json"]
+    if ![artifact::FIT, artifact::UPDATE_SUMMARY]
         .iter()
         .any(|f| run.join(f).exists())
     {
         return Err(StageError::Run {
-            path: run.join("fit.json"),
+            path: run.join(artifact::FIT),
             message: "missing beside field.safetensors: the fit did not finish (killed or \
                       failed); fit again with --overwrite"
                 .into(),
@@ -112,7 +113,7 @@ pub fn check_fitted_on(
     data: &crate::data::Dataset,
     flag: &str,
 ) -> Result<(), StageError> {
-    let path = run.join("fit.json");
+    let path = run.join(artifact::FIT);
     if !path.exists() {
         return Ok(());
     }
@@ -136,19 +137,19 @@ pub fn check_fitted_on(
 /// (`MADE_FROM_THE_EXECUTION`), which comes from the plan. Removed when `fit --overwrite`
 /// replaces the field.
 pub const MADE_FROM_THE_FIELD: [&str; 8] = [
-    "points.ply",
-    "points.safetensors",
-    "tree.json",
-    "tree_eval.json",
-    "visibility.safetensors",
-    "visibility.json",
+    artifact::POINTS_PLY,
+    artifact::POINTS,
+    artifact::TREE,
+    artifact::TREE_EVAL,
+    artifact::VISIBILITY,
+    artifact::VISIBILITY_SUMMARY,
     "visibility",
-    "actions.json",
+    artifact::ACTIONS,
 ];
 
 /// Whether `run` holds a fitted field (or the record of one).
 fn is_fitted(run: &Path) -> bool {
-    ["field.safetensors", "fit.json"]
+    [artifact::FIELD, artifact::FIT]
         .iter()
         .any(|f| run.join(f).exists())
 }
@@ -197,7 +198,7 @@ pub fn check_fit_target(run: &Path, data: &Path, overwrite: bool) -> Result<(), 
 /// Whether `name` is something a run's stages write (docs/run-folder.md), or its partial file.
 fn is_run_entry(name: &str) -> bool {
     let numbered = name.starts_with("trajectory_") && name.ends_with(".csv");
-    ["fit.json", "field.safetensors"]
+    [artifact::FIT, artifact::FIELD]
         .iter()
         .chain(&MADE_FROM_THE_FIELD)
         .chain(&super::execute_stage::MADE_FROM_THE_EXECUTION)
@@ -217,10 +218,10 @@ pub fn invalidate_run(run: &Path) -> Result<Vec<PathBuf>, StageError> {
     }
     removed.extend(remove_artifacts(
         run,
-        std::iter::once("fit.json").chain(MADE_FROM_THE_FIELD),
+        std::iter::once(artifact::FIT).chain(MADE_FROM_THE_FIELD),
     )?);
     removed.extend(super::execute_stage::remove_made_from_the_execution(run)?);
-    removed.extend(remove_artifacts(run, ["field.safetensors"])?);
+    removed.extend(remove_artifacts(run, [artifact::FIELD])?);
     Ok(removed)
 }
 

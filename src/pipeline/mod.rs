@@ -6,6 +6,7 @@ mod execute_stage;
 pub mod fit_file;
 mod fit_stage;
 mod plan_stage;
+mod points_stage;
 mod provenance;
 mod report;
 mod tree_stage;
@@ -23,6 +24,7 @@ pub use fit_stage::{
     run_fit_stage,
 };
 pub use plan_stage::{PlanInputs, run_plan_stage};
+pub use points_stage::{PointsStage, run_points_stage};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
 pub use report::palette;
 pub use tree_stage::{

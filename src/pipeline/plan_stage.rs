@@ -8,6 +8,7 @@ use super::{
     run_visibility_stage,
 };
 use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions};
+use crate::artifact;
 use crate::data::Dataset;
 use crate::field::points::DEFAULT_ALPHA;
 use crate::gpu::GpuContext;
@@ -44,7 +45,7 @@ pub fn run_plan_stage(
     // plan this stage replaces
     let mut inputs = PlanInputs::default();
     let file = super::load_run_field(run)?;
-    let vis_path = run.join("visibility.safetensors");
+    let vis_path = run.join(artifact::VISIBILITY);
     let vis = if vis_path.exists() {
         load_visibility(&vis_path)?
     } else {
@@ -60,7 +61,7 @@ pub fn run_plan_stage(
                 .into(),
         });
     }
-    let tree_path = run.join("tree.json");
+    let tree_path = run.join(artifact::TREE);
     let (points, tree) = if tree_path.exists() {
         let (points, _) = load_or_extract_points(run)?;
         let tree = read_tree(&tree_path, points.positions.len())?;
@@ -85,6 +86,6 @@ pub fn run_plan_stage(
     inputs
         .removed
         .extend(super::remove_made_from(run, Rewrite::Plan)?);
-    super::write_json(&run.join("actions.json"), &plan)?;
+    super::write_json(&run.join(artifact::ACTIONS), &plan)?;
     Ok((plan, inputs))
 }

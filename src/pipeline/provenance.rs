@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use super::StageError;
 use super::execute_stage::made_from_the_execution;
 use super::fit_stage::remove_artifacts;
+use crate::artifact;
 
 /// An artifact that a stage after `fit` rewrites.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,10 +26,10 @@ pub enum Rewrite {
 impl Rewrite {
     pub fn file(self) -> &'static str {
         match self {
-            Self::Points => "points.safetensors",
-            Self::Tree => "tree.json",
-            Self::Visibility => "visibility.safetensors",
-            Self::Plan => "actions.json",
+            Self::Points => artifact::POINTS,
+            Self::Tree => artifact::TREE,
+            Self::Visibility => artifact::VISIBILITY,
+            Self::Plan => artifact::ACTIONS,
         }
     }
 
@@ -36,8 +37,8 @@ impl Rewrite {
     /// execution (`MADE_FROM_THE_EXECUTION`) comes from all of them through the plan.
     fn made_from(self) -> &'static [&'static str] {
         match self {
-            Self::Points => &["tree.json", "tree_eval.json", "actions.json"],
-            Self::Tree | Self::Visibility => &["actions.json"],
+            Self::Points => &[artifact::TREE, artifact::TREE_EVAL, artifact::ACTIONS],
+            Self::Tree | Self::Visibility => &[artifact::ACTIONS],
             Self::Plan => &[],
         }
     }
@@ -90,9 +91,9 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let run = tmp.path();
         for f in [
-            "tree.json",
-            "actions.json",
-            "execution.json",
+            artifact::TREE,
+            artifact::ACTIONS,
+            artifact::EXECUTION,
             "trajectory_2.csv",
             "notes.txt",
         ] {
@@ -110,15 +111,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            err.contains("actions.json")
-                && err.contains("execution.json")
+            err.contains(artifact::ACTIONS)
+                && err.contains(artifact::EXECUTION)
                 && err.contains("--overwrite"),
             "{err}"
         );
         assert!(check_rewrite(run, Rewrite::Tree, true).is_ok());
         let removed = remove_made_from(run, Rewrite::Tree).unwrap();
         assert_eq!(removed.len(), 4, "{removed:?}");
-        for kept in ["tree.json", "notes.txt"] {
+        for kept in [artifact::TREE, "notes.txt"] {
             assert!(run.join(kept).exists(), "{kept}");
         }
         assert!(check_rewrite(run, Rewrite::Tree, false).is_ok());

@@ -8,6 +8,7 @@ use glam::Vec3;
 
 use super::eval_stage::EvalReport;
 use super::{RunState, StageError};
+use crate::artifact;
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::geometry_step::GeometryField;
 use crate::field::raymarch::{MarchSettings, RayMarcher};
@@ -252,7 +253,7 @@ pub fn write_report(
         ));
     }
     // the report shows what it can: an unreadable execution.json is a picture without a target
-    let execution = read_execution(&run.join("execution.json")).ok();
+    let execution = read_execution(&run.join(artifact::EXECUTION)).ok();
     let moves = execution.as_ref().map(|e| e.moves()).unwrap_or_default();
     let node = moves.first().map(|m| m.node);
     let action = action_picture(
@@ -332,7 +333,7 @@ pub fn write_report(
         table2_spread_markdown(report),
         components_markdown(report)
     );
-    let path = run.join("report.md");
+    let path = run.join(artifact::REPORT);
     crate::atomic::write(&path, md.as_bytes()).map_err(|e| StageError::Run {
         path: path.clone(),
         message: e.to_string(),

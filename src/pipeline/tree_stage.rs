@@ -7,12 +7,11 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use super::{Rewrite, StageError};
+use crate::artifact;
 use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
 use crate::eval::{TreeEval, evaluate_tree};
-use crate::field::points::{
-    POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points, write_ply, write_safetensors,
-};
+use crate::field::points::{POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points};
 use crate::tree::{Tree, TreeSettings, build_tree, write_tree};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -35,11 +34,11 @@ pub struct TreeStage {
 /// RUN/points.safetensors, or the surface points of RUN/field.safetensors at `POINTS_ALPHA`
 /// (written to RUN/points.* for the next stages) when it is absent.
 pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageError> {
-    let path = run.join("points.safetensors");
+    let path = run.join(artifact::POINTS);
     if path.exists() {
         return Ok((read_safetensors(&path)?, false));
     }
-    if !run.join("field.safetensors").exists() {
+    if !run.join(artifact::FIELD).exists() {
         return Err(StageError::Run {
             path: run.into(),
             message: "neither points.safetensors nor field.safetensors: run `ingrid-gpu fit` first"
@@ -54,8 +53,7 @@ pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), Stage
         POINTS_ALPHA,
     );
     if !points.positions.is_empty() {
-        write_ply(&run.join("points.ply"), &points)?;
-        write_safetensors(&path, &points)?;
+        super::points_stage::write_points(run, &points)?;
     }
     Ok((points, true))
 }
@@ -76,13 +74,13 @@ pub fn run_tree_stage(
     let levels = cluster_points(&points, &settings.cluster)?;
     let tree = build_tree(&points, &levels, &settings.tree);
     let clustering = json!({
-        "points_file": "points.safetensors",
+        "points_file": artifact::POINTS,
         "point_count": points.positions.len(),
         "settings": settings.cluster,
         "levels": levels,
     });
     let removed = super::remove_made_from(run, Rewrite::Tree)?;
-    write_tree(&run.join("tree.json"), &tree, clustering)?;
+    write_tree(&run.join(artifact::TREE), &tree, clustering)?;
     Ok(TreeStage {
         points,
         levels,
@@ -100,7 +98,7 @@ pub fn write_tree_eval(
     stage: &TreeStage,
 ) -> Result<TreeEval, StageError> {
     super::fit_stage::check_fitted_on(run, data, "--data")?;
-    let vis_path = run.join("visibility.safetensors");
+    let vis_path = run.join(artifact::VISIBILITY);
     let seen = if vis_path.exists() {
         let vis = crate::visibility::load_visibility(&vis_path)?;
         (vis.grid.voxel_size == stage.points.voxel_size)
@@ -115,6 +113,6 @@ pub fn write_tree_eval(
         &stage.levels,
         &stage.tree,
     )?;
-    super::write_json(&run.join("tree_eval.json"), &eval)?;
+    super::write_json(&run.join(artifact::TREE_EVAL), &eval)?;
     Ok(eval)
 }

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::StageError;
 use super::fit_file::read_fit;
+use crate::artifact;
 use crate::data::{Dataset, Split};
 use crate::field::fit::{FitSettings, Fitter};
 use crate::field::geometry_step::GeometryField;
@@ -77,8 +78,8 @@ impl RunState {
     pub fn load(run: &Path) -> Result<Self, StageError> {
         let field = super::load_run_field(run)?;
         let (points, _) = super::load_or_extract_points(run)?;
-        let tree = read_tree(&run.join("tree.json"), points.positions.len())?;
-        let vis_path = run.join("visibility.safetensors");
+        let tree = read_tree(&run.join(artifact::TREE), points.positions.len())?;
+        let vis_path = run.join(artifact::VISIBILITY);
         if !vis_path.exists() {
             return Err(run_error(
                 &vis_path,
@@ -92,7 +93,7 @@ impl RunState {
                 "its grid differs from field.safetensors",
             ));
         }
-        let execution_path = run.join("execution.json");
+        let execution_path = run.join(artifact::EXECUTION);
         let executed = match execution_path.exists() {
             true => Some(read_execution(&execution_path)?),
             false => None,
@@ -100,7 +101,7 @@ impl RunState {
         .filter(|e| e.success)
         .map(|e| executed_actions(&e))
         .unwrap_or_default();
-        let fit_path = run.join("fit.json");
+        let fit_path = run.join(artifact::FIT);
         // an updated run's folder has update.json instead: the defaults at the field's voxel
         let fit = match fit_path.exists() {
             true => read_fit(&fit_path)?.report.settings,
@@ -429,13 +430,13 @@ pub fn run_update_stage(
     }
     std::fs::create_dir_all(&staging).map_err(|e| run_error(&staging, e.to_string()))?;
     save_field(
-        &staging.join("field.safetensors"),
+        &staging.join(artifact::FIELD),
         &result.geometry,
         result.features.as_ref(),
         state.field.shift,
     )?;
     if let Some(v) = &result.visibility {
-        save_visibility(&staging.join("visibility.safetensors"), v)?;
+        save_visibility(&staging.join(artifact::VISIBILITY), v)?;
     }
     let summary = serde_json::json!({
         "method": result.method.name(),
@@ -447,10 +448,10 @@ pub fn run_update_stage(
         "settings": s,
         "device": ctx.summary.name,
     });
-    super::write_json(&staging.join("update.json"), &summary)?;
+    super::write_json(&staging.join(artifact::UPDATE_SUMMARY), &summary)?;
     if let Some(id) = &result.identification {
         write_instances(
-            &staging.join("instances.json"),
+            &staging.join(artifact::INSTANCES),
             &InstancesFile::of(id, after_dir),
         )
         .map_err(|e| run_error(&e.path, e.message))?;
@@ -461,7 +462,7 @@ pub fn run_update_stage(
     std::fs::rename(&staging, &out).map_err(|e| run_error(&out, e.to_string()))?;
     if let Some(id) = &result.identification {
         write_instances(
-            &run.join("instances.json"),
+            &run.join(artifact::INSTANCES),
             &InstancesFile::of(id, after_dir),
         )
         .map_err(|e| run_error(&e.path, e.message))?;

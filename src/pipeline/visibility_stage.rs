@@ -7,6 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::{Rewrite, StageError};
+use crate::artifact;
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::points::DEFAULT_ALPHA;
 use crate::field::raymarch::{MarchSettings, RayMarcher};
@@ -93,7 +94,7 @@ pub fn run_visibility_stage(
     }
     writer.finish()?;
     let removed = super::remove_made_from(run, Rewrite::Visibility)?;
-    save_visibility(&run.join("visibility.safetensors"), &field)?;
+    save_visibility(&run.join(artifact::VISIBILITY), &field)?;
     let summary = VisibilitySummary {
         rays: rays.len(),
         seconds,
@@ -114,7 +115,7 @@ pub fn run_visibility_stage(
             .to_string(),
         removed,
     };
-    super::write_json(&run.join("visibility.json"), &summary)?;
+    super::write_json(&run.join(artifact::VISIBILITY_SUMMARY), &summary)?;
     Ok((field, summary))
 }
 

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
+use ingrid::artifact;
 use ingrid::pipeline::fit_file::{read_fit, write_fit};
 
 /// The scene the demo uses by default: two touching blocks (one node until one is moved) and
@@ -68,7 +69,7 @@ fn step(k: usize, total: usize, what: &str, words: &[&str]) -> Result<()> {
 /// The roots of the components that the run's last interaction did not resolve (eval.json's
 /// `components`).
 fn unresolved_components(run: &Path) -> Result<Vec<Vec<usize>>> {
-    let eval = ingrid::pipeline::read_eval(&run.join("eval.json"))?;
+    let eval = ingrid::pipeline::read_eval(&run.join(artifact::EVAL))?;
     Ok(eval
         .components
         .into_iter()
@@ -117,7 +118,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     }
     k += 1;
     let mut run = a.out.join("run");
-    if run.join("field.safetensors").exists() {
+    if run.join(artifact::FIELD).exists() {
         super::progress::note(&format!(
             "== demo {k}/{total}: {} exists, not fitted again",
             s(&run)
@@ -250,18 +251,18 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             let next = a.out.join(format!("run_{}", interaction + 1));
             std::fs::create_dir_all(&next).with_context(|| s(&next))?;
             for (from, to) in [
-                ("update/field.safetensors", "field.safetensors"),
-                ("update/visibility.safetensors", "visibility.safetensors"),
+                ("update/field.safetensors", artifact::FIELD),
+                ("update/visibility.safetensors", artifact::VISIBILITY),
             ] {
                 std::fs::copy(run.join(from), next.join(to)).with_context(|| s(&run.join(from)))?;
             }
             // the updated field belongs to the after-dataset now: its fit.json says so, or the
             // next interaction's stages would refuse that dataset as another scene's
-            let mut fit = read_fit(&run.join("fit.json"))?;
+            let mut fit = read_fit(&run.join(artifact::FIT))?;
             let after_data = ingrid::data::Dataset::open(&after)?;
             fit.data = Some(s(&after_data.root));
             fit.data_fingerprint = Some(after_data.fingerprint);
-            write_fit(&next.join("fit.json"), &fit)?;
+            write_fit(&next.join(artifact::FIT), &fit)?;
             // visibility.json names the dataset the run's views belong to (eval's and
             // execute's before-dataset)
             let summary = serde_json::json!({
@@ -270,15 +271,15 @@ pub fn demo(a: DemoArgs) -> Result<()> {
                 "from_update": s(&run.join("update")),
             });
             ingrid::atomic::write(
-                &next.join("visibility.json"),
+                &next.join(artifact::VISIBILITY_SUMMARY),
                 serde_json::to_string_pretty(&summary)?.as_bytes(),
             )
-            .with_context(|| s(&next.join("visibility.json")))?;
-            scene_file = run.join("after_scene.json");
+            .with_context(|| s(&next.join(artifact::VISIBILITY_SUMMARY)))?;
+            scene_file = run.join(artifact::AFTER_SCENE);
             before = after;
             run = next;
         }
     }
-    println!("\ndemo done: report {}", s(&run.join("report.md")));
+    println!("\ndemo done: report {}", s(&run.join(artifact::REPORT)));
     Ok(())
 }

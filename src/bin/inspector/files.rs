@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::time::SystemTime;
 
 use ingrid::action::{ActionPlan, read_action_plan};
+use ingrid::artifact;
 use ingrid::data::Dataset;
 use ingrid::field::io::{FieldFile, load_field};
 use ingrid::field::points::{SurfacePoints, read_safetensors};
@@ -16,17 +17,17 @@ use ingrid::visibility::{VisibilityField, load_visibility};
 
 /// The files the inspector reads, relative to the run folder.
 pub const WATCHED: [&str; 11] = [
-    "field.safetensors",
-    "fit.json",
-    "points.safetensors",
-    "tree.json",
-    "visibility.safetensors",
-    "actions.json",
-    "execution.json",
-    "instances.json",
+    artifact::FIELD,
+    artifact::FIT,
+    artifact::POINTS,
+    artifact::TREE,
+    artifact::VISIBILITY,
+    artifact::ACTIONS,
+    artifact::EXECUTION,
+    artifact::INSTANCES,
     "update/field.safetensors",
-    "eval.json",
-    "tree_eval.json",
+    artifact::EVAL,
+    artifact::TREE_EVAL,
 ];
 
 #[derive(Default)]
@@ -70,38 +71,38 @@ impl RunFiles {
         let Some(run) = run else { return out };
         let mut keep = |what: String| out.problems.push(what);
         let exists = |f: &str| run.join(f).exists();
-        if exists("field.safetensors") {
-            match load_field(&run.join("field.safetensors")) {
+        if exists(artifact::FIELD) {
+            match load_field(&run.join(artifact::FIELD)) {
                 Ok(f) => out.field = Some(Arc::new(f)),
                 Err(e) => keep(e.to_string()),
             }
         }
-        if exists("points.safetensors") {
-            match read_safetensors(&run.join("points.safetensors")) {
+        if exists(artifact::POINTS) {
+            match read_safetensors(&run.join(artifact::POINTS)) {
                 Ok(p) => out.points = Some(Arc::new(p)),
                 Err(e) => keep(e.to_string()),
             }
         }
-        if let (true, Some(p)) = (exists("tree.json"), &out.points) {
-            match read_tree(&run.join("tree.json"), p.positions.len()) {
+        if let (true, Some(p)) = (exists(artifact::TREE), &out.points) {
+            match read_tree(&run.join(artifact::TREE), p.positions.len()) {
                 Ok(t) => out.tree = Some(t),
                 Err(e) => keep(e.to_string()),
             }
         }
-        if exists("visibility.safetensors") {
-            match load_visibility(&run.join("visibility.safetensors")) {
+        if exists(artifact::VISIBILITY) {
+            match load_visibility(&run.join(artifact::VISIBILITY)) {
                 Ok(v) => out.visibility = Some(Arc::new(v)),
                 Err(e) => keep(e.to_string()),
             }
         }
-        if let (true, Some(t)) = (exists("actions.json"), &out.tree) {
-            match read_action_plan(&run.join("actions.json"), t) {
+        if let (true, Some(t)) = (exists(artifact::ACTIONS), &out.tree) {
+            match read_action_plan(&run.join(artifact::ACTIONS), t) {
                 Ok(a) => out.actions = Some(a),
                 Err(e) => keep(e.to_string()),
             }
         }
-        if let (true, Some(t)) = (exists("instances.json"), &out.tree) {
-            match read_instances(&run.join("instances.json"), t.nodes.len()) {
+        if let (true, Some(t)) = (exists(artifact::INSTANCES), &out.tree) {
+            match read_instances(&run.join(artifact::INSTANCES), t.nodes.len()) {
                 Ok(i) => out.instances = Some(i),
                 Err(e) => keep(e.to_string()),
             }
@@ -112,8 +113,8 @@ impl RunFiles {
                 Err(e) => keep(e.to_string()),
             }
         }
-        if exists("eval.json") {
-            match read_eval(&run.join("eval.json")) {
+        if exists(artifact::EVAL) {
+            match read_eval(&run.join(artifact::EVAL)) {
                 Ok(e) => out.eval = Some(e),
                 Err(e) => keep(e.to_string()),
             }

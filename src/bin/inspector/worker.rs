@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
+use ingrid::artifact;
 use ingrid::data::{Dataset, Frame, Split};
 use ingrid::field::fit::{FitSettings, StepLosses};
 use ingrid::field::io::FieldFile;
@@ -166,7 +167,7 @@ fn run_fit(
         &mut progress,
     )
     .map_err(|e| e.to_string())?;
-    Ok(out.join("field.safetensors"))
+    Ok(out.join(artifact::FIELD))
 }
 
 /// Starts the worker thread; requests go in, messages come out (`wake` is called after each,
