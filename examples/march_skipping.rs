@@ -1,4 +1,4 @@
-//! What skipping empty space changes in a fit's eval: `fit::evaluate` (mask IoU, depth L1) and
+//! What skipping empty space changes in a fit's eval: `eval::fit_figures` (mask IoU, depth L1) and
 //! `fit::evaluate_features` (1-NN accuracy per level) on a run's field, marched densely
 //! (`skip_alpha` 0) and with the default skip threshold, each with its time.
 //!
@@ -9,7 +9,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use ingrid::data::Dataset;
-use ingrid::field::fit::{evaluate, evaluate_features};
+use ingrid::eval::fit_figures;
+use ingrid::field::fit::evaluate_features;
 use ingrid::field::io::load_field;
 use ingrid::field::raymarch::{DEFAULT_SKIP_ALPHA, MarchSettings};
 
@@ -29,7 +30,7 @@ fn main() -> Result<()> {
             ..MarchSettings::for_voxel(file.geometry.grid.voxel_size)
         };
         let start = Instant::now();
-        let e = evaluate(&ctx, &data, &file.geometry, &march)?;
+        let e = fit_figures(&ctx, &data, &file.geometry, &march)?;
         let eval_s = start.elapsed().as_secs_f64();
         println!(
             "skip_alpha {skip_alpha:e}: eval {eval_s:.2} s, mask IoU {:?}, depth L1 {:?} m",

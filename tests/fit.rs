@@ -49,7 +49,7 @@ fn a_tiny_fit_learns_the_mug() {
     let rays = TrainingRays::from_dataset(&data).unwrap();
     assert_eq!(rays.rays.len(), 16 * 64 * 64);
     let settings = tiny_settings();
-    let untrained = fit::evaluate(
+    let untrained = ingrid::eval::fit_figures(
         &ctx,
         &data,
         &GeometryField::new(
@@ -69,7 +69,7 @@ fn a_tiny_fit_learns_the_mug() {
             logged.push((step, l.mask, l.contrastive))
         })
         .unwrap();
-    let eval = fit::evaluate(&ctx, &data, &field, &settings.march()).unwrap();
+    let eval = ingrid::eval::fit_figures(&ctx, &data, &field, &settings.march()).unwrap();
     eprintln!("untrained {untrained:?}, trained {eval:?}, losses {logged:?}");
     assert_eq!(logged.len(), 40);
     let late = logged[36..].iter().map(|l| l.1).sum::<f32>() / 4.0;
@@ -750,7 +750,7 @@ fn figures_without_eval_frames_are_none() {
         ingrid::field::grid::GridParams::covering(data.workspace_min, data.workspace_max, 0.01);
     let field = GeometryField::new(grid, 0.0);
     let march = tiny_settings().march();
-    let eval = fit::evaluate(&ctx, &data, &field, &march).unwrap();
+    let eval = ingrid::eval::fit_figures(&ctx, &data, &field, &march).unwrap();
     assert!(
         eval.frames == 0
             && eval.mask_iou.is_none()

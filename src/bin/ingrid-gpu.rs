@@ -1,6 +1,6 @@
 //! `ingrid-gpu`: the headless command line of the engine.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
@@ -8,18 +8,22 @@ use ingrid::artifact;
 use ingrid::data::{self, Dataset};
 use ingrid::field::feature_fit::FeatureSettings;
 use ingrid::field::fit::FitSettings;
-use ingrid::field::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
-use ingrid::world::Scene;
-use ingrid::world::masks::MaskNoise;
-use ingrid::world::synth::{SynthSettings, render_dataset};
 
 #[path = "cli/demo.rs"]
 mod demo;
+#[path = "cli/field.rs"]
+mod field;
+#[path = "cli/info.rs"]
+mod info;
 #[path = "cli/interaction.rs"]
 mod interaction;
 #[path = "cli/progress.rs"]
 mod progress;
+#[path = "cli/render.rs"]
+mod render;
+#[path = "cli/stages.rs"]
+mod stages;
 
 #[derive(Parser)]
 #[command(
@@ -48,7 +52,7 @@ enum Command {
         json: bool,
     },
     /// Render a scene file into a dataset folder (train and eval rigs, masks, normals, depth).
-    Render(RenderArgs),
+    Render(render::RenderArgs),
     /// Time the ray marcher (GPU and CPU twin) and the ground-truth renderer.
     Bench {
         /// Image size of the camera rays marched.
@@ -281,43 +285,6 @@ enum Command {
     },
 }
 
-#[derive(clap::Args)]
-struct RenderArgs {
-    /// Scene file (assets/scenes/*.json, or one of your own; docs/dataset-format.md, "Scene
-    /// files").
-    #[arg(long)]
-    scene: PathBuf,
-    /// The dataset folder to write (atomically).
-    #[arg(long)]
-    out: PathBuf,
-    /// Image width and height in pixels.
-    #[arg(long, default_value_t = 256)]
-    size: u32,
-    /// Training views on the 45-degree circle.
-    #[arg(long, default_value_t = 50)]
-    views: u32,
-    /// Evaluation views at 30, 45 and 60 degrees elevation.
-    #[arg(long, default_value_t = 33)]
-    eval_views: u32,
-    /// Mask noise level in [0, 1]: 0 exact, 1 strong SAM-like noise.
-    #[arg(long, default_value_t = 0.5)]
-    mask_noise: f32,
-    /// Angular noise on normals, degrees (standard deviation).
-    #[arg(long, default_value_t = 0.0)]
-    normal_noise_deg: f32,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Horizontal field of view, degrees [default: 50].
-    #[arg(long)]
-    fov_deg: Option<f32>,
-    /// Camera distance from the workspace centre, metres [default: 0.6].
-    #[arg(long)]
-    radius: Option<f32>,
-    /// Replace an existing, non-empty output folder.
-    #[arg(long)]
-    overwrite: bool,
-}
-
 fn main() {
     end_quietly_on_a_closed_pipe();
     progress::init_logging();
@@ -368,12 +335,12 @@ fn positive_count(s: &str) -> Result<usize, String> {
 fn run(cli: Cli) -> Result<()> {
     progress::set_quiet(cli.quiet);
     match cli.command {
-        Command::Setup => info(false),
-        Command::Info { json } => info(json),
+        Command::Setup => info::info(false),
+        Command::Info { json } => info::info(json),
         Command::Update(args) => interaction::update(args),
         Command::Demo(args) => demo::demo(args),
         Command::Eval(args) => interaction::eval(args),
-        Command::Render(args) => render(args),
+        Command::Render(args) => render::render(args),
         Command::Bench {
             size,
             views,
@@ -441,7 +408,7 @@ fn run(cli: Cli) -> Result<()> {
                 ..defaults
             }
             .with_overrides(&overrides)?;
-            fit_command(&data, &out, settings, overwrite)
+            field::fit_command(&data, &out, settings, overwrite)
         }
         Command::RenderField {
             run,
@@ -449,7 +416,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             frames,
             overwrite,
-        } => render_field_command(&run, &data, &out, frames, overwrite),
+        } => field::render_field_command(&run, &data, &out, frames, overwrite),
         Command::Points {
             run,
             alpha,
@@ -483,7 +450,7 @@ fn run(cli: Cli) -> Result<()> {
             c.min_cluster_size = min_cluster_size.unwrap_or(c.min_cluster_size);
             c.min_samples = min_samples.unwrap_or(c.min_samples);
             c.selection_epsilon = selection_epsilon.unwrap_or(c.selection_epsilon);
-            tree_command(&run, data.as_deref(), &settings, overwrite)
+            stages::tree_command(&run, data.as_deref(), &settings, overwrite)
         }
         Command::Visibility {
             run,
@@ -556,7 +523,7 @@ fn run(cli: Cli) -> Result<()> {
                     run.join(artifact::TREE).display()
                 );
             }
-            print_plan(&plan);
+            stages::print_plan(&plan);
             println!("-> {}", run.join(artifact::ACTIONS).display());
             Ok(())
         }
@@ -686,368 +653,4 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
-}
-
-fn settings_for(scene: &Scene, args: &RenderArgs) -> Result<SynthSettings> {
-    let non_negative = |v: f32| v.is_finite() && v >= 0.0;
-    if !(8..=4096).contains(&args.size) {
-        bail!("--size must be between 8 and 4096, got {}", args.size);
-    }
-    if args.views == 0 {
-        bail!("--views must be at least 1");
-    }
-    if !non_negative(args.mask_noise) || !non_negative(args.normal_noise_deg) {
-        bail!("--mask-noise and --normal-noise-deg must be finite and >= 0");
-    }
-    if args.mask_noise > 1.0 {
-        bail!(
-            "--mask-noise {}: the level lies in [0, 1] (0 exact, 1 strong SAM-like noise)",
-            args.mask_noise
-        );
-    }
-    let mut settings = SynthSettings::for_scene(scene);
-    let rig = &mut settings.rig;
-    rig.size = args.size;
-    rig.train_views = args.views;
-    rig.eval_views = args.eval_views;
-    rig.fov_deg = args.fov_deg.unwrap_or(rig.fov_deg);
-    rig.radius = args.radius.unwrap_or(rig.radius);
-    if !(rig.fov_deg > 1.0 && rig.fov_deg < 170.0) {
-        bail!("--fov-deg must lie in (1, 170), got {}", rig.fov_deg);
-    }
-    if !(rig.radius.is_finite() && rig.radius > 0.0) {
-        bail!("--radius must be positive, got {}", rig.radius);
-    }
-    settings.mask_noise = MaskNoise {
-        level: args.mask_noise,
-    };
-    settings.normal_noise_deg = args.normal_noise_deg;
-    settings.seed = args.seed;
-    Ok(settings)
-}
-
-fn render(args: RenderArgs) -> Result<()> {
-    let scene = Scene::load(&args.scene)?;
-    let settings = settings_for(&scene, &args)?;
-    let start = std::time::Instant::now();
-    let bar = std::cell::OnceCell::new();
-    let progress = |done: usize, total: usize| {
-        bar.get_or_init(|| progress::Progress::new("render", total as u64, "views", 10))
-            .set(done as u64, "", || format!("rendered {done}/{total} views"));
-    };
-    let report = render_dataset(&scene, &settings, &args.out, args.overwrite, &progress)?;
-    let secs = start.elapsed().as_secs_f64();
-    println!(
-        "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
-        report.dir.display(),
-        report.train,
-        report.eval,
-        report.rays as f64 / secs / 1e6,
-        size = args.size
-    );
-    Ok(())
-}
-
-fn fit_command(
-    data_dir: &std::path::Path,
-    run: &std::path::Path,
-    settings: FitSettings,
-    overwrite: bool,
-) -> Result<()> {
-    ingrid::pipeline::check_fit_target(run, data_dir, overwrite)?;
-    let ctx = GpuContext::new_installing_driver()?;
-    let data = Dataset::open(data_dir)?;
-    // a frame named twice trains twice as often: worth saying, even with --quiet
-    for w in ingrid::data::check::duplicate_warnings(&data) {
-        eprintln!("warning: {w}");
-    }
-    let load = std::time::Instant::now();
-    let rays = TrainingRays::from_dataset(&data)?;
-    let bar = progress::Progress::new("fit", settings.iters as u64, "steps", 50);
-    bar.println(&format!(
-        "{} training rays ({} labelled) loaded in {:.1} s; fitting on {}",
-        rays.rays.len(),
-        rays.labelled,
-        load.elapsed().as_secs_f64(),
-        ctx.summary.name
-    ));
-    let mut progress = |step: u32, l: &ingrid::field::fit::StepLosses, rate: f64| {
-        let figures = format!(
-            "mask {:.4}  normal {:.4}  background {:.5}  consistency {:.4}  distortion {:.4}  contrastive {:.4}  mean opacity {:.3}",
-            l.mask,
-            l.normal,
-            l.background,
-            l.consistency,
-            l.distortion,
-            l.contrastive,
-            l.mean_opacity
-        );
-        bar.set(step as u64, &figures, || {
-            format!(
-                "step {step:>6}/{}  {rate:6.1} it/s  {figures}",
-                settings.iters
-            )
-        });
-        if step == settings.iters {
-            bar.println("trained; scoring the eval views and the feature fields");
-        }
-    };
-    let outcome = ingrid::pipeline::run_fit_stage(
-        &ctx,
-        &data,
-        &rays,
-        run,
-        settings,
-        overwrite,
-        50,
-        &mut progress,
-    )?;
-    for stale in &outcome.removed {
-        eprintln!("removed {} (of the replaced field)", stale.display());
-    }
-    for fig in outcome.features.iter().flatten() {
-        eprintln!(
-            "features {}: 1-NN object accuracy {} ({} queries)",
-            fig.level,
-            figure(fig.nn_accuracy, 3),
-            fig.queries
-        );
-    }
-    let (report, eval) = (&outcome.report, &outcome.eval);
-    println!(
-        "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {}, depth L1 {} m (median depth {} m); wrote {}",
-        report.iters,
-        report.seconds,
-        report.rays_per_second,
-        eval.frames,
-        figure(eval.mask_iou, 3),
-        figure(eval.depth_l1_m, 4),
-        figure(eval.depth_median_l1_m, 4),
-        run.display()
-    );
-    Ok(())
-}
-
-/// A figure to `decimals` places, or "n/a" when it could not be computed.
-fn figure(x: Option<f64>, decimals: usize) -> String {
-    x.map_or_else(|| "n/a".into(), |x| format!("{x:.decimals$}"))
-}
-
-fn render_field_command(
-    run: &std::path::Path,
-    data_dir: &std::path::Path,
-    out: &std::path::Path,
-    frames: Vec<usize>,
-    overwrite: bool,
-) -> Result<()> {
-    use ingrid::data::Split;
-    data::write::check_not_an_input(out, &[("--run", run), ("--data", data_dir)])?;
-    let ctx = GpuContext::new_installing_driver()?;
-    let file = ingrid::pipeline::load_run_field(run)?;
-    let data = Dataset::open(data_dir)?;
-    let frames = if frames.is_empty() {
-        [Split::Train, Split::Eval]
-            .iter()
-            .filter_map(|s| data.frames_in(*s).next().map(|f| f.index))
-            .collect()
-    } else {
-        frames
-    };
-    let marcher = ingrid::field::raymarch::RayMarcher::new(&ctx)?;
-    let mut march =
-        ingrid::field::raymarch::MarchSettings::for_voxel(file.geometry.grid.voxel_size);
-    march.shift = file.shift;
-    let writer = data::DatasetWriter::create(out, overwrite)?;
-    for i in &frames {
-        let frame = data.frames.get(*i).with_context(|| {
-            format!("--frames {i}: the dataset has {} frames", data.frames.len())
-        })?;
-        let pictures = ingrid::field::render_field::render_frame(
-            &ctx,
-            &marcher,
-            &file.geometry,
-            file.features.as_ref(),
-            &march,
-            frame,
-        )?;
-        for (name, pixels) in &pictures.images {
-            writer.write_rgb(
-                &format!("frame_{i:04}_{name}.png"),
-                pictures.width,
-                pictures.height,
-                pixels,
-            )?;
-        }
-        writer.write_u16(
-            &format!("frame_{i:04}_depth_mm.png"),
-            pictures.width,
-            pictures.height,
-            &pictures.depth_mm,
-        )?;
-    }
-    let dir = writer.finish()?;
-    println!(
-        "rendered {} frames of {} into {}",
-        frames.len(),
-        run.display(),
-        dir.display()
-    );
-    Ok(())
-}
-
-fn tree_command(
-    run: &Path,
-    data: Option<&Path>,
-    settings: &ingrid::pipeline::TreeStageSettings,
-    overwrite: bool,
-) -> Result<()> {
-    // open the dataset first: a bad --data fails before any work or output
-    let data = data.map(Dataset::open).transpose()?;
-    let start = std::time::Instant::now();
-    let stage = ingrid::pipeline::run_tree_stage(run, settings, overwrite)?;
-    print_removed(&stage.removed, ingrid::pipeline::Rewrite::Tree);
-    if stage.extracted_points {
-        eprintln!(
-            "extracted {} surface points from the field -> {}",
-            stage.points.positions.len(),
-            run.join(artifact::POINTS).display()
-        );
-    }
-    for l in &stage.levels {
-        eprintln!(
-            "{:>6}: {} clusters, {} noise points, HDBSCAN on {} points, {:.2} s{}",
-            l.level,
-            l.clusters,
-            l.noise_points,
-            l.sampled_points,
-            l.seconds,
-            l.note
-                .as_ref()
-                .map(|n| format!(" ({n})"))
-                .unwrap_or_default()
-        );
-    }
-    let tree = &stage.tree;
-    print!("{}", tree.to_text());
-    println!(
-        "{} nodes, {} roots, {} leaves, {} connected components ({:.2} s) -> {}",
-        tree.nodes.len(),
-        tree.roots.len(),
-        tree.leaves().count(),
-        tree.components.len(),
-        start.elapsed().as_secs_f64(),
-        run.join(artifact::TREE).display()
-    );
-    if let Some(data) = data {
-        let eval = ingrid::pipeline::write_tree_eval(run, &data, &stage)?;
-        println!(
-            "method   instances  precision  recall  mask_recall  (one-to-one: precision recall)"
-        );
-        for m in &eval.methods {
-            println!(
-                "{:<8} {:>9}  {:>9}  {:>6}  {:>11}  ({} {})",
-                m.method,
-                m.instances,
-                ingrid::eval::figure(m.precision),
-                ingrid::eval::figure(m.recall),
-                ingrid::eval::figure(m.mask_recall),
-                ingrid::eval::figure(m.precision_one_to_one),
-                ingrid::eval::figure(m.recall_one_to_one)
-            );
-        }
-        println!(
-            "({} view-object pairs for mask recall) -> {}",
-            eval.mask_pairs,
-            run.join(artifact::TREE_EVAL).display()
-        );
-    }
-    Ok(())
-}
-
-fn print_plan(plan: &ingrid::action::ActionPlan) {
-    println!(
-        "{} actions over {} targets, {} feasible; {} pixels rendered in {:.3} s on {} ({:.0} actions/s; {:.2} s in all)",
-        plan.actions,
-        plan.leaves.len(),
-        plan.feasible_actions,
-        plan.work_pixels,
-        plan.render_seconds,
-        plan.device,
-        plan.feasible_actions as f64 / plan.render_seconds.max(1e-9),
-        plan.seconds
-    );
-    if plan.components.is_empty() {
-        println!("no feasible action: the tree has no nodes to move");
-    }
-    for c in &plan.components {
-        match (c.node, c.displacement) {
-            (Some(node), Some(d)) => println!(
-                "component {:?}: move node #{node}{} by {:.0} cm at {:.0} deg (dx {:+.3}, dy {:+.3} m): Q {:.1} (gain {:+.1} over the unmoved scene)",
-                c.roots,
-                if c.carries.is_empty() {
-                    String::new()
-                } else {
-                    format!(" (carrying {:?})", c.carries)
-                },
-                100.0 * c.distance_m.unwrap_or(0.0),
-                c.direction_deg.unwrap_or(0.0),
-                d[0],
-                d[1],
-                c.q.unwrap_or(0.0),
-                c.gain.unwrap_or(0.0)
-            ),
-            _ => println!(
-                "component {:?}: {}",
-                c.roots,
-                c.reason.as_deref().unwrap_or("no feasible action")
-            ),
-        }
-    }
-}
-
-fn info(json: bool) -> Result<()> {
-    let ctx = GpuContext::new_installing_driver()?;
-    let s = &ctx.summary;
-    let adapters = ctx.adapters();
-    if json {
-        let mut v = serde_json::to_value(s)?;
-        v["adapters"] = serde_json::to_value(&adapters)?;
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
-    }
-    println!("adapters found ({}):", adapters.len());
-    for a in &adapters {
-        println!(
-            "  {} ({}, {}, driver {})",
-            a.name, a.backend, a.device_type, a.driver
-        );
-    }
-    println!("in use:");
-    println!("adapter:      {}", s.name);
-    println!("backend:      {}", s.backend);
-    println!("device type:  {}", s.device_type);
-    println!("driver:       {} {}", s.driver, s.driver_info);
-    println!("float atomics: {:?}", s.float_atomics);
-    println!("timestamps:   {}", s.timestamp_queries);
-    println!(
-        "max storage binding: {} MiB",
-        s.max_storage_buffer_binding_size >> 20
-    );
-    println!("max buffer:   {} MiB", s.max_buffer_size >> 20);
-    println!(
-        "storage buffers per stage: {}",
-        s.max_storage_buffers_per_shader_stage
-    );
-    println!(
-        "workgroup: {} invocations, {} KiB shared, {} groups per dimension",
-        s.max_compute_invocations_per_workgroup,
-        s.max_compute_workgroup_storage_size >> 10,
-        s.max_compute_workgroups_per_dimension
-    );
-    println!(
-        "subgroup size: {}..{}",
-        s.min_subgroup_size, s.max_subgroup_size
-    );
-    println!("features:     {}", s.features.join(", "));
-    Ok(())
 }

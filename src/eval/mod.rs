@@ -1,6 +1,6 @@
 //! The paper's metrics: 3D-box precision and recall and mask recall of instance sets
 //! (Table II, Fig. 7), and the geometry of an updated field on novel views (Table I,
-//! `geometry.rs`). The fit's own figures are in `field::fit::evaluate`.
+//! `geometry.rs`). The fit's own figures come from the same tallies (`fit_figures`).
 
 mod boxes;
 mod geometry;
@@ -11,7 +11,10 @@ mod perfect;
 mod spread;
 
 pub use boxes::{BoxScores, box_iou, box_scores, hungarian_max};
-pub use geometry::{GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, score_geometry};
+pub use geometry::{
+    EvalFigures, GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, fit_figures,
+    score_geometry,
+};
 pub use instance_box::{MIN_SEEN_POINTS, instance_box};
 pub use masks::{MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, mask_recall, splat_points};
 pub use methods::{

@@ -701,69 +701,6 @@ pub fn fit(
     Ok((field, features, report))
 }
 
-/// Object-only figures on the eval frames (see `evaluate`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
-pub struct EvalFigures {
-    /// IoU of (rendered opacity > 0.5) against the union of ground-truth object pixels.
-    /// None (null in fit.json) when no eval frame shows an object or is rendered opaque.
-    pub mask_iou: Option<f64>,
-    /// Mean |rendered planar depth - true depth| over ground-truth object pixels, metres;
-    /// rendered depth = sum(w t) / opacity along the ray, converted to planar depth.
-    /// None when no eval frame has a ground-truth object pixel with depth.
-    pub depth_l1_m: Option<f64>,
-    /// The same with the median depth (where the opacity reaches 0.5; the expected depth on
-    /// rays that never reach it), which faint fog along the ray does not shift.
-    pub depth_median_l1_m: Option<f64>,
-    pub frames: usize,
-}
-
-/// Renders the density of `field` from every eval frame and scores it against the frame's
-/// instance and depth images (frames without them are skipped).
-pub fn evaluate(
-    ctx: &GpuContext,
-    data: &Dataset,
-    field: &GeometryField,
-    march: &MarchSettings,
-) -> Result<EvalFigures, FitError> {
-    let density = field.density_grid();
-    let marcher = RayMarcher::new(ctx)?;
-    let (mut inter, mut union, mut depth_err, mut depth_n, mut frames) =
-        (0u64, 0u64, 0.0f64, 0u64, 0);
-    let mut median_err = 0.0f64;
-    for frame in data.frames_in(Split::Eval) {
-        let images = data.load_images(frame)?;
-        let (Some(instance), Some(depth)) = (images.instance, images.depth) else {
-            continue;
-        };
-        frames += 1;
-        let pixels = frame_rays(frame);
-        let rays: Vec<GpuRay> = pixels.iter().map(|(o, d, _)| GpuRay::new(*o, *d)).collect();
-        let out = marcher.march(ctx, &density, None, &rays, march)?;
-        for (i, r) in out.results.iter().enumerate() {
-            let (pred, truth) = (r.opacity > 0.5, instance[i] > 0);
-            inter += (pred && truth) as u64;
-            union += (pred || truth) as u64;
-            if truth && depth[i] > 0.0 {
-                let expected = r.depth / r.opacity.max(1e-6);
-                let median = if r.median_depth > 0.0 {
-                    r.median_depth
-                } else {
-                    expected
-                };
-                depth_err += (expected * pixels[i].2 - depth[i]).abs() as f64;
-                median_err += (median * pixels[i].2 - depth[i]).abs() as f64;
-                depth_n += 1;
-            }
-        }
-    }
-    Ok(EvalFigures {
-        mask_iou: (union > 0).then(|| inter as f64 / union as f64),
-        depth_l1_m: (depth_n > 0).then(|| depth_err / depth_n as f64),
-        depth_median_l1_m: (depth_n > 0).then(|| median_err / depth_n as f64),
-        frames,
-    })
-}
-
 /// How well one feature level tells ground-truth objects apart.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FeatureFigures {

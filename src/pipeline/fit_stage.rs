@@ -10,9 +10,9 @@ use super::StageError;
 use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
 use crate::artifact;
 use crate::data::Dataset;
+use crate::eval::{EvalFigures, fit_figures};
 use crate::field::fit::{
-    EvalFigures, FeatureFigures, FitReport, FitSettings, StepLosses, evaluate, evaluate_features,
-    fit,
+    FeatureFigures, FitReport, FitSettings, StepLosses, evaluate_features, fit,
 };
 use crate::field::io::{FieldFile, load_field, save_field};
 use crate::field::training_rays::TrainingRays;
@@ -47,7 +47,7 @@ pub fn run_fit_stage(
     check_fit_target(run, &data.root, overwrite)?;
     let (field, features, report) = fit(ctx, data, rays, settings, progress_every, progress)?;
     let march = settings.march();
-    let eval = evaluate(ctx, data, &field, &march)?;
+    let eval = fit_figures(ctx, data, &field, &march)?;
     let feature_figures = features
         .as_ref()
         .map(|f| evaluate_features(ctx, data, &field, f, &march))

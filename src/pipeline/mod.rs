@@ -8,6 +8,7 @@ mod fit_stage;
 mod plan_stage;
 mod points_stage;
 mod provenance;
+mod render_field_stage;
 mod report;
 mod tree_stage;
 mod update_stage;
@@ -26,6 +27,7 @@ pub use fit_stage::{
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use points_stage::{PointsStage, run_points_stage};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
+pub use render_field_stage::run_render_field_stage;
 pub use report::palette;
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,
@@ -47,6 +49,8 @@ pub enum StageError {
     TreeFile(#[from] crate::tree::TreeFileError),
     #[error(transparent)]
     ActionPlanFile(#[from] crate::action::ActionPlanFileError),
+    #[error(transparent)]
+    GeometryEval(#[from] crate::eval::GeometryEvalError),
     #[error(transparent)]
     FitFile(#[from] fit_file::FitFileError),
     #[error(transparent)]
