@@ -16,3 +16,10 @@ pub fn write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     std::fs::write(&tmp, bytes)?;
     std::fs::rename(&tmp, path)
 }
+
+/// Copies `from` to `to` atomically.
+pub fn copy(from: &Path, to: &Path) -> std::io::Result<()> {
+    let tmp = partial_path(to);
+    std::fs::copy(from, &tmp)?;
+    std::fs::rename(&tmp, to)
+}

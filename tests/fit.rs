@@ -420,6 +420,27 @@ fn a_tiny_fit_learns_the_mug() {
         common::text(&out)
     );
     assert!(trained.join("update").join("field.safetensors").exists());
+    // the updated field as the next interaction's run: its stages take the after-dataset
+    let next = tmp.path().join("run_2");
+    let after_data = Dataset::open(&after_dir).unwrap();
+    ingrid::pipeline::next_run(&trained, &after_data, &next).unwrap();
+    assert_eq!(
+        std::fs::read(next.join("field.safetensors")).unwrap(),
+        std::fs::read(trained.join("update").join("field.safetensors")).unwrap()
+    );
+    let fit = ingrid::pipeline::fit_file::read_fit(&next.join("fit.json")).unwrap();
+    assert_eq!(
+        fit.data_fingerprint.as_deref(),
+        Some(&*after_data.fingerprint)
+    );
+    let next_s = next.to_str().unwrap();
+    common::ingrid_ok(&["tree", "--run", next_s, "--data", after_s]);
+    let out = common::ingrid(&["tree", "--run", next_s, "--data", data_s, "--overwrite"]);
+    assert!(
+        !out.status.success() && common::text(&out).contains("not the dataset"),
+        "{}",
+        common::text(&out)
+    );
     let bad = common::ingrid(&["update", "--run", run_s, "--data", after_s, "--views", "0"]);
     assert!(!bad.status.success());
     // new views without any foreground, or of another workspace: refused, the update untouched

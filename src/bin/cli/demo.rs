@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser};
 use ingrid::artifact;
-use ingrid::pipeline::fit_file::{read_fit, write_fit};
 
 /// The scene the demo uses by default: two touching blocks (one node until one is moved) and
 /// a mug.
@@ -249,32 +248,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         if interaction < a.steps {
             // the next interaction starts from the updated field, seen in the after-dataset
             let next = a.out.join(format!("run_{}", interaction + 1));
-            std::fs::create_dir_all(&next).with_context(|| s(&next))?;
-            for (from, to) in [
-                ("update/field.safetensors", artifact::FIELD),
-                ("update/visibility.safetensors", artifact::VISIBILITY),
-            ] {
-                std::fs::copy(run.join(from), next.join(to)).with_context(|| s(&run.join(from)))?;
-            }
-            // the updated field belongs to the after-dataset now: its fit.json says so, or the
-            // next interaction's stages would refuse that dataset as another scene's
-            let mut fit = read_fit(&run.join(artifact::FIT))?;
-            let after_data = ingrid::data::Dataset::open(&after)?;
-            fit.data = Some(s(&after_data.root));
-            fit.data_fingerprint = Some(after_data.fingerprint);
-            write_fit(&next.join(artifact::FIT), &fit)?;
-            // visibility.json names the dataset the run's views belong to (eval's and
-            // execute's before-dataset)
-            let summary = serde_json::json!({
-                "data": std::fs::canonicalize(&after).unwrap_or_else(|_| after.clone()).display().to_string(),
-                "definition": "the update's visibility: the previous run's (moved with the identified instances) and the new views' per voxel, the better of the two",
-                "from_update": s(&run.join("update")),
-            });
-            ingrid::atomic::write(
-                &next.join(artifact::VISIBILITY_SUMMARY),
-                serde_json::to_string_pretty(&summary)?.as_bytes(),
-            )
-            .with_context(|| s(&next.join(artifact::VISIBILITY_SUMMARY)))?;
+            ingrid::pipeline::next_run(&run, &ingrid::data::Dataset::open(&after)?, &next)?;
             scene_file = run.join(artifact::AFTER_SCENE);
             before = after;
             run = next;
