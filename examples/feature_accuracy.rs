@@ -8,7 +8,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use ingrid::data::Dataset;
-use ingrid::field::fit::evaluate_features;
+use ingrid::eval::evaluate_features;
 use ingrid::field::io::load_field;
 use ingrid::field::raymarch::MarchSettings;
 

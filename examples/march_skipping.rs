@@ -1,5 +1,5 @@
 //! What skipping empty space changes in a fit's eval: `eval::fit_figures` (mask IoU, depth L1) and
-//! `fit::evaluate_features` (1-NN accuracy per level) on a run's field, marched densely
+//! `eval::evaluate_features` (1-NN accuracy per level) on a run's field, marched densely
 //! (`skip_alpha` 0) and with the default skip threshold, each with its time.
 //!
 //! `cargo run --release --example march_skipping -- DATASET RUN`
@@ -9,8 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use ingrid::data::Dataset;
-use ingrid::eval::fit_figures;
-use ingrid::field::fit::evaluate_features;
+use ingrid::eval::{evaluate_features, fit_figures};
 use ingrid::field::io::load_field;
 use ingrid::field::raymarch::{DEFAULT_SKIP_ALPHA, MarchSettings};
 

@@ -88,7 +88,7 @@ fn a_tiny_fit_learns_the_mug() {
     assert!(features.values.iter().all(|v| v.is_finite()));
     assert_ne!(features.values, initial.values, "the features trained");
     let figures =
-        fit::evaluate_features(&ctx, &data, &field, &features, &settings.march()).unwrap();
+        ingrid::eval::evaluate_features(&ctx, &data, &field, &features, &settings.march()).unwrap();
     assert_eq!(
         figures.iter().map(|f| &*f.level).collect::<Vec<_>>(),
         ["coarse", "mid", "fine"]
@@ -780,7 +780,7 @@ fn figures_without_eval_frames_are_none() {
         "{eval:?}"
     );
     let features = FeatureField::random(grid, 8, 1);
-    let figures = fit::evaluate_features(&ctx, &data, &field, &features, &march).unwrap();
+    let figures = ingrid::eval::evaluate_features(&ctx, &data, &field, &features, &march).unwrap();
     assert!(
         figures.iter().all(|f| f.nn_accuracy.is_none()),
         "{figures:?}"

@@ -3,6 +3,7 @@
 //! `geometry.rs`). The fit's own figures come from the same tallies (`fit_figures`).
 
 mod boxes;
+mod features;
 mod geometry;
 mod instance_box;
 mod masks;
@@ -11,6 +12,7 @@ mod perfect;
 mod spread;
 
 pub use boxes::{BoxScores, box_iou, box_scores, hungarian_max};
+pub use features::{FeatureFigures, evaluate_features};
 pub use geometry::{
     EvalFigures, GeometryEvalError, GeometryScores, VSD_DELTA_M, VSD_TAU_M, fit_figures,
     score_geometry,

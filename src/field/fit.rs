@@ -1,6 +1,7 @@
 //! Fitting the geometry (density + normal grids) to a dataset's training frames on the GPU:
 //! rays sampled uniformly from all training pixels, one fused geometry step, total variation,
-//! masked Adam, per step. Evaluation renders the eval frames with the ray marcher.
+//! masked Adam, per step. Its settings are `fit_settings`; its figures on the eval frames are
+//! `eval::fit_figures` and `eval::evaluate_features`.
 
 use std::time::Instant;
 
@@ -10,18 +11,17 @@ use serde::{Deserialize, Serialize};
 use super::FieldError;
 use super::active_cells::{CellLists, all_trainable, trainable_cells};
 use super::adam::{Adam, AdamParams, AdamSettings};
-use super::feature_fit::{FeatureFitter, FeatureSettings};
+use super::feature_fit::FeatureFitter;
 use super::feature_step::FeatureField;
+pub use super::fit_settings::FitSettings;
 use super::geometry_step::{
-    GeometryField, GeometryParams, GeometryStep, GeometryWeights, RayLoss, StepGroups, TrainRay,
+    GeometryField, GeometryParams, GeometryStep, RayLoss, StepGroups, TrainRay,
 };
-use super::grid::{DenseGrid, GridParams};
+use super::grid::GridParams;
 use super::occupancy::{self, OccupancyBuildParams, OccupancyBuilder, OccupancyParams};
-use super::ray::GpuRay;
-use super::raymarch::{MarchSettings, RayMarcher};
-use super::training_rays::{TrainingRays, frame_rays};
+use super::training_rays::TrainingRays;
 use super::tv::{TotalVariation, TvParams};
-use crate::data::{DataError, Dataset, Split};
+use crate::data::{DataError, Dataset};
 use crate::gpu::constants::{LEVELS, MAX_SPLIT_BINDINGS};
 use crate::gpu::split::SplitLayout;
 use crate::gpu::{GpuContext, buffers};
@@ -112,158 +112,6 @@ fn check_size(
 /// Raw density given to carved voxels: alpha ~1e-6 per half-voxel step, below the occupancy
 /// threshold, so their cells are skipped from the first step.
 const CARVED_DENSITY: f32 = -8.0;
-
-/// Everything a fit is configured by; defaults are the predecessors' (see method notes).
-#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
-#[serde(default)] // fit.json from older versions lacks newer keys
-pub struct FitSettings {
-    pub iters: u32,
-    /// Metres per voxel.
-    pub voxel: f32,
-    pub rays_per_step: u32,
-    /// Fraction of each batch drawn from labelled pixels (the rest from all pixels). 0 by
-    /// default: on single_mug 0.5 raised eval IoU 0.918 -> 0.931 but doubled the step time
-    /// (labelled rays march through the objects) and worsened the expected depth.
-    pub labelled_fraction: f32,
-    pub seed: u64,
-    /// Samples per voxel along a ray (DVGO: 2).
-    pub samples_per_voxel: f32,
-    pub alpha_init: f32,
-    pub w_mask: f32,
-    pub w_normal: f32,
-    /// 1: the normal loss also moves density (its true gradient); 0: it trains the normal
-    /// grid only, and density is shaped by the other terms.
-    pub normal_to_density: f32,
-    pub w_background: f32,
-    /// Density-normal consistency (Eq. 2), switched on after `consistency_start_fraction`
-    /// of the iterations: from the first step it fogs the field (method notes).
-    pub w_consistency: f32,
-    pub consistency_start_fraction: f32,
-    /// Distortion (mip-NeRF 360's, voxel units): one thin surface per ray instead of fog.
-    pub w_distortion: f32,
-    pub w_tv: f32,
-    pub lr_density: f32,
-    pub lr_normal: f32,
-    /// Learning rates decay by 10x over this many steps (DVGO: 20k).
-    pub lr_decay_steps: u32,
-    /// Space carving before training: voxels that at least this fraction of the views that
-    /// see them see as background start empty (0 turns carving off).
-    pub carve_fraction: f32,
-    /// The three contrastive feature fields.
-    pub features: FeatureSettings,
-    /// Largest storage binding to use (default: the device's); grids above it are split.
-    pub max_binding_bytes: Option<u64>,
-}
-
-impl Default for FitSettings {
-    fn default() -> Self {
-        Self {
-            iters: 6000,
-            voxel: 0.005,
-            rays_per_step: 8192,
-            labelled_fraction: 0.0,
-            seed: 0,
-            samples_per_voxel: 2.0,
-            alpha_init: 1e-2,
-            w_mask: 1.0,
-            w_normal: 0.1,
-            normal_to_density: 1.0,
-            w_background: 0.01,
-            w_consistency: 0.01,
-            consistency_start_fraction: 0.5,
-            w_distortion: 0.01,
-            w_tv: 1e-5,
-            lr_density: 0.1,
-            lr_normal: 0.1,
-            lr_decay_steps: 20_000,
-            carve_fraction: 0.2,
-            features: FeatureSettings::default(),
-            max_binding_bytes: None,
-        }
-    }
-}
-
-impl FitSettings {
-    /// These settings with `key=value` overrides applied, keys as in fit.json's `settings`
-    /// (`w_consistency=0.05`, `features.margin=0.5`).
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, FitError> {
-        crate::settings::with_overrides(self, overrides).map_err(FitError::Settings)
-    }
-
-    pub fn march(&self) -> MarchSettings {
-        MarchSettings {
-            step: self.voxel / self.samples_per_voxel,
-            shift: (1.0 / (1.0 - self.alpha_init) - 1.0).ln(),
-            ..MarchSettings::for_voxel(self.voxel)
-        }
-    }
-
-    /// The loss weights at `step` (1-based).
-    pub fn weights(&self, step: u32) -> GeometryWeights {
-        let consistency_on = step as f32 > self.consistency_start_fraction * self.iters as f32;
-        GeometryWeights {
-            mask: self.w_mask,
-            normal: self.w_normal,
-            background: self.w_background,
-            consistency: if consistency_on {
-                self.w_consistency
-            } else {
-                0.0
-            },
-            distortion: self.w_distortion,
-            normal_to_density: self.normal_to_density,
-        }
-    }
-
-    fn check(&self) -> Result<(), FitError> {
-        let positive = [
-            ("iters (--iters)", self.iters as f32),
-            ("rays_per_step (--rays)", self.rays_per_step as f32),
-            ("voxel (--voxel, metres)", self.voxel),
-            ("samples_per_voxel", self.samples_per_voxel),
-            ("alpha_init", self.alpha_init),
-            ("lr_density", self.lr_density),
-            ("lr_normal", self.lr_normal),
-        ];
-        if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(FitError::Settings(format!(
-                "{name} must be a positive finite number, got {v}"
-            )));
-        }
-        if self.alpha_init >= 1.0 {
-            return Err(FitError::Settings("alpha_init must be below 1".into()));
-        }
-        let weights = [
-            ("w_mask", self.w_mask),
-            ("w_normal", self.w_normal),
-            ("w_background", self.w_background),
-            ("w_consistency", self.w_consistency),
-            ("w_distortion", self.w_distortion),
-            ("w_tv", self.w_tv),
-        ];
-        if let Some((name, w)) = weights.iter().find(|(_, w)| !(w.is_finite() && *w >= 0.0)) {
-            return Err(FitError::Settings(format!(
-                "{name} must be a finite weight >= 0, got {w}"
-            )));
-        }
-        let fractions = [
-            ("labelled_fraction", self.labelled_fraction),
-            ("normal_to_density", self.normal_to_density),
-            (
-                "consistency_start_fraction",
-                self.consistency_start_fraction,
-            ),
-            ("carve_fraction", self.carve_fraction),
-            ("features.start_fraction", self.features.start_fraction),
-        ];
-        if let Some((name, f)) = fractions.iter().find(|(_, f)| !(0.0..=1.0).contains(f)) {
-            return Err(FitError::Settings(format!(
-                "{name} must lie in [0, 1], got {f}"
-            )));
-        }
-        Ok(())
-    }
-}
 
 /// Per-step loss means, as logged.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
@@ -699,173 +547,4 @@ pub fn fit(
         history,
     };
     Ok((field, features, report))
-}
-
-/// How well one feature level tells ground-truth objects apart.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct FeatureFigures {
-    pub level: std::borrow::Cow<'static, str>,
-    /// 1-nearest-neighbour accuracy of the ground-truth object id: references are rendered
-    /// features of object pixels of the training frames, queries those of the eval frames
-    /// (pixels with opacity > 0.5 and a ground-truth object).
-    /// None (null) when there is no query or no reference pixel.
-    pub nn_accuracy: Option<f64>,
-    pub references: usize,
-    pub queries: usize,
-}
-
-/// Object pixels of some frames (every `stride`-th of a frame's): their ground-truth object
-/// ids and camera rays.
-struct ObjectPixels {
-    ids: Vec<u16>,
-    rays: Vec<GpuRay>,
-}
-
-impl ObjectPixels {
-    fn of(data: &Dataset, split: Split, stride: usize) -> Result<Self, FitError> {
-        let (mut ids, mut rays) = (Vec::new(), Vec::new());
-        for frame in data.frames_in(split) {
-            let images = data.load_images(frame)?;
-            let Some(instance) = images.instance else {
-                continue;
-            };
-            let all = frame_rays(frame);
-            for i in (0..instance.len())
-                .filter(|&i| instance[i] > 0)
-                .step_by(stride)
-            {
-                ids.push(instance[i]);
-                rays.push(GpuRay::new(all[i].0, all[i].1));
-            }
-        }
-        Ok(Self { ids, rays })
-    }
-}
-
-/// The density and how to march it, for rendering feature levels.
-struct DensityView<'a> {
-    ctx: &'a GpuContext,
-    marcher: RayMarcher,
-    density: DenseGrid,
-    march: MarchSettings,
-}
-
-impl DensityView<'_> {
-    /// `values` rendered at `pixels`, with each pixel's object id, where opacity exceeds 0.5.
-    /// One march for all frames: a march per frame uploaded the whole value grid (24 MB at 8
-    /// channels) every time.
-    fn render(
-        &self,
-        pixels: &ObjectPixels,
-        values: &DenseGrid,
-    ) -> Result<Vec<(u16, Vec<f32>)>, FitError> {
-        let rendered = self.marcher.march(
-            self.ctx,
-            &self.density,
-            Some(values),
-            &pixels.rays,
-            &self.march,
-        )?;
-        let channels = values.channels;
-        Ok(pixels
-            .ids
-            .iter()
-            .zip(
-                rendered
-                    .results
-                    .iter()
-                    .zip(rendered.values.chunks_exact(channels)),
-            )
-            .filter(|(_, (r, _))| r.opacity > 0.5)
-            .map(|(&id, (_, v))| (id, v.to_vec()))
-            .collect())
-    }
-}
-
-/// Every k-th element, so that at most `max` remain.
-fn thin<T>(items: Vec<T>, max: usize) -> Vec<T> {
-    let k = items.len().div_ceil(max.max(1)).max(1);
-    items.into_iter().step_by(k).collect()
-}
-
-/// Nearest-neighbour separability of each feature level (see `FeatureFigures`).
-pub fn evaluate_features(
-    ctx: &GpuContext,
-    data: &Dataset,
-    field: &GeometryField,
-    features: &FeatureField,
-    march: &MarchSettings,
-) -> Result<Vec<FeatureFigures>, FitError> {
-    use rayon::prelude::*;
-    let view = DensityView {
-        ctx,
-        marcher: RayMarcher::new(ctx)?,
-        density: field.density_grid(),
-        march: *march,
-    };
-    let (train, eval) = (
-        ObjectPixels::of(data, Split::Train, 7)?,
-        ObjectPixels::of(data, Split::Eval, 5)?,
-    );
-    let mut out = Vec::new();
-    for (level, name) in ["coarse", "mid", "fine"].into_iter().enumerate() {
-        let values = features.level_grid(level);
-        // Brute-force 1-NN: cap both sets (evenly thinned) to keep it to about a second.
-        let refs = thin(view.render(&train, &values)?, 20_000);
-        let queries = thin(view.render(&eval, &values)?, 5_000);
-        let correct = queries
-            .par_iter()
-            .filter(|(id, q)| {
-                let dist =
-                    |f: &Vec<f32>| f.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
-                refs.iter()
-                    .min_by(|a, b| dist(&a.1).total_cmp(&dist(&b.1)))
-                    .is_some_and(|r| r.0 == *id)
-            })
-            .count();
-        out.push(FeatureFigures {
-            level: name.into(),
-            nn_accuracy: (!queries.is_empty() && !refs.is_empty())
-                .then(|| correct as f64 / queries.len() as f64),
-            references: refs.len(),
-            queries: queries.len(),
-        });
-    }
-    Ok(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn overrides_set_nested_settings_and_name_unknown_keys() {
-        let set = |items: &[&str]| {
-            let items: Vec<String> = items.iter().map(|s| s.to_string()).collect();
-            FitSettings::default().with_overrides(&items)
-        };
-        let s = set(&["w_consistency=0.25", "features.margin=0.5", "iters=7"]).unwrap();
-        assert_eq!(
-            (s.w_consistency, s.features.margin, s.iters),
-            (0.25, 0.5, 7)
-        );
-        let unknown = set(&["w_fog=1"]).unwrap_err().to_string();
-        assert!(unknown.contains("no setting `w_fog`"), "{unknown}");
-        let bad = set(&["iters=many"]).unwrap_err().to_string();
-        assert!(bad.contains("--set iters=many"), "{bad}");
-        assert!(set(&["iters"]).is_err());
-        // Values that parse but make no sense are refused when the fit starts.
-        let bad = set(&["w_distortion=-1"])
-            .unwrap()
-            .check()
-            .unwrap_err()
-            .to_string();
-        assert!(bad.contains("w_distortion"), "{bad}");
-        let bad = set(&["labelled_fraction=2"])
-            .unwrap()
-            .check()
-            .unwrap_err()
-            .to_string();
-        assert!(bad.contains("labelled_fraction"), "{bad}");
-    }
 }

@@ -6,6 +6,7 @@ pub mod adam;
 pub mod feature_fit;
 pub mod feature_step;
 pub mod fit;
+pub mod fit_settings;
 pub mod geometry_step;
 pub mod grid;
 pub mod io;

@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::eval::EvalFigures;
-use crate::field::fit::{FeatureFigures, FitReport};
+use crate::eval::{EvalFigures, FeatureFigures};
+use crate::field::fit::FitReport;
 
 /// The fitted field's figures on the eval frames.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -10,10 +10,8 @@ use super::StageError;
 use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
 use crate::artifact;
 use crate::data::Dataset;
-use crate::eval::{EvalFigures, fit_figures};
-use crate::field::fit::{
-    FeatureFigures, FitReport, FitSettings, StepLosses, evaluate_features, fit,
-};
+use crate::eval::{EvalFigures, FeatureFigures, evaluate_features, fit_figures};
+use crate::field::fit::{FitReport, FitSettings, StepLosses, fit};
 use crate::field::io::{FieldFile, load_field, save_field};
 use crate::field::training_rays::TrainingRays;
 use crate::gpu::GpuContext;
