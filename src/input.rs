@@ -51,6 +51,13 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Strin
     Ok(value)
 }
 
+/// The JSON file at `path` as a `T`: "cannot read: ..." or `parse_json`'s message naming the
+/// field (the callers add the path).
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
+    let text = read_to_string(path).map_err(|e| format!("cannot read: {e}"))?;
+    parse_json(&text)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

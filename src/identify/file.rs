@@ -115,8 +115,7 @@ pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, Instan
         path: path.into(),
         message,
     };
-    let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let f: InstancesFile = crate::input::parse_json(&text).map_err(fail)?;
+    let f: InstancesFile = crate::input::read_json(path).map_err(fail)?;
     for (k, n) in f.added_nodes.iter().enumerate() {
         if n.id != nodes + k {
             return Err(fail(format!(

@@ -145,12 +145,10 @@ struct NamesItsData {
 
 /// Reads RUN/eval.json.
 pub fn read_eval(path: &Path) -> Result<EvalReport, StageError> {
-    let fail = |message: String| StageError::Run {
+    crate::input::read_json(path).map_err(|message| StageError::Run {
         path: path.into(),
         message,
-    };
-    let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    crate::input::parse_json(&text).map_err(fail)
+    })
 }
 
 /// The before-interaction dataset: `before` when given, else the one visibility.json names.

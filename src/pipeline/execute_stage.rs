@@ -296,13 +296,21 @@ pub fn run_execute_stage(
 ) -> Result<Execution, StageError> {
     let execution_path = run.join(artifact::EXECUTION);
     let previous = previous_execution(&execution_path, overwrite)?;
+    // before the points, which a run without them would have extracted and written
+    let actions_path = run.join(artifact::ACTIONS);
+    if !actions_path.is_file() {
+        return Err(StageError::Run {
+            path: actions_path,
+            message: "missing: run `ingrid-gpu plan` first".into(),
+        });
+    }
     let mut scene = scene
         .map(Scene::load)
         .transpose()
         .map_err(|e| StageError::Settings(e.to_string()))?;
     let (mut points, _) = load_or_extract_points(run)?;
     let tree = read_tree(&run.join(artifact::TREE), points.positions.len())?;
-    let plan = read_action_plan(&run.join(artifact::ACTIONS), &tree)?;
+    let plan = read_action_plan(&actions_path, &tree)?;
     let base = default_base();
     let mut file = ExecutionFile {
         success: false,

@@ -43,12 +43,10 @@ pub struct FitFileError {
 }
 
 pub fn read_fit(path: &Path) -> Result<FitFile, FitFileError> {
-    let fail = |message: String| FitFileError {
+    crate::input::read_json(path).map_err(|message| FitFileError {
         path: path.into(),
         message,
-    };
-    let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    crate::input::parse_json(&text).map_err(fail)
+    })
 }
 
 /// Writes fit.json atomically.

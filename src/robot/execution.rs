@@ -143,8 +143,7 @@ pub fn read_execution(path: &Path) -> Result<ExecutionFile, ExecutionFileError> 
         path: path.into(),
         message,
     };
-    let text = crate::input::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let file: ExecutionFile = crate::input::parse_json(&text).map_err(fail)?;
+    let file: ExecutionFile = crate::input::read_json(path).map_err(fail)?;
     if let Some(k) = file
         .actions
         .iter()
