@@ -48,12 +48,12 @@ fn main() -> Result<()> {
             println!("step {step}: mask loss {:.4}, {rate:.1} it/s", losses.mask)
         },
     )?;
-    let e = &outcome.eval;
+    let e = &outcome.file.eval.figures;
     println!(
         "{} s of training; on {} eval frames: mask IoU {:?}, depth L1 {:?} m",
-        outcome.report.seconds, e.frames, e.mask_iou, e.depth_l1_m
+        outcome.file.report.seconds, e.frames, e.mask_iou, e.depth_l1_m
     );
-    for f in outcome.features.iter().flatten() {
+    for f in outcome.file.eval.features.iter().flatten() {
         println!(
             "features {}: 1-NN object accuracy {:?}",
             f.level, f.nn_accuracy

@@ -60,7 +60,7 @@ fn main() -> Result<()> {
         100,
         &mut |_, _, _| {},
     )?;
-    println!("fit: eval mask IoU {:?}", fit.eval.mask_iou);
+    println!("fit: eval mask IoU {:?}", fit.file.eval.figures.mask_iou);
 
     let tree = run_tree_stage(&run, &TreeStageSettings::default(), false)?;
     print!("{}", tree.tree.to_text());

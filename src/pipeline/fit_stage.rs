@@ -10,18 +10,16 @@ use super::StageError;
 use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
 use crate::artifact;
 use crate::data::Dataset;
-use crate::eval::{EvalFigures, FeatureFigures, evaluate_features, fit_figures};
-use crate::field::fit::{FitReport, FitSettings, StepLosses, fit};
+use crate::eval::{evaluate_features, fit_figures};
+use crate::field::fit::{FitSettings, StepLosses, fit};
 use crate::field::io::{FieldFile, load_field, save_field};
 use crate::field::training_rays::TrainingRays;
 use crate::gpu::GpuContext;
 
 /// What one fit wrote into its run.
 pub struct FitOutcome {
-    pub report: FitReport,
-    pub eval: EvalFigures,
-    /// The 1-NN object accuracy of each feature level (when the fit trains features).
-    pub features: Option<Vec<FeatureFigures>>,
+    /// What fit.json holds: the report, the eval figures (and feature accuracy), the dataset.
+    pub file: FitFile,
     /// The artifacts of the replaced field that were removed (with `overwrite`).
     pub removed: Vec<PathBuf>,
 }
@@ -62,21 +60,16 @@ pub fn run_fit_stage(
         march.shift,
     )?;
     let file = FitFile {
-        report: report.clone(),
+        report,
         eval: FitEval {
             figures: eval,
-            features: feature_figures.clone(),
+            features: feature_figures,
         },
         data: Some(data.root.display().to_string()),
         data_fingerprint: Some(data.fingerprint.clone()),
     };
     write_fit(&run.join(artifact::FIT), &file)?;
-    Ok(FitOutcome {
-        report,
-        eval,
-        features: feature_figures,
-        removed,
-    })
+    Ok(FitOutcome { file, removed })
 }
 
 /// The field of `run` for a later stage: refused when it is an unfinished fit (no fit.json

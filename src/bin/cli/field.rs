@@ -67,7 +67,7 @@ pub fn fit_command(
     for stale in &outcome.removed {
         eprintln!("removed {} (of the replaced field)", stale.display());
     }
-    for fig in outcome.features.iter().flatten() {
+    for fig in outcome.file.eval.features.iter().flatten() {
         eprintln!(
             "features {}: 1-NN object accuracy {} ({} queries)",
             fig.level,
@@ -75,7 +75,7 @@ pub fn fit_command(
             fig.queries
         );
     }
-    let (report, eval) = (&outcome.report, &outcome.eval);
+    let (report, eval) = (&outcome.file.report, &outcome.file.eval.figures);
     println!(
         "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {}, depth L1 {} m (median depth {} m); wrote {}",
         report.iters,
