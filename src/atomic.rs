@@ -23,3 +23,9 @@ pub fn copy(from: &Path, to: &Path) -> std::io::Result<()> {
     std::fs::copy(from, &tmp)?;
     std::fs::rename(&tmp, to)
 }
+
+/// Writes `value` as pretty JSON to `path` atomically (the callers add the path to the error).
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), String> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
+    write(path, text.as_bytes()).map_err(|e| e.to_string())
+}

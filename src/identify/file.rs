@@ -100,12 +100,10 @@ pub struct InstancesFileError {
 }
 
 pub fn write_instances(path: &Path, f: &InstancesFile) -> Result<(), InstancesFileError> {
-    let fail = |message: String| InstancesFileError {
+    crate::atomic::write_json(path, f).map_err(|message| InstancesFileError {
         path: path.into(),
         message,
-    };
-    let text = serde_json::to_string_pretty(f).map_err(|e| fail(e.to_string()))?;
-    crate::atomic::write(path, text.as_bytes()).map_err(|e| fail(e.to_string()))
+    })
 }
 
 /// Reads instances.json and checks each node against a tree of `nodes` nodes and the nodes

@@ -51,10 +51,8 @@ pub fn read_fit(path: &Path) -> Result<FitFile, FitFileError> {
 
 /// Writes fit.json atomically.
 pub fn write_fit(path: &Path, fit: &FitFile) -> Result<(), FitFileError> {
-    let fail = |message: String| FitFileError {
+    crate::atomic::write_json(path, fit).map_err(|message| FitFileError {
         path: path.into(),
         message,
-    };
-    let text = serde_json::to_string_pretty(fit).map_err(|e| fail(e.to_string()))?;
-    crate::atomic::write(path, text.as_bytes()).map_err(|e| fail(e.to_string()))
+    })
 }

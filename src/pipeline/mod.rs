@@ -75,10 +75,8 @@ pub(crate) fn write_json<T: serde::Serialize>(
     path: &std::path::Path,
     value: &T,
 ) -> Result<(), StageError> {
-    let fail = |message: String| StageError::Run {
+    crate::atomic::write_json(path, value).map_err(|message| StageError::Run {
         path: path.into(),
         message,
-    };
-    let text = serde_json::to_string_pretty(value).map_err(|e| fail(e.to_string()))?;
-    crate::atomic::write(path, text.as_bytes()).map_err(|e| fail(e.to_string()))
+    })
 }
