@@ -1,8 +1,8 @@
-//! One interaction of INGRID on a built-in scene through the library alone: the stage
-//! functions that the CLI's commands (and the demo) call, in pipeline order. Render the scene,
-//! fit the fields, build the instance tree, compute the visibility, sweep the actions, execute
-//! the chosen pick-and-place in simulation (rendering the changed scene), identify the
-//! instances and update the geometry from 2 new views, and score Tables I and II.
+//! One interaction of INGRID on a built-in scene through the library alone: render the scene
+//! and fit the fields (the stage functions of `render` and `fit`), then `pipeline::interact`,
+//! the loop that `demo` runs: the visibility, the instance tree, the action sweep, the chosen
+//! pick-and-place executed in simulation (rendering the changed scene), identification and
+//! the update from 2 new views, and Tables I and II.
 //!
 //! `cargo run --release --example one_interaction -- [SCENE] [OUT]`
 //! (defaults: assets/scenes/touching_blocks.json and a temporary folder, removed at the end;
@@ -11,18 +11,12 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use ingrid::action::ActionSettings;
 use ingrid::data::Dataset;
 use ingrid::field::fit::FitSettings;
 use ingrid::field::training_rays::TrainingRays;
-use ingrid::finetune::{FinetuneSettings, Method};
+use ingrid::finetune::Method;
 use ingrid::gpu::GpuContext;
-use ingrid::identify::IdentifySettings;
-use ingrid::pipeline::{
-    EvalSettings, TreeStageSettings, UpdateSettings, run_eval_and_report, run_execute_stage,
-    run_fit_stage, run_plan_stage, run_tree_stage, run_visibility_stage,
-};
-use ingrid::robot::pick_place::PickPlaceSettings;
+use ingrid::pipeline::{Event, InteractionPaths, InteractionSettings, interact, run_fit_stage};
 use ingrid::world::Scene;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 
@@ -62,52 +56,39 @@ fn main() -> Result<()> {
     )?;
     println!("fit: eval mask IoU {:?}", fit.file.eval.figures.mask_iou);
 
-    let tree = run_tree_stage(&run, &TreeStageSettings::default(), false)?;
-    print!("{}", tree.tree.to_text());
-    run_visibility_stage(&ctx, &run, &data, &[], false, &mut |_, _| {})?;
-    let (plan, _) = run_plan_stage(&ctx, true, &run, &data, &ActionSettings::default(), false)?;
-    for c in &plan.components {
-        println!(
-            "component {:?}: move node {:?} by {:?} m",
-            c.roots, c.node, c.displacement
-        );
-    }
-    let execution = run_execute_stage(
-        &run,
-        Some(&scene_path),
-        Some(&after),
-        0,
-        &PickPlaceSettings::default(),
-        false,
-    )?;
-    anyhow::ensure!(
-        execution.success,
-        "nothing was executed: {:?}",
-        execution.file.failure
-    );
-
-    let eval = EvalSettings {
-        views: vec![2],
-        trials: 1,
-        methods: vec![Method::UpdateFinetuneVisibility],
-        update: UpdateSettings {
-            method: Method::UpdateFinetuneVisibility,
-            identify: IdentifySettings::default(),
-            finetune: FinetuneSettings::default(),
-        },
+    // the stages after the fit, as `demo` runs them: 2 new views, Table I at 2 views only
+    let mut settings = InteractionSettings::default();
+    settings.eval.views = vec![2];
+    settings.eval.trials = 1;
+    settings.eval.methods = vec![Method::UpdateFinetuneVisibility];
+    let paths = InteractionPaths {
+        run: &run,
+        before: &data_dir,
+        scene: &scene_path,
+        after: &after,
     };
-    let (report, md) =
-        run_eval_and_report(&ctx, &run, &after, Some(&data_dir), &eval, &mut |line| {
-            println!("{line}")
-        })?;
-    for row in &report.table2 {
+    let done = interact(&ctx, paths, &settings, &mut |event| match event {
+        Event::Started(stage) => println!("== {}", stage.what()),
+        Event::Tree(tree, _) => print!("{}", tree.tree.to_text()),
+        Event::Plan(plan, _) => {
+            for c in &plan.components {
+                println!(
+                    "component {:?}: move node {:?} by {:?} m",
+                    c.roots, c.node, c.displacement
+                );
+            }
+        }
+        Event::EvalProgress(line) => println!("{line}"),
+        _ => {}
+    })?;
+    for row in &done.eval.table2 {
         println!(
             "Table II {}: precision {:?}, recall {:?}, mask recall {:?}",
             row.method, row.precision, row.recall, row.mask_recall
         );
     }
     match args.get(1) {
-        Some(_) => println!("report: {}", md.display()),
+        Some(_) => println!("report: {}", done.report.display()),
         None => println!("(pass OUT to keep the run, its report and the datasets)"),
     }
     Ok(())

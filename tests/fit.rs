@@ -643,6 +643,74 @@ fn a_tiny_fit_learns_the_mug() {
         }
     }
 
+    // `interact`, the loop `demo` runs, on a copy of the trained field: its stages in order,
+    // each announced before its result, and their files; an execution that finds no grasp
+    // on this 400-step fit ends it with that error, after the plan.
+    let interacted = tmp.path().join("interacted");
+    std::fs::create_dir_all(&interacted).unwrap();
+    for file in ["field.safetensors", "fit.json"] {
+        std::fs::copy(trained.join(file), interacted.join(file)).unwrap();
+    }
+    let mut settings = ingrid::pipeline::InteractionSettings::default();
+    settings.actions.view_size = 32;
+    settings.update.finetune.iters = 5;
+    settings.eval.update = settings.update;
+    settings.eval.views = vec![2];
+    settings.eval.trials = 1;
+    settings.eval.methods = vec![ingrid::finetune::Method::UpdateFinetuneVisibility];
+    let scene_file = common::scene_path("single_mug");
+    let after_interaction = tmp.path().join("after_interaction");
+    let paths = ingrid::pipeline::InteractionPaths {
+        run: &interacted,
+        before: &data_dir,
+        scene: &scene_file,
+        after: &after_interaction,
+    };
+    let mut heard = Vec::new();
+    let result = ingrid::pipeline::interact(&ctx, paths, &settings, &mut |e| {
+        use ingrid::pipeline::Event;
+        heard.push(match e {
+            Event::Started(stage) => format!("start {stage}"),
+            Event::VisibilityProgress { .. } => return,
+            Event::Visibility(_) => "visibility".into(),
+            Event::Tree(..) => "tree".into(),
+            Event::Plan(..) => "plan".into(),
+            Event::Executed(_) => "execute".into(),
+            Event::Updated(_) => "update".into(),
+            Event::EvalProgress(_) => return,
+            Event::Evaluated(..) => "eval".into(),
+        })
+    });
+    let stages = ["visibility", "tree", "plan", "execute", "update", "eval"];
+    let mut expected: Vec<String> = stages
+        .iter()
+        .flat_map(|s| [format!("start {s}"), s.to_string()])
+        .collect();
+    match result {
+        Ok(done) => {
+            assert!(done.execution.success && done.report.exists());
+            for file in [
+                "tree_eval.json",
+                "actions.json",
+                "instances.json",
+                "eval.json",
+            ] {
+                assert!(interacted.join(file).exists(), "{file}");
+            }
+            assert!(Dataset::open(&after_interaction).is_ok());
+        }
+        Err(e @ ingrid::pipeline::InteractionError::NotExecuted { .. }) => {
+            expected.truncate(7);
+            assert!(
+                e.to_string().starts_with("execute: nothing was moved"),
+                "{e}"
+            );
+            assert!(!interacted.join("instances.json").exists());
+        }
+        Err(e) => panic!("interact: {:#}", anyhow::Error::from(e)),
+    }
+    assert_eq!(heard, expected);
+
     // The CLI writes field.safetensors and fit.json with the contract keys.
     let run = tmp.path().join("run");
     common::ingrid_ok(&[

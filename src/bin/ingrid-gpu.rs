@@ -457,43 +457,7 @@ fn run(cli: Cli) -> Result<()> {
             data,
             frames,
             overwrite,
-        } => {
-            let data = Dataset::open(&data)?;
-            let ctx = GpuContext::new_installing_driver()?;
-            let bar = std::cell::OnceCell::new();
-            let (_, summary) = ingrid::pipeline::run_visibility_stage(
-                &ctx,
-                &run,
-                &data,
-                &frames,
-                overwrite,
-                &mut |done, total| {
-                    // a line per tenth of the rays where there is no bar
-                    let tenth = (total as u64 / 10).max(1);
-                    let bar = bar.get_or_init(|| {
-                        progress::Progress::new("visibility", total as u64, "rays", tenth)
-                    });
-                    bar.set(done as u64, "", || {
-                        let percent = 100 * done / total.max(1);
-                        format!("visibility: {done} / {total} rays ({percent}%)")
-                    });
-                },
-            )?;
-            print_removed(&summary.removed, ingrid::pipeline::Rewrite::Visibility);
-            println!(
-                "visibility of {} object voxels from {} training rays in {:.2} s on {}: mean {:.3}, {} voxels ({:.1}%) below {} -> {}",
-                summary.object_voxels,
-                summary.rays,
-                summary.seconds,
-                summary.device,
-                summary.mean_visibility,
-                summary.low_voxels,
-                100.0 * summary.low_fraction,
-                summary.low_threshold,
-                run.join(artifact::VISIBILITY).display()
-            );
-            Ok(())
-        }
+        } => stages::visibility_command(&run, &data, &frames, overwrite),
         Command::Plan {
             run,
             data,
@@ -510,21 +474,7 @@ fn run(cli: Cli) -> Result<()> {
             let ctx = GpuContext::new_installing_driver()?;
             let (plan, inputs) =
                 ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings, overwrite)?;
-            print_removed(&inputs.removed, ingrid::pipeline::Rewrite::Plan);
-            if inputs.computed_visibility {
-                eprintln!(
-                    "computed the visibility field first ({})",
-                    run.join(artifact::VISIBILITY).display()
-                );
-            }
-            if inputs.computed_tree {
-                eprintln!(
-                    "built the tree first ({})",
-                    run.join(artifact::TREE).display()
-                );
-            }
-            stages::print_plan(&plan);
-            println!("-> {}", run.join(artifact::ACTIONS).display());
+            stages::print_plan_stage(&run, &plan, &inputs);
             Ok(())
         }
         Command::Execute {
@@ -563,41 +513,7 @@ fn run(cli: Cli) -> Result<()> {
                 &settings,
                 overwrite,
             )?;
-            let f = &e.file;
-            let path = run.join(artifact::EXECUTION);
-            let Some(m) = f.first.as_ref().filter(|_| e.success) else {
-                bail!(
-                    "execution failed: {} (see {})",
-                    f.failure.as_deref().unwrap_or("unknown"),
-                    path.display()
-                );
-            };
-            let grasp = m.grasp.as_ref();
-            println!(
-                "moved node #{} by {:.0} cm at {:.0} deg: grasp at {} (width {:.3} m), {:.1} s of motion planned in {:.2} s, PD tracking error max {:.4} rad{}{} -> {}",
-                m.node,
-                100.0 * m.distance_m,
-                m.direction_deg,
-                grasp.map_or("unknown".into(), |g| {
-                    let [x, y, z] = g.position;
-                    format!("({x:.3}, {y:.3}, {z:.3}) m")
-                }),
-                grasp.map_or(0.0, |g| g.width),
-                m.duration_s,
-                m.planning_seconds,
-                m.tracking_error_max_rad,
-                if f.fallbacks.is_empty() {
-                    String::new()
-                } else {
-                    format!(", after {} fallbacks", f.fallbacks.len())
-                },
-                m.moved_object_ids
-                    .as_ref()
-                    .map(|ids| format!(", moved objects {ids:?}"))
-                    .unwrap_or_default(),
-                path.display()
-            );
-            Ok(())
+            stages::print_execution(&run, &e)
         }
         Command::CheckData { dir, data, json } => {
             let dir = dataset_dir(dir, data)?;

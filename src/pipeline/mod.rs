@@ -5,6 +5,7 @@ mod eval_stage;
 mod execute_stage;
 pub mod fit_file;
 mod fit_stage;
+mod interact;
 mod next_run;
 mod plan_stage;
 mod points_stage;
@@ -24,6 +25,9 @@ pub use execute_stage::{
 pub use fit_stage::{
     FitOutcome, MADE_FROM_THE_FIELD, check_fit_target, invalidate_run, load_run_field,
     run_fit_stage,
+};
+pub use interact::{
+    Event, Interaction, InteractionError, InteractionPaths, InteractionSettings, Stage, interact,
 };
 pub use next_run::next_run;
 pub use plan_stage::{PlanInputs, run_plan_stage};

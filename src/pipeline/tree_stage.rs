@@ -29,6 +29,8 @@ pub struct TreeStage {
     pub extracted_points: bool,
     /// What was made from the old tree and removed (`--overwrite`, `provenance`).
     pub removed: Vec<std::path::PathBuf>,
+    /// Wall-clock seconds of the stage.
+    pub seconds: f64,
 }
 
 /// RUN/points.safetensors, or the surface points of RUN/field.safetensors at `POINTS_ALPHA`
@@ -65,6 +67,7 @@ pub fn run_tree_stage(
     settings: &TreeStageSettings,
     overwrite: bool,
 ) -> Result<TreeStage, StageError> {
+    let start = std::time::Instant::now();
     settings.cluster.check()?;
     super::check_rewrite(run, Rewrite::Tree, overwrite)?;
     if let Some(message) = settings.tree.problem() {
@@ -87,6 +90,7 @@ pub fn run_tree_stage(
         tree,
         extracted_points,
         removed,
+        seconds: start.elapsed().as_secs_f64(),
     })
 }
 

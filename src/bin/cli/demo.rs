@@ -1,12 +1,21 @@
-//! `ingrid-gpu demo`: the whole loop on a built-in scene, as the CLI steps a user would run
-//! (render, fit, tree, visibility, plan, execute, update, eval), each resumable from its
-//! files; `--steps K` acts K times, each time from the previous update.
+//! `ingrid-gpu demo`: the whole loop on a built-in scene: render, fit, then `--steps`
+//! interactions (`pipeline::interact`: visibility, tree, plan, execute, update, eval), each
+//! from the previous update. Each step prints what its CLI command prints and names that
+//! command, so a user can re-run any one from the files.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser};
+use clap::Args;
 use ingrid::artifact;
+use ingrid::field::fit::FitSettings;
+use ingrid::gpu::GpuContext;
+use ingrid::pipeline::{Event, InteractionPaths, InteractionSettings, Stage, interact};
+use ingrid::world::Scene;
+use ingrid::world::synth::SynthSettings;
+
+use super::progress::{Progress, note};
+use super::stages;
 
 /// The scene the demo uses by default: two touching blocks (one node until one is moved) and
 /// a mug.
@@ -53,93 +62,193 @@ fn scene_path(name: &str) -> Result<PathBuf> {
     bail!("--scene {name}: neither a scene file nor a built-in scene (assets/scenes/{name}.json)")
 }
 
-/// Runs one CLI command given as its words.
-fn step(k: usize, total: usize, what: &str, words: &[&str]) -> Result<()> {
+/// The header of one step, with the command that runs it alone.
+fn header(k: usize, total: usize, what: &str, command: &[&str]) {
     super::progress::note(&format!(
         "\n== demo {k}/{total}: {what}: ingrid-gpu {}",
-        words.join(" ")
+        command.join(" ")
     ));
-    let cli =
-        super::Cli::try_parse_from(std::iter::once("ingrid-gpu").chain(words.iter().copied()))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-    super::run(cli).with_context(|| format!("demo step `{what}`"))
-}
-
-/// The roots of the components that the run's last interaction did not resolve (eval.json's
-/// `components`).
-fn unresolved_components(run: &Path) -> Result<Vec<Vec<usize>>> {
-    let eval = ingrid::pipeline::read_eval(&run.join(artifact::EVAL))?;
-    Ok(eval
-        .components
-        .into_iter()
-        .filter(|c| !c.resolved)
-        .map(|c| c.roots)
-        .collect())
 }
 
 fn s(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// The command of `stage` alone, as the demo runs it (with `--overwrite`: a demo resumed in
+/// its --out re-does the loop from the fit, and the run's plan and execution are its own).
+fn command_of(stage: Stage, p: &InteractionPaths, views: &str, trials: usize) -> Vec<String> {
+    let (run, before, after) = (s(p.run), s(p.before), s(p.after));
+    let words: Vec<String> = match stage {
+        Stage::Visibility | Stage::Tree | Stage::Plan => {
+            vec![
+                "--run".into(),
+                run,
+                "--data".into(),
+                before,
+                "--overwrite".into(),
+            ]
+        }
+        Stage::Execute => {
+            let scene = s(p.scene);
+            let w = [
+                "--run",
+                &run,
+                "--scene",
+                &scene,
+                "--out",
+                &after,
+                "--overwrite",
+            ];
+            w.map(String::from).to_vec()
+        }
+        Stage::Update => ["--run", &run, "--data", &after].map(String::from).to_vec(),
+        Stage::Eval => {
+            let trials = trials.to_string();
+            let w = ["--run", &run, "--data", &after, "--before", &before];
+            let mut w = w.map(String::from).to_vec();
+            w.extend(["--views", views, "--trials", &trials].map(String::from));
+            w
+        }
+    };
+    std::iter::once(stage.command().to_string())
+        .chain(words)
+        .collect()
+}
+
+/// Prints each stage of an interaction as its command does.
+struct Printer<'a> {
+    paths: InteractionPaths<'a>,
+    args: &'a DemoArgs,
+    settings: &'a InteractionSettings,
+    /// The demo's step number of the interaction's first stage, and of all steps.
+    first: usize,
+    total: usize,
+    visibility: Option<Progress>,
+    eval: Option<(Progress, u64)>,
+}
+
+impl Printer<'_> {
+    fn event(&mut self, event: Event<'_>) {
+        let run = self.paths.run;
+        match event {
+            Event::Started(stage) => {
+                let words = command_of(stage, &self.paths, &self.args.views, self.args.trials);
+                let words: Vec<&str> = words.iter().map(String::as_str).collect();
+                header(
+                    self.first + stage as usize,
+                    self.total,
+                    stage.what(),
+                    &words,
+                );
+                if stage == Stage::Update {
+                    super::interaction::print_update_start(
+                        self.settings.update.method,
+                        self.settings.update_views,
+                        self.paths.after,
+                    );
+                }
+                if stage == Stage::Eval {
+                    let e = &self.settings.eval;
+                    let total = (e.views.len() * e.trials * e.methods.len()) as u64;
+                    self.eval = Some((Progress::new("eval", total, "updates", 1), 0));
+                }
+            }
+            Event::VisibilityProgress { done, total } => {
+                let bar = self
+                    .visibility
+                    .get_or_insert_with(|| stages::visibility_bar(total));
+                stages::show_visibility(bar, done, total);
+            }
+            Event::Visibility(v) => {
+                self.visibility = None;
+                stages::print_visibility(run, v);
+            }
+            Event::Tree(tree, eval) => {
+                stages::print_tree(run, tree);
+                stages::print_tree_eval(run, eval);
+            }
+            Event::Plan(plan, inputs) => stages::print_plan_stage(run, plan, inputs),
+            // an execution that moved nothing ends `interact` with an error instead
+            Event::Executed(e) => stages::print_execution(run, e).unwrap_or(()),
+            Event::Updated(r) => super::interaction::print_update(run, r),
+            Event::EvalProgress(line) => {
+                if let Some((bar, done)) = &mut self.eval {
+                    *done += 1;
+                    bar.done_with(*done, line);
+                }
+            }
+            Event::Evaluated(report, md) => {
+                self.eval = None;
+                super::interaction::print_headline(report);
+                println!("report: {}", md.display());
+            }
+        }
+    }
+}
+
 pub fn demo(a: DemoArgs) -> Result<()> {
-    // checked before anything is written: the steps would refuse them one by one, after the
+    // checked before anything is written: the stages would refuse them one by one, after the
     // render and the fit
     if a.steps == 0 || a.fit_iters == 0 || a.trials == 0 {
         bail!("--steps, --fit-iters and --trials must be at least 1");
     }
-    let views_ok = a
+    let views: Option<Vec<usize>> = a
         .views
         .split(',')
-        .all(|v| v.trim().parse::<usize>().is_ok_and(|v| v >= 1));
-    if !views_ok {
+        .map(|v| v.trim().parse::<usize>().ok().filter(|&v| v >= 1))
+        .collect();
+    let Some(views) = views else {
         bail!(
             "--views {}: expected numbers of at least 1, as 2,16",
             a.views
         );
-    }
+    };
     let scene = scene_path(&a.scene)?;
     std::fs::create_dir_all(&a.out).with_context(|| s(&a.out))?;
     let data = a.out.join("data");
     let total = 2 + 6 * a.steps;
-    let mut k = 1;
     if data.join("transforms.json").exists() {
-        super::progress::note(&format!(
-            "== demo {k}/{total}: {} exists, not rendered again",
+        note(&format!(
+            "== demo 1/{total}: {} exists, not rendered again",
             s(&data)
         ));
     } else {
-        step(
-            k,
-            total,
-            "render the scene",
-            &["render", "--scene", &s(&scene), "--out", &s(&data)],
-        )?;
+        let words = ["render", "--scene", &s(&scene), "--out", &s(&data)];
+        header(1, total, "render the scene", &words);
+        let world = Scene::load(&scene)?;
+        let settings = SynthSettings::for_scene(&world);
+        super::render::render_scene(&world, &settings, &data, false)
+            .context("demo step `render the scene`")?;
     }
-    k += 1;
     let mut run = a.out.join("run");
     if run.join(artifact::FIELD).exists() {
-        super::progress::note(&format!(
-            "== demo {k}/{total}: {} exists, not fitted again",
+        note(&format!(
+            "== demo 2/{total}: {} exists, not fitted again",
             s(&run)
         ));
     } else {
         let iters = a.fit_iters.to_string();
-        step(
-            k,
-            total,
-            "fit the fields",
-            &[
-                "fit",
-                "--data",
-                &s(&data),
-                "--out",
-                &s(&run),
-                "--iters",
-                &iters,
-            ],
-        )?;
+        let words = [
+            "fit",
+            "--data",
+            &s(&data),
+            "--out",
+            &s(&run),
+            "--iters",
+            &iters,
+        ];
+        header(2, total, "fit the fields", &words);
+        let settings = FitSettings {
+            iters: a.fit_iters,
+            ..FitSettings::default()
+        };
+        super::field::fit_command(&data, &run, settings, false)
+            .context("demo step `fit the fields`")?;
     }
-    k += 1;
+    let ctx = GpuContext::new_installing_driver()?;
+    let mut settings = InteractionSettings::default();
+    settings.eval.views = views;
+    settings.eval.trials = a.trials;
     let (mut before, mut scene_file) = (data.clone(), scene.clone());
     for interaction in 1..=a.steps {
         let after = if interaction == 1 {
@@ -147,89 +256,38 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         } else {
             a.out.join(format!("after_{interaction}"))
         };
-        let r = s(&run);
-        // the stages after the fit run with --overwrite: a demo resumed in its --out re-does
-        // the loop from the fit, and the run's plan and execution are the demo's own
-        if interaction == 1 {
-            step(
-                k,
-                total,
-                "visibility",
-                &[
-                    "visibility",
-                    "--run",
-                    &r,
-                    "--data",
-                    &s(&before),
-                    "--overwrite",
-                ],
-            )?;
-        } else {
-            // the robot captured only the update's new views: the visibility is the update's
-            // (the old views' moved with the instances, plus the new views'), not one from all
-            // of the after-dataset's cameras
-            super::progress::note(&format!(
-                "\n== demo {k}/{total}: visibility: the previous update's (old views moved with their instances + the new views)"
+        // the robot captured only the previous update's new views: from the second
+        // interaction on, the visibility is that update's (the old views' moved with the
+        // instances, plus the new views'), not one from all of the after-dataset's cameras
+        settings.visibility = interaction == 1;
+        let first = 3 + 6 * (interaction - 1);
+        if !settings.visibility {
+            note(&format!(
+                "\n== demo {first}/{total}: visibility: the previous update's (old views moved with their instances + the new views)"
             ));
         }
-        // after the visibility: Table II's boxes use only the surface the views saw
-        step(
-            k + 1,
-            total,
-            "cluster the instance tree",
-            &["tree", "--run", &r, "--data", &s(&before), "--overwrite"],
-        )?;
-        step(
-            k + 2,
-            total,
-            "choose the action",
-            &["plan", "--run", &r, "--data", &s(&before), "--overwrite"],
-        )?;
+        // the demo's own after-dataset, from an earlier run of it in this --out
         if after.exists() {
             std::fs::remove_dir_all(&after).with_context(|| s(&after))?;
         }
-        step(
-            k + 3,
+        let paths = InteractionPaths {
+            run: &run,
+            before: &before,
+            scene: &scene_file,
+            after: &after,
+        };
+        let mut printer = Printer {
+            paths,
+            args: &a,
+            settings: &settings,
+            first,
             total,
-            "pick and place in the simulated world",
-            &[
-                "execute",
-                "--run",
-                &r,
-                "--scene",
-                &s(&scene_file),
-                "--out",
-                &s(&after),
-                "--overwrite",
-            ],
-        )?;
-        step(
-            k + 4,
-            total,
-            "identify and update",
-            &["update", "--run", &r, "--data", &s(&after)],
-        )?;
-        let trials = a.trials.to_string();
-        step(
-            k + 5,
-            total,
-            "evaluate",
-            &[
-                "eval",
-                "--run",
-                &r,
-                "--data",
-                &s(&after),
-                "--before",
-                &s(&before),
-                "--views",
-                &a.views,
-                "--trials",
-                &trials,
-            ],
-        )?;
-        k += 6;
-        let unresolved = unresolved_components(&run)?;
+            visibility: None,
+            eval: None,
+        };
+        let done = interact(&ctx, paths, &settings, &mut |e| printer.event(e))
+            .with_context(|| format!("demo, interaction {interaction}"))?;
+        let unresolved = done.unresolved();
         if unresolved.is_empty() {
             eprintln!(
                 "\n== demo: every connected component was resolved by interaction after {interaction} interaction(s)"

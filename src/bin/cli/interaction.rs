@@ -1,7 +1,7 @@
 //! The commands after the interaction: `update` (identification, cut and paste, finetuning)
 //! and `eval` (Tables I and II, the report).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 use clap::Args;
@@ -9,7 +9,7 @@ use ingrid::finetune::{FinetuneSettings, Method};
 use ingrid::gpu::GpuContext;
 use ingrid::identify::IdentifySettings;
 use ingrid::pipeline::{
-    EvalReport, EvalSettings, UpdateSettings, run_eval_and_report, run_update_stage,
+    EvalReport, EvalSettings, UpdateResult, UpdateSettings, run_eval_and_report, run_update_stage,
 };
 
 #[derive(Args)]
@@ -60,13 +60,23 @@ pub fn update(a: UpdateArgs) -> Result<()> {
     }
     let s = update_settings(method(&a.method)?, &a.overrides)?;
     let ctx = GpuContext::new_installing_driver()?;
-    eprintln!(
-        "update: {} from {} new view(s) of {}",
-        s.method.name(),
-        a.views,
-        a.data.display()
-    );
+    print_update_start(s.method, a.views, &a.data);
     let r = run_update_stage(&ctx, &a.run, &a.data, a.views, a.first_view, &s)?;
+    print_update(&a.run, &r);
+    Ok(())
+}
+
+/// What the update is about to do.
+pub fn print_update_start(method: Method, views: usize, data: &Path) {
+    eprintln!(
+        "update: {} from {views} new view(s) of {}",
+        method.name(),
+        data.display()
+    );
+}
+
+/// The identification's splits and instances, and the update's times.
+pub fn print_update(run: &Path, r: &UpdateResult) {
     if let Some(id) = &r.identification {
         for step in &id.history {
             eprintln!(
@@ -119,9 +129,8 @@ pub fn update(a: UpdateArgs) -> Result<()> {
         t.finetune_s,
         r.finetuned,
         r.trainable_voxels,
-        a.run.join("update").display()
+        run.join("update").display()
     );
-    Ok(())
 }
 
 #[derive(Args)]

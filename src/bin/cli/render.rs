@@ -87,13 +87,23 @@ pub fn settings_for(scene: &Scene, args: &RenderArgs) -> Result<SynthSettings> {
 pub fn render(args: RenderArgs) -> Result<()> {
     let scene = Scene::load(&args.scene)?;
     let settings = settings_for(&scene, &args)?;
+    render_scene(&scene, &settings, &args.out, args.overwrite)
+}
+
+/// Renders `scene` into the dataset `out` with a progress bar, and says what it wrote.
+pub fn render_scene(
+    scene: &Scene,
+    settings: &SynthSettings,
+    out: &std::path::Path,
+    overwrite: bool,
+) -> Result<()> {
     let start = std::time::Instant::now();
     let bar = std::cell::OnceCell::new();
     let progress = |done: usize, total: usize| {
         bar.get_or_init(|| progress::Progress::new("render", total as u64, "views", 10))
             .set(done as u64, "", || format!("rendered {done}/{total} views"));
     };
-    let report = render_dataset(&scene, &settings, &args.out, args.overwrite, &progress)?;
+    let report = render_dataset(scene, settings, out, overwrite, &progress)?;
     let secs = start.elapsed().as_secs_f64();
     println!(
         "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
@@ -101,7 +111,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
         report.train,
         report.eval,
         report.rays as f64 / secs / 1e6,
-        size = args.size
+        size = settings.rig.size
     );
     Ok(())
 }

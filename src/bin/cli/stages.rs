@@ -1,12 +1,17 @@
-//! The commands before the interaction that print a stage's result: `tree` and `plan`.
+//! The commands of the interaction's stages before the update (`tree`, `visibility`, `plan`,
+//! `execute`) and their printers, which the demo uses too.
 
 use std::path::Path;
 
-use anyhow::Result;
+use anyhow::{Result, bail};
+use ingrid::action::ActionPlan;
 use ingrid::artifact;
 use ingrid::data::Dataset;
+use ingrid::eval::{TreeEval, figure};
+use ingrid::gpu::GpuContext;
+use ingrid::pipeline::{Execution, PlanInputs, Rewrite, TreeStage, VisibilitySummary};
 
-use super::print_removed;
+use super::{print_removed, progress};
 
 pub fn tree_command(
     run: &Path,
@@ -16,9 +21,17 @@ pub fn tree_command(
 ) -> Result<()> {
     // open the dataset first: a bad --data fails before any work or output
     let data = data.map(Dataset::open).transpose()?;
-    let start = std::time::Instant::now();
     let stage = ingrid::pipeline::run_tree_stage(run, settings, overwrite)?;
-    print_removed(&stage.removed, ingrid::pipeline::Rewrite::Tree);
+    print_tree(run, &stage);
+    if let Some(data) = data {
+        print_tree_eval(run, &ingrid::pipeline::write_tree_eval(run, &data, &stage)?);
+    }
+    Ok(())
+}
+
+/// The tree stage's levels, the tree and its counts.
+pub fn print_tree(run: &Path, stage: &TreeStage) {
+    print_removed(&stage.removed, Rewrite::Tree);
     if stage.extracted_points {
         eprintln!(
             "extracted {} surface points from the field -> {}",
@@ -48,32 +61,140 @@ pub fn tree_command(
         tree.roots.len(),
         tree.leaves().count(),
         tree.components.len(),
-        start.elapsed().as_secs_f64(),
+        stage.seconds,
         run.join(artifact::TREE).display()
     );
-    if let Some(data) = data {
-        let eval = ingrid::pipeline::write_tree_eval(run, &data, &stage)?;
+}
+
+/// Table II of the tree's levels on the dataset it was fitted on (RUN/tree_eval.json).
+pub fn print_tree_eval(run: &Path, eval: &TreeEval) {
+    println!("method   instances  precision  recall  mask_recall  (one-to-one: precision recall)");
+    for m in &eval.methods {
         println!(
-            "method   instances  precision  recall  mask_recall  (one-to-one: precision recall)"
-        );
-        for m in &eval.methods {
-            println!(
-                "{:<8} {:>9}  {:>9}  {:>6}  {:>11}  ({} {})",
-                m.method,
-                m.instances,
-                ingrid::eval::figure(m.precision),
-                ingrid::eval::figure(m.recall),
-                ingrid::eval::figure(m.mask_recall),
-                ingrid::eval::figure(m.precision_one_to_one),
-                ingrid::eval::figure(m.recall_one_to_one)
-            );
-        }
-        println!(
-            "({} view-object pairs for mask recall) -> {}",
-            eval.mask_pairs,
-            run.join(artifact::TREE_EVAL).display()
+            "{:<8} {:>9}  {:>9}  {:>6}  {:>11}  ({} {})",
+            m.method,
+            m.instances,
+            figure(m.precision),
+            figure(m.recall),
+            figure(m.mask_recall),
+            figure(m.precision_one_to_one),
+            figure(m.recall_one_to_one)
         );
     }
+    println!(
+        "({} view-object pairs for mask recall) -> {}",
+        eval.mask_pairs,
+        run.join(artifact::TREE_EVAL).display()
+    );
+}
+
+pub fn visibility_command(
+    run: &Path,
+    data: &Path,
+    frames: &[usize],
+    overwrite: bool,
+) -> Result<()> {
+    let data = Dataset::open(data)?;
+    let ctx = GpuContext::new_installing_driver()?;
+    let bar = std::cell::OnceCell::new();
+    let (_, summary) = ingrid::pipeline::run_visibility_stage(
+        &ctx,
+        run,
+        &data,
+        frames,
+        overwrite,
+        &mut |done, total| show_visibility(bar.get_or_init(|| visibility_bar(total)), done, total),
+    )?;
+    drop(bar);
+    print_visibility(run, &summary);
+    Ok(())
+}
+
+/// A progress bar over the visibility's `total` training rays (a line per tenth where there
+/// is no bar).
+pub fn visibility_bar(total: usize) -> progress::Progress {
+    let tenth = (total as u64 / 10).max(1);
+    progress::Progress::new("visibility", total as u64, "rays", tenth)
+}
+
+pub fn show_visibility(bar: &progress::Progress, done: usize, total: usize) {
+    bar.set(done as u64, "", || {
+        let percent = 100 * done / total.max(1);
+        format!("visibility: {done} / {total} rays ({percent}%)")
+    });
+}
+
+pub fn print_visibility(run: &Path, summary: &VisibilitySummary) {
+    print_removed(&summary.removed, Rewrite::Visibility);
+    println!(
+        "visibility of {} object voxels from {} training rays in {:.2} s on {}: mean {:.3}, {} voxels ({:.1}%) below {} -> {}",
+        summary.object_voxels,
+        summary.rays,
+        summary.seconds,
+        summary.device,
+        summary.mean_visibility,
+        summary.low_voxels,
+        100.0 * summary.low_fraction,
+        summary.low_threshold,
+        run.join(artifact::VISIBILITY).display()
+    );
+}
+
+/// What the plan stage removed or computed first, the plan, and where it went.
+pub fn print_plan_stage(run: &Path, plan: &ActionPlan, inputs: &PlanInputs) {
+    print_removed(&inputs.removed, Rewrite::Plan);
+    if inputs.computed_visibility {
+        eprintln!(
+            "computed the visibility field first ({})",
+            run.join(artifact::VISIBILITY).display()
+        );
+    }
+    if inputs.computed_tree {
+        eprintln!(
+            "built the tree first ({})",
+            run.join(artifact::TREE).display()
+        );
+    }
+    print_plan(plan);
+    println!("-> {}", run.join(artifact::ACTIONS).display());
+}
+
+/// The executed move; an error where nothing was executed.
+pub fn print_execution(run: &Path, e: &Execution) -> Result<()> {
+    let f = &e.file;
+    let path = run.join(artifact::EXECUTION);
+    let Some(m) = f.first.as_ref().filter(|_| e.success) else {
+        bail!(
+            "execution failed: {} (see {})",
+            f.failure.as_deref().unwrap_or("unknown"),
+            path.display()
+        );
+    };
+    let grasp = m.grasp.as_ref();
+    println!(
+        "moved node #{} by {:.0} cm at {:.0} deg: grasp at {} (width {:.3} m), {:.1} s of motion planned in {:.2} s, PD tracking error max {:.4} rad{}{} -> {}",
+        m.node,
+        100.0 * m.distance_m,
+        m.direction_deg,
+        grasp.map_or("unknown".into(), |g| {
+            let [x, y, z] = g.position;
+            format!("({x:.3}, {y:.3}, {z:.3}) m")
+        }),
+        grasp.map_or(0.0, |g| g.width),
+        m.duration_s,
+        m.planning_seconds,
+        m.tracking_error_max_rad,
+        if f.fallbacks.is_empty() {
+            String::new()
+        } else {
+            format!(", after {} fallbacks", f.fallbacks.len())
+        },
+        m.moved_object_ids
+            .as_ref()
+            .map(|ids| format!(", moved objects {ids:?}"))
+            .unwrap_or_default(),
+        path.display()
+    );
     Ok(())
 }
 
