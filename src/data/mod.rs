@@ -5,10 +5,12 @@ pub mod check;
 pub mod format;
 pub mod preview;
 pub mod read;
+pub mod source;
 pub mod write;
 
 pub use format::{FrameJson, GtObject, IngridMeta, MaskPaths, Split, TransformsJson};
 pub use read::{Dataset, Frame, FrameImages};
+pub use source::RenderSource;
 pub use write::DatasetWriter;
 
 use std::path::PathBuf;

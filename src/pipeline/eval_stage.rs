@@ -120,7 +120,8 @@ pub struct EvalReport {
     pub stale: GeometryScores,
     pub vsd_tau_m: f32,
     pub vsd_delta_m: f32,
-    pub definitions: serde_json::Value,
+    /// What each figure means, by its key.
+    pub definitions: std::collections::BTreeMap<String, String>,
     pub data: String,
     pub before_data: Option<String>,
     pub device: String,
@@ -418,13 +419,15 @@ fn evaluate_run(
         stale,
         vsd_tau_m: crate::eval::VSD_TAU_M,
         vsd_delta_m: crate::eval::VSD_DELTA_M,
-        definitions: serde_json::json!({
-            "vsd_bop": "scene-level BOP VSD: per eval view, the fraction of (estimated visible ∪ true object) pixels not covered by both with |depth difference| < tau; the estimate is visible where opacity > 0.5 and its depth is at most delta behind the true depth; mean over views, lower is better",
-            "depth_l1_m": "mean |rendered - true planar depth| over ground-truth object pixels",
-            "mask_iou": "IoU of rendered opacity > 0.5 with the ground-truth object pixels, over all eval views",
-            "seconds": "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)",
-            "table2": "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0; every trial in table2_trials, their mean, lowest and highest in table2_spread) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support",
-        }),
+        definitions: [
+            ("vsd_bop", "scene-level BOP VSD: per eval view, the fraction of (estimated visible ∪ true object) pixels not covered by both with |depth difference| < tau; the estimate is visible where opacity > 0.5 and its depth is at most delta behind the true depth; mean over views, lower is better"),
+            ("depth_l1_m", "mean |rendered - true planar depth| over ground-truth object pixels"),
+            ("mask_iou", "IoU of rendered opacity > 0.5 with the ground-truth object pixels, over all eval views"),
+            ("seconds", "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)"),
+            ("table2", "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0; every trial in table2_trials, their mean, lowest and highest in table2_spread) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support"),
+        ]
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .into(),
         data: after.root.display().to_string(),
         before_data: before.map(|b| b.root.display().to_string()),
         device: ctx.summary.name.clone(),

@@ -431,7 +431,7 @@ pub fn run_execute_stage(
             {
                 Some((b, source)) => {
                     let s = SynthSettings::from_source(
-                        source,
+                        &crate::data::RenderSource::of(source),
                         scene,
                         b.frames.first().map_or(256, |f| f.camera.intrinsics.w),
                     );

@@ -4,7 +4,6 @@
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use serde_json::json;
 
 use super::{Rewrite, StageError};
 use crate::artifact;
@@ -12,7 +11,7 @@ use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
 use crate::eval::{TreeEval, evaluate_tree};
 use crate::field::points::{POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points};
-use crate::tree::{Tree, TreeSettings, build_tree, write_tree};
+use crate::tree::{Clustering, Tree, TreeSettings, build_tree, write_tree};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -76,14 +75,14 @@ pub fn run_tree_stage(
     let (points, extracted_points) = load_or_extract_points(run)?;
     let levels = cluster_points(&points, &settings.cluster)?;
     let tree = build_tree(&points, &levels, &settings.tree);
-    let clustering = json!({
-        "points_file": artifact::POINTS,
-        "point_count": points.positions.len(),
-        "settings": settings.cluster,
-        "levels": levels,
-    });
+    let clustering = Clustering::new(
+        artifact::POINTS,
+        points.positions.len(),
+        settings.cluster,
+        &levels,
+    );
     let removed = super::remove_made_from(run, Rewrite::Tree)?;
-    write_tree(&run.join(artifact::TREE), &tree, clustering)?;
+    write_tree(&run.join(artifact::TREE), &tree, Some(clustering))?;
     Ok(TreeStage {
         points,
         levels,

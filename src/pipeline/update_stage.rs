@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::StageError;
 use super::fit_file::read_fit;
 use crate::artifact;
-use crate::data::{Dataset, Split};
+use crate::data::{Dataset, RenderSource, Split};
 use crate::field::fit::{FitSettings, Fitter};
 use crate::field::geometry_step::GeometryField;
 use crate::field::grid::GridParams;
@@ -153,24 +153,34 @@ fn check_same_capture(before: &Dataset, after: &Dataset) -> Result<(), StageErro
     let (Some(b), Some(a)) = (&before.meta.ingrid.source, &after.meta.ingrid.source) else {
         return Ok(());
     };
-    let rendered = |s: &serde_json::Value| s["generator"] == "ingrid-gpu render";
-    let keys: &[&str] = if rendered(a) && rendered(b) {
-        &["scene", "size", "fov_deg", "radius_m", "target"]
-    } else {
-        &["scene"]
-    };
-    for key in keys {
-        let (x, y) = (&b[*key], &a[*key]);
-        if !x.is_null() && !y.is_null() && x != y {
-            return Err(run_error(
-                &after.root.join("transforms.json"),
-                format!(
-                    "ingrid.source.{key} is {y}, but the run's dataset {} has {x}: the new views are of another {}",
-                    before.root.display(),
-                    if *key == "scene" { "scene" } else { "rig" }
-                ),
-            ));
-        }
+    let (b, a) = (RenderSource::of(b), RenderSource::of(a));
+    // a key that both datasets record, with different values
+    fn differs<T: PartialEq + std::fmt::Debug>(
+        x: &Option<T>,
+        y: &Option<T>,
+    ) -> Option<(String, String)> {
+        let (x, y) = (x.as_ref()?, y.as_ref()?);
+        (x != y).then(|| (format!("{x:?}"), format!("{y:?}")))
+    }
+    let mut keys = vec![("scene", differs(&b.scene, &a.scene))];
+    if a.rendered() && b.rendered() {
+        keys.extend([
+            ("size", differs(&b.size, &a.size)),
+            ("fov_deg", differs(&b.fov_deg, &a.fov_deg)),
+            ("radius_m", differs(&b.radius_m, &a.radius_m)),
+            ("target", differs(&b.target, &a.target)),
+        ]);
+    }
+    for (key, values) in keys {
+        let Some((x, y)) = values else { continue };
+        return Err(run_error(
+            &after.root.join("transforms.json"),
+            format!(
+                "ingrid.source.{key} is {y}, but the run's dataset {} has {x}: the new views are of another {}",
+                before.root.display(),
+                if key == "scene" { "scene" } else { "rig" }
+            ),
+        ));
     }
     Ok(())
 }

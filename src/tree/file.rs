@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::Tree;
+use crate::cluster::{ClusterSettings, LevelClusters};
 
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {field}: {message}", path.display())]
@@ -14,20 +15,71 @@ pub struct TreeFileError {
     pub message: String,
 }
 
+/// tree.json's `clustering`: how each level clustered, with which settings, from which points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Clustering {
+    /// The points file of the run the node indices refer to.
+    pub points_file: String,
+    pub point_count: usize,
+    pub settings: ClusterSettings,
+    pub levels: Vec<LevelRecord>,
+}
+
+/// One level's clustering, as tree.json records it (`LevelClusters` without the labels).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LevelRecord {
+    pub level: String,
+    pub clusters: usize,
+    pub noise_points: usize,
+    /// How many points HDBSCAN itself saw.
+    pub sampled_points: usize,
+    pub seconds: f64,
+    /// Why the level gave no clusters, when it gave none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+impl Clustering {
+    pub fn new(
+        points_file: &str,
+        point_count: usize,
+        settings: ClusterSettings,
+        levels: &[LevelClusters],
+    ) -> Self {
+        let levels = levels
+            .iter()
+            .map(|l| LevelRecord {
+                level: l.level.to_string(),
+                clusters: l.clusters,
+                noise_points: l.noise_points,
+                sampled_points: l.sampled_points,
+                seconds: l.seconds,
+                note: l.note.clone(),
+            })
+            .collect();
+        Self {
+            points_file: points_file.into(),
+            point_count,
+            settings,
+            levels,
+        }
+    }
+}
+
 #[derive(Serialize, Deserialize)]
 struct TreeJson {
     #[serde(flatten)]
     tree: Tree,
-    /// How each level clustered and with which settings (free-form for readers).
-    #[serde(default)]
-    clustering: serde_json::Value,
+    /// Absent from trees that other programs write.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    clustering: Option<Clustering>,
 }
 
 /// Writes `tree` and `clustering` to `path` atomically (temporary file, then rename).
 pub fn write_tree(
     path: &Path,
     tree: &Tree,
-    clustering: serde_json::Value,
+    clustering: Option<Clustering>,
 ) -> Result<(), TreeFileError> {
     let fail = |field: &str, e: String| TreeFileError {
         path: path.into(),

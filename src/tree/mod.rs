@@ -12,7 +12,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use build::build_tree;
-pub use file::{TreeFileError, read_tree, write_tree};
+pub use file::{Clustering, LevelRecord, TreeFileError, read_tree, write_tree};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

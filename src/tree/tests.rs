@@ -217,13 +217,13 @@ fn tree_json_round_trips_and_broken_links_are_refused() {
     let (points, _, tree) = tree_of(&scene("stacked_cups"));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tree.json");
-    write_tree(&path, &tree, serde_json::json!({"note": "test"})).unwrap();
+    write_tree(&path, &tree, None).unwrap();
     assert_eq!(read_tree(&path, points.positions.len()).unwrap(), tree);
     let err = read_tree(&path, 10).unwrap_err().to_string();
     assert!(err.contains("points") && err.contains("tree.json"), "{err}");
     let mut broken = tree.clone();
     broken.nodes[0].parent = Some(broken.nodes.len() + 3);
-    write_tree(&path, &broken, serde_json::Value::Null).unwrap();
+    write_tree(&path, &broken, None).unwrap();
     let err = read_tree(&path, points.positions.len())
         .unwrap_err()
         .to_string();
@@ -238,7 +238,7 @@ fn tree_json_round_trips_and_broken_links_are_refused() {
     cycle.nodes[parent].parent = Some(child);
     cycle.nodes[child].children.push(parent);
     cycle.roots.retain(|&r| r != parent);
-    write_tree(&path, &cycle, serde_json::Value::Null).unwrap();
+    write_tree(&path, &cycle, None).unwrap();
     let err = read_tree(&path, points.positions.len())
         .unwrap_err()
         .to_string();
@@ -249,7 +249,7 @@ fn tree_json_round_trips_and_broken_links_are_refused() {
         .unwrap();
     stray.nodes[child].points.push(foreign);
     stray.nodes[child].points.sort_unstable();
-    write_tree(&path, &stray, serde_json::Value::Null).unwrap();
+    write_tree(&path, &stray, None).unwrap();
     let err = read_tree(&path, points.positions.len())
         .unwrap_err()
         .to_string();
@@ -257,7 +257,7 @@ fn tree_json_round_trips_and_broken_links_are_refused() {
     // a level that is not a mask level
     let mut unknown = tree.clone();
     unknown.nodes[child].also_levels.push("ultra".into());
-    write_tree(&path, &unknown, serde_json::Value::Null).unwrap();
+    write_tree(&path, &unknown, None).unwrap();
     let err = read_tree(&path, points.positions.len())
         .unwrap_err()
         .to_string();

@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
-use serde_json::json;
 
 use super::camera::RigSettings;
 use super::masks::{Groupings, MaskNoise, simulate_masks};
@@ -13,7 +12,8 @@ use super::scene::Scene;
 use crate::data::format::IntrinsicsJson;
 use crate::data::read::pose_rows;
 use crate::data::{
-    DataError, DatasetWriter, FrameJson, GtObject, IngridMeta, MaskPaths, Split, TransformsJson,
+    DataError, DatasetWriter, FrameJson, GtObject, IngridMeta, MaskPaths, RenderSource, Split,
+    TransformsJson,
 };
 use crate::rng::Rng;
 
@@ -44,30 +44,21 @@ impl SynthSettings {
     /// `for_scene`'s defaults, except the image size, which is `size` (the dataset's width).
     /// The after-dataset of an interaction is rendered so, with a fresh seed, so that it is
     /// as noisy as the dataset before it.
-    pub fn from_source(source: &serde_json::Value, scene: &Scene, size: u32) -> Self {
+    pub fn from_source(source: &RenderSource, scene: &Scene, size: u32) -> Self {
         let mut s = Self::for_scene(scene);
-        let f32_of = |key: &str| source[key].as_f64().map(|v| v as f32);
-        let u32_of = |key: &str| source[key].as_u64().and_then(|v| u32::try_from(v).ok());
-        s.rig.size = u32_of("size").unwrap_or(size);
-        s.rig.fov_deg = f32_of("fov_deg").unwrap_or(s.rig.fov_deg);
-        s.rig.radius = f32_of("radius_m").unwrap_or(s.rig.radius);
-        s.rig.train_views = u32_of("train_views").unwrap_or(s.rig.train_views);
-        s.rig.eval_views = u32_of("eval_views").unwrap_or(s.rig.eval_views);
-        s.rig.train_elevation_deg =
-            f32_of("train_elevation_deg").unwrap_or(s.rig.train_elevation_deg);
-        if let Some(t) = source["target"].as_array().filter(|t| t.len() == 3) {
-            let c: Vec<f32> = t
-                .iter()
-                .filter_map(|v| v.as_f64())
-                .map(|v| v as f32)
-                .collect();
-            if c.len() == 3 {
-                s.rig.target = Vec3::new(c[0], c[1], c[2]);
-            }
-        }
-        s.mask_noise.level = f32_of("mask_noise").unwrap_or(s.mask_noise.level);
-        s.normal_noise_deg = f32_of("normal_noise_deg").unwrap_or(s.normal_noise_deg);
-        s.seed = source["seed"].as_u64().unwrap_or(s.seed);
+        let rig = &mut s.rig;
+        rig.size = source.size.unwrap_or(size);
+        rig.fov_deg = source.fov_deg.unwrap_or(rig.fov_deg);
+        rig.radius = source.radius_m.unwrap_or(rig.radius);
+        rig.train_views = source.train_views.unwrap_or(rig.train_views);
+        rig.eval_views = source.eval_views.unwrap_or(rig.eval_views);
+        rig.train_elevation_deg = source
+            .train_elevation_deg
+            .unwrap_or(rig.train_elevation_deg);
+        rig.target = source.target.map_or(rig.target, Vec3::from);
+        s.mask_noise.level = source.mask_noise.unwrap_or(s.mask_noise.level);
+        s.normal_noise_deg = source.normal_noise_deg.unwrap_or(s.normal_noise_deg);
+        s.seed = source.seed.unwrap_or(s.seed);
         s
     }
 }
@@ -173,21 +164,22 @@ pub fn render_dataset(
             workspace_min: scene.file.workspace_min,
             workspace_max: scene.file.workspace_max,
             gt_objects: gt_objects(scene),
-            source: Some(json!({
-                "generator": "ingrid-gpu render",
-                "scene": scene.file.name,
-                "scene_file": scene.source.display().to_string(),
-                "mask_noise": settings.mask_noise.level,
-                "normal_noise_deg": settings.normal_noise_deg,
-                "seed": settings.seed,
-                "fov_deg": rig.fov_deg,
-                "radius_m": rig.radius,
-                "size": rig.size,
-                "train_views": rig.train_views,
-                "train_elevation_deg": rig.train_elevation_deg,
-                "eval_views": rig.eval_views,
-                "target": rig.target.to_array(),
-            })),
+            source: serde_json::to_value(RenderSource {
+                generator: Some(RenderSource::GENERATOR.into()),
+                scene: Some(scene.file.name.clone()),
+                scene_file: Some(scene.source.display().to_string()),
+                mask_noise: Some(settings.mask_noise.level),
+                normal_noise_deg: Some(settings.normal_noise_deg),
+                seed: Some(settings.seed),
+                fov_deg: Some(rig.fov_deg),
+                radius_m: Some(rig.radius),
+                size: Some(rig.size),
+                train_views: Some(rig.train_views),
+                train_elevation_deg: Some(rig.train_elevation_deg),
+                eval_views: Some(rig.eval_views),
+                target: Some(rig.target.to_array()),
+            })
+            .ok(),
         },
     };
     writer.write_transforms(&transforms)?;
@@ -252,12 +244,12 @@ mod tests {
         s.seed = 9;
         let rig = &s.rig;
         // the keys render_dataset writes
-        let source = json!({
+        let source = RenderSource::of(&serde_json::json!({
             "mask_noise": s.mask_noise.level, "normal_noise_deg": s.normal_noise_deg,
             "seed": s.seed, "fov_deg": rig.fov_deg, "radius_m": rig.radius, "size": rig.size,
             "train_views": rig.train_views, "train_elevation_deg": rig.train_elevation_deg,
             "eval_views": rig.eval_views, "target": rig.target.to_array(),
-        });
+        }));
         let back = SynthSettings::from_source(&source, &scene, 256);
         assert_eq!(back.rig, s.rig);
         assert_eq!(
@@ -265,7 +257,7 @@ mod tests {
             (0.3, 10.0, 9)
         );
         // an older source without the rig's size takes the dataset's width
-        let old = json!({"mask_noise": 0.5});
+        let old = RenderSource::of(&serde_json::json!({"mask_noise": 0.5}));
         assert_eq!(SynthSettings::from_source(&old, &scene, 128).rig.size, 128);
     }
 }
