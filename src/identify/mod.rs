@@ -15,11 +15,15 @@ pub mod chamfer;
 pub mod distance;
 mod file;
 pub mod mask_split;
+mod proposal;
+mod solve;
 pub mod split;
 mod views;
 
 pub use answer::{ComponentAnswer, PASSIVE_LEVEL, answer};
 pub use file::{InstanceJson, InstancesFile, InstancesFileError, read_instances, write_instances};
+pub use proposal::GRASP_SEED_VOXELS;
+pub use solve::MIN_VIEW_RESIDUALS;
 pub use views::{farthest_point_views, load_views, views_problem};
 
 use glam::{Mat4, Vec3};
@@ -28,7 +32,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::field::points::SurfacePoints;
 use crate::tree::Tree;
-use chamfer::{ObservedView, objective, perturb};
+use chamfer::ObservedView;
+use proposal::{Piece, Proposal, Solved, choose_split, two_bodies};
+use solve::{centroid_shift, one_motion, solve, went_as_executed, worst_view_errors};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -185,259 +191,6 @@ fn sample(points: &SurfacePoints, members: &[u32], max: usize) -> Vec<Vec3> {
         .step_by(stride)
         .map(|&i| points.positions[i as usize])
         .collect()
-}
-
-/// Each instance's worst error over the views where at least `MIN_VIEW_RESIDUALS` residuals
-/// are charged to it: an instance is one body only if every view it shows in agrees.
-fn worst_view_errors(
-    points: &[Vec<Vec3>],
-    t: &[Mat4],
-    views: &[ObservedView],
-    cap_px: f32,
-) -> Vec<f32> {
-    let mut worst = vec![0.0f32; points.len()];
-    for k in 0..views.len() {
-        let o = objective(points, t, &views[k..=k], cap_px, false);
-        for (w, c) in worst.iter_mut().zip(&o.instances) {
-            if c.forward_n + c.backward_n >= MIN_VIEW_RESIDUALS {
-                *w = w.max(c.error_px() as f32);
-            }
-        }
-    }
-    worst
-}
-
-/// Whether the motions `t` of the point sets `pieces` agree: each piece's centroid moves the
-/// same within `snap_m`, and their rotations differ by at most `snap_deg`.
-fn one_motion(pieces: &[Vec<Vec3>], t: &[Mat4], s: &IdentifySettings) -> bool {
-    let motion = |k: usize| {
-        let c = pieces[k].iter().copied().sum::<Vec3>() / pieces[k].len().max(1) as f32;
-        let (_, r, _) = t[k].to_scale_rotation_translation();
-        (t[k].transform_point3(c) - c, r)
-    };
-    let (d0, r0) = motion(0);
-    (1..pieces.len()).all(|k| {
-        let (d, r) = motion(k);
-        (d - d0).length() <= s.snap_m
-            && (r0.inverse() * r).to_axis_angle().1.abs() <= s.snap_deg.to_radians()
-    })
-}
-
-/// The split to keep of those that lowered the objective enough. A split at the grasp is what
-/// the robot did: it goes before any that only the silhouettes suggest, however close their
-/// Chamfer distances, unless the tree's own nodes explain the views as well (within
-/// `tolerance`): feature clusters draw an object's boundary better than a growth from the
-/// fingers that stops where the motion stops explaining pixels (touching_blocks: 0.751 px
-/// with the blocks' fine nodes, 0.756 px grown). Without a grasp split, the lowest wins.
-fn choose_split(passed: Vec<Solved>, tolerance: f64) -> Option<Solved> {
-    let lowest = |kind: fn(&str) -> bool| {
-        passed
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| kind(p.proposal.kind))
-            .min_by(|a, b| {
-                a.1.objective
-                    .chamfer_px
-                    .total_cmp(&b.1.objective.chamfer_px)
-            })
-            .map(|(k, p)| (k, p.objective.chamfer_px))
-    };
-    let grasp = lowest(|k| k == "grasp");
-    let tree = lowest(|k| k.starts_with("children"));
-    let any = lowest(|_| true);
-    let pick = match (grasp, tree) {
-        (Some((_, g)), Some((k, c))) if c <= g * (1.0 + tolerance) => Some(k),
-        (Some((k, _)), _) => Some(k),
-        _ => any.map(|(k, _)| k),
-    }?;
-    passed.into_iter().nth(pick)
-}
-
-/// How far `t` moves the centroid of `piece`.
-fn centroid_shift(piece: &[Vec3], t: &Mat4) -> Vec3 {
-    let c = piece.iter().copied().sum::<Vec3>() / piece.len().max(1) as f32;
-    t.transform_point3(c) - c
-}
-
-/// Whether the centroid of `piece` moved by `t` lands within `EXECUTED_MATCH_M` of where one
-/// of the executed `displacements` takes it.
-fn went_as_executed(piece: &[Vec3], t: &Mat4, displacements: &[Vec3]) -> bool {
-    let moved = centroid_shift(piece, t);
-    displacements
-        .iter()
-        .any(|d| (moved - *d).length() <= answer::EXECUTED_MATCH_M)
-}
-
-/// Views with fewer residuals than this for an instance do not judge it.
-pub const MIN_VIEW_RESIDUALS: usize = 20;
-
-/// Fits every instance's motion from its candidate starts; returns the motions and the
-/// objective at the end.
-fn solve(
-    points: &[Vec<Vec3>],
-    starts: &[Vec<Mat4>],
-    views: &[ObservedView],
-    executed: &[Vec3],
-    s: &IdentifySettings,
-) -> (Vec<Mat4>, chamfer::Objective) {
-    // each instance takes the start that lowers the whole objective most, the others held at
-    // theirs (greedy, in order); not its own share: a cube lifted out of a bowl costs nothing
-    // left where it was (inside the bowl's silhouette) while the pixels where it went are
-    // charged to the bowl
-    let mut t: Vec<Mat4> = starts.iter().map(|c| c[0]).collect();
-    for i in 0..t.len() {
-        if starts[i].len() < 2 {
-            continue; // nothing to choose (and a whole objective to spare)
-        }
-        let mut best = (f64::INFINITY, t[i]);
-        for &c in &starts[i] {
-            t[i] = c;
-            let o = objective(points, &t, views, s.cap_px, false);
-            if o.squared < best.0 {
-                best = (o.squared, c);
-            }
-        }
-        t[i] = best.1;
-    }
-    let mut lambda = 1e-3;
-    let mut current = objective(points, &t, views, s.cap_px, true);
-    for _ in 0..s.iterations {
-        let proposal: Vec<Mat4> = t
-            .iter()
-            .enumerate()
-            .map(|(i, ti)| {
-                let c = points[i]
-                    .iter()
-                    .map(|&x| ti.transform_point3(x))
-                    .sum::<Vec3>()
-                    / points[i].len().max(1) as f32;
-                match chamfer::damped_step(&current.systems[i], lambda) {
-                    Some(d) => perturb(ti, &d, c),
-                    None => *ti,
-                }
-            })
-            .collect();
-        let next = objective(points, &proposal, views, s.cap_px, true);
-        if next.squared < current.squared {
-            t = proposal;
-            let done = current.squared - next.squared < 1e-6 * current.squared;
-            current = next;
-            lambda = (lambda * 0.3).max(1e-7);
-            if done {
-                break;
-            }
-        } else {
-            lambda *= 10.0;
-            if lambda > 1e6 {
-                break;
-            }
-        }
-    }
-    let mut now = objective(points, &t, views, s.cap_px, false);
-    // A rotation that explains the views hardly better than none is none (a symmetric
-    // object's spin about its axis is invisible), and so is a small motion: few views leave
-    // them loosely pinned, and a pasted copy would blur the object.
-    for i in 0..t.len() {
-        let c = points[i].iter().copied().sum::<Vec3>() / points[i].len().max(1) as f32;
-        let shift = Mat4::from_translation(t[i].transform_point3(c) - c);
-        let (_, r, tr) = t[i].to_scale_rotation_translation();
-        let small = tr.length() <= s.snap_m && r.to_axis_angle().1.abs() <= s.snap_deg.to_radians();
-        // the same without the vertical part: objects are carried level, and few views
-        // pin the height loosely
-        let level = {
-            let t = shift.w_axis.truncate();
-            Mat4::from_translation(Vec3::new(t.x, t.y, 0.0))
-        };
-        // what the robot did, when the fit is near it: the arm knows the displacement to a
-        // millimetre, while views that show the object near their border pull it inward
-        // (touching_blocks' mug: 7 mm short from 16 views, 2 mm from 2)
-        let as_executed = executed
-            .iter()
-            .find(|d| (shift.w_axis.truncate() - **d).length() <= s.snap_m)
-            .map(|&d| Mat4::from_translation(d));
-        let simpler = [
-            Some(shift),
-            Some(level),
-            as_executed,
-            small.then_some(Mat4::IDENTITY),
-        ];
-        for candidate in simpler.into_iter().flatten() {
-            let mut trial = t.clone();
-            trial[i] = candidate;
-            let o = objective(points, &trial, views, s.cap_px, false);
-            if o.instances[i].error_px() <= now.instances[i].error_px() * 1.1 + 0.05 {
-                (t, now) = (trial, o);
-            }
-        }
-    }
-    (t, now)
-}
-
-/// One piece of a proposed split: a node of the tree, or a new node of the given members.
-#[derive(Debug, Clone)]
-enum Piece {
-    Node(usize),
-    New {
-        members: Vec<u32>,
-        level: &'static str,
-        provenance: String,
-    },
-}
-
-/// A proposal solved: the instances' points, motions and objective with it.
-struct Solved {
-    proposal: Proposal,
-    points: Vec<Vec<Vec3>>,
-    t: Vec<Mat4>,
-    objective: chamfer::Objective,
-}
-
-/// A proposed split: the instance at `index` replaced by `pieces`, each with its starts.
-struct Proposal {
-    index: usize,
-    kind: &'static str,
-    pieces: Vec<(Piece, Vec<Mat4>)>,
-}
-
-/// Points this many voxels beyond the gripper's half opening from its centre are between
-/// its fingers (the surface it closed on).
-pub const GRASP_SEED_VOXELS: f32 = 2.0;
-
-/// The proposal that replaces `node` by the points that `moved` (with `moved` as its start)
-/// and those that stayed; `why` says how the moved ones were found.
-fn two_bodies(
-    index: usize,
-    node: usize,
-    kind: &'static str,
-    follow: Vec<u32>,
-    stay: Vec<u32>,
-    moved: Mat4,
-    why: &str,
-) -> Proposal {
-    Proposal {
-        index,
-        kind,
-        pieces: vec![
-            (
-                Piece::New {
-                    members: follow,
-                    level: "moved",
-                    provenance: format!("the points of node {node} that {why}"),
-                },
-                vec![moved, Mat4::IDENTITY],
-            ),
-            (
-                Piece::New {
-                    members: stay,
-                    level: "static",
-                    provenance: format!(
-                        "the points of node {node} that the new views show in place"
-                    ),
-                },
-                vec![Mat4::IDENTITY, moved],
-            ),
-        ],
-    }
 }
 
 /// Identifies the instances of `tree` in `views`; `executed` are the executed actions (one per
