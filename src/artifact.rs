@@ -29,3 +29,52 @@ pub const UPDATE_SUMMARY: &str = "update.json";
 /// Tables I and II (`pipeline::EvalReport`) and the report.
 pub const EVAL: &str = "eval.json";
 pub const REPORT: &str = "report.md";
+
+/// Every artifact name above, in pipeline order.
+pub const ALL: [&str; 16] = [
+    FIELD,
+    FIT,
+    POINTS,
+    POINTS_PLY,
+    TREE,
+    TREE_EVAL,
+    VISIBILITY,
+    VISIBILITY_SUMMARY,
+    ACTIONS,
+    EXECUTION,
+    AFTER_SCENE,
+    TRAJECTORY,
+    INSTANCES,
+    UPDATE_SUMMARY,
+    EVAL,
+    REPORT,
+];
+
+#[cfg(test)]
+mod tests {
+    /// docs/run-folder.md names every artifact, and every run file it names is one (or one of
+    /// the few names derived from them).
+    #[test]
+    fn the_run_folder_page_names_exactly_the_artifacts() {
+        let page = include_str!("../docs/run-folder.md");
+        for name in super::ALL {
+            assert!(
+                page.contains(&format!("`{name}`")),
+                "docs/run-folder.md lacks `{name}`"
+            );
+        }
+        let derived = ["execution_failed.json"];
+        let named = page.split('`').skip(1).step_by(2);
+        for quoted in named {
+            let file = quoted.trim_start_matches("update/");
+            let run_file = [".json", ".safetensors", ".ply", ".csv", ".md"]
+                .iter()
+                .any(|ext| file.ends_with(ext))
+                && !file.contains(['/', '*', ' ']);
+            assert!(
+                !run_file || super::ALL.contains(&file) || derived.contains(&file),
+                "docs/run-folder.md names `{quoted}`, which is not in ingrid::artifact"
+            );
+        }
+    }
+}
