@@ -198,13 +198,19 @@ fn a_tiny_fit_learns_the_mug() {
     assert!(bound["mask_recall"].is_null() && bound["precision"].as_f64().unwrap() > 0.3);
 
     // `visibility` and `plan` on the trained run (64 x 64 views, 1 cm voxels)
-    common::ingrid_ok(&[
+    // with --json, each command's result is one JSON document on stdout: the artifact it wrote
+    let out = common::ingrid_ok(&[
         "visibility",
         "--run",
         trained.to_str().unwrap(),
         "--data",
         data_dir.to_str().unwrap(),
+        "--json",
     ]);
+    let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("visibility.json")).unwrap()).unwrap();
+    assert_eq!(printed, written);
     let vis = ingrid::visibility::load_visibility(&trained.join("visibility.safetensors")).unwrap();
     let seen = vis.values.iter().filter(|&&u| u > 0.5).count();
     assert!(seen > 20, "{seen} well-seen object voxels");
@@ -217,9 +223,12 @@ fn a_tiny_fit_learns_the_mug() {
         data_dir.to_str().unwrap(),
         "--set",
         "view_size=32",
+        "--json",
     ]);
     let plan: serde_json::Value =
         serde_json::from_slice(&std::fs::read(trained.join("actions.json")).unwrap()).unwrap();
+    let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(printed["q_table"], plan["q_table"]);
     let table = plan["q_table"].as_array().unwrap();
     assert!(!table.is_empty() && table.iter().all(|t| t.as_array().unwrap().len() == 12));
     assert_eq!(table[0][0].as_array().unwrap().len(), 20);
@@ -401,11 +410,16 @@ fn a_tiny_fit_learns_the_mug() {
     ];
     let out = common::ingrid_ok(
         &[
-            &["update", "--run", run_s, "--data", after_s, "--views", "2"][..],
+            &[
+                "update", "--run", run_s, "--data", after_s, "--views", "2", "--json",
+            ][..],
             &quick,
         ]
         .concat(),
     );
+    let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(printed["update"]["views"].as_array().map(Vec::len), Some(2));
+    assert!(printed["instances"]["instances"].is_array(), "{printed}");
     let instances: serde_json::Value =
         serde_json::from_slice(&std::fs::read(trained.join("instances.json")).unwrap()).unwrap();
     let moved: Vec<f64> = instances["instances"]

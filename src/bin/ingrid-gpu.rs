@@ -18,6 +18,8 @@ mod field;
 mod info;
 #[path = "cli/interaction.rs"]
 mod interaction;
+#[path = "cli/output.rs"]
+mod output;
 #[path = "cli/progress.rs"]
 mod progress;
 #[path = "cli/render.rs"]
@@ -35,6 +37,10 @@ struct Cli {
     /// No progress bars or progress lines, only results and errors.
     #[arg(long, global = true)]
     quiet: bool,
+    /// Print the command's result as one JSON document on stdout instead of text (progress
+    /// and notes stay on stderr); on every command.
+    #[arg(long, global = true)]
+    json: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -46,11 +52,7 @@ enum Command {
     /// Every command does the same on its own; `.ci/run` calls this.
     Setup,
     /// Print every GPU adapter found, the one in use, its backend, limits and features.
-    Info {
-        /// One JSON object instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Info,
     /// Render a scene file into a dataset folder (train and eval rigs, masks, normals, depth).
     Render(render::RenderArgs),
     /// Time the ray marcher (GPU and CPU twin) and the ground-truth renderer.
@@ -79,9 +81,6 @@ enum Command {
         /// Fit settings for the training-step benchmark, as `fit --set`; repeatable.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
-        /// Print the rows as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Fit the geometry fields (density, normals) to a dataset's training frames.
     Fit {
@@ -264,9 +263,6 @@ enum Command {
         /// The dataset folder, spelled as the other commands spell it (instead of DIR).
         #[arg(long, conflicts_with = "dir")]
         data: Option<PathBuf>,
-        /// Print the summary as one JSON object.
-        #[arg(long)]
-        json: bool,
     },
     /// Write a contact sheet of one frame: RGB, normals, coarse, mid and fine masks.
     Preview {
@@ -334,9 +330,9 @@ fn positive_count(s: &str) -> Result<usize, String> {
 
 fn run(cli: Cli) -> Result<()> {
     progress::set_quiet(cli.quiet);
+    output::set_json(cli.json);
     match cli.command {
-        Command::Setup => info::info(false),
-        Command::Info { json } => info::info(json),
+        Command::Setup | Command::Info => info::info(output::json()),
         Command::Update(args) => interaction::update(args),
         Command::Demo(args) => demo::demo(args),
         Command::Eval(args) => interaction::eval(args),
@@ -349,7 +345,6 @@ fn run(cli: Cli) -> Result<()> {
             fit_data,
             warm_up,
             overrides,
-            json,
         } => {
             let ctx = GpuContext::new_installing_driver()?;
             let mut rows = ingrid::bench::raymarch(&ctx, size, views, repeats)?;
@@ -366,9 +361,7 @@ fn run(cli: Cli) -> Result<()> {
                 rows.extend(fit_rows);
                 eprintln!("{}", counters.summary());
             }
-            if json {
-                println!("{}", serde_json::to_string_pretty(&rows)?);
-            } else {
+            output::result(&rows, || {
                 println!(
                     "| benchmark | device | work | median | throughput |\n|---|---|---|---|---|"
                 );
@@ -377,8 +370,7 @@ fn run(cli: Cli) -> Result<()> {
                     "GPU / CPU-twin ratio (ray marcher): {:.2}",
                     rows[0].per_second / rows[1].per_second
                 );
-            }
-            Ok(())
+            })
         }
         Command::Fit {
             data,
@@ -424,13 +416,20 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let stage = ingrid::pipeline::run_points_stage(&run, alpha, overwrite)?;
             print_removed(&stage.removed, ingrid::pipeline::Rewrite::Points);
-            println!(
-                "{} surface points ({} feature channels per level) -> {}",
-                stage.points.positions.len(),
-                stage.points.dim,
-                run.join(artifact::POINTS_PLY).display()
-            );
-            Ok(())
+            let ply = run.join(artifact::POINTS_PLY);
+            let result = serde_json::json!({
+                "points": stage.points.positions.len(),
+                "feature_dim": stage.points.dim,
+                "files": [run.join(artifact::POINTS), ply.clone()],
+            });
+            output::result(&result, || {
+                println!(
+                    "{} surface points ({} feature channels per level) -> {}",
+                    stage.points.positions.len(),
+                    stage.points.dim,
+                    ply.display()
+                )
+            })
         }
         Command::Tree {
             run,
@@ -474,8 +473,7 @@ fn run(cli: Cli) -> Result<()> {
             let ctx = GpuContext::new_installing_driver()?;
             let (plan, inputs) =
                 ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings, overwrite)?;
-            stages::print_plan_stage(&run, &plan, &inputs);
-            Ok(())
+            output::result(&plan, || stages::print_plan_stage(&run, &plan, &inputs))
         }
         Command::Execute {
             run,
@@ -513,12 +511,13 @@ fn run(cli: Cli) -> Result<()> {
                 &settings,
                 overwrite,
             )?;
-            stages::print_execution(&run, &e)
+            stages::print_execution(&run, &e)?;
+            output::result(&e.file, || {})
         }
-        Command::CheckData { dir, data, json } => {
+        Command::CheckData { dir, data } => {
             let dir = dataset_dir(dir, data)?;
             let summary = data::check::check(&dir)?;
-            if json {
+            if output::json() {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
                 return Ok(());
             }
@@ -565,8 +564,8 @@ fn run(cli: Cli) -> Result<()> {
                 )
             })?;
             data::preview::write_contact_sheet(&data, f, &out)?;
-            println!("wrote {}", out.display());
-            Ok(())
+            let result = serde_json::json!({ "out": out, "frame": frame });
+            output::result(&result, || println!("wrote {}", out.display()))
         }
     }
 }

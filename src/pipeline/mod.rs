@@ -39,7 +39,7 @@ pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,
 };
 pub use update_stage::{
-    RunState, UpdateResult, UpdateSettings, UpdateTimes, run_update_stage, update,
+    RunState, UpdateFile, UpdateResult, UpdateSettings, UpdateTimes, run_update_stage, update,
 };
 pub use visibility_stage::{LOW_VISIBILITY, VisibilitySummary, run_visibility_stage};
 

@@ -203,6 +203,23 @@ pub struct UpdateTimes {
     pub total_s: f64,
 }
 
+/// `RUN/update/update.json`: what one update did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UpdateFile {
+    /// `update`, `update+finetune`, `update+finetune+visibility` or `scratch`.
+    pub method: String,
+    /// The after-dataset's frames used as new views.
+    pub views: Vec<usize>,
+    /// The after-dataset.
+    pub data: String,
+    /// Tree nodes of the finetuned instances.
+    pub finetuned_nodes: Vec<usize>,
+    pub trainable_voxels: usize,
+    pub times: UpdateTimes,
+    pub settings: UpdateSettings,
+    pub device: String,
+}
+
 pub struct UpdateResult {
     pub method: Method,
     pub views: Vec<usize>,
@@ -448,16 +465,16 @@ pub fn run_update_stage(
     if let Some(v) = &result.visibility {
         save_visibility(&staging.join(artifact::VISIBILITY), v)?;
     }
-    let summary = serde_json::json!({
-        "method": result.method.name(),
-        "views": result.views,
-        "data": after_dir.display().to_string(),
-        "finetuned_nodes": result.finetuned,
-        "trainable_voxels": result.trainable_voxels,
-        "times": result.times,
-        "settings": s,
-        "device": ctx.summary.name,
-    });
+    let summary = UpdateFile {
+        method: result.method.name().into(),
+        views: result.views.clone(),
+        data: after_dir.display().to_string(),
+        finetuned_nodes: result.finetuned.clone(),
+        trainable_voxels: result.trainable_voxels,
+        times: result.times,
+        settings: *s,
+        device: ctx.summary.name.clone(),
+    };
     super::write_json(&staging.join(artifact::UPDATE_SUMMARY), &summary)?;
     if let Some(id) = &result.identification {
         write_instances(

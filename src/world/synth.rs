@@ -63,7 +63,7 @@ impl SynthSettings {
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct SynthReport {
     pub dir: PathBuf,
     pub train: usize,

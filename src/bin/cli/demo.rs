@@ -130,6 +130,14 @@ struct Printer<'a> {
 impl Printer<'_> {
     fn event(&mut self, event: Event<'_>) {
         let run = self.paths.run;
+        // with --json only the headers and the progress (stderr); the result comes at the end
+        let progress = matches!(
+            event,
+            Event::Started(_) | Event::VisibilityProgress { .. } | Event::EvalProgress(_)
+        );
+        if super::output::json() && !progress {
+            return;
+        }
         match event {
             Event::Started(stage) => {
                 let words = command_of(stage, &self.paths, &self.args.views, self.args.trials);
@@ -250,6 +258,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     settings.eval.views = views;
     settings.eval.trials = a.trials;
     let (mut before, mut scene_file) = (data.clone(), scene.clone());
+    let mut last = None;
     for interaction in 1..=a.steps {
         let after = if interaction == 1 {
             a.out.join("after")
@@ -288,6 +297,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         let done = interact(&ctx, paths, &settings, &mut |e| printer.event(e))
             .with_context(|| format!("demo, interaction {interaction}"))?;
         let unresolved = done.unresolved();
+        last = Some((interaction, done.eval, unresolved.clone()));
         if unresolved.is_empty() {
             eprintln!(
                 "\n== demo: every connected component was resolved by interaction after {interaction} interaction(s)"
@@ -312,6 +322,13 @@ pub fn demo(a: DemoArgs) -> Result<()> {
             run = next;
         }
     }
-    println!("\ndemo done: report {}", s(&run.join(artifact::REPORT)));
-    Ok(())
+    let report = run.join(artifact::REPORT);
+    let (interactions, eval, unresolved) = last.context("the demo ran no interaction")?;
+    let result = serde_json::json!({
+        "report": report,
+        "interactions": interactions,
+        "unresolved_components": unresolved,
+        "eval": eval,
+    });
+    super::output::result(&result, || println!("\ndemo done: report {}", s(&report)))
 }

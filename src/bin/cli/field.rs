@@ -76,6 +76,9 @@ pub fn fit_command(
         );
     }
     let (report, eval) = (&outcome.file.report, &outcome.file.eval.figures);
+    if super::output::json() {
+        return super::output::result(&outcome.file, || {});
+    }
     println!(
         "fit {} iterations in {:.1} s ({:.0} rays/s); eval on {} frames: mask IoU {}, depth L1 {} m (median depth {} m); wrote {}",
         report.iters,
@@ -106,11 +109,13 @@ pub fn render_field_command(
     let data = Dataset::open(data_dir)?;
     let (dir, frames) =
         ingrid::pipeline::run_render_field_stage(&ctx, run, &data, out, &frames, overwrite)?;
-    println!(
-        "rendered {} frames of {} into {}",
-        frames.len(),
-        run.display(),
-        dir.display()
-    );
-    Ok(())
+    let result = serde_json::json!({ "out": dir, "frames": frames });
+    super::output::result(&result, || {
+        println!(
+            "rendered {} frames of {} into {}",
+            frames.len(),
+            run.display(),
+            dir.display()
+        )
+    })
 }

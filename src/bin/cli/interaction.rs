@@ -62,8 +62,16 @@ pub fn update(a: UpdateArgs) -> Result<()> {
     let ctx = GpuContext::new_installing_driver()?;
     print_update_start(s.method, a.views, &a.data);
     let r = run_update_stage(&ctx, &a.run, &a.data, a.views, a.first_view, &s)?;
-    print_update(&a.run, &r);
-    Ok(())
+    // what the stage wrote: RUN/update/update.json and the identified instances
+    let path = a.run.join("update").join(ingrid::artifact::UPDATE_SUMMARY);
+    let file: ingrid::pipeline::UpdateFile =
+        ingrid::input::read_json(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let instances = r
+        .identification
+        .as_ref()
+        .map(|id| ingrid::identify::InstancesFile::of(id, &a.data));
+    let result = serde_json::json!({ "update": file, "instances": instances });
+    super::output::result(&result, || print_update(&a.run, &r))
 }
 
 /// What the update is about to do.
@@ -194,9 +202,10 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         },
     )?;
     drop(bar);
-    print_headline(&report);
-    println!("report: {}", md.display());
-    Ok(())
+    super::output::result(&report, || {
+        print_headline(&report);
+        println!("report: {}", md.display());
+    })
 }
 
 /// Table I's means and Table II, one line each.

@@ -105,13 +105,14 @@ pub fn render_scene(
     };
     let report = render_dataset(scene, settings, out, overwrite, &progress)?;
     let secs = start.elapsed().as_secs_f64();
-    println!(
-        "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
-        report.dir.display(),
-        report.train,
-        report.eval,
-        report.rays as f64 / secs / 1e6,
-        size = settings.rig.size
-    );
-    Ok(())
+    super::output::result(&report, || {
+        println!(
+            "wrote {} ({} train + {} eval frames, {size} x {size}) in {secs:.1} s ({:.2} Mrays/s)",
+            report.dir.display(),
+            report.train,
+            report.eval,
+            report.rays as f64 / secs / 1e6,
+            size = settings.rig.size
+        )
+    })
 }

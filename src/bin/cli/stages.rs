@@ -22,11 +22,20 @@ pub fn tree_command(
     // open the dataset first: a bad --data fails before any work or output
     let data = data.map(Dataset::open).transpose()?;
     let stage = ingrid::pipeline::run_tree_stage(run, settings, overwrite)?;
-    print_tree(run, &stage);
-    if let Some(data) = data {
-        print_tree_eval(run, &ingrid::pipeline::write_tree_eval(run, &data, &stage)?);
-    }
-    Ok(())
+    let eval = data
+        .map(|data| ingrid::pipeline::write_tree_eval(run, &data, &stage))
+        .transpose()?;
+    let result = serde_json::json!({
+        "tree": stage.tree,
+        "levels": stage.levels,
+        "tree_eval": eval,
+    });
+    super::output::result(&result, || {
+        print_tree(run, &stage);
+        if let Some(eval) = &eval {
+            print_tree_eval(run, eval);
+        }
+    })
 }
 
 /// The tree stage's levels, the tree and its counts.
@@ -106,8 +115,7 @@ pub fn visibility_command(
         &mut |done, total| show_visibility(bar.get_or_init(|| visibility_bar(total)), done, total),
     )?;
     drop(bar);
-    print_visibility(run, &summary);
-    Ok(())
+    super::output::result(&summary, || print_visibility(run, &summary))
 }
 
 /// A progress bar over the visibility's `total` training rays (a line per tenth where there
@@ -170,6 +178,9 @@ pub fn print_execution(run: &Path, e: &Execution) -> Result<()> {
             path.display()
         );
     };
+    if super::output::json() {
+        return Ok(());
+    }
     let grasp = m.grasp.as_ref();
     println!(
         "moved node #{} by {:.0} cm at {:.0} deg: grasp at {} (width {:.3} m), {:.1} s of motion planned in {:.2} s, PD tracking error max {:.4} rad{}{} -> {}",
