@@ -87,8 +87,9 @@ enum Command {
         /// The dataset folder (transforms.json; docs/dataset-format.md).
         #[arg(long)]
         data: PathBuf,
-        /// Run folder: receives field.safetensors and fit.json.
-        #[arg(long)]
+        /// Run folder: receives field.safetensors and fit.json (also spelled `--run`, as the
+        /// later stages spell the run).
+        #[arg(long, visible_alias = "run")]
         out: PathBuf,
         /// Replace a fitted run's field, removing every artifact made from the old one
         /// (points, tree, visibility, actions, execution, update, eval).
@@ -566,6 +567,41 @@ fn run(cli: Cli) -> Result<()> {
             data::preview::write_contact_sheet(&data, f, &out)?;
             let result = serde_json::json!({ "out": out, "frame": frame });
             output::result(&result, || println!("wrote {}", out.display()))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// `--help` explains every flag and argument of every command (issue 18: help text on
+    /// every flag).
+    #[test]
+    fn every_argument_of_every_command_has_help() {
+        let cli = super::Cli::command();
+        let mut missing = Vec::new();
+        for command in std::iter::once(&cli).chain(cli.get_subcommands()) {
+            for arg in command.get_arguments() {
+                let id = arg.get_id().as_str();
+                if id != "help" && id != "version" && arg.get_help().is_none() {
+                    missing.push(format!("{} --{id}", command.get_name()));
+                }
+            }
+        }
+        assert!(missing.is_empty(), "arguments without help: {missing:?}");
+    }
+
+    /// `fit` names its run `--out` (the contract) and also `--run`, as the later stages do.
+    #[test]
+    fn fit_takes_its_run_as_out_or_run() {
+        use clap::Parser;
+        for flag in ["--out", "--run"] {
+            let cli = super::Cli::try_parse_from(["ingrid-gpu", "fit", "--data", "D", flag, "R"]);
+            match cli.map(|c| c.command) {
+                Ok(super::Command::Fit { out, .. }) => assert_eq!(out, std::path::Path::new("R")),
+                _ => panic!("fit {flag} R is not accepted"),
+            }
         }
     }
 }

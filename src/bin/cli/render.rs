@@ -33,6 +33,7 @@ pub struct RenderArgs {
     /// Angular noise on normals, degrees (standard deviation).
     #[arg(long, default_value_t = 0.0)]
     pub normal_noise_deg: f32,
+    /// Seed of the mask and normal noise (the same seed renders the same dataset).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Horizontal field of view, degrees [default: 50].
