@@ -26,12 +26,14 @@ pub const TRAJECTORY: &str = "trajectory.csv";
 pub const INSTANCES: &str = "instances.json";
 /// In the updated run's folder (`RUN/update/`): what the update did.
 pub const UPDATE_SUMMARY: &str = "update.json";
+/// What each artifact was made from: its inputs' content hashes (`pipeline::check_inputs`).
+pub const PROVENANCE: &str = "provenance.json";
 /// Tables I and II (`pipeline::EvalReport`) and the report.
 pub const EVAL: &str = "eval.json";
 pub const REPORT: &str = "report.md";
 
 /// Every artifact name above, in pipeline order.
-pub const ALL: [&str; 16] = [
+pub const ALL: [&str; 17] = [
     FIELD,
     FIT,
     POINTS,
@@ -48,6 +50,7 @@ pub const ALL: [&str; 16] = [
     UPDATE_SUMMARY,
     EVAL,
     REPORT,
+    PROVENANCE,
 ];
 
 #[cfg(test)]

@@ -225,8 +225,8 @@ fn a_tiny_fit_learns_the_mug() {
         "view_size=32",
         "--json",
     ]);
-    let plan: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(trained.join("actions.json")).unwrap()).unwrap();
+    let plan_bytes = std::fs::read(trained.join("actions.json")).unwrap();
+    let plan: serde_json::Value = serde_json::from_slice(&plan_bytes).unwrap();
     let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(printed["q_table"], plan["q_table"]);
     let table = plan["q_table"].as_array().unwrap();
@@ -337,7 +337,24 @@ fn a_tiny_fit_learns_the_mug() {
         "{}",
         common::text(&out)
     );
+    // the execution was made from the plan as written: another plan (even the same content
+    // written anew) makes it stale, which the stages after it refuse, naming both
     std::fs::write(trained.join("actions.json"), plan.to_string()).unwrap();
+    let out = common::ingrid(&[
+        "update",
+        "--run",
+        run_s,
+        "--data",
+        data_dir.to_str().unwrap(),
+    ]);
+    let text = common::text(&out);
+    assert!(
+        !out.status.success()
+            && text.contains("execution.json")
+            && text.contains("made from another actions.json"),
+        "{text}"
+    );
+    std::fs::write(trained.join("actions.json"), &plan_bytes).unwrap();
     // a re-run of an earlier stage (in a copy of the run's files): refused while the plan and
     // the execution made from the old artifacts exist, and with --overwrite they go first
     let copy = tmp.path().join("rerun");

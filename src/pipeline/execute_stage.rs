@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 
-use super::{StageError, load_or_extract_points};
+use super::StageError;
 use crate::action::{ActionPlan, read_action_plan};
 use crate::artifact;
 use crate::field::points::SurfacePoints;
@@ -18,7 +18,7 @@ use crate::robot::execution::{
 };
 use crate::robot::pick_place::{PickPlace, PickPlaceError, PickPlaceSettings, pick_and_place};
 use crate::robot::world_update::{apply_displacement, moved_objects};
-use crate::tree::{Tree, read_tree};
+use crate::tree::Tree;
 use crate::world::Scene;
 use crate::world::synth::{SynthSettings, render_dataset};
 
@@ -308,8 +308,8 @@ pub fn run_execute_stage(
         .map(Scene::load)
         .transpose()
         .map_err(|e| StageError::Settings(e.to_string()))?;
-    let (mut points, _) = load_or_extract_points(run)?;
-    let tree = read_tree(&run.join(artifact::TREE), points.positions.len())?;
+    let (mut points, tree) = super::load_points_and_tree(run)?;
+    super::check_inputs(run, artifact::ACTIONS)?;
     let plan = read_action_plan(&actions_path, &tree)?;
     let base = default_base();
     let mut file = ExecutionFile {
@@ -468,6 +468,7 @@ pub fn run_execute_stage(
         write_trajectory(&run.join(name), p)?;
     }
     super::write_json(&execution_path, &file)?;
+    super::record_inputs(run, artifact::EXECUTION, &[artifact::ACTIONS])?;
     Ok(Execution {
         file,
         success: true,

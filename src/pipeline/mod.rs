@@ -5,6 +5,7 @@ mod eval_stage;
 mod execute_stage;
 pub mod fit_file;
 mod fit_stage;
+mod inputs;
 mod interact;
 mod next_run;
 mod plan_stage;
@@ -26,6 +27,7 @@ pub use fit_stage::{
     FitOutcome, MADE_FROM_THE_FIELD, check_fit_target, invalidate_run, load_run_field,
     run_fit_stage,
 };
+pub use inputs::{check_inputs, record_inputs};
 pub use interact::{
     Event, Interaction, InteractionError, InteractionPaths, InteractionSettings, Stage, interact,
 };
@@ -36,7 +38,8 @@ pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
 pub use render_field_stage::run_render_field_stage;
 pub use report::palette;
 pub use tree_stage::{
-    TreeStage, TreeStageSettings, load_or_extract_points, run_tree_stage, write_tree_eval,
+    TreeStage, TreeStageSettings, load_or_extract_points, load_points_and_tree, run_tree_stage,
+    write_tree_eval,
 };
 pub use update_stage::{
     RunState, UpdateFile, UpdateResult, UpdateSettings, UpdateTimes, run_update_stage, update,

@@ -3,16 +3,12 @@
 
 use std::path::Path;
 
-use super::{
-    Rewrite, StageError, TreeStageSettings, load_or_extract_points, run_tree_stage,
-    run_visibility_stage,
-};
+use super::{Rewrite, StageError, TreeStageSettings, run_tree_stage, run_visibility_stage};
 use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions};
 use crate::artifact;
 use crate::data::Dataset;
 use crate::field::points::DEFAULT_ALPHA;
 use crate::gpu::GpuContext;
-use crate::tree::read_tree;
 use crate::visibility::load_visibility;
 
 /// What the stage had to compute before planning.
@@ -47,6 +43,7 @@ pub fn run_plan_stage(
     let file = super::load_run_field(run)?;
     let vis_path = run.join(artifact::VISIBILITY);
     let vis = if vis_path.exists() {
+        super::check_inputs(run, artifact::VISIBILITY)?;
         load_visibility(&vis_path)?
     } else {
         inputs.computed_visibility = true;
@@ -63,9 +60,7 @@ pub fn run_plan_stage(
     }
     let tree_path = run.join(artifact::TREE);
     let (points, tree) = if tree_path.exists() {
-        let (points, _) = load_or_extract_points(run)?;
-        let tree = read_tree(&tree_path, points.positions.len())?;
-        (points, tree)
+        super::load_points_and_tree(run)?
     } else {
         inputs.computed_tree = true;
         let stage = run_tree_stage(run, &TreeStageSettings::default(), true)?;
@@ -87,5 +82,12 @@ pub fn run_plan_stage(
         .removed
         .extend(super::remove_made_from(run, Rewrite::Plan)?);
     super::write_json(&run.join(artifact::ACTIONS), &plan)?;
+    let made_from = [
+        artifact::FIELD,
+        artifact::POINTS,
+        artifact::TREE,
+        artifact::VISIBILITY,
+    ];
+    super::record_inputs(run, artifact::ACTIONS, &made_from)?;
     Ok((plan, inputs))
 }

@@ -44,5 +44,5 @@ pub fn run_points_stage(
 pub(super) fn write_points(run: &Path, points: &SurfacePoints) -> Result<(), StageError> {
     write_ply(&run.join(artifact::POINTS_PLY), points)?;
     write_safetensors(&run.join(artifact::POINTS), points)?;
-    Ok(())
+    super::record_inputs(run, artifact::POINTS, &[artifact::FIELD])
 }

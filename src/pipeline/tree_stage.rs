@@ -37,6 +37,7 @@ pub struct TreeStage {
 pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageError> {
     let path = run.join(artifact::POINTS);
     if path.exists() {
+        super::check_inputs(run, artifact::POINTS)?;
         return Ok((read_safetensors(&path)?, false));
     }
     if !run.join(artifact::FIELD).exists() {
@@ -83,6 +84,7 @@ pub fn run_tree_stage(
     );
     let removed = super::remove_made_from(run, Rewrite::Tree)?;
     write_tree(&run.join(artifact::TREE), &tree, Some(clustering))?;
+    super::record_inputs(run, artifact::TREE, &[artifact::POINTS])?;
     Ok(TreeStage {
         points,
         levels,
@@ -91,6 +93,14 @@ pub fn run_tree_stage(
         removed,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The run's points and its tree, each checked against what it was made from.
+pub fn load_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), StageError> {
+    let (points, _) = load_or_extract_points(run)?;
+    super::check_inputs(run, artifact::TREE)?;
+    let tree = crate::tree::read_tree(&run.join(artifact::TREE), points.positions.len())?;
+    Ok((points, tree))
 }
 
 /// Scores the stage's instance sets against `data` and writes RUN/tree_eval.json; boxes use

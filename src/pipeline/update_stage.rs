@@ -31,7 +31,6 @@ use crate::identify::{
 };
 use crate::robot::execution::{ExecutionFile, read_execution};
 use crate::tree::Tree;
-use crate::tree::read_tree;
 use crate::visibility::{
     VisibilityField, load_visibility, save_visibility, training_pixel_rays, visibility_field,
 };
@@ -77,8 +76,7 @@ fn executed_actions(e: &ExecutionFile) -> Vec<Executed> {
 impl RunState {
     pub fn load(run: &Path) -> Result<Self, StageError> {
         let field = super::load_run_field(run)?;
-        let (points, _) = super::load_or_extract_points(run)?;
-        let tree = read_tree(&run.join(artifact::TREE), points.positions.len())?;
+        let (points, tree) = super::load_points_and_tree(run)?;
         let vis_path = run.join(artifact::VISIBILITY);
         if !vis_path.exists() {
             return Err(run_error(
@@ -86,6 +84,7 @@ impl RunState {
                 "missing: run `ingrid-gpu visibility` first",
             ));
         }
+        super::check_inputs(run, artifact::VISIBILITY)?;
         let visibility = load_visibility(&vis_path)?;
         if visibility.grid != field.geometry.grid {
             return Err(run_error(
@@ -95,7 +94,10 @@ impl RunState {
         }
         let execution_path = run.join(artifact::EXECUTION);
         let executed = match execution_path.exists() {
-            true => Some(read_execution(&execution_path)?),
+            true => {
+                super::check_inputs(run, artifact::EXECUTION)?;
+                Some(read_execution(&execution_path)?)
+            }
             false => None,
         }
         .filter(|e| e.success)

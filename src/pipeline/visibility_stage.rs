@@ -95,6 +95,7 @@ pub fn run_visibility_stage(
     writer.finish()?;
     let removed = super::remove_made_from(run, Rewrite::Visibility)?;
     save_visibility(&run.join(artifact::VISIBILITY), &field)?;
+    super::record_inputs(run, artifact::VISIBILITY, &[artifact::FIELD])?;
     let summary = VisibilitySummary {
         rays: rays.len(),
         seconds,

@@ -1,0 +1,96 @@
+//! `RUN/provenance.json`: for each artifact a stage wrote, the content hashes (FNV-1a, 64 bits)
+//! of the run's files it was made from. A stage reading an artifact checks them first, so an
+//! artifact whose inputs were replaced since (by hand, or by a file copied from another run)
+//! is refused, naming both files, instead of silently reused: points made from another field,
+//! a plan from another tree. Artifacts without a record (runs from before the record, files a
+//! user wrote) are taken as they are. The rewrites the stages do themselves are guarded
+//! before this (`provenance.rs`: a stage refuses to rewrite an artifact others were made from).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::StageError;
+use crate::artifact;
+
+/// Artifact name -> (input name -> hash).
+type Records = BTreeMap<String, BTreeMap<String, String>>;
+
+fn hash_of(run: &Path, name: &str) -> Option<String> {
+    std::fs::read(run.join(name))
+        .ok()
+        .map(|bytes| crate::data::read::fingerprint(&bytes))
+}
+
+fn read_records(run: &Path) -> Result<Records, StageError> {
+    let path = run.join(artifact::PROVENANCE);
+    if !path.exists() {
+        return Ok(Records::new());
+    }
+    crate::input::read_json(&path).map_err(|message| StageError::Run { path, message })
+}
+
+/// Records that `made` (just written) was made from the run's `inputs` as they are now.
+pub fn record_inputs(run: &Path, made: &str, inputs: &[&str]) -> Result<(), StageError> {
+    let mut records = read_records(run)?;
+    let hashes = inputs
+        .iter()
+        .filter_map(|&name| Some((name.to_string(), hash_of(run, name)?)))
+        .collect();
+    records.insert(made.to_string(), hashes);
+    super::write_json(&run.join(artifact::PROVENANCE), &records)
+}
+
+/// Refuses `made` when one of the inputs it was recorded with has changed or gone since.
+pub fn check_inputs(run: &Path, made: &str) -> Result<(), StageError> {
+    let records = read_records(run)?;
+    let Some(inputs) = records.get(made) else {
+        return Ok(());
+    };
+    for (input, recorded) in inputs {
+        if hash_of(run, input).as_ref() != Some(recorded) {
+            return Err(StageError::Run {
+                path: run.join(made),
+                message: format!(
+                    "made from another {input} than the run holds now ({} records hash {recorded}); \
+                     make it again from this one (its stage with --overwrite), or restore that {input}",
+                    artifact::PROVENANCE
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_artifact_whose_input_was_replaced_is_refused_naming_both() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path();
+        std::fs::write(run.join(artifact::FIELD), "field one").unwrap();
+        std::fs::write(run.join(artifact::POINTS), "points").unwrap();
+        assert!(
+            check_inputs(run, artifact::POINTS).is_ok(),
+            "no record: taken"
+        );
+        record_inputs(run, artifact::POINTS, &[artifact::FIELD]).unwrap();
+        assert!(check_inputs(run, artifact::POINTS).is_ok());
+        std::fs::write(run.join(artifact::FIELD), "field two").unwrap();
+        let err = check_inputs(run, artifact::POINTS).unwrap_err().to_string();
+        assert!(
+            err.contains(artifact::POINTS) && err.contains(artifact::FIELD),
+            "{err}"
+        );
+        std::fs::remove_file(run.join(artifact::FIELD)).unwrap();
+        assert!(
+            check_inputs(run, artifact::POINTS).is_err(),
+            "a gone input too"
+        );
+        // a new record replaces the old
+        std::fs::write(run.join(artifact::FIELD), "field three").unwrap();
+        record_inputs(run, artifact::POINTS, &[artifact::FIELD]).unwrap();
+        assert!(check_inputs(run, artifact::POINTS).is_ok());
+    }
+}
