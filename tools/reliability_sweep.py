@@ -424,6 +424,13 @@ def cases():
          prepare=lambda c: (c / "run/execution.json").unlink(), expect="ok")
     case("re-runs", "fit --overwrite, then execute with the old actions", ["execute", "--run", R, "--overwrite"],
          prepare=refit, watch=["run/field.safetensors"])
+    case("re-runs", "field.safetensors replaced by hand, then tree (points made from the old field)",
+         ["tree", "--run", R, "--overwrite"], prepare=nudge_field, watch=["run/tree.json"])
+    case("re-runs", "field.safetensors replaced by hand, then plan (visibility made from the old field)",
+         ["plan", "--run", R, "--data", D, "--overwrite"], prepare=nudge_field, watch=["run/actions.json"])
+    case("re-runs", "actions.json replaced by hand, then update (execution made from the old plan)",
+         ["update", "--run", R, "--data", A], watch=["run/execution.json"],
+         prepare=lambda c: (c / "run/actions.json").write_text((c / "run/actions.json").read_text() + " "))
     return out
 
 
@@ -465,6 +472,15 @@ def nan_field(c):
     for i in range(start, min(len(b), start + 4 * 5000), 4):
         b[i:i + 4] = struct.pack("<f", float("nan"))
     p.write_bytes(bytes(b))
+
+
+def nudge_field(c):
+    """Another valid field in place of the run's, as a copy from another run would be: its last
+    value one unit in the last place away."""
+    path = c / "run/field.safetensors"
+    data = bytearray(path.read_bytes())
+    data[-4] ^= 1
+    path.write_bytes(bytes(data))
 
 
 def refit(c):
