@@ -161,6 +161,8 @@ impl Interaction {
 
 #[derive(Debug, thiserror::Error)]
 pub enum InteractionError {
+    #[error("the dataset before the interaction")]
+    Before(#[source] crate::data::DataError),
     #[error("{stage}")]
     Stage {
         stage: Stage,
@@ -183,7 +185,7 @@ pub fn interact(
     let s = settings;
     let run = paths.run;
     let within = |stage: Stage| move |source: StageError| InteractionError::Stage { stage, source };
-    let before = Dataset::open(paths.before).map_err(|e| within(Stage::Visibility)(e.into()))?;
+    let before = Dataset::open(paths.before).map_err(InteractionError::Before)?;
     if s.visibility {
         on(Event::Started(Stage::Visibility));
         let (_, summary) =
