@@ -267,7 +267,7 @@ fn run_files_never_panic() {
     let tree = json!({
         "nodes": [node(0, None, vec![1, 2], (0..20).collect()),
             node(1, Some(0), vec![], (0..10).collect()), node(2, Some(0), vec![], (10..20).collect())],
-        "roots": [0], "components": [[0]], "settings": {}, "clustering": {}});
+        "roots": [0], "components": [[0]], "settings": {}});
     let tree_path = run.join("tree.json");
     std::fs::write(&tree_path, serde_json::to_string_pretty(&tree).unwrap()).unwrap();
     let refused = fuzz(&tree_path, 1000, 6, &json_mutation, &|| {
