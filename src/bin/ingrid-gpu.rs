@@ -572,36 +572,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
-    use clap::CommandFactory;
-
-    /// `--help` explains every flag and argument of every command (issue 18: help text on
-    /// every flag).
-    #[test]
-    fn every_argument_of_every_command_has_help() {
-        let cli = super::Cli::command();
-        let mut missing = Vec::new();
-        for command in std::iter::once(&cli).chain(cli.get_subcommands()) {
-            for arg in command.get_arguments() {
-                let id = arg.get_id().as_str();
-                if id != "help" && id != "version" && arg.get_help().is_none() {
-                    missing.push(format!("{} --{id}", command.get_name()));
-                }
-            }
-        }
-        assert!(missing.is_empty(), "arguments without help: {missing:?}");
-    }
-
-    /// `fit` names its run `--out` (the contract) and also `--run`, as the later stages do.
-    #[test]
-    fn fit_takes_its_run_as_out_or_run() {
-        use clap::Parser;
-        for flag in ["--out", "--run"] {
-            let cli = super::Cli::try_parse_from(["ingrid-gpu", "fit", "--data", "D", flag, "R"]);
-            match cli.map(|c| c.command) {
-                Ok(super::Command::Fit { out, .. }) => assert_eq!(out, std::path::Path::new("R")),
-                _ => panic!("fit {flag} R is not accepted"),
-            }
-        }
-    }
-}
+#[path = "cli/tests.rs"]
+mod tests;

@@ -18,6 +18,8 @@ mod files;
 mod panels;
 #[path = "inspector/pictures.rs"]
 mod pictures;
+#[path = "inspector/view.rs"]
+mod view;
 #[path = "inspector/worker.rs"]
 mod worker;
 

@@ -16,65 +16,8 @@ use ingrid::world::camera::{Camera, Intrinsics};
 
 use super::files::RunFiles;
 use super::pictures::{draw_box, load_frame, points_image, to_image};
+pub use super::view::{CameraChoice, PointColour, Tab};
 use super::worker::{Layer, Message, RenderRequest, Request};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Tab {
-    Frames,
-    Field,
-    Points,
-    Action,
-    BeforeAfter,
-    Instances,
-    Eval,
-}
-
-impl Tab {
-    pub const ALL: [Tab; 7] = [
-        Tab::Frames,
-        Tab::Field,
-        Tab::Points,
-        Tab::Action,
-        Tab::BeforeAfter,
-        Tab::Instances,
-        Tab::Eval,
-    ];
-
-    pub fn name(&self) -> &'static str {
-        match self {
-            Tab::Frames => "frames",
-            Tab::Field => "field",
-            Tab::Points => "points",
-            Tab::Action => "action",
-            Tab::BeforeAfter => "before / after",
-            Tab::Instances => "instances",
-            Tab::Eval => "eval",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Tab> {
-        Tab::ALL
-            .into_iter()
-            .find(|t| t.name().split(' ').next() == Some(s))
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum CameraChoice {
-    Frame(usize),
-    Orbit {
-        azimuth: f32,
-        elevation: f32,
-        radius: f32,
-    },
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PointColour {
-    Node,
-    Level,
-    Visibility,
-}
 
 /// Options from the command line.
 pub struct Launch {

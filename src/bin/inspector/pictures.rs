@@ -7,8 +7,8 @@ use ingrid::data::Dataset;
 use ingrid::pipeline::palette;
 use ingrid::world::camera::Camera;
 
-use super::app::PointColour;
 use super::files::RunFiles;
+use super::view::PointColour;
 
 pub fn to_image(size: [usize; 2], rgb: &[u8]) -> ColorImage {
     ColorImage::from_rgb(size, rgb)
