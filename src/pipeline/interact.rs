@@ -225,7 +225,7 @@ pub fn interact(
     on(Event::Executed(&execution));
 
     on(Event::Started(Stage::Update));
-    let update = run_update_stage(ctx, run, paths.after, s.update_views, 0, &s.update)
+    let (update, _) = run_update_stage(ctx, run, paths.after, s.update_views, 0, &s.update)
         .map_err(within(Stage::Update))?;
     on(Event::Updated(&update));
 

@@ -432,7 +432,8 @@ pub fn update(
 }
 
 /// `ingrid-gpu update`: one update from `views` new training views (farthest-point sampled
-/// from `first_view`), written to RUN/instances.json and RUN/update/ atomically.
+/// from `first_view`), written to RUN/instances.json and RUN/update/ atomically; returns the
+/// update and its update.json.
 pub fn run_update_stage(
     ctx: &GpuContext,
     run: &Path,
@@ -440,7 +441,7 @@ pub fn run_update_stage(
     views: usize,
     first_view: usize,
     s: &UpdateSettings,
-) -> Result<UpdateResult, StageError> {
+) -> Result<(UpdateResult, UpdateFile), StageError> {
     // the flags first: a refusal should not wait for the run to load
     let after = Dataset::open(after_dir)?;
     if let Some(problem) = crate::identify::views_problem(&after, views, first_view) {
@@ -496,5 +497,5 @@ pub fn run_update_stage(
         )
         .map_err(|e| run_error(&e.path, e.message))?;
     }
-    Ok(result)
+    Ok((result, summary))
 }

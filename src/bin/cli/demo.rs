@@ -156,9 +156,8 @@ impl Printer<'_> {
                     );
                 }
                 if stage == Stage::Eval {
-                    let e = &self.settings.eval;
-                    let total = (e.views.len() * e.trials * e.methods.len()) as u64;
-                    self.eval = Some((Progress::new("eval", total, "updates", 1), 0));
+                    let bar = super::interaction::eval_bar(&self.settings.eval);
+                    self.eval = Some((bar, 0));
                 }
             }
             Event::VisibilityProgress { done, total } => {

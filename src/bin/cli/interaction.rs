@@ -61,11 +61,8 @@ pub fn update(a: UpdateArgs) -> Result<()> {
     let s = update_settings(method(&a.method)?, &a.overrides)?;
     let ctx = GpuContext::new_installing_driver()?;
     print_update_start(s.method, a.views, &a.data);
-    let r = run_update_stage(&ctx, &a.run, &a.data, a.views, a.first_view, &s)?;
+    let (r, file) = run_update_stage(&ctx, &a.run, &a.data, a.views, a.first_view, &s)?;
     // what the stage wrote: RUN/update/update.json and the identified instances
-    let path = a.run.join("update").join(ingrid::artifact::UPDATE_SUMMARY);
-    let file: ingrid::pipeline::UpdateFile =
-        ingrid::input::read_json(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let instances = r
         .identification
         .as_ref()
@@ -187,8 +184,7 @@ pub fn eval_settings(a: &EvalArgs) -> Result<EvalSettings> {
 pub fn eval(a: EvalArgs) -> Result<()> {
     let s = eval_settings(&a)?;
     let ctx = GpuContext::new_installing_driver()?;
-    let total = (s.views.len() * s.trials * s.methods.len()) as u64;
-    let bar = super::progress::Progress::new("eval", total, "updates", 1);
+    let bar = eval_bar(&s);
     let mut done = 0;
     let (report, md) = run_eval_and_report(
         &ctx,
@@ -206,6 +202,12 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         print_headline(&report);
         println!("report: {}", md.display());
     })
+}
+
+/// A progress bar over the evaluation's updates (one per number of views, trial and method).
+pub fn eval_bar(s: &EvalSettings) -> super::progress::Progress {
+    let total = (s.views.len() * s.trials * s.methods.len()) as u64;
+    super::progress::Progress::new("eval", total, "updates", 1)
 }
 
 /// Table I's means and Table II, one line each.
