@@ -22,6 +22,11 @@ pub fn tree_command(
     // open the dataset first: a bad --data fails before any work or output
     let data = data.map(Dataset::open).transpose()?;
     let stage = ingrid::pipeline::run_tree_stage(run, settings, overwrite)?;
+    let json = super::output::json();
+    // the tree is written and shown before its scores, which may still fail
+    if !json {
+        print_tree(run, &stage);
+    }
     let eval = data
         .map(|data| ingrid::pipeline::write_tree_eval(run, &data, &stage))
         .transpose()?;
@@ -31,7 +36,6 @@ pub fn tree_command(
         "tree_eval": eval,
     });
     super::output::result(&result, || {
-        print_tree(run, &stage);
         if let Some(eval) = &eval {
             print_tree_eval(run, eval);
         }
