@@ -619,6 +619,29 @@ fn a_tiny_fit_learns_the_mug() {
             .unwrap()
             .contains("Over 2 trials")
     );
+    // the update, the instances and the evaluation record what they were made from: a tree
+    // replaced under them (the same nodes written anew) makes them stale
+    let records: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(trained.join("provenance.json")).unwrap()).unwrap();
+    for made in ["instances.json", "update/update.json", "eval.json"] {
+        assert!(
+            records[made]["execution.json"].is_string() && records[made]["tree.json"].is_string(),
+            "{made}: {records}"
+        );
+    }
+    let tree_bytes = std::fs::read(trained.join("tree.json")).unwrap();
+    let tree_value: serde_json::Value = serde_json::from_slice(&tree_bytes).unwrap();
+    std::fs::write(trained.join("tree.json"), tree_value.to_string()).unwrap();
+    let err = ingrid::pipeline::next_run(&trained, &after_data, &tmp.path().join("run_3"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("update.json") && err.contains("made from another tree.json"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("run_3").exists(), "nothing written");
+    std::fs::write(trained.join("tree.json"), &tree_bytes).unwrap();
+    ingrid::pipeline::next_run(&trained, &after_data, &tmp.path().join("run_3")).unwrap();
 
     // a tree with no nodes: an explicit empty result, not a crash
     let empty = tmp.path().join("empty_tree");

@@ -431,6 +431,13 @@ def cases():
     case("re-runs", "actions.json replaced by hand, then update (execution made from the old plan)",
          ["update", "--run", R, "--data", A], watch=["run/execution.json"],
          prepare=lambda c: (c / "run/actions.json").write_text((c / "run/actions.json").read_text() + " "))
+    # the plan unchanged, what it was made from replaced: caught through the plan's own record
+    case("re-runs", "tree.json replaced by hand, then update (execution from a plan of the old tree)",
+         ["update", "--run", R, "--data", A], watch=["run/execution.json"],
+         prepare=lambda c: (c / "run/tree.json").write_text((c / "run/tree.json").read_text() + " "))
+    case("re-runs", "tree.json replaced by hand, then eval (execution from a plan of the old tree)",
+         ["eval", "--run", R, "--data", A, "--views", "2", "--trials", "1"], watch=["run/execution.json"],
+         prepare=lambda c: (c / "run/tree.json").write_text((c / "run/tree.json").read_text() + " "))
     return out
 
 

@@ -451,6 +451,7 @@ pub fn run_eval_and_report(
     let before = before_dataset(run, before)?;
     let report = evaluate_run(ctx, &state, &after, before.as_ref(), s, progress)?;
     super::write_json(&run.join(artifact::EVAL), &report)?;
+    super::record_inputs(run, artifact::EVAL, &super::update_stage::MADE_FROM)?;
     let md = super::report::write_report(
         ctx,
         &state,

@@ -308,8 +308,9 @@ pub fn run_execute_stage(
         .map(Scene::load)
         .transpose()
         .map_err(|e| StageError::Settings(e.to_string()))?;
-    let (mut points, tree) = super::load_points_and_tree(run)?;
-    super::check_inputs(run, artifact::ACTIONS)?;
+    // the plan and, through its record, everything it was made from
+    super::check_all_inputs(run, &[artifact::ACTIONS, artifact::POINTS, artifact::TREE])?;
+    let (mut points, tree) = super::tree_stage::read_points_and_tree(run)?;
     let plan = read_action_plan(&actions_path, &tree)?;
     let base = default_base();
     let mut file = ExecutionFile {

@@ -1,12 +1,14 @@
 //! `RUN/provenance.json`: for each artifact a stage wrote, the content hashes (FNV-1a, 64 bits)
-//! of the run's files it was made from. A stage reading an artifact checks them first, so an
-//! artifact whose inputs were replaced since (by hand, or by a file copied from another run)
-//! is refused, naming both files, instead of silently reused: points made from another field,
-//! a plan from another tree. Artifacts without a record (runs from before the record, files a
-//! user wrote) are taken as they are. The rewrites the stages do themselves are guarded
-//! before this (`provenance.rs`: a stage refuses to rewrite an artifact others were made from).
+//! of the run's files it was made from. A stage reading an artifact checks them first, and
+//! the records of those inputs in turn, so an artifact whose inputs were replaced since (by
+//! hand, or by a file copied from another run), directly or further up the chain, is refused,
+//! naming both files, instead of silently reused: points made from another field, a plan from
+//! another tree, instances from a plan whose field was replaced. Artifacts without a record
+//! (runs from before the record, files a user wrote) are taken as they are. The rewrites the
+//! stages do themselves are guarded before this (`provenance.rs`: a stage refuses to rewrite
+//! an artifact others were made from).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use super::StageError;
@@ -40,25 +42,71 @@ pub fn record_inputs(run: &Path, made: &str, inputs: &[&str]) -> Result<(), Stag
     super::write_json(&run.join(artifact::PROVENANCE), &records)
 }
 
-/// Refuses `made` when one of the inputs it was recorded with has changed or gone since.
+/// Refuses `made` when one of the inputs it was recorded with, or one of theirs, has changed
+/// or gone since.
 pub fn check_inputs(run: &Path, made: &str) -> Result<(), StageError> {
-    let records = read_records(run)?;
-    let Some(inputs) = records.get(made) else {
-        return Ok(());
-    };
-    for (input, recorded) in inputs {
-        if hash_of(run, input).as_ref() != Some(recorded) {
-            return Err(StageError::Run {
-                path: run.join(made),
-                message: format!(
-                    "made from another {input} than the run holds now ({} records hash {recorded}); \
-                     make it again from this one (its stage with --overwrite), or restore that {input}",
-                    artifact::PROVENANCE
-                ),
-            });
-        }
+    check_all_inputs(run, &[made])
+}
+
+/// `check_inputs` for several artifacts at once, hashing each file of the run once (a field
+/// is tens of megabytes: about 0.2 s a hash).
+pub fn check_all_inputs(run: &Path, made: &[&str]) -> Result<(), StageError> {
+    let mut checker = InputChecker::open(run)?;
+    made.iter().try_for_each(|name| checker.check(name))
+}
+
+/// Checks artifacts of one run one by one (`check_inputs`), hashing each file once: for a
+/// reader that takes what passes and reports what does not (the inspector).
+pub struct InputChecker<'a> {
+    run: &'a Path,
+    records: Records,
+    hashes: HashMap<String, Option<String>>,
+}
+
+impl<'a> InputChecker<'a> {
+    pub fn open(run: &'a Path) -> Result<Self, StageError> {
+        Ok(Self {
+            run,
+            records: read_records(run)?,
+            hashes: HashMap::new(),
+        })
     }
-    Ok(())
+
+    /// `check_inputs(run, made)`, with the hashes of the checks before.
+    pub fn check(&mut self, made: &str) -> Result<(), StageError> {
+        let mut pending = vec![made.to_string()];
+        let mut checked: Vec<String> = Vec::new();
+        while let Some(name) = pending.pop() {
+            if checked.contains(&name) {
+                continue;
+            }
+            let Some(inputs) = self.records.get(&name) else {
+                checked.push(name);
+                continue;
+            };
+            for (input, recorded) in inputs {
+                let run = self.run;
+                let now = self
+                    .hashes
+                    .entry(input.clone())
+                    .or_insert_with(|| hash_of(run, input));
+                if now.as_ref() != Some(recorded) {
+                    return Err(StageError::Run {
+                        path: run.join(&name),
+                        message: format!(
+                            "made from another {input} than the run holds now ({} records \
+                             hash {recorded}); make it again from this one (its stage with \
+                             --overwrite), or restore that {input}",
+                            artifact::PROVENANCE
+                        ),
+                    });
+                }
+                pending.push(input.clone());
+            }
+            checked.push(name);
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -92,5 +140,31 @@ mod tests {
         std::fs::write(run.join(artifact::FIELD), "field three").unwrap();
         record_inputs(run, artifact::POINTS, &[artifact::FIELD]).unwrap();
         assert!(check_inputs(run, artifact::POINTS).is_ok());
+    }
+
+    #[test]
+    fn an_input_replaced_further_up_the_chain_is_refused_too() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path();
+        for (name, text) in [
+            (artifact::FIELD, "field"),
+            (artifact::POINTS, "points"),
+            (artifact::TREE, "tree"),
+        ] {
+            std::fs::write(run.join(name), text).unwrap();
+        }
+        record_inputs(run, artifact::POINTS, &[artifact::FIELD]).unwrap();
+        record_inputs(run, artifact::TREE, &[artifact::POINTS]).unwrap();
+        assert!(check_inputs(run, artifact::TREE).is_ok());
+        // the tree's own input is unchanged; the field its points came from is not
+        std::fs::write(run.join(artifact::FIELD), "another field").unwrap();
+        let err = check_inputs(run, artifact::TREE).unwrap_err().to_string();
+        assert!(
+            err.contains(artifact::POINTS) && err.contains(artifact::FIELD),
+            "{err}"
+        );
+        assert!(check_all_inputs(run, &[artifact::TREE, artifact::POINTS]).is_err());
+        // an artifact without a record ends the chain
+        assert!(check_inputs(run, artifact::FIELD).is_ok());
     }
 }

@@ -27,7 +27,7 @@ pub use fit_stage::{
     FitOutcome, MADE_FROM_THE_FIELD, check_fit_target, invalidate_run, load_run_field,
     run_fit_stage,
 };
-pub use inputs::{check_inputs, record_inputs};
+pub use inputs::{InputChecker, check_all_inputs, check_inputs, record_inputs};
 pub use interact::{
     Event, Interaction, InteractionError, InteractionPaths, InteractionSettings, Stage, interact,
 };
@@ -42,7 +42,8 @@ pub use tree_stage::{
     write_tree_eval,
 };
 pub use update_stage::{
-    RunState, UpdateFile, UpdateResult, UpdateSettings, UpdateTimes, run_update_stage, update,
+    RunState, UPDATED_SUMMARY, UpdateFile, UpdateResult, UpdateSettings, UpdateTimes,
+    run_update_stage, update,
 };
 pub use visibility_stage::{LOW_VISIBILITY, VisibilitySummary, run_visibility_stage};
 

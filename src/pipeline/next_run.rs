@@ -29,6 +29,8 @@ pub fn next_run(run: &Path, after: &Dataset, next: &Path) -> Result<(), StageErr
         path: path.into(),
         message: e.to_string(),
     };
+    // the update and, through its record, what it was made from
+    super::check_inputs(run, super::update_stage::UPDATED_SUMMARY)?;
     std::fs::create_dir_all(next).map_err(|e| fail(next, e))?;
     let update = run.join("update");
     for name in [artifact::FIELD, artifact::VISIBILITY] {

@@ -40,10 +40,14 @@ pub fn run_plan_stage(
     // past the check, what the visibility or the tree made first would make stale is only the
     // plan this stage replaces
     let mut inputs = PlanInputs::default();
+    // the inputs present, at once, so that each file is hashed once
+    super::check_all_inputs(
+        run,
+        &[artifact::VISIBILITY, artifact::POINTS, artifact::TREE],
+    )?;
     let file = super::load_run_field(run)?;
     let vis_path = run.join(artifact::VISIBILITY);
     let vis = if vis_path.exists() {
-        super::check_inputs(run, artifact::VISIBILITY)?;
         load_visibility(&vis_path)?
     } else {
         inputs.computed_visibility = true;
@@ -60,7 +64,7 @@ pub fn run_plan_stage(
     }
     let tree_path = run.join(artifact::TREE);
     let (points, tree) = if tree_path.exists() {
-        super::load_points_and_tree(run)?
+        super::tree_stage::read_points_and_tree(run)?
     } else {
         inputs.computed_tree = true;
         let stage = run_tree_stage(run, &TreeStageSettings::default(), true)?;

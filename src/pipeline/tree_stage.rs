@@ -35,9 +35,14 @@ pub struct TreeStage {
 /// RUN/points.safetensors, or the surface points of RUN/field.safetensors at `POINTS_ALPHA`
 /// (written to RUN/points.* for the next stages) when it is absent.
 pub fn load_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageError> {
+    super::check_inputs(run, artifact::POINTS)?;
+    read_or_extract_points(run)
+}
+
+/// `load_or_extract_points` for a caller that has checked the points' inputs.
+fn read_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageError> {
     let path = run.join(artifact::POINTS);
     if path.exists() {
-        super::check_inputs(run, artifact::POINTS)?;
         return Ok((read_safetensors(&path)?, false));
     }
     if !run.join(artifact::FIELD).exists() {
@@ -97,8 +102,13 @@ pub fn run_tree_stage(
 
 /// The run's points and its tree, each checked against what it was made from.
 pub fn load_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), StageError> {
-    let (points, _) = load_or_extract_points(run)?;
-    super::check_inputs(run, artifact::TREE)?;
+    super::check_all_inputs(run, &[artifact::POINTS, artifact::TREE])?;
+    read_points_and_tree(run)
+}
+
+/// `load_points_and_tree` for a caller that has checked their inputs.
+pub(super) fn read_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), StageError> {
+    let (points, _) = read_or_extract_points(run)?;
     let tree = crate::tree::read_tree(&run.join(artifact::TREE), points.positions.len())?;
     Ok((points, tree))
 }

@@ -73,10 +73,24 @@ fn executed_actions(e: &ExecutionFile) -> Vec<Executed> {
         .collect()
 }
 
+/// The run's files an update (and an evaluation, which runs updates) is made from.
+pub(super) const MADE_FROM: [&str; 5] = [
+    artifact::FIELD,
+    artifact::POINTS,
+    artifact::TREE,
+    artifact::VISIBILITY,
+    artifact::EXECUTION,
+];
+
+/// RUN/update/update.json, by its name in the run folder (provenance.json's key).
+pub const UPDATED_SUMMARY: &str = "update/update.json";
+
 impl RunState {
     pub fn load(run: &Path) -> Result<Self, StageError> {
+        // every input at once, so that each file is hashed once (a field: about 0.2 s)
+        super::check_all_inputs(run, &MADE_FROM)?;
         let field = super::load_run_field(run)?;
-        let (points, tree) = super::load_points_and_tree(run)?;
+        let (points, tree) = super::tree_stage::read_points_and_tree(run)?;
         let vis_path = run.join(artifact::VISIBILITY);
         if !vis_path.exists() {
             return Err(run_error(
@@ -84,7 +98,6 @@ impl RunState {
                 "missing: run `ingrid-gpu visibility` first",
             ));
         }
-        super::check_inputs(run, artifact::VISIBILITY)?;
         let visibility = load_visibility(&vis_path)?;
         if visibility.grid != field.geometry.grid {
             return Err(run_error(
@@ -94,10 +107,7 @@ impl RunState {
         }
         let execution_path = run.join(artifact::EXECUTION);
         let executed = match execution_path.exists() {
-            true => {
-                super::check_inputs(run, artifact::EXECUTION)?;
-                Some(read_execution(&execution_path)?)
-            }
+            true => Some(read_execution(&execution_path)?),
             false => None,
         }
         .filter(|e| e.success)
@@ -490,12 +500,14 @@ pub fn run_update_stage(
         std::fs::remove_dir_all(&out).map_err(|e| run_error(&out, e.to_string()))?;
     }
     std::fs::rename(&staging, &out).map_err(|e| run_error(&out, e.to_string()))?;
+    super::record_inputs(run, UPDATED_SUMMARY, &MADE_FROM)?;
     if let Some(id) = &result.identification {
         write_instances(
             &run.join(artifact::INSTANCES),
             &InstancesFile::of(id, after_dir),
         )
         .map_err(|e| run_error(&e.path, e.message))?;
+        super::record_inputs(run, artifact::INSTANCES, &MADE_FROM)?;
     }
     Ok((result, summary))
 }

@@ -11,12 +11,12 @@ use ingrid::data::Dataset;
 use ingrid::field::io::{FieldFile, load_field};
 use ingrid::field::points::{SurfacePoints, read_safetensors};
 use ingrid::identify::{InstancesFile, read_instances};
-use ingrid::pipeline::{EvalReport, read_eval};
+use ingrid::pipeline::{EvalReport, InputChecker, UPDATED_SUMMARY, read_eval};
 use ingrid::tree::{Tree, read_tree};
 use ingrid::visibility::{VisibilityField, load_visibility};
 
 /// The files the inspector reads, relative to the run folder.
-pub const WATCHED: [&str; 11] = [
+pub const WATCHED: [&str; 12] = [
     artifact::FIELD,
     artifact::FIT,
     artifact::POINTS,
@@ -28,6 +28,7 @@ pub const WATCHED: [&str; 11] = [
     "update/field.safetensors",
     artifact::EVAL,
     artifact::TREE_EVAL,
+    artifact::PROVENANCE,
 ];
 
 #[derive(Default)]
@@ -57,6 +58,19 @@ fn stamps(run: Option<&Path>) -> Vec<Option<SystemTime>> {
         .collect()
 }
 
+/// `load`'s result once the inputs of the run's `name` are checked; either error as text.
+fn checked<T, E: std::fmt::Display>(
+    checker: &mut Result<InputChecker, String>,
+    name: &str,
+    load: impl FnOnce() -> Result<T, E>,
+) -> Result<T, String> {
+    match checker {
+        Ok(c) => c.check(name).map_err(|e| e.to_string())?,
+        Err(e) => return Err(e.clone()),
+    }
+    load().map_err(|e| e.to_string())
+}
+
 impl RunFiles {
     pub fn load(dataset: &Path, run: Option<&Path>) -> Self {
         let mut out = RunFiles {
@@ -70,6 +84,8 @@ impl RunFiles {
         }
         let Some(run) = run else { return out };
         let mut keep = |what: String| out.problems.push(what);
+        // an artifact whose inputs changed since it was made is shown as a problem, not read
+        let mut checker = InputChecker::open(run).map_err(|e| e.to_string());
         let exists = |f: &str| run.join(f).exists();
         if exists(artifact::FIELD) {
             match load_field(&run.join(artifact::FIELD)) {
@@ -78,43 +94,58 @@ impl RunFiles {
             }
         }
         if exists(artifact::POINTS) {
-            match read_safetensors(&run.join(artifact::POINTS)) {
+            match checked(&mut checker, artifact::POINTS, || {
+                read_safetensors(&run.join(artifact::POINTS))
+            }) {
                 Ok(p) => out.points = Some(Arc::new(p)),
                 Err(e) => keep(e.to_string()),
             }
         }
         if let (true, Some(p)) = (exists(artifact::TREE), &out.points) {
-            match read_tree(&run.join(artifact::TREE), p.positions.len()) {
+            match checked(&mut checker, artifact::TREE, || {
+                read_tree(&run.join(artifact::TREE), p.positions.len())
+            }) {
                 Ok(t) => out.tree = Some(t),
                 Err(e) => keep(e.to_string()),
             }
         }
         if exists(artifact::VISIBILITY) {
-            match load_visibility(&run.join(artifact::VISIBILITY)) {
+            match checked(&mut checker, artifact::VISIBILITY, || {
+                load_visibility(&run.join(artifact::VISIBILITY))
+            }) {
                 Ok(v) => out.visibility = Some(Arc::new(v)),
                 Err(e) => keep(e.to_string()),
             }
         }
         if let (true, Some(t)) = (exists(artifact::ACTIONS), &out.tree) {
-            match read_action_plan(&run.join(artifact::ACTIONS), t) {
+            match checked(&mut checker, artifact::ACTIONS, || {
+                read_action_plan(&run.join(artifact::ACTIONS), t)
+            }) {
                 Ok(a) => out.actions = Some(a),
                 Err(e) => keep(e.to_string()),
             }
         }
         if let (true, Some(t)) = (exists(artifact::INSTANCES), &out.tree) {
-            match read_instances(&run.join(artifact::INSTANCES), t.nodes.len()) {
+            match checked(&mut checker, artifact::INSTANCES, || {
+                read_instances(&run.join(artifact::INSTANCES), t.nodes.len())
+            }) {
                 Ok(i) => out.instances = Some(i),
                 Err(e) => keep(e.to_string()),
             }
         }
         if exists("update/field.safetensors") {
-            match load_field(&run.join("update/field.safetensors")) {
+            let updated = checked(&mut checker, UPDATED_SUMMARY, || {
+                load_field(&run.join("update/field.safetensors"))
+            });
+            match updated {
                 Ok(f) => out.updated = Some(Arc::new(f)),
                 Err(e) => keep(e.to_string()),
             }
         }
         if exists(artifact::EVAL) {
-            match read_eval(&run.join(artifact::EVAL)) {
+            match checked(&mut checker, artifact::EVAL, || {
+                read_eval(&run.join(artifact::EVAL))
+            }) {
                 Ok(e) => out.eval = Some(e),
                 Err(e) => keep(e.to_string()),
             }
