@@ -508,7 +508,11 @@ FIRST_RUN = (
     '`eval --before` refuse another; distorted camera models refused; `update`/`eval` refuse more '
     'views than the after-dataset has; `render --mask-noise` above 1, unknown tree levels and '
     "actions.json components that are not the sweep's choices refused; `check-data` warns where "
-    '`fit` would refuse; `fit` warns about an image named by two frames).'
+    '`fit` would refuse; `fit` warns about an image named by two frames). Later cases, each a '
+    'silent acceptance with the binary before its fix: a field replaced under its points or '
+    'visibility, a plan under its execution (`provenance.json`, `3f79891`), and a tree replaced '
+    "under an unchanged plan, then `update` or `eval` (the checks follow the records up the "
+    'chain, `b6052c8`).'
 )
 
 
