@@ -22,8 +22,10 @@ pub const ACTIONS: &str = "actions.json";
 pub const EXECUTION: &str = "execution.json";
 pub const AFTER_SCENE: &str = "after_scene.json";
 pub const TRAJECTORY: &str = "trajectory.csv";
-/// The identified instances (`identify::InstancesFile`).
+/// The identified instances (`identify::InstancesFile`), and the run's points labelled with
+/// INGRID's answer (`identify::labelled_ply`).
 pub const INSTANCES: &str = "instances.json";
+pub const INSTANCES_PLY: &str = "instances.ply";
 /// In the updated run's folder (`RUN/update/`): what the update did.
 pub const UPDATE_SUMMARY: &str = "update.json";
 /// What each artifact was made from: its inputs' content hashes (`pipeline::check_inputs`).
@@ -33,7 +35,7 @@ pub const EVAL: &str = "eval.json";
 pub const REPORT: &str = "report.md";
 
 /// Every artifact name above, in pipeline order.
-pub const ALL: [&str; 17] = [
+pub const ALL: [&str; 18] = [
     FIELD,
     FIT,
     POINTS,
@@ -47,6 +49,7 @@ pub const ALL: [&str; 17] = [
     AFTER_SCENE,
     TRAJECTORY,
     INSTANCES,
+    INSTANCES_PLY,
     UPDATE_SUMMARY,
     EVAL,
     REPORT,

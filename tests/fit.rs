@@ -451,6 +451,18 @@ fn a_tiny_fit_learns_the_mug() {
         common::text(&out)
     );
     assert!(trained.join("update").join("field.safetensors").exists());
+    // the points labelled with the answer, one row per surface point of the run
+    let ply = std::fs::read(trained.join("instances.ply")).unwrap();
+    let points = ingrid::field::points::read_safetensors(&trained.join("points.safetensors"))
+        .unwrap()
+        .positions
+        .len();
+    let head = String::from_utf8_lossy(&ply[..ply.len().min(600)]).to_string();
+    assert!(
+        head.contains(&format!("element vertex {points}\n"))
+            && head.contains("property int instance"),
+        "{head}"
+    );
     // the updated field as the next interaction's run: its stages take the after-dataset
     let next = tmp.path().join("run_2");
     let after_data = Dataset::open(&after_dir).unwrap();
