@@ -26,6 +26,8 @@ pub const TRAJECTORY: &str = "trajectory.csv";
 /// INGRID's answer (`identify::labelled_ply`).
 pub const INSTANCES: &str = "instances.json";
 pub const INSTANCES_PLY: &str = "instances.ply";
+/// A folder: a mesh per instance of the answer, `instance_K.obj` (`identify::instance_mesh`).
+pub const MESHES: &str = "meshes";
 /// In the updated run's folder (`RUN/update/`): what the update did.
 pub const UPDATE_SUMMARY: &str = "update.json";
 /// What each artifact was made from: its inputs' content hashes (`pipeline::check_inputs`).
@@ -35,7 +37,7 @@ pub const EVAL: &str = "eval.json";
 pub const REPORT: &str = "report.md";
 
 /// Every artifact name above, in pipeline order.
-pub const ALL: [&str; 18] = [
+pub const ALL: [&str; 19] = [
     FIELD,
     FIT,
     POINTS,
@@ -50,6 +52,7 @@ pub const ALL: [&str; 18] = [
     TRAJECTORY,
     INSTANCES,
     INSTANCES_PLY,
+    MESHES,
     UPDATE_SUMMARY,
     EVAL,
     REPORT,

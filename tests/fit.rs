@@ -463,6 +463,13 @@ fn a_tiny_fit_learns_the_mug() {
             && head.contains("property int instance"),
         "{head}"
     );
+    // a mesh per instance of the answer, the mug's with faces
+    let obj = std::fs::read_to_string(trained.join("meshes").join("instance_0.obj")).unwrap();
+    assert!(
+        obj.starts_with("# ingrid instance 0") && obj.lines().any(|l| l.starts_with("f ")),
+        "{}",
+        &obj[..obj.len().min(400)]
+    );
     // the updated field as the next interaction's run: its stages take the after-dataset
     let next = tmp.path().join("run_2");
     let after_data = Dataset::open(&after_dir).unwrap();

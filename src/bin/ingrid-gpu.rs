@@ -195,9 +195,9 @@ enum Command {
         #[arg(long)]
         overwrite: bool,
     },
-    /// Identify the instances in new views of the changed scene (RUN/instances.json, and the
-    /// points labelled with them in RUN/instances.ply) and update the geometry by cut and
-    /// paste and finetuning (RUN/update/).
+    /// Identify the instances in new views of the changed scene (RUN/instances.json; the
+    /// points labelled with them, RUN/instances.ply; a mesh of each, RUN/meshes/) and update
+    /// the geometry by cut and paste and finetuning (RUN/update/).
     Update(interaction::UpdateArgs),
     /// The whole loop on a built-in scene: render, fit, tree, visibility, plan, execute,
     /// update and eval, ending with the report's path and headline numbers.

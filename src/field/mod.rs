@@ -10,6 +10,7 @@ pub mod fit_settings;
 pub mod geometry_step;
 pub mod grid;
 pub mod io;
+pub mod isosurface;
 pub mod lattice;
 pub mod live_rays;
 pub mod occupancy;

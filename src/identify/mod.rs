@@ -14,6 +14,7 @@ mod answer;
 pub mod chamfer;
 pub mod distance;
 mod file;
+pub mod instance_mesh;
 pub mod labelled_ply;
 pub mod mask_split;
 mod proposal;

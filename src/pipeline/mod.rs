@@ -1,6 +1,7 @@
 //! Stages run from and to a run folder (docs/run-folder.md): each reads the artifacts of the
 //! stages before it and writes its own, so every CLI step can resume from files.
 
+mod answer_files;
 mod eval_stage;
 mod execute_stage;
 pub mod fit_file;

@@ -441,24 +441,6 @@ pub fn update(
     })
 }
 
-/// RUN/instances.ply: the run's points labelled with INGRID's answer (Table II's `ingrid`).
-fn write_instances_ply(
-    run: &Path,
-    state: &RunState,
-    id: &crate::identify::Identification,
-) -> Result<(), StageError> {
-    use crate::identify::labelled_ply::{point_labels, write_labelled_ply};
-    let answer = crate::identify::answer(&state.tree, id);
-    let labels = point_labels(
-        state.points.positions.len(),
-        &id.extended_tree(&state.tree),
-        &answer,
-    );
-    let path = run.join(artifact::INSTANCES_PLY);
-    write_labelled_ply(&path, &state.points, &labels).map_err(|e| run_error(&e.path, e.message))?;
-    super::record_inputs(run, artifact::INSTANCES_PLY, &MADE_FROM)
-}
-
 /// `ingrid-gpu update`: one update from `views` new training views (farthest-point sampled
 /// from `first_view`), written to RUN/instances.json and RUN/update/ atomically; returns the
 /// update and its update.json.
@@ -526,7 +508,7 @@ pub fn run_update_stage(
         )
         .map_err(|e| run_error(&e.path, e.message))?;
         super::record_inputs(run, artifact::INSTANCES, &MADE_FROM)?;
-        write_instances_ply(run, &state, id)?;
+        super::answer_files::write_answer_files(run, &state, id)?;
     }
     Ok((result, summary))
 }
