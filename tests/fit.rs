@@ -899,6 +899,36 @@ fn bad_fits_are_refused_with_reasons() {
             "voxel {voxel}: {suggest}"
         );
     }
+
+    // A learning rate that diverges stops training, naming the step and the term, and the
+    // stage saves nothing (it saved a field full of NaN and exited 0)
+    let run = tmp.path().join("diverged");
+    let settings = FitSettings {
+        iters: 20,
+        lr_density: 1e30,
+        ..tiny_settings()
+    };
+    let err = ingrid::pipeline::run_fit_stage(
+        &ctx,
+        &data,
+        &rays,
+        &run,
+        settings,
+        false,
+        0,
+        &mut |_, _, _| {},
+    )
+    .err()
+    .unwrap();
+    let text = err.to_string();
+    assert!(
+        text.contains("diverged") && text.contains("step"),
+        "{text}"
+    );
+    assert!(
+        !run.join("field.safetensors").exists() && !run.join("fit.json").exists(),
+        "nothing saved"
+    );
 }
 
 /// A figure with nothing to measure is None (null in fit.json, "n/a" in text), never a 0 that

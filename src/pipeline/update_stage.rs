@@ -496,6 +496,9 @@ pub fn run_update_stage(
         )
         .map_err(|e| run_error(&e.path, e.message))?;
     }
+    // what the old update's answer made goes first, so that a kill from here on leaves it
+    // missing rather than beside another update's instances
+    super::fit_stage::remove_artifacts(run, [artifact::INSTANCES_PLY, artifact::MESHES])?;
     if out.exists() {
         std::fs::remove_dir_all(&out).map_err(|e| run_error(&out, e.to_string()))?;
     }
