@@ -921,10 +921,7 @@ fn bad_fits_are_refused_with_reasons() {
     .err()
     .unwrap();
     let text = err.to_string();
-    assert!(
-        text.contains("diverged") && text.contains("step"),
-        "{text}"
-    );
+    assert!(text.contains("diverged") && text.contains("step"), "{text}");
     assert!(
         !run.join("field.safetensors").exists() && !run.join("fit.json").exists(),
         "nothing saved"

@@ -251,6 +251,10 @@ enum Command {
         /// Fraction of the joint velocity limits the trajectory uses.
         #[arg(long, default_value_t = 0.5)]
         speed: f64,
+        /// Where the arm's base stands: X,Y,Z in metres in the world frame (the table at
+        /// z = 0), and optionally its heading YAW_DEG about +Z from facing +x (docs/robot.md).
+        #[arg(long, default_value = "-0.5,0,0", value_parser = ingrid::robot::RobotBase::parse)]
+        robot_base: ingrid::robot::RobotBase,
         /// Replace the run's execution (and --out, when ingrid wrote it), removing what was
         /// made from the old one (instances.json, update/, eval.json, report.md). A failed
         /// execution never replaces a successful one.
@@ -484,6 +488,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             lift_m,
             speed,
+            robot_base,
             overwrite,
         } => {
             if !((0.0..=0.5).contains(&lift_m) && lift_m > 0.0 && speed > 0.0 && speed <= 1.0) {
@@ -503,6 +508,7 @@ fn run(cli: Cli) -> Result<()> {
             let settings = ingrid::robot::pick_place::PickPlaceSettings {
                 lift_m,
                 speed,
+                base: robot_base,
                 ..Default::default()
             };
             let e = ingrid::pipeline::run_execute_stage(

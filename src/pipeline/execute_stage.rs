@@ -12,7 +12,6 @@ use crate::action::{ActionPlan, read_action_plan};
 use crate::artifact;
 use crate::field::points::SurfacePoints;
 use crate::robot::collision::Obstacles;
-use crate::robot::default_base;
 use crate::robot::execution::{
     ComponentExecution, ExecutionFile, ExecutionSettings, GraspRecord, Move, TriedAction,
 };
@@ -312,10 +311,11 @@ pub fn run_execute_stage(
     super::check_all_inputs(run, &[artifact::ACTIONS, artifact::POINTS, artifact::TREE])?;
     let (mut points, tree) = super::tree_stage::read_points_and_tree(run)?;
     let plan = read_action_plan(&actions_path, &tree)?;
-    let base = default_base();
+    let base = settings.base.world_from_base();
     let mut file = ExecutionFile {
         success: false,
-        robot_base: base.w_axis.truncate().to_array(),
+        robot_base: settings.base.position_m,
+        robot_base_yaw_deg: settings.base.yaw_deg,
         settings: ExecutionSettings {
             lift_m: settings.lift_m,
             approach_m: settings.approach_m,

@@ -498,7 +498,11 @@ pub fn run_update_stage(
     }
     // what the old update's answer made goes first, so that a kill from here on leaves it
     // missing rather than beside another update's instances
-    let old_answer = [artifact::INSTANCES, artifact::INSTANCES_PLY, artifact::MESHES];
+    let old_answer = [
+        artifact::INSTANCES,
+        artifact::INSTANCES_PLY,
+        artifact::MESHES,
+    ];
     super::fit_stage::remove_artifacts(run, old_answer)?;
     if out.exists() {
         std::fs::remove_dir_all(&out).map_err(|e| run_error(&out, e.to_string()))?;

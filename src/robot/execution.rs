@@ -88,8 +88,11 @@ pub struct ExecutionSettings {
 pub struct ExecutionFile {
     /// Whether at least one action was executed.
     pub success: bool,
-    /// The arm's base (world, metres).
+    /// The arm's base (world, metres) and its heading about +Z from facing +x (degrees;
+    /// `robot::RobotBase`).
     pub robot_base: [f64; 3],
+    #[serde(default)]
+    pub robot_base_yaw_deg: f64,
     pub settings: ExecutionSettings,
     /// Every action tried and given up, over all components.
     #[serde(default)]

@@ -13,11 +13,67 @@ pub mod planner;
 pub mod world_update;
 
 use glam::{DMat4, DVec3};
+use serde::{Deserialize, Serialize};
 
-/// Where the robot stands by default: its base on the table plane, 0.5 m behind the workspace
-/// centre along -x, facing +x.
+/// Where the arm's base stands in the world (metres, +Z up, the table at z = 0): the origin of
+/// the Panda's link-0 frame, and its heading, a rotation about +Z from facing +x. A real arm's
+/// base is measured in the capture's world frame (docs/robot.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotBase {
+    pub position_m: [f64; 3],
+    pub yaw_deg: f64,
+}
+
+impl Default for RobotBase {
+    /// On the table plane, 0.5 m behind the workspace centre along -x, facing +x.
+    fn default() -> Self {
+        Self {
+            position_m: [-0.5, 0.0, 0.0],
+            yaw_deg: 0.0,
+        }
+    }
+}
+
+impl RobotBase {
+    /// `world_from_base`.
+    pub fn world_from_base(&self) -> DMat4 {
+        DMat4::from_translation(DVec3::from(self.position_m))
+            * DMat4::from_rotation_z(self.yaw_deg.to_radians())
+    }
+
+    /// Parses `X,Y,Z` or `X,Y,Z,YAW_DEG` (metres and degrees).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let numbers: Vec<f64> = text
+            .split(',')
+            .map(|t| t.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("{text:?}: {e}; expected X,Y,Z or X,Y,Z,YAW_DEG"))?;
+        let &([x, y, z] | [x, y, z, _]) = &numbers[..] else {
+            return Err(format!(
+                "{text:?}: {} numbers; expected X,Y,Z or X,Y,Z,YAW_DEG",
+                numbers.len()
+            ));
+        };
+        let base = Self {
+            position_m: [x, y, z],
+            yaw_deg: numbers.get(3).copied().unwrap_or(0.0),
+        };
+        if let Some(problem) = base.problem() {
+            return Err(format!("{text:?}: {problem}"));
+        }
+        Ok(base)
+    }
+
+    /// Why the base cannot be used, if it cannot.
+    pub fn problem(&self) -> Option<String> {
+        let finite = self.position_m.iter().all(|v| v.is_finite()) && self.yaw_deg.is_finite();
+        (!finite).then(|| "the base's position and yaw must be finite".into())
+    }
+}
+
+/// Where the robot stands by default (`RobotBase::default`).
 pub fn default_base() -> DMat4 {
-    DMat4::from_translation(DVec3::new(-0.5, 0.0, 0.0))
+    RobotBase::default().world_from_base()
 }
 
 #[cfg(test)]

@@ -36,6 +36,8 @@ pub struct PickPlaceSettings {
     pub kd: f64,
     pub plan: PlanSettings,
     pub grasp: GraspSettings,
+    /// Where the arm stands (`execute` plans from it; the functions here take it as a matrix).
+    pub base: super::RobotBase,
 }
 
 impl Default for PickPlaceSettings {
@@ -50,6 +52,7 @@ impl Default for PickPlaceSettings {
             kd: 100.0,
             plan: PlanSettings::default(),
             grasp: GraspSettings::default(),
+            base: super::RobotBase::default(),
         }
     }
 }

@@ -325,6 +325,50 @@ mod pick_and_place_tests {
         assert!(done.path_length_rad > 0.0);
     }
 
+    /// An arm standing across the table, turned to face -x, picks the same box: the grasp is
+    /// in the world frame where the box is, and its joints reach it from that base.
+    #[test]
+    fn a_base_elsewhere_and_turned_picks_the_box_from_its_side() {
+        use super::super::RobotBase;
+        let (points, normals) = cube((0.05, 0.0), 0.05);
+        let none = Obstacles::new(std::iter::empty(), 0.02);
+        let d = DVec3::new(0.0, 0.15, 0.0);
+        let base = RobotBase::parse("0.45,0.2,0,180").unwrap();
+        let world_from_base = base.world_from_base();
+        let s = PickPlaceSettings::default();
+        let done = pick_and_place(&points, &normals, &none, &none, d, &world_from_base, &s)
+            .expect("a pick and place from the far side");
+        let g = done.grasp.position();
+        assert!(
+            (g.truncate() - glam::DVec2::new(0.05, 0.0)).length() < 0.03,
+            "the grasp at {g} is on the box"
+        );
+        let reached = world_from_base * super::super::panda::tcp(&done.grasp.q);
+        assert!(
+            (reached.w_axis.truncate() - g).length() < 1e-3,
+            "the joints reach the grasp from the turned base"
+        );
+        // the same joints from the default base would put the hand elsewhere
+        let elsewhere = super::super::default_base() * super::super::panda::tcp(&done.grasp.q);
+        assert!((elsewhere.w_axis.truncate() - g).length() > 0.15);
+    }
+
+    #[test]
+    fn a_robot_base_is_x_y_z_and_an_optional_yaw() {
+        use super::super::RobotBase;
+        let b = RobotBase::parse("1, 2, 0.5").unwrap();
+        assert_eq!((b.position_m, b.yaw_deg), ([1.0, 2.0, 0.5], 0.0));
+        let turned = RobotBase::parse("0,0,0,90").unwrap().world_from_base();
+        assert!((turned.transform_vector3(DVec3::X) - DVec3::Y).length() < 1e-12);
+        for bad in ["1,2", "1,2,3,4,5", "a,b,c", "nan,0,0", "0,0,0,inf", ""] {
+            assert!(RobotBase::parse(bad).is_err(), "{bad:?}");
+        }
+        assert_eq!(
+            RobotBase::default().world_from_base(),
+            super::super::default_base()
+        );
+    }
+
     /// A fitted bottom reaches a few mm into the table: its points touch the table and leave
     /// it on the way up, as points touching another object do.
     #[test]

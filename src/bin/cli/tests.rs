@@ -31,3 +31,21 @@ fn fit_takes_its_run_as_out_or_run() {
         }
     }
 }
+
+/// `execute --robot-base` takes X,Y,Z and an optional yaw; the default is the base the
+/// simulated scenes use, and a malformed base is refused while parsing.
+#[test]
+fn execute_takes_the_robot_base_as_x_y_z_and_yaw() {
+    use clap::Parser;
+    let base_of = |extra: &[&str]| {
+        let args = [&["ingrid-gpu", "execute", "--run", "R"][..], extra].concat();
+        match super::Cli::try_parse_from(args).map(|c| c.command) {
+            Ok(super::Command::Execute { robot_base, .. }) => Some(robot_base),
+            _ => None,
+        }
+    };
+    assert_eq!(base_of(&[]), Some(ingrid::robot::RobotBase::default()));
+    let turned = base_of(&["--robot-base", "0.4,0.1,0,90"]).unwrap();
+    assert_eq!((turned.position_m, turned.yaw_deg), ([0.4, 0.1, 0.0], 90.0));
+    assert_eq!(base_of(&["--robot-base", "0.4,0.1"]), None);
+}
