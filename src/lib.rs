@@ -1,24 +1,57 @@
 //! INGRID on wgpu: interactive geometry and instance identification for occluded tabletop scenes.
 //!
-//! The data flow, stage by stage, is in ARCHITECTURE.md.
+//! The modules in pipeline order (ARCHITECTURE.md has the data flow and the layout), each
+//! group separated so that rustfmt keeps the order.
 
-pub mod action;
-pub mod artifact;
-pub mod atomic;
-pub mod bench;
-pub mod cluster;
-pub mod data;
-pub mod eval;
-pub mod field;
-pub mod finetune;
+// The device, the kernel toolchain and the GPU / twin harness.
 pub mod gpu;
-pub mod identify;
+
+// Shared helpers: `--set` overrides, seeded noise, disjoint sets, reading inputs and writing
+// outputs atomically.
+pub mod atomic;
 pub mod input;
-pub mod pipeline;
 pub mod rng;
-pub mod robot;
 pub mod settings;
-pub mod tree;
 pub mod union_find;
-pub mod visibility;
+
+// The run folder's file names (the stages' artifacts, docs/run-folder.md).
+pub mod artifact;
+
+// The simulator: scenes, meshes, cameras, the ground-truth renderer and the mask simulator.
 pub mod world;
+
+// Datasets: the folder format, reading, validation and writing.
+pub mod data;
+
+// 1. The fields: kernels, the training step and loop, surface points, meshes.
+pub mod field;
+
+// 2. Clustering per level and the instance candidate tree.
+pub mod cluster;
+
+pub mod tree;
+
+// 3. The visibility field.
+pub mod visibility;
+
+// 4. The action sweep and the choice per component.
+pub mod action;
+
+// 5. The robot: grasps, planning, pick and place, the simulated world update.
+pub mod robot;
+
+// 6. Instance identification from new views, and its outputs (instances, labelled points,
+// meshes).
+pub mod identify;
+
+// 7. The geometry update: cut and paste, selective finetuning.
+pub mod finetune;
+
+// 8. The paper's metrics.
+pub mod eval;
+
+// Every stage from and to a run folder, and one interaction as a function.
+pub mod pipeline;
+
+// Throughput benchmarks shared by `cargo bench` and `ingrid-gpu bench`.
+pub mod bench;
