@@ -590,11 +590,20 @@ fn a_tiny_fit_learns_the_mug() {
     let components = eval["components"].as_array().unwrap();
     assert!(!components.is_empty());
     assert!(components.iter().all(|c| c["resolved"].is_boolean()));
-    assert!(
-        std::fs::read_to_string(trained.join("report.md"))
-            .unwrap()
-            .contains("Table II")
-    );
+    let md = std::fs::read_to_string(trained.join("report.md")).unwrap();
+    assert!(md.contains("Table II"));
+    // the plots are drawn in the report and exist
+    for plot in [
+        "losses.svg",
+        "table1_iou.svg",
+        "table1_depth.svg",
+        "table2.svg",
+    ] {
+        assert!(
+            md.contains(&format!("(report/{plot})")) && trained.join("report").join(plot).exists(),
+            "{plot}"
+        );
+    }
 
     // more trials: Table II per trial (each from other new views) and the spread of both tables
     common::ingrid_ok(

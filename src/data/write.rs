@@ -110,6 +110,12 @@ impl DatasetWriter {
             .map_err(|e| DataError::new(&path, rel, e.to_string()))
     }
 
+    /// Any other file of the folder (a plot, a note), as given.
+    pub fn write_bytes(&self, rel: &str, bytes: &[u8]) -> Result<(), DataError> {
+        let path = self.path(rel)?;
+        std::fs::write(&path, bytes).map_err(|e| DataError::new(&path, rel, e.to_string()))
+    }
+
     pub fn write_rgb(&self, rel: &str, w: u32, h: u32, rgb: &[[u8; 3]]) -> Result<(), DataError> {
         let raw: Vec<u8> = rgb.iter().flatten().copied().collect();
         self.save::<Rgb<u8>, _>(rel, image_from(rel, w, h, raw)?)

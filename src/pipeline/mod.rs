@@ -14,6 +14,7 @@ mod points_stage;
 mod provenance;
 mod render_field_stage;
 mod report;
+mod report_plots;
 mod tree_stage;
 mod update_stage;
 mod visibility_stage;

@@ -286,6 +286,14 @@ pub fn write_report(
             }
         }
     }
+    // an updated run's fit.json is its first fit's; a run without one has no losses to plot
+    let history = super::fit_file::read_fit(&run.join(artifact::FIT))
+        .map(|f| f.report.history)
+        .unwrap_or_default();
+    for (file, caption, svg) in super::report_plots::report_plots(&history, report) {
+        writer.write_bytes(file, svg.as_bytes())?;
+        pictures.push((caption, format!("report/{file}")));
+    }
     writer.finish()?;
     let mut md = String::from("# INGRID run report\n\n");
     let _ = writeln!(
