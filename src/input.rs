@@ -19,6 +19,13 @@ fn regular(path: &Path) -> io::Result<()> {
     Err(io::Error::new(io::ErrorKind::InvalidInput, what))
 }
 
+/// A regular file opened for reading (to map it, `field::io`).
+pub fn open(path: impl AsRef<Path>) -> io::Result<std::fs::File> {
+    let path = path.as_ref();
+    regular(path)?;
+    std::fs::File::open(path)
+}
+
 /// `std::fs::read` of a regular file.
 pub fn read(path: impl AsRef<Path>) -> io::Result<Vec<u8>> {
     let path = path.as_ref();

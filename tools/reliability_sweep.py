@@ -361,7 +361,7 @@ def cases():
             ("a tensor's shape larger than its data", safetensors_header(path, lambda h: h[first_tensor(h)].update(shape=[10 ** 6] + h[first_tensor(h)]["shape"][1:]))),
             ("a tensor's offsets past the end", safetensors_header(path, lambda h: h[first_tensor(h)].update(data_offsets=[0, 10 ** 9]))),
             ("a tensor of dtype F64", safetensors_header(path, lambda h: h[first_tensor(h)].update(dtype="F64"))),
-            ("a tensor missing", safetensors_header(path, lambda h: h.pop(first_tensor(h)))),
+            ("a tensor missing", safetensors_header(path, lambda h: (h.pop(first_tensor(h)), h)[1])),
             ("voxel_size 0", safetensors_header(path, lambda h: h.setdefault("__metadata__", {}).update(voxel_size="0"))),
             ("voxel_size NaN", safetensors_header(path, lambda h: h.setdefault("__metadata__", {}).update(voxel_size="NaN"))),
             ("metadata dims of another grid", safetensors_header(path, lambda h: h.setdefault("__metadata__", {}).update(dims="[7,7,7]"))),

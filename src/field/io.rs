@@ -1,15 +1,17 @@
 //! Saving and loading fields as safetensors (https://huggingface.co/docs/safetensors): an
 //! 8-byte little-endian header length, a JSON header naming each tensor's dtype, shape and byte
-//! range, then the raw little-endian data. Readable from Python with `safetensors.numpy.load_file`.
+//! range, then the raw little-endian data. Written and read through the `safetensors` crate
+//! (reads memory-mapped); readable from Python with `safetensors.numpy.load_file`.
 //!
 //! `field.safetensors` holds `density` [nz, ny, nx] (raw, before softplus + shift),
 //! `normal` [nz, ny, nx, 3] (raw, decoded as 2 sigmoid(k) - 1) and, when trained, `features`
 //! [nz, ny, nx, 3, D] (levels coarse, mid, fine); the grid geometry and the activation shift
 //! are in `__metadata__` (`origin`, `voxel_size`, `dims`, `shift`). See docs/run-folder.md.
 
-use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::path::Path;
 
+use safetensors::tensor::{Dtype, View};
 use serde_json::{Value, json};
 
 use super::feature_step::FeatureField;
@@ -40,133 +42,171 @@ pub fn save_field(
     shift: f32,
 ) -> Result<(), FieldFileError> {
     let g = &field.grid;
-    let [nx, ny, nz] = g.dims;
+    let [nx, ny, nz] = g.dims.map(|d| d as usize);
     let v = g.voxel_count();
-    let mut header = BTreeMap::new();
+    let bytes =
+        |values: &[f32]| -> Vec<u8> { values.iter().flat_map(|x| x.to_le_bytes()).collect() };
+    let mut tensors = vec![
+        (
+            "density",
+            "F32",
+            vec![nz, ny, nx],
+            bytes(&field.values[..v]),
+        ),
+        (
+            "normal",
+            "F32",
+            vec![nz, ny, nx, 3],
+            bytes(&field.values[v..]),
+        ),
+    ];
     if let Some(f) = features {
-        let end = 16 * v + 4 * f.values.len();
-        header.insert(
-            "features".to_string(),
-            json!({"dtype": "F32", "shape": [nz, ny, nx, 3, f.dim], "data_offsets": [16 * v, end]}),
-        );
+        tensors.push((
+            "features",
+            "F32",
+            vec![nz, ny, nx, 3, f.dim],
+            bytes(&f.values),
+        ));
     }
-    header.insert(
-        "density".to_string(),
-        json!({"dtype": "F32", "shape": [nz, ny, nx], "data_offsets": [0, 4 * v]}),
-    );
-    header.insert(
-        "normal".to_string(),
-        json!({"dtype": "F32", "shape": [nz, ny, nx, 3], "data_offsets": [4 * v, 16 * v]}),
-    );
-    header.insert(
-        "__metadata__".to_string(),
-        json!({"origin": serde_json::to_string(&g.origin).unwrap_or_default(), "voxel_size": g.voxel_size.to_string(),
-               "dims": serde_json::to_string(&g.dims).unwrap_or_default(), "shift": shift.to_string(), "format": "ingrid geometry v1"}),
-    );
-    let mut text =
-        serde_json::to_string(&header).map_err(|e| err(path, "header", e.to_string()))?;
-    while text.len() % 8 != 0 {
-        text.push(' ');
-    }
-    let mut bytes = Vec::with_capacity(8 + text.len() + 4 * field.values.len());
-    bytes.extend((text.len() as u64).to_le_bytes());
-    bytes.extend(text.as_bytes());
-    bytes.extend(field.values.iter().flat_map(|x| x.to_le_bytes()));
-    if let Some(f) = features {
-        bytes.extend(f.values.iter().flat_map(|x| x.to_le_bytes()));
-    }
-    crate::atomic::write(path, &bytes).map_err(|e| err(path, "(file)", e.to_string()))
+    let metadata = json!({
+        "origin": serde_json::to_string(&g.origin).unwrap_or_default(),
+        "voxel_size": g.voxel_size.to_string(),
+        "dims": serde_json::to_string(&g.dims).unwrap_or_default(),
+        "shift": shift.to_string(),
+        "format": "ingrid geometry v1",
+    });
+    write_tensors(path, &tensors, metadata)
 }
 
-/// Writes named tensors (dtype, shape, little-endian bytes) and `metadata` (string values)
-/// as one safetensors file, atomically.
+/// One tensor to write: its bytes, borrowed.
+struct Raw<'a> {
+    dtype: Dtype,
+    shape: &'a [usize],
+    data: &'a [u8],
+}
+
+impl View for Raw<'_> {
+    fn dtype(&self) -> Dtype {
+        self.dtype
+    }
+
+    fn shape(&self) -> &[usize] {
+        self.shape
+    }
+
+    fn data(&self) -> std::borrow::Cow<'_, [u8]> {
+        self.data.into()
+    }
+
+    fn data_len(&self) -> usize {
+        self.data.len()
+    }
+}
+
+fn dtype_of(name: &str) -> Option<Dtype> {
+    match name {
+        "F32" => Some(Dtype::F32),
+        "U32" => Some(Dtype::U32),
+        _ => None,
+    }
+}
+
+/// Writes named tensors (dtype `F32` or `U32`, shape, little-endian bytes) and `metadata` (a
+/// JSON object of strings) as one safetensors file, atomically.
 pub fn write_tensors(
     path: &Path,
     tensors: &[(&str, &str, Vec<usize>, Vec<u8>)],
     metadata: Value,
 ) -> Result<(), FieldFileError> {
-    let mut header = BTreeMap::new();
-    let mut offset = 0;
-    for (name, dtype, shape, data) in tensors {
-        header.insert(
-            name.to_string(),
-            json!({"dtype": dtype, "shape": shape, "data_offsets": [offset, offset + data.len()]}),
-        );
-        offset += data.len();
-    }
-    header.insert("__metadata__".into(), metadata);
-    let mut text =
-        serde_json::to_string(&header).map_err(|e| err(path, "header", e.to_string()))?;
-    while text.len() % 8 != 0 {
-        text.push(' ');
-    }
-    let mut bytes = (text.len() as u64).to_le_bytes().to_vec();
-    bytes.extend(text.into_bytes());
-    tensors.iter().for_each(|t| bytes.extend(&t.3));
+    let views = tensors
+        .iter()
+        .map(|(name, dtype, shape, data)| {
+            let dtype = dtype_of(dtype).ok_or_else(|| {
+                err(
+                    path,
+                    &format!("{name}.dtype"),
+                    format!("{dtype} is not written"),
+                )
+            })?;
+            Ok((*name, Raw { dtype, shape, data }))
+        })
+        .collect::<Result<Vec<_>, FieldFileError>>()?;
+    let info: HashMap<String, String> = metadata
+        .as_object()
+        .into_iter()
+        .flatten()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                v.as_str().map_or_else(|| v.to_string(), str::to_string),
+            )
+        })
+        .collect();
+    let bytes = safetensors::serialize(views, Some(info))
+        .map_err(|e| err(path, "header", e.to_string()))?;
     crate::atomic::write(path, &bytes).map_err(|e| err(path, "(file)", e.to_string()))
 }
 
-/// A safetensors file read whole: its JSON header and its data section.
+/// A safetensors file, memory-mapped and checked by the `safetensors` crate: its header (the
+/// tensors' dtypes, shapes and byte ranges, and `__metadata__`) and its data.
 pub struct SafeTensors {
     path: std::path::PathBuf,
-    pub header: Value,
-    data: Vec<u8>,
+    map: memmap2::Mmap,
+    /// Where the data section starts in the file.
+    start: usize,
+    meta: safetensors::tensor::Metadata,
 }
 
 impl SafeTensors {
     pub fn read(path: &Path) -> Result<Self, FieldFileError> {
-        let mut bytes = crate::input::read(path)
+        let file = crate::input::open(path)
             .map_err(|e| err(path, "(file)", format!("cannot read: {e}")))?;
-        let n = bytes
-            .get(..8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize)
-            .ok_or_else(|| err(path, "header", "file too short"))?;
-        let header: Value = bytes
-            .get(8..8usize.saturating_add(n))
-            .ok_or_else(|| err(path, "header", "header length exceeds the file"))
-            .and_then(|h| {
-                serde_json::from_slice(h).map_err(|e| err(path, "header", e.to_string()))
-            })?;
-        let data = bytes.split_off(8 + n);
+        // SAFETY: the map is only read. ingrid replaces its outputs by renaming a new file
+        // over the old, which leaves a mapped file intact; another program truncating it in
+        // place while it is read could fault, as with any memory-mapped reader.
+        let map = unsafe { memmap2::Mmap::map(&file) }
+            .map_err(|e| err(path, "(file)", format!("cannot map: {e}")))?;
+        let (n, meta) = safetensors::SafeTensors::read_metadata(&map).map_err(|e| {
+            let (field, message) = diagnose(&map).unwrap_or(("header".into(), e.to_string()));
+            err(path, &field, message)
+        })?;
         Ok(Self {
             path: path.into(),
-            header,
-            data,
+            map,
+            start: 8 + n,
+            meta,
         })
     }
 
-    /// The raw bytes of tensor `name`, checked to hold `count` values of `dtype` (4 bytes each),
-    /// with a shape of that many values and offsets inside the file.
+    /// The raw bytes of tensor `name`, checked to hold `count` values of `dtype` (4 bytes each).
     fn bytes(&self, name: &str, dtype: &str, count: usize) -> Result<&[u8], FieldFileError> {
         let path = &self.path;
-        let tensor = &self.header[name];
-        let range: [usize; 2] = serde_json::from_value(tensor["data_offsets"].clone())
-            .map_err(|e| err(path, name, format!("missing or malformed: {e}")))?;
-        if tensor["dtype"] != dtype {
-            let message = format!("dtype {}, expected {dtype}", tensor["dtype"]);
+        let info = self
+            .meta
+            .info(name)
+            .ok_or_else(|| err(path, name, "missing"))?;
+        if Some(info.dtype) != dtype_of(dtype) {
+            let message = format!("dtype {}, expected {dtype}", info.dtype);
             return Err(err(path, &format!("{name}.dtype"), message));
         }
-        let shape: Option<Vec<u64>> = tensor["shape"]
-            .as_array()
-            .and_then(|s| s.iter().map(Value::as_u64).collect());
-        let values = shape
-            .as_ref()
-            .and_then(|s| s.iter().try_fold(1u64, |a, &d| a.checked_mul(d)));
-        if values != Some(count as u64) {
+        let values = info.shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        if values != Some(count) {
             let message = format!(
-                "{} holds {} values, expected {count} (the grid or point count the file's \
+                "{:?} holds {} values, expected {count} (the grid or point count the file's \
                  metadata gives)",
-                tensor["shape"],
+                info.shape,
                 values.map_or("an unknown number of".into(), |v| v.to_string())
             );
             return Err(err(path, &format!("{name}.shape"), message));
         }
-        let fits = range[0] <= range[1] && range[1] <= self.data.len();
-        if !fits || range[1] - range[0] != 4 * count {
-            let message = format!("expected {count} {dtype} values inside the file");
-            return Err(err(path, &format!("{name}.data_offsets"), message));
-        }
-        Ok(&self.data[range[0]..range[1]])
+        let (a, b) = info.data_offsets;
+        // the crate checked the offsets against the shapes and the file's length
+        Ok(&self.map[self.start + a..self.start + b])
+    }
+
+    /// The string `key` of the header's `__metadata__`.
+    pub fn metadata(&self, key: &str) -> Option<&str> {
+        self.meta.metadata().as_ref()?.get(key).map(String::as_str)
     }
 
     pub fn f32s(&self, name: &str, count: usize) -> Result<Vec<f32>, FieldFileError> {
@@ -185,16 +225,80 @@ impl SafeTensors {
 
     /// Dimension `axis` of tensor `name`'s shape.
     pub fn shape(&self, name: &str, axis: usize) -> Option<usize> {
-        self.header[name]["shape"]
-            .as_array()
-            .and_then(|s| s.get(axis))
-            .and_then(Value::as_u64)
-            .map(|d| d as usize)
+        self.meta.info(name)?.shape.get(axis).copied()
     }
 
     pub fn error(&self, field: &str, message: impl Into<String>) -> FieldFileError {
         err(&self.path, field, message)
     }
+}
+
+/// Which tensor of a header the crate refused, and why, where one entry says so: a dtype it
+/// does not know, a shape that is no list of sizes, or a shape that disagrees with the byte
+/// range it points to (the crate's own error names no tensor).
+fn diagnose(bytes: &[u8]) -> Option<(String, String)> {
+    let n = u64::from_le_bytes(bytes.get(..8)?.try_into().ok()?) as usize;
+    let header: Value = serde_json::from_slice(bytes.get(8..8usize.checked_add(n)?)?).ok()?;
+    let data_len = (bytes.len() - 8 - n) as u64;
+    for (name, t) in header.as_object()? {
+        if name == "__metadata__" {
+            continue;
+        }
+        if !t.is_object() {
+            let message = "not a tensor (an object with dtype, shape and data_offsets)";
+            return Some((name.clone(), message.into()));
+        }
+        let size = match t["dtype"].as_str() {
+            Some("F32" | "U32" | "I32") => 4u64,
+            Some("F64" | "U64" | "I64") => 8,
+            Some("F16" | "BF16" | "U16" | "I16") => 2,
+            Some("U8" | "I8" | "BOOL") => 1,
+            _ => {
+                return Some((
+                    format!("{name}.dtype"),
+                    format!("{} is no dtype", t["dtype"]),
+                ));
+            }
+        };
+        let shape: Option<Vec<u64>> = t["shape"]
+            .as_array()
+            .and_then(|s| s.iter().map(Value::as_u64).collect());
+        let Some(shape) = shape else {
+            return Some((
+                format!("{name}.shape"),
+                format!("{} is no list of sizes", t["shape"]),
+            ));
+        };
+        let range: Option<[u64; 2]> = serde_json::from_value(t["data_offsets"].clone()).ok();
+        let Some([a, b]) = range else {
+            return Some((
+                format!("{name}.data_offsets"),
+                "missing or malformed".into(),
+            ));
+        };
+        if a > b || b > data_len {
+            let message = format!("{a}..{b} is not inside the {data_len} bytes of data");
+            return Some((format!("{name}.data_offsets"), message));
+        }
+        let values = shape.iter().try_fold(1u64, |x, &d| x.checked_mul(d));
+        let bytes_as = |size: u64| values.and_then(|v| v.checked_mul(size));
+        if bytes_as(size) != b.checked_sub(a) {
+            // the shape fits as the 4-byte values ingrid writes: the dtype is what is wrong
+            if bytes_as(4) == b.checked_sub(a) {
+                let message = format!(
+                    "{}: the shape fills its byte range with 4-byte values",
+                    t["dtype"]
+                );
+                return Some((format!("{name}.dtype"), message));
+            }
+            let message = format!(
+                "{shape:?} of {} does not fill its byte range {a}..{b}",
+                t["dtype"]
+            );
+            return Some((format!("{name}.shape"), message));
+        }
+    }
+    None
 }
 
 /// The contents of a `field.safetensors`.
@@ -207,11 +311,9 @@ pub struct FieldFile {
 /// Reads a file written by `save_field`.
 pub fn load_field(path: &Path) -> Result<FieldFile, FieldFileError> {
     let file = SafeTensors::read(path)?;
-    let header = &file.header;
-    let meta = &header["__metadata__"];
     let parse = |key: &str| -> Result<Value, FieldFileError> {
-        let text = meta[key]
-            .as_str()
+        let text = file
+            .metadata(key)
             .ok_or_else(|| err(path, &format!("__metadata__.{key}"), "missing"))?;
         serde_json::from_str(text)
             .map_err(|e| err(path, &format!("__metadata__.{key}"), e.to_string()))
@@ -355,7 +457,9 @@ mod tests {
             let err = load_field(&path).err().unwrap().to_string();
             assert!(err.contains(&format!("__metadata__.{key}")), "{key}: {err}");
         }
-        // dims that disagree with the data
+        // dims that disagree with the data: the writer refuses them (the crate checks every
+        // shape against its bytes), so no such file is written; a file edited so is refused
+        // below
         let wrong = GeometryField {
             grid: GridParams {
                 dims: [5, 4, 4],
@@ -363,8 +467,9 @@ mod tests {
             },
             values: field.values.clone(),
         };
-        save_field(&path, &wrong, None, -4.5).unwrap();
-        assert!(load_field(&path).is_err());
+        let before = std::fs::read(&path).unwrap();
+        assert!(save_field(&path, &wrong, None, -4.5).is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), before, "nothing written");
         // a NaN density, a non-finite shift
         let mut nan = field.clone();
         nan.values[3] = f32::NAN;
@@ -381,13 +486,15 @@ mod tests {
             ("dtype", serde_json::json!("F64"), "density.dtype"),
         ] {
             save_field(&path, &field, None, -4.5).unwrap();
-            let mut file = SafeTensors::read(&path).unwrap();
-            file.header["density"][key] = value;
-            let header = serde_json::to_string(&file.header).unwrap();
-            let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
-            bytes.extend(header.as_bytes());
-            bytes.extend(&file.data);
-            std::fs::write(&path, bytes).unwrap();
+            let bytes = std::fs::read(&path).unwrap();
+            let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+            let mut header: Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+            header["density"][key] = value;
+            let text = serde_json::to_string(&header).unwrap();
+            let mut edited = (text.len() as u64).to_le_bytes().to_vec();
+            edited.extend(text.as_bytes());
+            edited.extend(&bytes[8 + n..]);
+            std::fs::write(&path, edited).unwrap();
             let err = load_field(&path).err().unwrap().to_string();
             assert!(err.contains(field_name), "{key}: {err}");
         }

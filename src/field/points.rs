@@ -315,8 +315,8 @@ pub fn read_safetensors(path: &Path) -> Result<SurfacePoints, FieldFileError> {
         Ok(values.chunks_exact(3).map(Vec3::from_slice).collect())
     };
     let dim = file.shape("features", 2).unwrap_or(0);
-    let voxel_size = file.header["__metadata__"]["voxel_size"]
-        .as_str()
+    let voxel_size = file
+        .metadata("voxel_size")
         .and_then(|t| t.parse::<f32>().ok())
         .filter(|v| v.is_finite() && *v > 0.0)
         .ok_or_else(|| {

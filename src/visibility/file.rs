@@ -32,10 +32,8 @@ pub fn save_visibility(path: &Path, field: &VisibilityField) -> Result<(), Field
 
 pub fn load_visibility(path: &Path) -> Result<VisibilityField, FieldFileError> {
     let file = SafeTensors::read(path)?;
-    let meta = &file.header["__metadata__"];
     let parse = |key: &str| -> Result<serde_json::Value, FieldFileError> {
-        meta[key]
-            .as_str()
+        file.metadata(key)
             .and_then(|t| serde_json::from_str(t).ok())
             .ok_or_else(|| file.error(&format!("__metadata__.{key}"), "missing or malformed"))
     };
