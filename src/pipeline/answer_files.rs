@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use super::StageError;
-use super::update_stage::{MADE_FROM, RunState};
+use super::update_stage::RunState;
 use crate::artifact;
 use crate::field::points::POINTS_ALPHA;
 use crate::identify::Identification;
@@ -26,7 +26,8 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StageError + '_ {
     move |e| run_error(path, e.to_string())
 }
 
-/// Writes RUN/instances.ply and RUN/meshes/ for `id`, each recorded in provenance.json.
+/// Writes RUN/instances.ply and RUN/meshes/ for `id` (the caller records them in
+/// provenance.json, with the update's other artifacts).
 pub(super) fn write_answer_files(
     run: &Path,
     state: &RunState,
@@ -40,7 +41,6 @@ pub(super) fn write_answer_files(
     );
     let ply = run.join(artifact::INSTANCES_PLY);
     write_labelled_ply(&ply, &state.points, &labels).map_err(|e| run_error(&e.path, e.message))?;
-    super::record_inputs(run, artifact::INSTANCES_PLY, &MADE_FROM)?;
     let motions = answer_motions(&state.tree, id, &answer);
     write_meshes(run, state, &labels, &motions)
 }
@@ -90,6 +90,7 @@ fn write_meshes(
     if out.exists() {
         std::fs::remove_dir_all(&out).map_err(io(&out))?;
     }
-    std::fs::rename(&staging, &out).map_err(io(&out))?;
-    super::record_inputs(run, artifact::MESHES, &MADE_FROM)
+    std::fs::rename(&staging, &out)
+        .map_err(io(&out))
+        .map(|_| ())
 }

@@ -33,12 +33,19 @@ fn read_records(run: &Path) -> Result<Records, StageError> {
 
 /// Records that `made` (just written) was made from the run's `inputs` as they are now.
 pub fn record_inputs(run: &Path, made: &str, inputs: &[&str]) -> Result<(), StageError> {
+    record_inputs_of_all(run, &[made], inputs)
+}
+
+/// `record_inputs` for several artifacts made from the same inputs, hashing each input once.
+pub fn record_inputs_of_all(run: &Path, made: &[&str], inputs: &[&str]) -> Result<(), StageError> {
     let mut records = read_records(run)?;
-    let hashes = inputs
+    let hashes: BTreeMap<String, String> = inputs
         .iter()
         .filter_map(|&name| Some((name.to_string(), hash_of(run, name)?)))
         .collect();
-    records.insert(made.to_string(), hashes);
+    for name in made {
+        records.insert(name.to_string(), hashes.clone());
+    }
     super::write_json(&run.join(artifact::PROVENANCE), &records)
 }
 

@@ -29,7 +29,9 @@ pub use fit_stage::{
     FitOutcome, MADE_FROM_THE_FIELD, check_fit_target, invalidate_run, load_run_field,
     run_fit_stage,
 };
-pub use inputs::{InputChecker, check_all_inputs, check_inputs, record_inputs};
+pub use inputs::{
+    InputChecker, check_all_inputs, check_inputs, record_inputs, record_inputs_of_all,
+};
 pub use interact::{
     Event, Interaction, InteractionError, InteractionPaths, InteractionSettings, Stage, interact,
 };

@@ -508,15 +508,21 @@ pub fn run_update_stage(
         std::fs::remove_dir_all(&out).map_err(|e| run_error(&out, e.to_string()))?;
     }
     std::fs::rename(&staging, &out).map_err(|e| run_error(&out, e.to_string()))?;
-    super::record_inputs(run, UPDATED_SUMMARY, &MADE_FROM)?;
+    let mut made = vec![UPDATED_SUMMARY];
     if let Some(id) = &result.identification {
         write_instances(
             &run.join(artifact::INSTANCES),
             &InstancesFile::of(id, after_dir),
         )
         .map_err(|e| run_error(&e.path, e.message))?;
-        super::record_inputs(run, artifact::INSTANCES, &MADE_FROM)?;
         super::answer_files::write_answer_files(run, &state, id)?;
+        made.extend([
+            artifact::INSTANCES,
+            artifact::INSTANCES_PLY,
+            artifact::MESHES,
+        ]);
     }
+    // one hash of each input for all of them (a field is about 0.2 s a hash)
+    super::record_inputs_of_all(run, &made, &MADE_FROM)?;
     Ok((result, summary))
 }
