@@ -90,7 +90,5 @@ fn write_meshes(
     if out.exists() {
         std::fs::remove_dir_all(&out).map_err(io(&out))?;
     }
-    std::fs::rename(&staging, &out)
-        .map_err(io(&out))
-        .map(|_| ())
+    std::fs::rename(&staging, &out).map_err(io(&out))
 }
