@@ -248,17 +248,9 @@ fn diagnose(bytes: &[u8]) -> Option<(String, String)> {
             let message = "not a tensor (an object with dtype, shape and data_offsets)";
             return Some((name.clone(), message.into()));
         }
-        let size = match t["dtype"].as_str() {
-            Some("F32" | "U32" | "I32") => 4u64,
-            Some("F64" | "U64" | "I64") => 8,
-            Some("F16" | "BF16" | "U16" | "I16") => 2,
-            Some("U8" | "I8" | "BOOL") => 1,
-            _ => {
-                return Some((
-                    format!("{name}.dtype"),
-                    format!("{} is no dtype", t["dtype"]),
-                ));
-            }
+        let Ok(dtype) = serde_json::from_value::<Dtype>(t["dtype"].clone()) else {
+            let message = format!("{} is no dtype", t["dtype"]);
+            return Some((format!("{name}.dtype"), message));
         };
         let shape: Option<Vec<u64>> = t["shape"]
             .as_array()
@@ -281,10 +273,11 @@ fn diagnose(bytes: &[u8]) -> Option<(String, String)> {
             return Some((format!("{name}.data_offsets"), message));
         }
         let values = shape.iter().try_fold(1u64, |x, &d| x.checked_mul(d));
-        let bytes_as = |size: u64| values.and_then(|v| v.checked_mul(size));
-        if bytes_as(size) != b.checked_sub(a) {
+        let bits_as = |bits: usize| values.and_then(|v| v.checked_mul(bits as u64));
+        let range_bits = (b - a).checked_mul(8);
+        if bits_as(dtype.bitsize()) != range_bits {
             // the shape fits as the 4-byte values ingrid writes: the dtype is what is wrong
-            if bytes_as(4) == b.checked_sub(a) {
+            if bits_as(32) == range_bits {
                 let message = format!(
                     "{}: the shape fills its byte range with 4-byte values",
                     t["dtype"]

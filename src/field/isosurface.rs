@@ -132,10 +132,38 @@ pub fn surface_nets(
     mesh
 }
 
+/// Checks of a mesh's shape, for the tests of what makes meshes.
+#[cfg(test)]
+impl TriangleMesh {
+    /// Every edge in exactly two triangles, once each way.
+    pub(crate) fn is_closed(&self) -> bool {
+        let mut edges = std::collections::HashMap::<(u32, u32), u32>::new();
+        for t in &self.triangles {
+            for k in 0..3 {
+                *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        edges
+            .iter()
+            .all(|(&(a, b), &n)| n == 1 && edges.get(&(b, a)) == Some(&1))
+    }
+
+    /// The enclosed volume, positive when the triangles wind counter-clockwise seen from
+    /// outside.
+    pub(crate) fn signed_volume(&self) -> f32 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.positions[i as usize]);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::collections::HashMap;
 
     fn sphere(radius: f32) -> (GridParams, Vec<f32>) {
         let n = 24u32;
@@ -176,26 +204,9 @@ mod tests {
                 p.length()
             );
         }
-        // closed: every edge in exactly two triangles, once each way
-        let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
-        for t in &mesh.triangles {
-            for k in 0..3 {
-                *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
-            }
-        }
-        for (&(a, b), &n) in &edges {
-            assert_eq!(n, 1, "edge {a}-{b} used {n} times one way");
-            assert_eq!(edges.get(&(b, a)), Some(&1), "edge {a}-{b} has no twin");
-        }
+        assert!(mesh.is_closed());
         // outward: the signed volume is the sphere's (a mesh inside out would be negative)
-        let volume: f32 = mesh
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum();
+        let volume = mesh.signed_volume();
         let truth = 4.0 / 3.0 * std::f32::consts::PI * radius.powi(3);
         assert!(
             (volume / truth - 1.0).abs() < 0.05,

@@ -228,34 +228,13 @@ mod tests {
         (field, points, labels)
     }
 
-    /// Each edge in exactly two triangles, once each way.
-    fn is_closed(m: &TriangleMesh) -> bool {
-        let mut edges = std::collections::HashMap::<(u32, u32), u32>::new();
-        for t in &m.triangles {
-            for k in 0..3 {
-                *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
-            }
-        }
-        edges
-            .iter()
-            .all(|(&(a, b), &n)| n == 1 && edges.get(&(b, a)) == Some(&1))
-    }
-
-    /// The signed volume of a mesh and the volume of its vertices' box.
-    fn volumes(m: &TriangleMesh) -> (f32, f32) {
-        let signed = m
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| m.positions[i as usize]);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum();
+    /// The volume of a mesh's vertices' box.
+    fn box_volume(m: &TriangleMesh) -> f32 {
         let (lo, hi) = m.positions.iter().fold(
             (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         );
-        (signed, (hi - lo).x * (hi - lo).y * (hi - lo).z)
+        (hi - lo).element_product()
     }
 
     #[test]
@@ -275,10 +254,10 @@ mod tests {
             let xs = m.positions.iter().map(|p| p.x);
             let (lo, hi) = xs.fold((f32::MAX, f32::MIN), |(a, b), x| (a.min(x), b.max(x)));
             assert!(
-                is_closed(m),
+                m.is_closed(),
                 "instance {k}: closed, on the grid's floor too"
             );
-            let (volume, bbox) = volumes(m);
+            let (volume, bbox) = (m.signed_volume(), box_volume(m));
             assert!(
                 volume > 0.85 * bbox,
                 "instance {k}: filled, one outer surface: {volume} of a {bbox} box"

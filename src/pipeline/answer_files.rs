@@ -6,25 +6,13 @@
 
 use std::path::Path;
 
-use super::StageError;
 use super::update_stage::RunState;
+use super::{StageError, run_error};
 use crate::artifact;
 use crate::field::points::POINTS_ALPHA;
 use crate::identify::Identification;
 use crate::identify::instance_mesh::{answer_motions, instance_meshes, voxel_shares};
 use crate::identify::labelled_ply::{PointLabel, point_labels, write_labelled_ply};
-
-fn run_error(path: &Path, message: impl Into<String>) -> StageError {
-    StageError::Run {
-        path: path.into(),
-        message: message.into(),
-    }
-}
-
-/// The error of a file operation on `path`.
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StageError + '_ {
-    move |e| run_error(path, e.to_string())
-}
 
 /// Writes RUN/instances.ply and RUN/meshes/ for `id` (the caller records them in
 /// provenance.json, with the update's other artifacts).
@@ -46,7 +34,7 @@ pub(super) fn write_answer_files(
 }
 
 /// RUN/meshes/instance_K.obj, K the instance's index in instances.ply; written to a staging
-/// folder and moved into place whole.
+/// folder and moved into place whole, as RUN/report/ is.
 fn write_meshes(
     run: &Path,
     state: &RunState,
@@ -62,12 +50,7 @@ fn write_meshes(
         labels,
     );
     let meshes = instance_meshes(&field.geometry, field.shift, POINTS_ALPHA, &shares, motions);
-    let out = run.join(artifact::MESHES);
-    let staging = run.join(".meshes.partial");
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).map_err(io(&staging))?;
-    }
-    std::fs::create_dir_all(&staging).map_err(io(&staging))?;
+    let writer = crate::data::DatasetWriter::replace_own(&run.join(artifact::MESHES))?;
     for (k, mesh) in meshes.iter().enumerate() {
         let label = labels.iter().flatten().find(|l| l.instance == k);
         let comment = format!(
@@ -84,11 +67,11 @@ fn write_meshes(
             mesh.positions.len(),
             mesh.triangles.len()
         );
-        let path = staging.join(format!("instance_{k}.obj"));
-        crate::atomic::write(&path, mesh.to_obj(&comment).as_bytes()).map_err(io(&path))?;
+        writer.write_bytes(
+            &format!("instance_{k}.obj"),
+            mesh.to_obj(&comment).as_bytes(),
+        )?;
     }
-    if out.exists() {
-        std::fs::remove_dir_all(&out).map_err(io(&out))?;
-    }
-    std::fs::rename(&staging, &out).map_err(io(&out))
+    writer.finish()?;
+    Ok(())
 }

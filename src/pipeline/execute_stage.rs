@@ -515,14 +515,13 @@ pub const FAILED_EXECUTION: &str = "execution_failed.json";
 /// (execution.json, after_scene.json, trajectory*.csv) and what the update and eval made of
 /// it. Removed before a new execution is written, so none of them outlives the execution it
 /// came from.
-pub const MADE_FROM_THE_EXECUTION: [&str; 13] = [
+pub const MADE_FROM_THE_EXECUTION: [&str; 12] = [
     artifact::EXECUTION,
     FAILED_EXECUTION,
     artifact::AFTER_SCENE,
     artifact::INSTANCES,
     artifact::INSTANCES_PLY,
     artifact::MESHES,
-    ".meshes.partial",
     "update",
     ".update.partial",
     artifact::EVAL,

@@ -82,6 +82,14 @@ pub enum StageError {
     Run { path: PathBuf, message: String },
 }
 
+/// A run folder's file that cannot be used, and why.
+pub(crate) fn run_error(path: &std::path::Path, message: impl Into<String>) -> StageError {
+    StageError::Run {
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
 /// Writes `value` as pretty JSON to `path` atomically.
 pub(crate) fn write_json<T: serde::Serialize>(
     path: &std::path::Path,

@@ -334,33 +334,28 @@ pub fn report_plots(
             })
             .collect()
     };
-    let iou = line_plot(
-        "Table I: mask IoU",
-        ("new views", true),
-        "IoU (higher is better)",
-        &curve(|m| m.mask_iou),
-        Scale::Linear,
-    );
-    if let Some(svg) = iou {
-        out.push((
+    type Figure = fn(&super::Table1Row) -> f64;
+    let table1: [(&str, &str, &str, &str, Figure); 2] = [
+        (
             "table1_iou.svg",
             "Table I: mask IoU against new views, per method",
-            svg,
-        ));
-    }
-    let depth = line_plot(
-        "Table I: depth L1",
-        ("new views", true),
-        "metres (lower is better)",
-        &curve(|m| m.depth_l1_m),
-        Scale::Linear,
-    );
-    if let Some(svg) = depth {
-        out.push((
+            "Table I: mask IoU",
+            "IoU (higher is better)",
+            |m| m.mask_iou,
+        ),
+        (
             "table1_depth.svg",
             "Table I: depth L1 against new views, per method",
-            svg,
-        ));
+            "Table I: depth L1",
+            "metres (lower is better)",
+            |m| m.depth_l1_m,
+        ),
+    ];
+    for (file, caption, title, y_label, figure) in table1 {
+        let x_axis = ("new views", true);
+        if let Some(svg) = line_plot(title, x_axis, y_label, &curve(figure), Scale::Linear) {
+            out.push((file, caption, svg));
+        }
     }
     let groups: Vec<(String, Vec<Option<f64>>)> = report
         .table2

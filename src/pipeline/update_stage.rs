@@ -9,8 +9,8 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::StageError;
 use super::fit_file::read_fit;
+use super::{StageError, run_error};
 use crate::artifact;
 use crate::data::{Dataset, RenderSource, Split};
 use crate::field::fit::{FitSettings, Fitter};
@@ -49,13 +49,6 @@ pub struct RunState {
     /// the first update that asks and kept for the next (an eval runs many): `None` where the
     /// run names no dataset.
     mask_labels: std::cell::OnceCell<Option<PointLabels>>,
-}
-
-fn run_error(path: &Path, message: impl Into<String>) -> StageError {
-    StageError::Run {
-        path: path.into(),
-        message: message.into(),
-    }
 }
 
 /// The executed moves of execution.json (displacement and, where recorded, grasp).

@@ -98,7 +98,7 @@ impl RunFiles {
                 read_safetensors(&run.join(artifact::POINTS))
             }) {
                 Ok(p) => out.points = Some(Arc::new(p)),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         if let (true, Some(p)) = (exists(artifact::TREE), &out.points) {
@@ -106,7 +106,7 @@ impl RunFiles {
                 read_tree(&run.join(artifact::TREE), p.positions.len())
             }) {
                 Ok(t) => out.tree = Some(t),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         if exists(artifact::VISIBILITY) {
@@ -114,7 +114,7 @@ impl RunFiles {
                 load_visibility(&run.join(artifact::VISIBILITY))
             }) {
                 Ok(v) => out.visibility = Some(Arc::new(v)),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         if let (true, Some(t)) = (exists(artifact::ACTIONS), &out.tree) {
@@ -122,7 +122,7 @@ impl RunFiles {
                 read_action_plan(&run.join(artifact::ACTIONS), t)
             }) {
                 Ok(a) => out.actions = Some(a),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         if let (true, Some(t)) = (exists(artifact::INSTANCES), &out.tree) {
@@ -130,7 +130,7 @@ impl RunFiles {
                 read_instances(&run.join(artifact::INSTANCES), t.nodes.len())
             }) {
                 Ok(i) => out.instances = Some(i),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         if exists("update/field.safetensors") {
@@ -139,7 +139,7 @@ impl RunFiles {
             });
             match updated {
                 Ok(f) => out.updated = Some(Arc::new(f)),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         if exists(artifact::EVAL) {
@@ -147,7 +147,7 @@ impl RunFiles {
                 read_eval(&run.join(artifact::EVAL))
             }) {
                 Ok(e) => out.eval = Some(e),
-                Err(e) => keep(e.to_string()),
+                Err(e) => keep(e),
             }
         }
         out
