@@ -14,6 +14,8 @@ use ingrid::gpu::GpuContext;
 mod demo;
 #[path = "cli/field.rs"]
 mod field;
+#[path = "cli/import.rs"]
+mod import;
 #[path = "cli/info.rs"]
 mod info;
 #[path = "cli/interaction.rs"]
@@ -55,6 +57,10 @@ enum Command {
     Info,
     /// Render a scene file into a dataset folder (train and eval rigs, masks, normals, depth).
     Render(render::RenderArgs),
+    /// Bring a real capture into a dataset folder: a nerfstudio capture, SAM's automatic
+    /// masks and normal images in; undistorted, levelled (table at z = 0), in metres
+    /// (docs/real-data.md).
+    Import(import::ImportArgs),
     /// Time the ray marcher (GPU and CPU twin) and the ground-truth renderer.
     Bench {
         /// Image size of the camera rays marched.
@@ -343,6 +349,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo(args) => demo::demo(args),
         Command::Eval(args) => interaction::eval(args),
         Command::Render(args) => render::render(args),
+        Command::Import(args) => import::run(args),
         Command::Bench {
             size,
             views,

@@ -3,6 +3,7 @@
 
 pub mod check;
 pub mod format;
+pub mod import;
 pub mod preview;
 pub mod read;
 pub mod source;

@@ -90,6 +90,11 @@ impl DatasetWriter {
         })
     }
 
+    /// The folder being written (to validate it before `finish`).
+    pub fn staged_dir(&self) -> &Path {
+        self.staging.path()
+    }
+
     fn path(&self, rel: &str) -> Result<PathBuf, DataError> {
         let path = self.staging.path().join(rel);
         if let Some(dir) = path.parent() {
