@@ -724,6 +724,18 @@ fn a_tiny_fit_learns_the_mug() {
             );
         }
     }
+    // one palette for both frames, written beside them
+    let scales: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(pictures.join("scales.json")).unwrap()).unwrap();
+    let (near, far) = (
+        scales["depth_near_m"].as_f64(),
+        scales["depth_far_m"].as_f64(),
+    );
+    assert!(
+        matches!((near, far), (Some(n), Some(f)) if 0.2 < n && n < f && f < 1.5),
+        "{scales}"
+    );
+    assert_eq!(scales["pca"].as_array().map(Vec::len), Some(3), "{scales}");
 
     // `interact`, the loop `demo` runs, on a copy of the trained field: its stages in order,
     // each announced before its result, and their files; an execution that finds no grasp

@@ -7,11 +7,12 @@ use std::path::{Path, PathBuf};
 use super::StageError;
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::raymarch::{MarchSettings, RayMarcher};
-use crate::field::render_field::render_frame;
+use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
 
 /// Renders `frames` of `data` (default: the first training and the first eval frame) from
-/// the field of `run` into `out`; returns the folder written and the frames rendered.
+/// the field of `run` into `out`, all on one palette; returns the folder written, the frames
+/// rendered and their palette.
 pub fn run_render_field_stage(
     ctx: &GpuContext,
     run: &Path,
@@ -19,7 +20,7 @@ pub fn run_render_field_stage(
     out: &Path,
     frames: &[usize],
     overwrite: bool,
-) -> Result<(PathBuf, Vec<usize>), StageError> {
+) -> Result<(PathBuf, Vec<usize>, Palette), StageError> {
     crate::data::write::check_not_an_input(out, &[("--run", run), ("--data", &data.root)])?;
     let file = super::load_run_field(run)?;
     let frames: Vec<usize> = if frames.is_empty() {
@@ -42,29 +43,42 @@ pub fn run_render_field_stage(
         ..MarchSettings::for_voxel(file.geometry.grid.voxel_size)
     };
     let writer = DatasetWriter::create(out, overwrite)?;
-    for &i in &frames {
-        let pictures = render_frame(
-            ctx,
-            &marcher,
-            &file.geometry,
-            file.features.as_ref(),
-            &march,
-            &data.frames[i],
-        )?;
+    let renders = frames
+        .iter()
+        .map(|&i| {
+            let f = &data.frames[i];
+            render_field(
+                ctx,
+                &marcher,
+                &file.geometry,
+                file.features.as_ref(),
+                &march,
+                f,
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    // one depth scale and one PCA basis per level for all the frames
+    let palette = Palette::of(&renders);
+    for (&i, render) in frames.iter().zip(&renders) {
+        let pictures = palette.pictures(render);
+        let (w, h) = (pictures.width, pictures.height);
         for (name, pixels) in &pictures.images {
-            writer.write_rgb(
-                &format!("frame_{i:04}_{name}.png"),
-                pictures.width,
-                pictures.height,
-                pixels,
-            )?;
+            writer.write_rgb(&format!("frame_{i:04}_{name}.png"), w, h, pixels)?;
         }
         writer.write_u16(
             &format!("frame_{i:04}_depth_mm.png"),
-            pictures.width,
-            pictures.height,
+            w,
+            h,
             &pictures.depth_mm,
         )?;
     }
-    Ok((writer.finish()?, frames))
+    let scales = serde_json::to_string_pretty(&palette)
+        .map_err(|e| StageError::Settings(format!("the pictures' scales as JSON: {e}")))?;
+    writer.write_bytes(SCALES, scales.as_bytes())?;
+    Ok((writer.finish()?, frames, palette))
 }
+
+/// The scales of the pictures of a render-field folder: `depth_near_m` (white) and
+/// `depth_far_m` (black), and per feature level the PCA basis (`mean`, `axes`, and the `range`
+/// of each projection mapped to 0..255).
+pub const SCALES: &str = "scales.json";

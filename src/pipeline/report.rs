@@ -12,7 +12,7 @@ use crate::artifact;
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::geometry_step::GeometryField;
 use crate::field::raymarch::{MarchSettings, RayMarcher};
-use crate::field::render_field::render_frame;
+use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
 use crate::robot::execution::read_execution;
 use crate::visibility::render_visibility;
@@ -212,12 +212,12 @@ pub fn write_report(
             .or(d.frames.first())
             .cloned()
     };
-    let mut pictures: Vec<(&str, String)> = Vec::new();
+    let mut pictures: Vec<(String, String)> = Vec::new();
     if let (Some(b), Some(frame)) = (before, before.and_then(pick)) {
         let k = frame.camera.intrinsics;
         let images = b.load_images(&frame)?;
         writer.write_rgb("before.png", k.w, k.h, &images.rgb)?;
-        pictures.push(("before the interaction", "report/before.png".into()));
+        pictures.push(("before the interaction".into(), "report/before.png".into()));
         let leaves: Vec<&crate::tree::Node> = state.tree.leaves().collect();
         let mut colour = vec![None; state.points.positions.len()];
         for (i, n) in leaves.iter().enumerate() {
@@ -235,7 +235,7 @@ pub fn write_report(
             .collect();
         writer.write_rgb("leaves.png", k.w, k.h, &img)?;
         pictures.push((
-            "the tree's leaves, one colour each",
+            "the tree's leaves, one colour each".into(),
             "report/leaves.png".into(),
         ));
         let vis = render_visibility(
@@ -248,7 +248,7 @@ pub fn write_report(
         )?;
         writer.write_rgb("visibility.png", k.w, k.h, &vis)?;
         pictures.push((
-            "visibility (yellow: never seen)",
+            "visibility (yellow: never seen)".into(),
             "report/visibility.png".into(),
         ));
     }
@@ -267,22 +267,47 @@ pub fn write_report(
     );
     writer.write_rgb("action.png", 256, 256, &action)?;
     pictures.push((
-        "the executed action from above (target in red, its destination in pink)",
+        "the executed action from above (target in red, its destination in pink)".into(),
         "report/action.png".into(),
     ));
     if let Some(frame) = pick(after) {
         let k = frame.camera.intrinsics;
         let images = after.load_images(&frame)?;
         writer.write_rgb("after.png", k.w, k.h, &images.rgb)?;
-        pictures.push(("after the interaction", "report/after.png".into()));
+        pictures.push(("after the interaction".into(), "report/after.png".into()));
         if let Some(g) = updated {
-            let p = render_frame(ctx, &marcher, g, None, &march, &frame)?;
-            if let Some((_, depth)) = p.images.iter().find(|(n, _)| *n == "depth") {
-                writer.write_rgb("updated_depth.png", k.w, k.h, depth)?;
-                pictures.push((
-                    "INGRID's updated field, depth, same view",
-                    "report/updated_depth.png".into(),
-                ));
+            // the field before and after the update, and the truth, on one depth scale
+            let old = &state.field.geometry;
+            let renders = [
+                render_field(ctx, &marcher, old, None, &march, &frame)?,
+                render_field(ctx, &marcher, g, None, &march, &frame)?,
+            ];
+            let scale = Palette::of(&renders);
+            let [old, new] = renders;
+            let mut depths = Vec::new();
+            if let Some(truth) = &images.depth {
+                // the objects' depth where the truth has object ids, as the fields show them
+                let object = |i: usize| images.instance.as_ref().is_none_or(|ids| ids[i] > 0);
+                let shown: Vec<bool> = (0..truth.len())
+                    .map(|i| truth[i] > 0.0 && object(i))
+                    .collect();
+                depths.push(("true depth", "true_depth.png", truth.clone(), shown));
+            }
+            for (name, file, r) in [
+                ("the field before the update", "field_depth.png", &old),
+                ("INGRID's updated field", "updated_depth.png", &new),
+            ] {
+                let shown: Vec<bool> = r.opacity.iter().map(|&o| o > 0.5).collect();
+                depths.push((name, file, r.depth_m.clone(), shown));
+            }
+            let range = match (scale.depth_near_m, scale.depth_far_m) {
+                (Some(near), Some(far)) => format!("{near:.3} m (white) to {far:.3} m (black)"),
+                _ => "no opaque pixel".into(),
+            };
+            for (name, file, depth, shown) in depths {
+                writer.write_rgb(file, k.w, k.h, &scale.depth_picture(&depth, &shown))?;
+                let caption = format!("{name}, depth {range}, same view");
+                pictures.push((caption, format!("report/{file}")));
             }
         }
     }
@@ -292,7 +317,7 @@ pub fn write_report(
         .unwrap_or_default();
     for (file, caption, svg) in super::report_plots::report_plots(&history, report) {
         writer.write_bytes(file, svg.as_bytes())?;
-        pictures.push((caption, format!("report/{file}")));
+        pictures.push((caption.into(), format!("report/{file}")));
     }
     writer.finish()?;
     let mut md = String::from("# INGRID run report\n\n");

@@ -107,15 +107,25 @@ pub fn render_field_command(
 ) -> Result<()> {
     let ctx = GpuContext::new_installing_driver()?;
     let data = Dataset::open(data_dir)?;
-    let (dir, frames) =
+    let (dir, frames, palette) =
         ingrid::pipeline::run_render_field_stage(&ctx, run, &data, out, &frames, overwrite)?;
-    let result = serde_json::json!({ "out": dir, "frames": frames });
+    let result = serde_json::json!({
+        "out": dir,
+        "frames": frames,
+        "depth_near_m": palette.depth_near_m,
+        "depth_far_m": palette.depth_far_m,
+    });
     super::output::result(&result, || {
         println!(
-            "rendered {} frames of {} into {}",
+            "rendered {} frames of {} into {} (depth {} m, white to black, and the features' \
+             PCA on one scale for all frames: scales.json)",
             frames.len(),
             run.display(),
-            dir.display()
+            dir.display(),
+            match (palette.depth_near_m, palette.depth_far_m) {
+                (Some(near), Some(far)) => format!("{near:.3}-{far:.3}"),
+                _ => "none: no opaque pixel".into(),
+            }
         )
     })
 }
