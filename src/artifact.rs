@@ -72,7 +72,8 @@ mod tests {
                 "docs/run-folder.md lacks `{name}`"
             );
         }
-        let derived = ["execution_failed.json"];
+        // a failed execution's record, and render-field's palette (in its own folder)
+        let derived = ["execution_failed.json", "scales.json"];
         let named = page.split('`').skip(1).step_by(2);
         for quoted in named {
             let file = quoted.trim_start_matches("update/");

@@ -65,9 +65,11 @@ pub fn voxel_shares(
 }
 
 /// The mesh of each instance of the answer (`motions.len()` of them), moved by its motion.
-/// Each share is meshed on the grid padded by one empty voxel all round (so that an object on
-/// the grid's floor, the table, closes there) with its enclosed cavities filled: the field
-/// need not be solid inside an object, and a grasp planner wants one outer surface.
+/// Each share is meshed on its own box of the grid with one empty voxel all round (so that an
+/// object on the grid's floor, the table, closes there) with its enclosed cavities filled: the
+/// field need not be solid inside an object, and a grasp planner wants one outer surface. A
+/// cavity is enclosed in the box exactly when it is in the whole grid, since the box's margin
+/// is empty and everything beyond it is; the box keeps the flood to the instance's size.
 pub fn instance_meshes(
     field: &GeometryField,
     shift: f32,
@@ -79,32 +81,39 @@ pub fn instance_meshes(
     let level = raw_density_at_alpha(alpha, shift);
     let density = field.density();
     let empty = level - 1.0e3;
-    let padded = GridParams {
-        origin: (g.min() - Vec3::splat(g.voxel_size)).to_array(),
-        dims: (UVec3::from(g.dims) + 2).to_array(),
-        ..*g
-    };
     let dims = UVec3::from(g.dims);
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); motions.len()];
+    for (v, share) in shares.iter().enumerate() {
+        if let Some(list) = share.and_then(|k| members.get_mut(k as usize)) {
+            list.push(v);
+        }
+    }
     motions
         .iter()
-        .enumerate()
-        .map(|(k, motion)| {
-            let mut values = vec![empty; padded.voxel_count()];
-            let (mut lo, mut hi) = (UVec3::from(padded.dims), UVec3::ZERO);
-            for (v, share) in shares.iter().enumerate() {
-                if *share != Some(k as u32) {
-                    continue;
-                }
-                let p = voxel_of(v, dims) + 1;
-                lo = lo.min(p);
-                hi = hi.max(p);
-                values[padded.index(p.x, p.y, p.z)] = density[v];
-            }
-            if lo.cmpgt(hi).any() {
+        .zip(&members)
+        .map(|(motion, voxels)| {
+            let Some((lo, hi)) = voxels
+                .iter()
+                .map(|&v| voxel_of(v, dims))
+                .fold(None, |b, p| {
+                    Some(b.map_or((p, p), |(lo, hi): (UVec3, UVec3)| (lo.min(p), hi.max(p))))
+                })
+            else {
                 return TriangleMesh::default();
+            };
+            // the box lo - 1 ..= hi + 1 of the grid (the margin may lie outside the grid)
+            let sub = GridParams {
+                origin: (g.min() + (lo.as_vec3() - Vec3::ONE) * g.voxel_size).to_array(),
+                dims: (hi - lo + 3).to_array(),
+                ..*g
+            };
+            let mut values = vec![empty; sub.voxel_count()];
+            for &v in voxels {
+                let p = voxel_of(v, dims) - lo + 1;
+                values[sub.index(p.x, p.y, p.z)] = density[v];
             }
-            fill_cavities(&padded, &mut values, level);
-            surface_nets(&padded, &values, level, lo - 1, hi + 1)
+            fill_cavities(&sub, &mut values, level);
+            surface_nets(&sub, &values, level, UVec3::ZERO, UVec3::from(sub.dims) - 1)
                 .mapped(|p| motion.transform_point3(p))
         })
         .collect()
