@@ -291,11 +291,11 @@ pub fn write_report(
                 let shown: Vec<bool> = (0..truth.len())
                     .map(|i| truth[i] > 0.0 && object(i))
                     .collect();
-                depths.push(("true depth", "true_depth.png", truth.clone(), shown));
+                depths.push(("the objects' true", "true_depth.png", truth.clone(), shown));
             }
             for (name, file, r) in [
-                ("the field before the update", "field_depth.png", &old),
-                ("INGRID's updated field", "updated_depth.png", &new),
+                ("the field before the update,", "field_depth.png", &old),
+                ("INGRID's updated field,", "updated_depth.png", &new),
             ] {
                 let shown: Vec<bool> = r.opacity.iter().map(|&o| o > 0.5).collect();
                 depths.push((name, file, r.depth_m.clone(), shown));
@@ -306,7 +306,7 @@ pub fn write_report(
             };
             for (name, file, depth, shown) in depths {
                 writer.write_rgb(file, k.w, k.h, &scale.depth_picture(&depth, &shown))?;
-                let caption = format!("{name}, depth {range}, same view");
+                let caption = format!("{name} depth, {range}, same view");
                 pictures.push((caption, format!("report/{file}")));
             }
         }
