@@ -285,7 +285,8 @@ fn wrong_depth(path: &Path, field: &str, expected: &str, found: ColorType) -> Da
     )
 }
 
-fn open_image(path: &Path, w: u32, h: u32) -> Result<DynamicImage, DataError> {
+/// The image at `path`, refused unless it is `w` x `h` (the size its camera gives).
+pub(crate) fn open_image(path: &Path, w: u32, h: u32) -> Result<DynamicImage, DataError> {
     let img = image::open(path)
         .map_err(|e| DataError::new(path, "(image)", format!("cannot decode: {e}")))?;
     if (img.width(), img.height()) != (w, h) {

@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 use glam::Mat4;
 use serde::Deserialize;
 
-use super::lens::{Lens, Pinhole};
+use super::lens::Lens;
 use crate::data::format::IntrinsicsJson;
 use crate::data::read::rigid_pose;
 use crate::data::{DataError, Split};
+use crate::world::Intrinsics;
 
 #[derive(Debug, Deserialize)]
 struct CaptureJson {
@@ -47,7 +48,7 @@ struct CaptureFrameJson {
 pub struct CaptureFrame {
     pub image: PathBuf,
     pub world_from_camera: Mat4,
-    pub camera: Pinhole,
+    pub camera: Intrinsics,
     pub lens: Lens,
     pub depth: Option<PathBuf>,
     pub instance: Option<PathBuf>,
@@ -89,7 +90,7 @@ pub fn read_capture(dir: &Path) -> Result<Capture, DataError> {
         let fl_x = need(pick(own.fl_x, top.fl_x), "fl_x")?;
         let w = need(own.w.or(top.w).map(|v| v as f32), "w")? as u32;
         let h = need(own.h.or(top.h).map(|v| v as f32), "h")? as u32;
-        let camera = Pinhole {
+        let camera = Intrinsics {
             fl_x,
             fl_y: need(pick(own.fl_y, top.fl_y).or(Some(fl_x)), "fl_y")?,
             cx: need(pick(own.cx, top.cx), "cx")?,

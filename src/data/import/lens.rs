@@ -5,6 +5,8 @@
 //! centres sit at +0.5 and image rows run downwards, as in OpenCV's and nerfstudio's
 //! intrinsics; x = (u + 0.5 - cx) / fl_x, y = (v + 0.5 - cy) / fl_y.
 
+use crate::world::Intrinsics;
+
 /// A camera's lens as nerfstudio's `camera_model` and its coefficients give it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Lens {
@@ -18,17 +20,6 @@ pub enum Lens {
     Fisheye {
         k: [f32; 4],
     },
-}
-
-/// Pinhole intrinsics in pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pinhole {
-    pub fl_x: f32,
-    pub fl_y: f32,
-    pub cx: f32,
-    pub cy: f32,
-    pub w: u32,
-    pub h: u32,
 }
 
 impl Lens {
@@ -70,7 +61,7 @@ impl Lens {
 /// For every pixel of the pinhole image, the source pixel coordinates (continuous, pixel
 /// centres at +0.5) it samples, or `None` where its ray leaves the source image.
 pub struct UndistortMap {
-    pub pinhole: Pinhole,
+    pub pinhole: Intrinsics,
     pub source: Vec<Option<(f32, f32)>>,
 }
 
@@ -79,10 +70,10 @@ impl UndistortMap {
     /// up (zoomed in, in 1% steps, to at most twice) until every pixel of it sees the source
     /// image, so no pixel of the result is unknown (an unknown mask pixel would read as
     /// background and carve the object away). `None` when no such scale exists.
-    pub fn to_covered_pinhole(source: &Pinhole, lens: &Lens) -> Option<Self> {
+    pub fn to_covered_pinhole(source: &Intrinsics, lens: &Lens) -> Option<Self> {
         (0..=100).find_map(|step| {
             let scale = 1.0 + 0.01 * step as f32;
-            let pinhole = Pinhole {
+            let pinhole = Intrinsics {
                 fl_x: source.fl_x * scale,
                 fl_y: source.fl_y * scale,
                 ..*source
@@ -92,7 +83,7 @@ impl UndistortMap {
         })
     }
 
-    pub fn new(source: &Pinhole, lens: &Lens, pinhole: Pinhole) -> Self {
+    pub fn new(source: &Intrinsics, lens: &Lens, pinhole: Intrinsics) -> Self {
         let (w, h) = (source.w as f32, source.h as f32);
         let mut out = Vec::with_capacity((pinhole.w * pinhole.h) as usize);
         for v in 0..pinhole.h {
@@ -155,7 +146,7 @@ impl UndistortMap {
 mod tests {
     use super::*;
 
-    const CAMERA: Pinhole = Pinhole {
+    const CAMERA: Intrinsics = Intrinsics {
         fl_x: 50.0,
         fl_y: 50.0,
         cx: 32.0,

@@ -20,7 +20,7 @@ use self::capture::{CaptureFrame, read_capture};
 use self::lens::UndistortMap;
 use self::table::{Levelling, Plane, dominant_plane, look_at_point, read_ply_points};
 use super::format::{FrameJson, IngridMeta, IntrinsicsJson, MaskPaths, Split, TransformsJson};
-use super::read::pose_rows;
+use super::read::{open_image, pose_rows};
 use super::{DataError, Dataset, DatasetWriter};
 
 /// The axes of the normal images' camera frame.
@@ -214,7 +214,7 @@ fn import_frame(
         Some(path) => {
             // depth units -> capture units -> metres -> millimetres
             let to_mm = capture.depth_unit * s.scale * 1000.0;
-            let depth: Vec<u16> = read_gray16(path, w, h, "depth_file_path")?
+            let depth: Vec<u16> = read_gray16(path, w, h)?
                 .iter()
                 .map(|&d| (d as f32 * to_mm).round().min(u16::MAX as f32) as u16)
                 .collect();
@@ -226,7 +226,7 @@ fn import_frame(
     };
     let instance_path = match &f.instance {
         Some(path) => {
-            let ids = read_gray16(path, w, h, "instance_path")?;
+            let ids = read_gray16(path, w, h)?;
             let rel = format!("instances/{name}.png");
             writer.write_u16(&rel, p.w, p.h, &map.nearest(&ids, w, 0))?;
             Some(rel)
@@ -262,34 +262,18 @@ fn import_frame(
     Ok((frame, p.fl_x / f.camera.fl_x, sam_masks.len()))
 }
 
-fn open_sized(path: &Path, w: u32, h: u32, field: &str) -> Result<image::DynamicImage, DataError> {
-    let img = image::open(path).map_err(|e| bad(path, field, format!("cannot decode: {e}")))?;
-    if (img.width(), img.height()) != (w, h) {
-        return Err(bad(
-            path,
-            field,
-            format!(
-                "is {} x {}, the camera {w} x {h}",
-                img.width(),
-                img.height()
-            ),
-        ));
-    }
-    Ok(img)
-}
-
 fn read_rgb(path: &Path, w: u32, h: u32) -> Result<Vec<[u8; 3]>, DataError> {
-    let img = open_sized(path, w, h, "file_path")?;
+    let img = open_image(path, w, h)?;
     Ok(img.to_rgb8().pixels().map(|p| p.0).collect())
 }
 
-fn read_gray16(path: &Path, w: u32, h: u32, field: &str) -> Result<Vec<u16>, DataError> {
-    Ok(open_sized(path, w, h, field)?.to_luma16().into_raw())
+fn read_gray16(path: &Path, w: u32, h: u32) -> Result<Vec<u16>, DataError> {
+    Ok(open_image(path, w, h)?.to_luma16().into_raw())
 }
 
 /// Unit normals in the dataset's (OpenGL) camera frame; all-zero pixels stay unknown.
 fn read_normals(path: &Path, w: u32, h: u32, frame: NormalFrame) -> Result<Vec<Vec3>, DataError> {
-    let img = open_sized(path, w, h, "(normal image)")?;
+    let img = open_image(path, w, h)?;
     let flip = match frame {
         NormalFrame::Opengl => Vec3::ONE,
         NormalFrame::Opencv => Vec3::new(1.0, -1.0, -1.0),

@@ -109,19 +109,7 @@ pub fn read_masks(dir: &Path, w: u32, h: u32) -> Result<Vec<SamMask>, DataError>
 }
 
 fn read_binary(path: &Path, w: u32, h: u32) -> Result<Vec<bool>, DataError> {
-    let img = image::open(path)
-        .map_err(|e| DataError::new(path, "(image)", format!("cannot decode SAM mask: {e}")))?;
-    if (img.width(), img.height()) != (w, h) {
-        return Err(DataError::new(
-            path,
-            "w/h",
-            format!(
-                "SAM mask is {} x {}, its image is {w} x {h}",
-                img.width(),
-                img.height()
-            ),
-        ));
-    }
+    let img = crate::data::read::open_image(path, w, h)?;
     Ok(img.to_luma16().pixels().map(|p| p.0[0] > 0).collect())
 }
 
