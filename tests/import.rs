@@ -197,6 +197,17 @@ fn bad_captures_are_refused_naming_the_file_and_field() {
         !run.status.success() && err.contains("--scale") && err.contains("--metric"),
         "{err}"
     );
+    // an output folder that holds an input
+    let mut args = import_args(tmp.path(), &tmp.path().join("sam/.."));
+    args.push("--scale=0.37".into());
+    args.push("--overwrite".into());
+    let run = common::ingrid(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        !run.status.success() && err.contains("overlaps --capture"),
+        "{err}"
+    );
+    assert!(tmp.path().join("capture/transforms.json").exists());
     // a SAM mask that does not match its image
     let mask = tmp.path().join("sam/train_000/0.png");
     image::GrayImage::new(8, 8).save(&mask).unwrap();

@@ -80,6 +80,13 @@ pub fn import(s: &ImportSettings, out: &Path, overwrite: bool) -> Result<ImportS
     if !(s.scale.is_finite() && s.scale > 0.0) {
         return Err(bad(&s.capture, "--scale", "must be a positive number"));
     }
+    let inputs = [
+        ("--capture", &s.capture),
+        ("--sam", &s.sam),
+        ("--normals", &s.normals),
+    ];
+    let inputs = inputs.map(|(flag, path)| (flag, path.as_path()));
+    super::write::check_not_an_input(out, &inputs)?;
     let capture = read_capture(&s.capture)?;
     let poses: Vec<Mat4> = capture.frames.iter().map(|f| f.world_from_camera).collect();
     let cameras_at = poses.iter().map(|p| p.w_axis.truncate()).sum::<Vec3>() / poses.len() as f32;
@@ -178,6 +185,8 @@ fn import_frame(
     f: &CaptureFrame,
 ) -> Result<(FrameJson, f32, usize), DataError> {
     let (w, h) = (f.camera.w, f.camera.h);
+    // the image first: its size checks the camera's before anything of that size is made
+    let rgb = read_rgb(&f.image, w, h)?;
     let map = UndistortMap::to_covered_pinhole(&f.camera, &f.lens).ok_or_else(|| {
         bad(
             &capture.json,
@@ -185,7 +194,6 @@ fn import_frame(
             "the lens is too strong to undistort onto a pinhole without unknown pixels",
         )
     })?;
-    let rgb = read_rgb(&f.image, w, h)?;
     let stem = f
         .image
         .file_stem()

@@ -77,6 +77,13 @@ pub fn read_ply_points(path: &Path) -> Result<Vec<Vec3>, DataError> {
             .ok_or_else(|| bad("property", format!("vertices have no `{axis}`")))
     };
     let axes = [find("x")?, find("y")?, find("z")?];
+    // a vertex takes at least two bytes of the file: a count beyond that is a bad header
+    if vertices > bytes.len() {
+        return Err(bad(
+            "element vertex",
+            format!("{vertices} vertices in a {}-byte file", bytes.len()),
+        ));
+    }
     let mut points = Vec::with_capacity(vertices);
     match format {
         "ascii" => {
@@ -103,7 +110,10 @@ pub fn read_ply_points(path: &Path) -> Result<Vec<Vec3>, DataError> {
                     _ => f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap()),
                 }
             };
-            if bytes.len() < body + vertices * stride {
+            if vertices
+                .checked_mul(stride)
+                .is_none_or(|n| bytes.len() < body + n)
+            {
                 return Err(bad("(body)", format!("too short for {vertices} vertices")));
             }
             for i in 0..vertices {
@@ -384,5 +394,15 @@ mod tests {
         std::fs::write(&binary, &bytes[..bytes.len() - 5]).unwrap();
         let err = read_ply_points(&binary).unwrap_err().to_string();
         assert!(err.contains("too short"), "{err}");
+        // a vertex count that no file of this size holds, in either encoding
+        for format in ["ascii", "binary_little_endian"] {
+            let huge = format!(
+                "ply\nformat {format} 1.0\nelement vertex 9223372036854775807\n\
+                 property float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n"
+            );
+            std::fs::write(&binary, huge).unwrap();
+            let err = read_ply_points(&binary).unwrap_err().to_string();
+            assert!(err.contains("element vertex"), "{err}");
+        }
     }
 }
