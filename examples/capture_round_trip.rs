@@ -37,7 +37,7 @@ fn main() -> Result<()> {
         eval_every: 0,
     };
     let start = std::time::Instant::now();
-    let summary = import(&settings, &work.join("imported"), false)?;
+    let summary = import(&settings, &work.join("imported"), false, &|_, _| {})?;
     println!(
         "import: {:.1} s, {summary:?}",
         start.elapsed().as_secs_f64()

@@ -102,7 +102,19 @@ pub fn run(args: ImportArgs) -> Result<()> {
         eval_every: args.eval_every,
     };
     let start = std::time::Instant::now();
-    let summary = import(&settings, &args.out, args.overwrite)?;
+    // frames finish on several threads; the bar is made at the first and shared
+    let bar = std::sync::Mutex::new(None::<super::progress::Progress>);
+    let progress = |done: usize, total: usize| {
+        let Ok(mut bar) = bar.lock() else { return };
+        bar.get_or_insert_with(|| {
+            super::progress::Progress::new("import", total as u64, "frames", 10)
+        })
+        .set(done as u64, "", || {
+            format!("imported {done}/{total} frames")
+        });
+    };
+    let summary = import(&settings, &args.out, args.overwrite, &progress)?;
+    drop(bar.into_inner()); // the bar is cleared before the result is printed
     let secs = start.elapsed().as_secs_f64();
     super::output::result(&summary, || {
         println!(

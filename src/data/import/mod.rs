@@ -75,8 +75,14 @@ fn bad(file: &Path, field: &str, msg: impl Into<String>) -> DataError {
     DataError::new(file, field, msg)
 }
 
-/// Imports the capture into `out` (atomically; an existing dataset only with `overwrite`).
-pub fn import(s: &ImportSettings, out: &Path, overwrite: bool) -> Result<ImportSummary, DataError> {
+/// Imports the capture into `out` (atomically; an existing dataset only with `overwrite`);
+/// `progress(done, total)` after each frame (frames are imported in parallel).
+pub fn import(
+    s: &ImportSettings,
+    out: &Path,
+    overwrite: bool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<ImportSummary, DataError> {
     if !(s.scale.is_finite() && s.scale > 0.0) {
         return Err(bad(&s.capture, "--scale", "must be a positive number"));
     }
@@ -129,12 +135,21 @@ pub fn import(s: &ImportSettings, out: &Path, overwrite: bool) -> Result<ImportS
         Vec3::new(half.x, half.y, s.workspace_size.z),
     );
     let writer = DatasetWriter::create(out, overwrite)?;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = capture.frames.len();
     let written: Vec<(FrameJson, f32, usize)> = capture
         .frames
         .par_iter()
         .enumerate()
-        .map(|(i, f)| import_frame(s, &capture, &writer, &level, i, f))
-        .collect::<Result<_, _>>()?;
+        .map(|(i, f)| {
+            let frame = import_frame(s, &capture, &writer, &level, i, f)?;
+            progress(
+                done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1,
+                total,
+            );
+            Ok(frame)
+        })
+        .collect::<Result<_, DataError>>()?;
     let focal_scale = written.iter().map(|w| w.1).fold(1.0, f32::max);
     let masks = written.iter().map(|w| w.2).sum::<usize>() as f32 / written.len() as f32;
     let transforms = TransformsJson {
