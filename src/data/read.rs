@@ -224,30 +224,7 @@ impl Dataset {
             .pixels()
             .map(|p| p.0)
             .collect();
-        let normal_img = open_image(&frame.normal, w, h)?;
-        let normal = match normal_img.color() {
-            ColorType::Rgb8 | ColorType::Rgba8 | ColorType::Rgb16 | ColorType::Rgba16 => normal_img
-                .to_rgb16()
-                .pixels()
-                .map(|p| {
-                    if p.0 == [0; 3] {
-                        Vec3::ZERO
-                    } else {
-                        (Vec3::new(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32) / 65535.0 * 2.0
-                            - 1.0)
-                            .normalize_or_zero()
-                    }
-                })
-                .collect(),
-            other => {
-                return Err(wrong_depth(
-                    &frame.normal,
-                    "normal_path",
-                    "8- or 16-bit RGB",
-                    other,
-                ));
-            }
-        };
+        let normal = read_normals(&frame.normal, w, h, "normal_path")?;
         let masks = [
             self.load_mask(frame, 0)?,
             self.load_mask(frame, 1)?,
@@ -262,6 +239,32 @@ impl Dataset {
             depth,
             instance,
         })
+    }
+}
+
+/// A normal image (8- or 16-bit RGB, (n + 1) / 2 per channel) as unit vectors; all-zero
+/// pixels are unknown (zero vectors). `field` names it in errors.
+pub(crate) fn read_normals(
+    path: &Path,
+    w: u32,
+    h: u32,
+    field: &str,
+) -> Result<Vec<Vec3>, DataError> {
+    let img = open_image(path, w, h)?;
+    match img.color() {
+        ColorType::Rgb8 | ColorType::Rgba8 | ColorType::Rgb16 | ColorType::Rgba16 => Ok(img
+            .to_rgb16()
+            .pixels()
+            .map(|p| {
+                if p.0 == [0; 3] {
+                    Vec3::ZERO
+                } else {
+                    (Vec3::new(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32) / 65535.0 * 2.0 - 1.0)
+                        .normalize_or_zero()
+                }
+            })
+            .collect()),
+        other => Err(wrong_depth(path, field, "8- or 16-bit RGB", other)),
     }
 }
 

@@ -77,7 +77,6 @@ pub fn read_capture(dir: &Path) -> Result<Capture, DataError> {
         let field = |key: &str| format!("frames[{i}].{key}");
         let own = &f.intrinsics;
         let top = &capture.intrinsics;
-        let pick = |a: Option<f32>, b: Option<f32>| a.or(b);
         let need = |v: Option<f32>, key: &str| {
             v.filter(|v| v.is_finite() && *v > 0.0).ok_or_else(|| {
                 DataError::new(
@@ -87,14 +86,14 @@ pub fn read_capture(dir: &Path) -> Result<Capture, DataError> {
                 )
             })
         };
-        let fl_x = need(pick(own.fl_x, top.fl_x), "fl_x")?;
+        let fl_x = need(own.fl_x.or(top.fl_x), "fl_x")?;
         let w = need(own.w.or(top.w).map(|v| v as f32), "w")? as u32;
         let h = need(own.h.or(top.h).map(|v| v as f32), "h")? as u32;
         let camera = Intrinsics {
             fl_x,
-            fl_y: need(pick(own.fl_y, top.fl_y).or(Some(fl_x)), "fl_y")?,
-            cx: need(pick(own.cx, top.cx), "cx")?,
-            cy: need(pick(own.cy, top.cy), "cy")?,
+            fl_y: need(own.fl_y.or(top.fl_y).or(Some(fl_x)), "fl_y")?,
+            cx: need(own.cx.or(top.cx), "cx")?,
+            cy: need(own.cy.or(top.cy), "cy")?,
             w,
             h,
         };

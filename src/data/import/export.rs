@@ -101,7 +101,7 @@ pub fn export_capture(data: &Dataset, dir: &Path, to: &CaptureFrameOf) -> Result
                     continue;
                 }
                 let (x, y) = ((i as u32 % k.w) as f32 + 0.5, (i as u32 / k.w) as f32 + 0.5);
-                let ray = Vec3::new((x - k.cx) / k.fl_x, -(y - k.cy) / k.fl_y, -1.0);
+                let ray = f.camera.camera_dir(x, y); // camera frame, z = -1: planar depth
                 let mut p = m.transform_point3(ray * (d.0[0] as f32 / 1000.0));
                 if p.z.abs() < 0.003 {
                     p.z = 0.0; // the table is flat: millimetre depth steps would tilt its fit

@@ -71,10 +71,6 @@ pub struct ImportSummary {
     pub masks_per_frame: f32,
 }
 
-fn bad(file: &Path, field: &str, msg: impl Into<String>) -> DataError {
-    DataError::new(file, field, msg)
-}
-
 /// Imports the capture into `out` (atomically; an existing dataset only with `overwrite`);
 /// `progress(done, total)` after each frame (frames are imported in parallel).
 pub fn import(
@@ -84,7 +80,11 @@ pub fn import(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<ImportSummary, DataError> {
     if !(s.scale.is_finite() && s.scale > 0.0) {
-        return Err(bad(&s.capture, "--scale", "must be a positive number"));
+        return Err(DataError::new(
+            &s.capture,
+            "--scale",
+            "must be a positive number",
+        ));
     }
     let inputs = [
         ("--capture", &s.capture),
@@ -100,7 +100,7 @@ pub fn import(
         Some(p) => (p, None),
         None => {
             let Some(ply) = &capture.sparse_points else {
-                return Err(bad(
+                return Err(DataError::new(
                     &capture.json,
                     "ply_file_path",
                     "no sparse points to find the table in: give --table-plane A,B,C,D",
@@ -109,7 +109,7 @@ pub fn import(
             let points = read_ply_points(ply)?;
             let tolerance = s.plane_tolerance_m / s.scale;
             let plane = dominant_plane(&points, tolerance, cameras_at).ok_or_else(|| {
-                bad(
+                DataError::new(
                     ply,
                     "(points)",
                     format!(
@@ -203,9 +203,9 @@ fn import_frame(
     // the image first: its size checks the camera's before anything of that size is made
     let rgb = read_rgb(&f.image, w, h)?;
     let map = UndistortMap::to_covered_pinhole(&f.camera, &f.lens).ok_or_else(|| {
-        bad(
+        DataError::new(
             &capture.json,
-            &format!("frames[{i}]"),
+            format!("frames[{i}]"),
             "the lens is too strong to undistort onto a pinhole without unknown pixels",
         )
     })?;
@@ -296,20 +296,10 @@ fn read_gray16(path: &Path, w: u32, h: u32) -> Result<Vec<u16>, DataError> {
 
 /// Unit normals in the dataset's (OpenGL) camera frame; all-zero pixels stay unknown.
 fn read_normals(path: &Path, w: u32, h: u32, frame: NormalFrame) -> Result<Vec<Vec3>, DataError> {
-    let img = open_image(path, w, h)?;
     let flip = match frame {
         NormalFrame::Opengl => Vec3::ONE,
         NormalFrame::Opencv => Vec3::new(1.0, -1.0, -1.0),
     };
-    Ok(img
-        .to_rgb16()
-        .pixels()
-        .map(|p| {
-            if p.0 == [0; 3] {
-                return Vec3::ZERO;
-            }
-            let n = Vec3::from_array(p.0.map(|c| c as f32 / 65535.0 * 2.0 - 1.0));
-            (n * flip).normalize_or_zero()
-        })
-        .collect())
+    let normals = super::read::read_normals(path, w, h, "(normal image)")?;
+    Ok(normals.into_iter().map(|n| n * flip).collect())
 }
