@@ -17,7 +17,11 @@ pub mod union_find;
 // The run folder's file names (the stages' artifacts, docs/run-folder.md).
 pub mod artifact;
 
-// The simulator: scenes, meshes, cameras, the ground-truth renderer and the mask simulator.
+// The shared vocabulary below every stage: cameras, boxes, mask levels.
+pub mod base;
+
+// The simulator: scenes, meshes, the ground-truth renderer and the mask simulator.
+#[cfg(feature = "sim")]
 pub mod world;
 
 // Datasets: the folder format, reading, validation and writing.
@@ -54,4 +58,5 @@ pub mod eval;
 pub mod pipeline;
 
 // Throughput benchmarks shared by `cargo bench` and `ingrid-gpu bench`.
+#[cfg(feature = "sim")]
 pub mod bench;

@@ -376,7 +376,7 @@ fn sweep_matches_cpu_twin_on_random_scenes() {
     use ingrid::action::sweep::{
         GpuView, SweepKernel, SweepRender, WorkItem, assign_offsets, base_items, sweep_cpu,
     };
-    use ingrid::world::camera::RigSettings;
+    use ingrid::base::camera::RigSettings;
     let ctx = common::gpu();
     let kernel = SweepKernel::new(&ctx).unwrap();
     let mut rng = Rng::new(11);

@@ -5,8 +5,8 @@ mod common;
 use std::collections::HashMap;
 
 use glam::{Mat3, Vec3};
+use ingrid::base::camera::{Camera, RigSettings};
 use ingrid::world::Scene;
-use ingrid::world::camera::{Camera, RigSettings};
 use ingrid::world::masks::{Groupings, MaskNoise, simulate_masks};
 use ingrid::world::render::{Renderer, ViewRender};
 

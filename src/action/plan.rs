@@ -13,11 +13,11 @@ use super::scene::SweepScene;
 use super::sweep::{
     GpuView, SweepKernel, SweepRender, WorkItem, base_items, screen_rect, sweep_cpu,
 };
+use crate::base::Camera;
+use crate::base::camera::RigSettings;
 use crate::field::FieldError;
 use crate::gpu::GpuContext;
 use crate::tree::Tree;
-use crate::world::Camera;
-use crate::world::camera::RigSettings;
 
 /// The chosen action of one connected component of the tree.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -8,12 +8,12 @@ use glam::{Mat4, Vec3};
 use rayon::prelude::*;
 
 use super::scene::{Cell, NO_LEAF, SweepScene};
+use crate::base::Camera;
 use crate::field::FieldError;
 use crate::field::grid::GridParams;
 use crate::field::ray::clip_to_box;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};
-use crate::world::Camera;
 
 /// Keep in sync with `SweepParams` in shaders/sweep.wgsl (64 bytes).
 #[repr(C)]

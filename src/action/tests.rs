@@ -5,7 +5,7 @@ use glam::Vec3;
 use super::plan::plan_actions;
 use super::*;
 
-use crate::bench::{OracleSweep as Oracle, oracle_sweep};
+use crate::world::oracle::{OracleSweep as Oracle, oracle_sweep};
 
 fn oracle(name: &str, cell_voxels: u32) -> Oracle {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("assets/scenes/{name}.json"));

@@ -7,20 +7,22 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::Serialize;
 
+use crate::base::camera::RigSettings;
 use crate::field::raymarch::{MarchSettings, RayMarcher, raymarch_cpu};
 use crate::field::{DenseGrid, GpuRay, GridParams};
 use crate::gpu::GpuContext;
 use crate::gpu::timing::GpuTimer;
 use crate::rng::Rng;
 use crate::world::Scene;
-use crate::world::camera::RigSettings;
 use crate::world::render::Renderer;
 
 mod fit_step;
 mod stages;
 
+/// Moved to the simulator (`world::oracle`); this path keeps working.
+pub use crate::world::oracle::{OracleSweep, oracle_sweep};
 pub use fit_step::fit_step;
-pub use stages::{OracleSweep, oracle_sweep, robot, sweep, tree, update};
+pub use stages::{robot, sweep, tree, update};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {

@@ -7,12 +7,10 @@ use std::time::Instant;
 use glam::Vec3;
 
 use super::BenchRow;
-use crate::field::GpuRay;
-use crate::field::raymarch::MarchSettings;
+use crate::base::camera::RigSettings;
 use crate::gpu::GpuContext;
 use crate::rng::Rng;
 use crate::world::Scene;
-use crate::world::camera::RigSettings;
 
 /// Clustering (all three levels) and tree building on oracle points of `scene`, at voxel sizes
 /// that give about `target` points each: one row for clustering, one for the tree, per size.
@@ -60,72 +58,11 @@ pub fn tree(scene: &Path, targets: &[usize]) -> Result<Vec<BenchRow>, String> {
     Ok(rows)
 }
 
-/// A scene's oracle field and tree with the visibility of a 24-view training circle
-/// (64 x 64): what `plan` would see after a perfect fit.
-pub struct OracleSweep {
-    pub scene: Scene,
-    pub sweep: crate::action::SweepScene,
-    pub tree: crate::tree::Tree,
-    /// Ground-truth object id of each surface point.
-    pub ids: Vec<u16>,
-}
-
-pub fn oracle_sweep(scene: &Path, cell_voxels: u32) -> Result<OracleSweep, String> {
-    use crate::cluster::{ClusterSettings, cluster_points};
-    use crate::tree::{TreeSettings, build_tree};
-    use crate::visibility::{mask_to_objects, visibility_cpu};
-    use crate::world::oracle::{oracle_field, oracle_points};
-    use std::sync::atomic::AtomicU32;
-    let scene = Scene::load(scene).map_err(|e| e.to_string())?;
-    let voxel = 0.005;
-    let field = oracle_field(&scene, voxel);
-    let (ws_min, ws_max) = scene.workspace();
-    let rig = RigSettings {
-        size: 64,
-        train_views: 24,
-        ..RigSettings::around(ws_min, ws_max)
-    };
-    let rays: Vec<GpuRay> = rig
-        .train_cameras()
-        .iter()
-        .flat_map(|c| (0..64 * 64).map(move |p| c.pixel_ray(p % 64, p / 64)))
-        .map(|(o, d)| GpuRay::new(o, d))
-        .collect();
-    let march = MarchSettings::for_voxel(voxel);
-    let acc: Vec<AtomicU32> = (0..field.grid.voxel_count())
-        .map(|_| AtomicU32::new(0))
-        .collect();
-    visibility_cpu(&field.density_grid(), &rays, &march, &acc);
-    let raw = acc
-        .into_iter()
-        .map(|a| f32::from_bits(a.into_inner()))
-        .collect();
-    let vis = mask_to_objects(&field, march.shift, 0.5, raw);
-    let (points, ids) = oracle_points(&scene, voxel, 8, 0.05, 1);
-    let levels = cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
-    let tree = build_tree(&points, &levels, &TreeSettings::default());
-    let sweep = crate::action::SweepScene::build(
-        &field,
-        march.shift,
-        0.5,
-        &vis,
-        &points,
-        &tree,
-        cell_voxels,
-    );
-    Ok(OracleSweep {
-        scene,
-        sweep,
-        tree,
-        ids,
-    })
-}
-
 /// The action sweep over every target of a scene's oracle tree, on the GPU and on the CPU
 /// twin: actions/s (feasible actions scored per second of rendering) and the wall time.
 pub fn sweep(ctx: &GpuContext, scene: &Path, repeats: usize) -> Result<Vec<BenchRow>, String> {
     use crate::action::{ActionSettings, plan_actions};
-    let o = oracle_sweep(scene, 2)?;
+    let o = crate::world::oracle::oracle_sweep(scene, 2)?;
     let s = ActionSettings::default();
     let ws = o.scene.workspace();
     let name = o.scene.file.name.clone();

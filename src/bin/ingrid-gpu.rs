@@ -10,6 +10,10 @@ use ingrid::field::feature_fit::FeatureSettings;
 use ingrid::field::fit::FitSettings;
 use ingrid::gpu::GpuContext;
 
+#[cfg(feature = "sim")]
+#[path = "cli/bench.rs"]
+mod bench;
+#[cfg(feature = "sim")]
 #[path = "cli/demo.rs"]
 mod demo;
 #[path = "cli/field.rs"]
@@ -24,6 +28,7 @@ mod interaction;
 mod output;
 #[path = "cli/progress.rs"]
 mod progress;
+#[cfg(feature = "sim")]
 #[path = "cli/render.rs"]
 mod render;
 #[path = "cli/stages.rs"]
@@ -56,38 +61,15 @@ enum Command {
     /// Print every GPU adapter found, the one in use, its backend, limits and features.
     Info,
     /// Render a scene file into a dataset folder (train and eval rigs, masks, normals, depth).
+    #[cfg(feature = "sim")]
     Render(render::RenderArgs),
     /// Bring a real capture into a dataset folder: a nerfstudio capture, SAM's automatic
     /// masks and normal images in; undistorted, levelled (table at z = 0), in metres
     /// (docs/real-data.md).
     Import(import::ImportArgs),
     /// Time the ray marcher (GPU and CPU twin) and the ground-truth renderer.
-    Bench {
-        /// Image size of the camera rays marched.
-        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4096))]
-        size: u32,
-        /// Views of rays marched per dispatch.
-        #[arg(long, default_value_t = 4, value_parser = positive_count)]
-        views: usize,
-        /// Timed repeats of each benchmark (the median is reported).
-        #[arg(long, default_value_t = 5, value_parser = positive_count)]
-        repeats: usize,
-        /// Scene for the renderer benchmark.
-        #[arg(long, default_value = "assets/scenes/ycb_clutter.json")]
-        scene: PathBuf,
-        /// Also time training steps on this dataset: geometry only, with features, and with
-        /// features and a ninth of the voxels trainable (selective finetuning) (also spelled
-        /// `--data`, as the other commands spell a dataset).
-        #[arg(long, alias = "data")]
-        fit_data: Option<PathBuf>,
-        /// Untimed training steps before the timed ones (32: past the first occupancy
-        /// rebuilds; a few hundred: the field of a fit in progress).
-        #[arg(long, default_value_t = 32)]
-        warm_up: u32,
-        /// Fit settings for the training-step benchmark, as `fit --set`; repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-    },
+    #[cfg(feature = "sim")]
+    Bench(bench::BenchArgs),
     /// Fit the geometry fields (density, normals) to a dataset's training frames.
     Fit {
         /// The dataset folder (transforms.json; docs/dataset-format.md).
@@ -207,6 +189,7 @@ enum Command {
     Update(interaction::UpdateArgs),
     /// The whole loop on a built-in scene: render, fit, tree, visibility, plan, execute,
     /// update and eval, ending with the report's path and headline numbers.
+    #[cfg(feature = "sim")]
     Demo(demo::DemoArgs),
     /// The paper's Tables I and II for a run and its after-dataset: RUN/eval.json and
     /// RUN/report.md.
@@ -331,60 +314,20 @@ fn dataset_dir(dir: Option<PathBuf>, data: Option<PathBuf>) -> Result<PathBuf> {
         .context("a dataset folder is needed: DIR or --data DIR")
 }
 
-/// A count of at least 1 (`bench --views`, `--repeats`).
-fn positive_count(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(0) => Err("must be at least 1".into()),
-        Ok(n) => Ok(n),
-        Err(e) => Err(e.to_string()),
-    }
-}
-
 fn run(cli: Cli) -> Result<()> {
     progress::set_quiet(cli.quiet);
     output::set_json(cli.json);
     match cli.command {
         Command::Setup | Command::Info => info::info(output::json()),
         Command::Update(args) => interaction::update(args),
+        #[cfg(feature = "sim")]
         Command::Demo(args) => demo::demo(args),
         Command::Eval(args) => interaction::eval(args),
+        #[cfg(feature = "sim")]
         Command::Render(args) => render::render(args),
         Command::Import(args) => import::run(args),
-        Command::Bench {
-            size,
-            views,
-            repeats,
-            scene,
-            fit_data,
-            warm_up,
-            overrides,
-        } => {
-            let ctx = GpuContext::new_installing_driver()?;
-            let mut rows = ingrid::bench::raymarch(&ctx, size, views, repeats)?;
-            rows.push(ingrid::bench::render(&scene, size, 10, repeats.min(3))?);
-            if let Some(dir) = fit_data {
-                let data = Dataset::open(&dir)?;
-                let (fit_rows, counters) = ingrid::bench::fit_step(
-                    &ctx,
-                    &data,
-                    FitSettings::default().with_overrides(&overrides)?,
-                    warm_up,
-                    repeats as u32,
-                )?;
-                rows.extend(fit_rows);
-                eprintln!("{}", counters.summary());
-            }
-            output::result(&rows, || {
-                println!(
-                    "| benchmark | device | work | median | throughput |\n|---|---|---|---|---|"
-                );
-                rows.iter().for_each(|r| println!("{}", r.markdown()));
-                println!(
-                    "GPU / CPU-twin ratio (ray marcher): {:.2}",
-                    rows[0].per_second / rows[1].per_second
-                );
-            })
-        }
+        #[cfg(feature = "sim")]
+        Command::Bench(args) => bench::bench(args),
         Command::Fit {
             data,
             out,

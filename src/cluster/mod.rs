@@ -13,9 +13,9 @@ use hdbscan_rs::{Hdbscan, HdbscanParams};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::base::Level;
 use crate::field::points::SurfacePoints;
 use crate::rng::Rng;
-use crate::world::masks::LEVELS;
 
 pub use spatial::{CellMap, cell_of, smooth_features, split_disconnected};
 
@@ -66,7 +66,7 @@ impl Default for ClusterSettings {
 /// The clusters of one level.
 #[derive(Debug, Clone, Serialize)]
 pub struct LevelClusters {
-    pub level: &'static str,
+    pub level: Level,
     /// Per point: cluster index (0 is the largest), or -1 for noise.
     #[serde(skip)]
     pub labels: Vec<i32>,
@@ -104,10 +104,7 @@ pub enum ClusterError {
     #[error("cluster settings: {0}")]
     Settings(String),
     #[error("HDBSCAN on the {level} level: {message}")]
-    Hdbscan {
-        level: &'static str,
-        message: String,
-    },
+    Hdbscan { level: Level, message: String },
 }
 
 impl ClusterSettings {
@@ -155,19 +152,16 @@ pub fn cluster_points(
         ..points.clone()
     };
     let smoothing = start.elapsed().as_secs_f64();
-    (0..LEVELS.len())
+    Level::ALL
         .into_par_iter()
         .map(|level| {
             let start = Instant::now();
-            let features = level_features(&smoothed, level);
+            let features = level_features(&smoothed, level.index());
             let (labels, sampled, note) = cluster_features(&features, points.dim, settings)
-                .map_err(|message| ClusterError::Hdbscan {
-                    level: LEVELS[level],
-                    message,
-                })?;
+                .map_err(|message| ClusterError::Hdbscan { level, message })?;
             let labels = split_disconnected(points, &labels, settings);
             Ok(summarise(
-                LEVELS[level],
+                level,
                 labels,
                 sampled,
                 note,
@@ -178,7 +172,7 @@ pub fn cluster_points(
 }
 
 fn summarise(
-    level: &'static str,
+    level: Level,
     labels: Vec<i32>,
     sampled_points: usize,
     note: Option<String>,

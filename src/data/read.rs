@@ -8,8 +8,8 @@ use glam::{Mat3, Mat4, Vec3};
 use image::{ColorType, DynamicImage};
 
 use super::{DataError, GtObject, Split, TransformsJson};
-use crate::world::camera::{Camera, Intrinsics};
-use crate::world::scene::is_box;
+use crate::base::camera::{Camera, Intrinsics};
+use crate::base::is_box;
 
 #[derive(Debug, Clone)]
 pub struct Frame {

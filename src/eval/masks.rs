@@ -6,9 +6,9 @@
 
 use serde::Serialize;
 
+use crate::base::camera::Camera;
 use crate::data::{DataError, Dataset, Split};
 use crate::field::points::SurfacePoints;
-use crate::world::camera::Camera;
 
 pub const MASK_IOU_THRESHOLD: f32 = 0.75;
 /// Objects smaller than this in a view (about 0.1% of a 256 x 256 image) are not counted.

@@ -19,7 +19,7 @@ pub struct TrainingRays {
     /// Indices into `rays` of the labelled ones.
     pub labelled_rays: Vec<u32>,
     /// The camera of each training frame, in the order of `rays`.
-    pub cameras: Vec<crate::world::Camera>,
+    pub cameras: Vec<crate::base::Camera>,
     /// Per frame: its first ray, and its labelled pixels per level grouped by label.
     pub frames: Vec<FrameLabels>,
 }
@@ -245,7 +245,7 @@ impl TrainingRays {
 
     fn carve_votes(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
         use rayon::prelude::*;
-        let views: Vec<(glam::Mat4, crate::world::Intrinsics, usize)> = self
+        let views: Vec<(glam::Mat4, crate::base::Intrinsics, usize)> = self
             .cameras
             .iter()
             .scan(0, |start, c| {

@@ -10,7 +10,7 @@
 use glam::{Mat3, Mat4, Vec3};
 
 use super::distance::{DistanceImage, distance_transform};
-use crate::world::camera::Camera;
+use crate::base::camera::Camera;
 
 /// One new view as identification sees it: the camera at the working resolution and the
 /// distance image of its foreground.

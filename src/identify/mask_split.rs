@@ -24,10 +24,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::Identification;
+use crate::base::camera::Camera;
 use crate::data::{DataError, Dataset, Split};
 use crate::field::points::SurfacePoints;
 use crate::tree::Tree;
-use crate::world::camera::Camera;
 
 /// The mask level asked: mid, objects (`docs/dataset-format.md`).
 pub const MASK_LEVEL: usize = 1;

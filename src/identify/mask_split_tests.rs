@@ -6,8 +6,8 @@ use std::path::Path;
 use glam::{Mat4, Vec3};
 
 use super::*;
+use crate::base::camera::{Intrinsics, RigSettings};
 use crate::world::Scene;
-use crate::world::camera::{Intrinsics, RigSettings};
 use crate::world::masks::{Groupings, MaskNoise, simulate_masks};
 use crate::world::oracle::oracle_points;
 use crate::world::render::Renderer;

@@ -226,8 +226,8 @@ pub fn grasp_split(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::base::camera::{Camera, Intrinsics};
     use crate::tree::build::node;
-    use crate::world::camera::{Camera, Intrinsics};
 
     fn cloud(positions: Vec<Vec3>) -> SurfacePoints {
         SurfacePoints::bare(positions, 0.005)

@@ -5,12 +5,12 @@ use glam::{Mat4, Vec3};
 use super::chamfer::{ObservedView, objective, perturb};
 use super::distance::distance_transform;
 use super::*;
+use crate::base::camera::{Camera, RigSettings};
 use crate::cluster::{ClusterSettings, cluster_points};
 use crate::rng::Rng;
 use crate::tree::build::build_tree;
 use crate::tree::{Tree, TreeSettings};
 use crate::world::Scene;
-use crate::world::camera::{Camera, RigSettings};
 use crate::world::oracle::oracle_points;
 
 #[test]

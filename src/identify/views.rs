@@ -5,8 +5,8 @@
 use glam::Vec3;
 
 use super::chamfer::ObservedView;
+use crate::base::camera::{Camera, Intrinsics};
 use crate::data::{DataError, Dataset, Frame, Split};
-use crate::world::camera::{Camera, Intrinsics};
 
 /// Why `count` new views starting from the `first`-th training frame cannot be taken from
 /// `data`: more views than it has training frames (they would silently be fewer), or a first

@@ -212,7 +212,7 @@ fn passive_sets(state: &RunState, before: &Dataset) -> Result<InstanceSets, Stag
             .collect()
     };
     let mut sets: InstanceSets = Vec::new();
-    for level in crate::world::masks::LEVELS {
+    for level in crate::base::LEVELS {
         sets.push((
             level.into(),
             members(&|n| n.level == level || n.also_levels.iter().any(|l| l == level)),

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use glam::{DVec3, Vec3};
 
 use super::StageError;
+use super::simulated_world::SimulatedWorld;
 use crate::action::{ActionPlan, read_action_plan};
 use crate::artifact;
 use crate::field::points::SurfacePoints;
@@ -16,10 +17,7 @@ use crate::robot::execution::{
     ComponentExecution, ExecutionFile, ExecutionSettings, GraspRecord, Move, TriedAction,
 };
 use crate::robot::pick_place::{PickPlace, PickPlaceError, PickPlaceSettings, pick_and_place};
-use crate::robot::world_update::{apply_displacement, moved_objects};
 use crate::tree::Tree;
-use crate::world::Scene;
-use crate::world::synth::{SynthSettings, render_dataset};
 
 /// Actions tried, best first, before giving up.
 pub const MAX_ACTIONS_TRIED: usize = 10;
@@ -303,10 +301,7 @@ pub fn run_execute_stage(
             message: "missing: run `ingrid-gpu plan` first".into(),
         });
     }
-    let mut scene = scene
-        .map(Scene::load)
-        .transpose()
-        .map_err(|e| StageError::Settings(e.to_string()))?;
+    let mut scene = scene.map(SimulatedWorld::load).transpose()?;
     // the plan and, through its record, everything it was made from
     super::check_all_inputs(run, &[artifact::ACTIONS, artifact::POINTS, artifact::TREE])?;
     let (mut points, tree) = super::tree_stage::read_points_and_tree(run)?;
@@ -363,13 +358,11 @@ pub fn run_execute_stage(
         let d = c.displacement();
         if let Some(scene) = scene.as_mut() {
             let centre = p.grasp.position().as_vec3();
-            match moved_objects(scene, centre, 0.03) {
-                Ok(moved) => {
+            match scene.move_grasped(centre, Vec3::new(d.x as f32, d.y as f32, 0.0)) {
+                Ok(ids) => {
                     if let Some(m) = entry.planned.as_mut() {
-                        m.moved_object_ids =
-                            Some(moved.iter().map(|&i| scene.objects[i].spec.id).collect());
+                        m.moved_object_ids = Some(ids);
                     }
-                    apply_displacement(scene, &moved, Vec3::new(d.x as f32, d.y as f32, 0.0));
                 }
                 Err(message) => {
                     entry.success = false;
@@ -424,29 +417,8 @@ pub fn run_execute_stage(
     if let Some(scene) = &scene {
         file.after_scene = Some(run.join(artifact::AFTER_SCENE).display().to_string());
         if let Some(out) = out {
-            // as noisy as the dataset before the interaction, with a fresh seed
             let before = super::eval_stage::before_dataset(run, None)?;
-            let synth = match before
-                .as_ref()
-                .and_then(|b| Some((b, b.meta.ingrid.source.as_ref()?)))
-            {
-                Some((b, source)) => {
-                    let s = SynthSettings::from_source(
-                        &crate::data::RenderSource::of(source),
-                        scene,
-                        b.frames.first().map_or(256, |f| f.camera.intrinsics.w),
-                    );
-                    SynthSettings {
-                        seed: s.seed.wrapping_add(1).wrapping_add(seed),
-                        ..s
-                    }
-                }
-                None => SynthSettings {
-                    seed,
-                    ..SynthSettings::for_scene(scene)
-                },
-            };
-            render_dataset(scene, &synth, out, overwrite, &|_, _| {})?;
+            scene.render_after(before.as_ref(), seed, out, overwrite)?;
             file.after_dataset = Some(out.display().to_string());
         }
     }
@@ -454,10 +426,7 @@ pub fn run_execute_stage(
     remove_made_from_the_execution(run)?;
     if let Some(scene) = &scene {
         // the changed scene as a scene file, so that a next interaction can start from it
-        super::write_json(
-            &run.join(artifact::AFTER_SCENE),
-            &scene.file_with_absolute_paths(),
-        )?;
+        scene.write(&run.join(artifact::AFTER_SCENE))?;
     }
     // trajectory.csv: the first action's; trajectory_2.csv, ...: the next components'
     for (k, p) in trajectories.iter().enumerate() {

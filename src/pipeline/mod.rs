@@ -15,6 +15,7 @@ mod provenance;
 mod render_field_stage;
 mod report;
 mod report_plots;
+mod simulated_world;
 mod tree_stage;
 mod update_stage;
 mod visibility_stage;

@@ -10,6 +10,7 @@ pub mod ik;
 pub mod panda;
 pub mod pick_place;
 pub mod planner;
+#[cfg(feature = "sim")]
 pub mod world_update;
 
 use glam::{DMat4, DVec3};

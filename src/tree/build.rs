@@ -22,7 +22,7 @@ pub fn build_tree(
     let cell = settings.cell_voxels.max(1) as f32 * points.voxel_size;
     let mut candidates: Vec<(&'static str, Vec<u32>, f32)> = levels
         .iter()
-        .flat_map(|l| l.members().into_iter().map(move |m| (l.level, m)))
+        .flat_map(|l| l.members().into_iter().map(move |m| (l.level.name(), m)))
         .map(|(level, m)| {
             let (min, max) = bbox(points, &m);
             (level, m, (max - min).element_product())

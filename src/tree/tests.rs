@@ -147,7 +147,7 @@ fn clusters(level: &'static str, n: usize, sets: &[std::ops::Range<u32>]) -> Lev
         }
     }
     LevelClusters {
-        level,
+        level: crate::base::Level::from_name(level).unwrap(),
         labels,
         clusters: sets.len(),
         noise_points: 0,
@@ -176,7 +176,8 @@ fn duplicates_merge_children_are_clipped_and_strangers_are_roots() {
         clusters("coarse", 400, &[0..200, 300..400]),
         clusters("mid", 400, &[0..196, 300..400]),
         clusters("fine", 400, &[90..210, 390..391]),
-        clusters("extra", 400, &[0..60, 150..200]),
+        // a second clustering of one level (levels are coarse, mid and fine only)
+        clusters("fine", 400, &[0..60, 150..200]),
     ];
     let settings = TreeSettings {
         min_points: 10,
@@ -191,7 +192,8 @@ fn duplicates_merge_children_are_clipped_and_strangers_are_roots() {
     assert_eq!(tree.roots.len(), 2);
     let root = tree.nodes.iter().find(|n| n.points.len() == 200).unwrap();
     assert_eq!(root.also_levels, vec!["mid".to_string()]);
-    let clipped = tree.nodes.iter().find(|n| n.level == "fine").unwrap();
+    let clipped = tree.nodes.iter().find(|n| n.points[0] == 90).unwrap();
+    assert_eq!(clipped.level, "fine");
     assert_eq!(clipped.points, (90..200).collect::<Vec<u32>>());
     assert_eq!(clipped.parent, Some(root.id));
     let parent_of = |first: u32| {

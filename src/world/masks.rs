@@ -12,7 +12,7 @@ use super::scene::Scene;
 use crate::rng::Rng;
 use crate::union_find::UnionFind;
 
-pub const LEVELS: [&str; 3] = ["coarse", "mid", "fine"];
+pub use crate::base::LEVELS;
 
 /// Noise of the simulated masks; `level` 0 gives exact masks, 1 strong SAM-like noise.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

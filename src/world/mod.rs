@@ -1,7 +1,10 @@
 //! The synthetic tabletop world every stage is tested on: scenes, meshes, cameras, the
 //! ground-truth renderer, the SAM-like mask simulator and the dataset generator.
 
-pub mod camera;
+/// Moved to `crate::base::camera`; this path keeps working for existing code.
+pub mod camera {
+    pub use crate::base::camera::*;
+}
 pub mod masks;
 pub mod mesh;
 pub mod oracle;
@@ -9,5 +12,5 @@ pub mod render;
 pub mod scene;
 pub mod synth;
 
-pub use camera::{Camera, Intrinsics, RigSettings};
+pub use crate::base::{Camera, Intrinsics, RigSettings};
 pub use scene::Scene;

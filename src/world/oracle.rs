@@ -151,3 +151,63 @@ pub fn oracle_field(scene: &Scene, voxel: f32) -> GeometryField {
     }
     field
 }
+
+/// A scene's oracle field and tree with the visibility of a 24-view training circle
+/// (64 x 64): what `plan` would see after a perfect fit (the sweep's tests and bench).
+pub struct OracleSweep {
+    pub scene: Scene,
+    pub sweep: crate::action::SweepScene,
+    pub tree: crate::tree::Tree,
+    /// Ground-truth object id of each surface point.
+    pub ids: Vec<u16>,
+}
+
+pub fn oracle_sweep(scene: &std::path::Path, cell_voxels: u32) -> Result<OracleSweep, String> {
+    use crate::cluster::{ClusterSettings, cluster_points};
+    use crate::tree::{TreeSettings, build_tree};
+    use crate::visibility::{mask_to_objects, visibility_cpu};
+    use std::sync::atomic::AtomicU32;
+    let scene = Scene::load(scene).map_err(|e| e.to_string())?;
+    let voxel = 0.005;
+    let field = oracle_field(&scene, voxel);
+    let (ws_min, ws_max) = scene.workspace();
+    let rig = crate::base::RigSettings {
+        size: 64,
+        train_views: 24,
+        ..crate::base::RigSettings::around(ws_min, ws_max)
+    };
+    let rays: Vec<crate::field::GpuRay> = rig
+        .train_cameras()
+        .iter()
+        .flat_map(|c| (0..64 * 64).map(move |p| c.pixel_ray(p % 64, p / 64)))
+        .map(|(o, d)| crate::field::GpuRay::new(o, d))
+        .collect();
+    let march = crate::field::raymarch::MarchSettings::for_voxel(voxel);
+    let acc: Vec<AtomicU32> = (0..field.grid.voxel_count())
+        .map(|_| AtomicU32::new(0))
+        .collect();
+    visibility_cpu(&field.density_grid(), &rays, &march, &acc);
+    let raw = acc
+        .into_iter()
+        .map(|a| f32::from_bits(a.into_inner()))
+        .collect();
+    let vis = mask_to_objects(&field, march.shift, 0.5, raw);
+    let (points, ids) = oracle_points(&scene, voxel, 8, 0.05, 1);
+    let levels = cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
+    let tree = build_tree(&points, &levels, &TreeSettings::default());
+    let sweep = crate::action::SweepScene::build(
+        &field,
+        march.shift,
+        0.5,
+        &vis,
+        &points,
+        &tree,
+        cell_voxels,
+    );
+    Ok(OracleSweep {
+        scene,
+        sweep,
+        tree,
+        ids,
+    })
+}

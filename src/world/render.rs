@@ -12,8 +12,8 @@ use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
-use super::camera::Camera;
 use super::scene::Scene;
+use crate::base::camera::Camera;
 
 /// Light direction (towards the light) for the simple Lambert shading.
 const LIGHT_DIR: Vec3 = Vec3::new(0.35, 0.25, 0.9);

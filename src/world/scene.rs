@@ -336,10 +336,7 @@ impl Scene {
     }
 }
 
-/// True for a box with finite corners and min < max on every axis.
-pub fn is_box(min: Vec3, max: Vec3) -> bool {
-    min.is_finite() && max.is_finite() && min.cmplt(max).all()
-}
+pub use crate::base::is_box;
 
 /// Deterministic surface samples about `spacing` apart: each triangle gets a grid of
 /// barycentric points fine enough for its longest edge.

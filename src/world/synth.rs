@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
 
-use super::camera::RigSettings;
 use super::masks::{Groupings, MaskNoise, simulate_masks};
 use super::render::{Renderer, ViewRender};
 use super::scene::Scene;
+use crate::base::camera::RigSettings;
 use crate::data::format::IntrinsicsJson;
 use crate::data::read::pose_rows;
 use crate::data::{

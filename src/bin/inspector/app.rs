@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 
 use eframe::egui::{self, Color32, Pos2, Stroke, TextureHandle, TextureOptions, Vec2};
 use glam::Vec3;
+use ingrid::base::camera::{Camera, Intrinsics};
 use ingrid::data::Split;
 use ingrid::field::fit::FitSettings;
 use ingrid::gpu::GpuContext;
-use ingrid::world::camera::{Camera, Intrinsics};
 
 use super::files::RunFiles;
 use super::pictures::{draw_box, load_frame, points_image, to_image};

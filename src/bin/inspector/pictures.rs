@@ -3,9 +3,9 @@
 
 use eframe::egui::{self, Color32, ColorImage, Pos2, Stroke, TextureHandle, TextureOptions};
 use glam::Vec3;
+use ingrid::base::camera::Camera;
 use ingrid::data::Dataset;
 use ingrid::pipeline::palette;
-use ingrid::world::camera::Camera;
 
 use super::files::RunFiles;
 use super::view::PointColour;

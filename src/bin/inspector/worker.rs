@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
 use ingrid::artifact;
+use ingrid::base::camera::Camera;
 use ingrid::data::{Dataset, Frame, Split};
 use ingrid::field::fit::{FitSettings, StepLosses};
 use ingrid::field::io::FieldFile;
@@ -15,7 +16,6 @@ use ingrid::field::render_field::render_frame;
 use ingrid::field::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 use ingrid::visibility::{VisibilityField, render_visibility};
-use ingrid::world::camera::Camera;
 
 /// What the field view shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

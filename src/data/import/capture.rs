@@ -7,10 +7,10 @@ use glam::Mat4;
 use serde::Deserialize;
 
 use super::lens::Lens;
+use crate::base::Intrinsics;
 use crate::data::format::IntrinsicsJson;
 use crate::data::read::rigid_pose;
 use crate::data::{DataError, Split};
-use crate::world::Intrinsics;
 
 #[derive(Debug, Deserialize)]
 struct CaptureJson {

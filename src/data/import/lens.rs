@@ -5,7 +5,7 @@
 //! centres sit at +0.5 and image rows run downwards, as in OpenCV's and nerfstudio's
 //! intrinsics; x = (u + 0.5 - cx) / fl_x, y = (v + 0.5 - cy) / fl_y.
 
-use crate::world::Intrinsics;
+use crate::base::Intrinsics;
 
 /// A camera's lens as nerfstudio's `camera_model` and its coefficients give it.
 #[derive(Debug, Clone, Copy, PartialEq)]
