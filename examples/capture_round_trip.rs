@@ -10,8 +10,8 @@ use anyhow::{Context, Result};
 use ingrid::data::Dataset;
 use ingrid::data::import::export::{CaptureFrameOf, export_capture};
 use ingrid::data::import::{ImportSettings, NormalFrame, import};
-use ingrid::field::fit::{self, FitSettings};
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::fit::{self, FitSettings};
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 
 fn main() -> Result<()> {

@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use ingrid::data::Dataset;
 use ingrid::eval::evaluate_features;
 use ingrid::field::io::load_field;
-use ingrid::field::raymarch::MarchSettings;
+use ingrid::field::kernels::raymarch::MarchSettings;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

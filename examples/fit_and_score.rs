@@ -9,8 +9,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use ingrid::data::Dataset;
-use ingrid::field::fit::FitSettings;
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::fit::FitSettings;
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 use ingrid::pipeline::run_fit_stage;
 

@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use ingrid::data::Dataset;
 use ingrid::eval::{evaluate_features, fit_figures};
 use ingrid::field::io::load_field;
-use ingrid::field::raymarch::{DEFAULT_SKIP_ALPHA, MarchSettings};
+use ingrid::field::kernels::raymarch::{DEFAULT_SKIP_ALPHA, MarchSettings};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

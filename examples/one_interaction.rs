@@ -12,8 +12,8 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use ingrid::data::Dataset;
-use ingrid::field::fit::FitSettings;
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::fit::FitSettings;
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::finetune::Method;
 use ingrid::gpu::GpuContext;
 use ingrid::pipeline::{Event, InteractionPaths, InteractionSettings, interact, run_fit_stage};

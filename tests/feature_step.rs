@@ -4,12 +4,13 @@
 mod common;
 
 use glam::Vec3;
+use ingrid::field::FeatureField;
 use ingrid::field::GridParams;
-use ingrid::field::feature_step::{
-    FeatureField, FeaturePair, FeatureParams, FeatureStep, feature_step_cpu,
+use ingrid::field::kernels::feature_step::{
+    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu,
 };
-use ingrid::field::occupancy::OccupancyParams;
-use ingrid::field::raymarch::MarchSettings;
+use ingrid::field::kernels::occupancy::OccupancyParams;
+use ingrid::field::kernels::raymarch::MarchSettings;
 use ingrid::gpu::FloatAtomics;
 use ingrid::gpu::harness::{Tolerance, compare, random_vec};
 use ingrid::rng::Rng;

@@ -5,12 +5,12 @@ mod common;
 use std::path::Path;
 
 use ingrid::data::Dataset;
-use ingrid::field::feature_fit::FeatureSettings;
-use ingrid::field::feature_step::FeatureField;
-use ingrid::field::fit::{self, FitError, FitSettings};
-use ingrid::field::geometry_step::GeometryField;
+use ingrid::field::FeatureField;
+use ingrid::field::GeometryField;
 use ingrid::field::io::load_field;
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::feature_fit::FeatureSettings;
+use ingrid::field::train::fit::{self, FitError, FitSettings};
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::world::Scene;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 
@@ -83,8 +83,7 @@ fn a_tiny_fit_learns_the_mug() {
     assert!(field.values.iter().all(|v| v.is_finite()));
     assert_eq!(report.iters, 400);
     let features = features.expect("feature fields are on by default");
-    let initial =
-        ingrid::field::feature_step::FeatureField::random(field.grid, 8, settings.seed ^ 0xFEA7);
+    let initial = ingrid::field::FeatureField::random(field.grid, 8, settings.seed ^ 0xFEA7);
     assert!(features.values.iter().all(|v| v.is_finite()));
     assert_ne!(features.values, initial.values, "the features trained");
     let figures =
@@ -1002,8 +1001,7 @@ fn feature_grids_split_across_bindings_train_as_in_one() {
     let (one, whole) = run(None);
     let (three, split) = run(Some(feature_bytes / 3 + 1024));
     assert_eq!((one, three), (1, 3));
-    let initial =
-        ingrid::field::feature_step::FeatureField::random(grid, 8, settings.seed ^ 0xFEA7);
+    let initial = ingrid::field::FeatureField::random(grid, 8, settings.seed ^ 0xFEA7);
     let moved = split
         .iter()
         .zip(&initial.values)

@@ -4,15 +4,15 @@
 mod common;
 
 use glam::Vec3;
+use ingrid::field::GeometryField;
 use ingrid::field::GridParams;
-use ingrid::field::active_cells::{all_trainable, trainable_cells};
-use ingrid::field::geometry_step::{
-    GeometryField, GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu,
-    total_loss,
+use ingrid::field::kernels::active_cells::{all_trainable, trainable_cells};
+use ingrid::field::kernels::geometry_step::{
+    GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu, total_loss,
 };
-use ingrid::field::live_rays::live_rays_cpu;
-use ingrid::field::occupancy::OccupancyParams;
-use ingrid::field::raymarch::MarchSettings;
+use ingrid::field::kernels::live_rays::live_rays_cpu;
+use ingrid::field::kernels::occupancy::OccupancyParams;
+use ingrid::field::kernels::raymarch::MarchSettings;
 use ingrid::gpu::FloatAtomics;
 use ingrid::gpu::harness::{Tolerance, compare, random_vec};
 use ingrid::rng::Rng;
@@ -208,7 +208,7 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes() {
         "skipping changes what rays see"
     );
     let scale = cpu_grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
-    let flat = |l: &[ingrid::field::geometry_step::RayLoss]| -> Vec<f32> {
+    let flat = |l: &[ingrid::field::kernels::geometry_step::RayLoss]| -> Vec<f32> {
         l.iter()
             .flat_map(|r| {
                 [
@@ -326,59 +326,4 @@ fn a_partial_trainable_mask_skips_rays_and_keeps_the_trainable_gradient() {
         },
     )
     .unwrap();
-}
-
-#[test]
-fn occupancy_rebuild_matches_cpu_twin() {
-    use ingrid::field::occupancy::{OccupancyBuildParams, OccupancyBuilder, occupancy_cpu};
-    use ingrid::gpu::buffers;
-    let ctx = common::gpu();
-    let mut rng = Rng::new(4);
-    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.1, 0.08, 0.05), 0.005);
-    // Mostly empty air with a few dense voxels, like a trained field.
-    let density: Vec<f32> = (0..grid.voxel_count())
-        .map(|_| if rng.chance(0.01) { 3.0 } else { -12.0 })
-        .collect();
-    let occ = OccupancyParams::for_grid(&grid, 4);
-    let settings = MarchSettings::for_voxel(grid.voxel_size);
-    let p = OccupancyBuildParams {
-        grid,
-        occ,
-        shift: settings.shift,
-        interval: 0.5,
-        threshold: 1e-4,
-        _pad: 0,
-    };
-    let cpu = occupancy_cpu(&p, &density);
-    let builder = OccupancyBuilder::new(&ctx).unwrap();
-    let params = buffers::uniform(&ctx, "p", &p);
-    let field = buffers::upload(&ctx, "density", &density).unwrap();
-    let out = buffers::output(&ctx, "occupancy", occ.cell_count() as u64 * 4).unwrap();
-    let group = builder.bind(&ctx, &params, &field, &out);
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    builder.encode(&mut encoder, &group, occ.cell_count() as u32);
-    ctx.queue.submit([encoder.finish()]);
-    let gpu: Vec<u32> = buffers::read_back(&ctx, &out, occ.cell_count()).unwrap();
-    ingrid::gpu::harness::compare_exact("occupancy", &gpu, &cpu).unwrap();
-    let empty = cpu.iter().filter(|&&c| c == 0).count();
-    assert!(
-        empty > 0 && empty < cpu.len(),
-        "{empty} of {} cells empty",
-        cpu.len()
-    );
-    // Every dense voxel lies in an occupied cell.
-    for z in 0..grid.dims[2] {
-        for y in 0..grid.dims[1] {
-            for x in 0..grid.dims[0] {
-                if density[grid.index(x, y, z)] > 0.0 {
-                    let p = grid.min() + Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
-                    assert_eq!(
-                        cpu[occ.cell_of(&grid, p)],
-                        1,
-                        "dense voxel ({x}, {y}, {z}) in an empty cell"
-                    );
-                }
-            }
-        }
-    }
 }

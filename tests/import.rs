@@ -10,8 +10,8 @@ use std::path::Path;
 
 use ingrid::data::Dataset;
 use ingrid::data::import::export::{CaptureFrameOf, export_capture};
-use ingrid::field::fit::{self, FitSettings};
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::fit::{self, FitSettings};
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::world::Scene;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 use serde_json::json;

@@ -10,8 +10,8 @@ use std::path::Path;
 
 use glam::Vec3;
 use ingrid::data::Dataset;
-use ingrid::field::feature_step::FeatureField;
-use ingrid::field::geometry_step::GeometryField;
+use ingrid::field::FeatureField;
+use ingrid::field::GeometryField;
 use ingrid::field::grid::GridParams;
 use ingrid::field::io::{load_field, save_field};
 use ingrid::field::points::{SurfacePoints, read_safetensors, write_safetensors};

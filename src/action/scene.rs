@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 
 use glam::Vec3;
 
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::points::SurfacePoints;
 use crate::field::ray::softplus;

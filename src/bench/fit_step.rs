@@ -17,13 +17,18 @@ use crate::rng::Rng;
 pub fn fit_step(
     ctx: &GpuContext,
     data: &crate::data::Dataset,
-    settings: crate::field::fit::FitSettings,
+    settings: crate::field::train::fit::FitSettings,
     warm_up: u32,
     steps: u32,
-) -> Result<(Vec<BenchRow>, crate::field::geometry_step::MarchCounters), crate::field::fit::FitError>
-{
-    use crate::field::fit::{FitError, Fitter};
-    use crate::field::training_rays::TrainingRays;
+) -> Result<
+    (
+        Vec<BenchRow>,
+        crate::field::kernels::geometry_step::MarchCounters,
+    ),
+    crate::field::train::fit::FitError,
+> {
+    use crate::field::train::fit::{FitError, Fitter};
+    use crate::field::train::training_rays::TrainingRays;
 
     let steps = steps.max(1);
     let rays = TrainingRays::from_dataset(data)?;
@@ -136,16 +141,22 @@ pub fn fit_step(
 /// (the median of three runs: the first pays for touching fresh buffers), and the lattice
 /// counters of that batch.
 fn twin_step(
-    fitter: &crate::field::fit::Fitter,
-    rays: &crate::field::training_rays::TrainingRays,
-    settings: &crate::field::fit::FitSettings,
-) -> Result<(BenchRow, crate::field::geometry_step::MarchCounters), crate::field::fit::FitError> {
-    use crate::field::adam::{
+    fitter: &crate::field::train::fit::Fitter,
+    rays: &crate::field::train::training_rays::TrainingRays,
+    settings: &crate::field::train::fit::FitSettings,
+) -> Result<
+    (
+        BenchRow,
+        crate::field::kernels::geometry_step::MarchCounters,
+    ),
+    crate::field::train::fit::FitError,
+> {
+    use crate::field::kernels::adam::{
         AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
     };
-    use crate::field::feature_step::{FeatureParams, feature_step_cpu_into};
-    use crate::field::geometry_step::{GeometryParams, geometry_step_cpu, march_counters};
-    use crate::field::tv::{TvParams, tv_grad_cpu};
+    use crate::field::kernels::feature_step::{FeatureParams, feature_step_cpu_into};
+    use crate::field::kernels::geometry_step::{GeometryParams, geometry_step_cpu, march_counters};
+    use crate::field::kernels::tv::{TvParams, tv_grad_cpu};
 
     let n = settings.rays_per_step as usize;
     let mut field = fitter.field()?;

@@ -8,7 +8,7 @@ use glam::Vec3;
 use serde::Serialize;
 
 use crate::base::camera::RigSettings;
-use crate::field::raymarch::{MarchSettings, RayMarcher, raymarch_cpu};
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher, raymarch_cpu};
 use crate::field::{DenseGrid, GpuRay, GridParams};
 use crate::gpu::GpuContext;
 use crate::gpu::timing::GpuTimer;
@@ -175,6 +175,50 @@ pub fn raymarch(
     Ok(vec![
         BenchRow::new(&name, &device, samples, "samples", gpu_times),
         BenchRow::new(&name, &threads, samples, "samples", cpu_times),
+    ])
+}
+
+/// Visibility kernel: GPU against its CPU twin on the tabletop grid and camera rays, by wall
+/// clock (the kernel's `run`: upload, occupancy rebuild, one dispatch per ray chunk, readback).
+pub fn visibility(
+    ctx: &GpuContext,
+    size: u32,
+    views: usize,
+    repeats: usize,
+) -> Result<Vec<BenchRow>, crate::field::FieldError> {
+    use crate::visibility::{VisibilityKernel, visibility_cpu};
+    use std::sync::atomic::AtomicU32;
+    let density = tabletop_density(0.005, 1);
+    let rays = camera_rays(size, views);
+    let settings = MarchSettings::for_voxel(density.params.voxel_size);
+    let kernel = VisibilityKernel::new(ctx)?;
+    let mut gpu_times = Vec::new();
+    for run in 0..=repeats {
+        let start = Instant::now();
+        let out = kernel.run(ctx, &density, &rays, &settings, &mut |_, _| {})?;
+        if run > 0 {
+            gpu_times.push(start.elapsed().as_secs_f64()); // run 0 warms the pipelines
+        }
+        std::hint::black_box(out);
+    }
+    let mut cpu_times = Vec::new();
+    for _ in 0..repeats.clamp(1, 3) {
+        let acc: Vec<AtomicU32> = (0..density.params.voxel_count())
+            .map(|_| AtomicU32::new(0))
+            .collect();
+        let start = Instant::now();
+        visibility_cpu(&density, &rays, &settings, &acc);
+        cpu_times.push(start.elapsed().as_secs_f64());
+        std::hint::black_box(acc);
+    }
+    let device = ctx.summary.name.clone();
+    let threads = format!("CPU twin, rayon x{}", rayon::current_num_threads());
+    let [nx, ny, nz] = density.params.dims;
+    let name = format!("visibility {} rays, {nx}x{ny}x{nz} grid", rays.len());
+    let n = rays.len() as u64;
+    Ok(vec![
+        BenchRow::new(&name, &device, n, "rays", gpu_times),
+        BenchRow::new(&name, &threads, n, "rays", cpu_times),
     ])
 }
 

@@ -6,8 +6,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ingrid::artifact;
 use ingrid::data::{self, Dataset};
-use ingrid::field::feature_fit::FeatureSettings;
-use ingrid::field::fit::FitSettings;
+use ingrid::field::train::feature_fit::FeatureSettings;
+use ingrid::field::train::fit::FitSettings;
 use ingrid::gpu::GpuContext;
 
 #[cfg(feature = "sim")]

@@ -126,7 +126,7 @@ fn label_warnings(data: &Dataset, per_frame: &[[(usize, usize); 3]]) -> Vec<Stri
 /// A workspace whose grid at the default voxel size is too large to fit (as `fit` would
 /// refuse it, before allocating).
 fn grid_warnings(data: &Dataset) -> Vec<String> {
-    let voxel = crate::field::fit::FitSettings::default().voxel;
+    let voxel = crate::field::train::fit::FitSettings::default().voxel;
     let grid = crate::field::GridParams::covering(data.workspace_min, data.workspace_max, voxel);
     let voxels = grid.dims.iter().map(|&d| d as f64).product::<f64>();
     // the density and normal grids alone, 4 floats a voxel, before features and Adam moments

@@ -6,12 +6,12 @@ use serde::{Deserialize, Serialize};
 
 use super::GeometryEvalError;
 use crate::data::{Dataset, Split};
-use crate::field::feature_step::FeatureField;
-use crate::field::geometry_step::GeometryField;
+use crate::field::FeatureField;
+use crate::field::GeometryField;
 use crate::field::grid::DenseGrid;
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::ray::GpuRay;
-use crate::field::raymarch::{MarchSettings, RayMarcher};
-use crate::field::training_rays::frame_rays;
+use crate::field::train::training_rays::frame_rays;
 use crate::gpu::GpuContext;
 
 /// How well one feature level tells ground-truth objects apart.

@@ -15,10 +15,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{DataError, Dataset, Split};
 use crate::field::FieldError;
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::ray::GpuRay;
-use crate::field::raymarch::{MarchSettings, RayMarcher};
-use crate::field::training_rays::frame_rays;
+use crate::field::train::training_rays::frame_rays;
 use crate::gpu::GpuContext;
 
 pub const VSD_TAU_M: f32 = 0.02;

@@ -14,8 +14,8 @@ use std::path::Path;
 use safetensors::tensor::{Dtype, View};
 use serde_json::{Value, json};
 
-use super::feature_step::FeatureField;
-use super::geometry_step::GeometryField;
+use super::FeatureField;
+use super::GeometryField;
 use super::grid::GridParams;
 
 #[derive(Debug, thiserror::Error)]

@@ -1,27 +1,25 @@
-//! Voxel fields and the kernels that render and train them.
-//! Each kernel module owns the WGSL file of the same name under `shaders/` and its CPU twin.
+//! Voxel fields: their types, the kernels that render and train them (`kernels/`, each owning
+//! the WGSL file of the same name under `shaders/` and its CPU twin), the training loop
+//! (`train/`) and the products of a fitted field.
 
-pub mod active_cells;
-pub mod adam;
-pub mod feature_fit;
-pub mod feature_step;
-pub mod fit;
-pub mod fit_settings;
-pub mod geometry_step;
+// The fields as every stage holds them, and the grid and ray geometry they share.
+pub mod fields;
 pub mod grid;
+pub mod ray;
+
+// The kernels: each owns shaders/NAME.wgsl and its CPU twin.
+pub mod kernels;
+
+// The training loop: settings, training rays, the geometry and feature fits.
+pub mod train;
+
+// What a fitted field gives: its file, surface points, meshes, renders.
 pub mod io;
 pub mod isosurface;
-pub mod lattice;
-pub mod live_rays;
-pub mod occupancy;
 pub mod points;
-pub mod ray;
-pub mod raymarch;
 pub mod render_field;
-pub mod splat;
-pub mod training_rays;
-pub mod tv;
 
+pub use fields::{FeatureField, GeometryField};
 pub use grid::{DenseGrid, GridParams};
 pub use ray::GpuRay;
 

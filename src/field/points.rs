@@ -14,12 +14,12 @@ use std::path::Path;
 use glam::Vec3;
 use serde_json::json;
 
-use super::feature_step::FeatureField;
-use super::geometry_step::GeometryField;
+use super::FeatureField;
+use super::GeometryField;
 use super::grid::DenseGrid;
 use super::io::{FieldFileError, SafeTensors, write_tensors};
+use super::kernels::raymarch::{MarchSettings, raymarch_cpu};
 use super::ray::GpuRay;
-use super::raymarch::{MarchSettings, raymarch_cpu};
 
 /// Surface points with their attributes (features empty when the fit had none).
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -7,13 +7,13 @@
 
 use glam::{Mat3, Vec3};
 
+use super::FeatureField;
 use super::FieldError;
-use super::feature_step::FeatureField;
-use super::geometry_step::GeometryField;
+use super::GeometryField;
 use super::grid::DenseGrid;
+use super::kernels::raymarch::{MarchSettings, RayMarcher};
 use super::ray::GpuRay;
-use super::raymarch::{MarchSettings, RayMarcher};
-use super::training_rays::frame_rays;
+use super::train::training_rays::frame_rays;
 use crate::data::Frame;
 use crate::gpu::GpuContext;
 

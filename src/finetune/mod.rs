@@ -13,10 +13,10 @@ pub mod paste;
 
 use serde::{Deserialize, Serialize};
 
-use crate::field::feature_step::FeatureField;
-use crate::field::fit::{FitError, FitSettings, Fitter};
-use crate::field::geometry_step::GeometryField;
-use crate::field::training_rays::TrainingRays;
+use crate::field::FeatureField;
+use crate::field::GeometryField;
+use crate::field::train::fit::{FitError, FitSettings, Fitter};
+use crate::field::train::training_rays::TrainingRays;
 use crate::gpu::GpuContext;
 use crate::visibility::VisibilityField;
 use paste::{NO_INSTANCE, Pasted};

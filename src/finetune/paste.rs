@@ -8,8 +8,8 @@ use std::collections::VecDeque;
 
 use glam::{Mat3, Mat4, UVec3, Vec3};
 
-use crate::field::feature_step::FeatureField;
-use crate::field::geometry_step::GeometryField;
+use crate::field::FeatureField;
+use crate::field::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::points::SurfacePoints;
 use crate::identify::Instance;

@@ -72,8 +72,7 @@ fn a_moved_block_is_cut_out_and_pasted_where_it_went() {
     let pasted = cut_and_paste(&field, None, &vis, &owner, &instances);
     assert!(pasted.vacated > 0 && pasted.pasted > 0);
     let g = field.grid;
-    let density_at =
-        |f: &crate::field::geometry_step::GeometryField, p: Vec3| f.values[g.nearest_index(p)];
+    let density_at = |f: &crate::field::GeometryField, p: Vec3| f.values[g.nearest_index(p)];
     // the left block's surface moved by d with its visibility; its old place is empty
     let mut checked = 0;
     for p in crate::world::scene::surface_samples(&left.mesh, 0.01) {
@@ -110,7 +109,7 @@ fn a_moved_block_is_cut_out_and_pasted_where_it_went() {
 #[test]
 fn pasted_normals_turn_with_the_instance() {
     let grid = crate::field::grid::GridParams::covering(Vec3::ZERO, Vec3::splat(0.1), 0.01);
-    let mut field = crate::field::geometry_step::GeometryField::new(grid, -10.0);
+    let mut field = crate::field::GeometryField::new(grid, -10.0);
     let v = grid.voxel_count();
     // one solid voxel whose normal points along +x (raw channels: logit((n + 1) / 2))
     let c = grid.nearest_index(Vec3::splat(0.04));
@@ -154,7 +153,7 @@ fn trainable_voxels_skip_well_seen_and_other_instances() {
     values[a] = 0.9;
     values[b] = 0.1;
     let pasted = Pasted {
-        geometry: crate::field::geometry_step::GeometryField::new(grid, 0.0),
+        geometry: crate::field::GeometryField::new(grid, 0.0),
         features: None,
         visibility: crate::visibility::VisibilityField { grid, values },
         owner,

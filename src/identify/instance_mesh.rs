@@ -13,7 +13,7 @@ use glam::{Mat4, UVec3, Vec3};
 
 use super::Identification;
 use super::labelled_ply::PointLabel;
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::isosurface::{TriangleMesh, surface_nets};
 use crate::field::points::{SurfacePoints, raw_density_at_alpha};

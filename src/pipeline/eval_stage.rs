@@ -18,7 +18,7 @@ use crate::eval::{
     GeometryScores, MethodScores, PERFECT_GROUPING, Spread, perfect_grouping_of, score_geometry,
     score_instances,
 };
-use crate::field::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::finetune::Method;
 use crate::gpu::GpuContext;
 use crate::identify::{ComponentAnswer, answer};
@@ -128,7 +128,7 @@ pub struct EvalReport {
     pub seconds: f64,
     /// INGRID's updated field (the first number of views, trial 0), for the report.
     #[serde(skip)]
-    pub ingrid_field: Option<crate::field::geometry_step::GeometryField>,
+    pub ingrid_field: Option<crate::field::GeometryField>,
 }
 
 /// The first view of trial `trial`: trials start evenly spread over one sampling gap.

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::eval::{EvalFigures, FeatureFigures};
-use crate::field::fit::FitReport;
+use crate::field::train::fit::FitReport;
 
 /// The fitted field's figures on the eval frames.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -11,9 +11,9 @@ use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
 use crate::artifact;
 use crate::data::Dataset;
 use crate::eval::{evaluate_features, fit_figures};
-use crate::field::fit::{FitSettings, StepLosses, fit};
 use crate::field::io::{FieldFile, load_field, save_field};
-use crate::field::training_rays::TrainingRays;
+use crate::field::train::fit::{FitSettings, StepLosses, fit};
+use crate::field::train::training_rays::TrainingRays;
 use crate::gpu::GpuContext;
 
 /// What one fit wrote into its run.

@@ -75,7 +75,7 @@ pub enum StageError {
     #[error(transparent)]
     Field(#[from] crate::field::FieldError),
     #[error(transparent)]
-    Fit(#[from] crate::field::fit::FitError),
+    Fit(#[from] crate::field::train::fit::FitError),
 
     #[error("{0}")]
     Settings(String),

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::StageError;
 use crate::data::{Dataset, DatasetWriter, Split};
-use crate::field::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
 

@@ -282,11 +282,11 @@ pub fn bar_plot(
 /// losses (`history` from fit.json), Table I's IoU and depth error over the number of new
 /// views per method, Table II's precision and recall per method.
 pub fn report_plots(
-    history: &[crate::field::fit::StepLosses],
+    history: &[crate::field::train::fit::StepLosses],
     report: &super::EvalReport,
 ) -> Vec<(&'static str, &'static str, String)> {
     let mut out = Vec::new();
-    type Term = fn(&crate::field::fit::StepLosses) -> f32;
+    type Term = fn(&crate::field::train::fit::StepLosses) -> f32;
     let terms: [(&str, Term); 6] = [
         ("mask", |l| l.mask),
         ("normal", |l| l.normal),

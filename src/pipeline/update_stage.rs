@@ -13,12 +13,12 @@ use super::fit_file::read_fit;
 use super::{StageError, run_error};
 use crate::artifact;
 use crate::data::{Dataset, RenderSource, Split};
-use crate::field::fit::{FitSettings, Fitter};
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::io::{FieldFile, save_field};
 use crate::field::points::{DEFAULT_ALPHA, SurfacePoints};
-use crate::field::training_rays::TrainingRays;
+use crate::field::train::fit::{FitSettings, Fitter};
+use crate::field::train::training_rays::TrainingRays;
 use crate::finetune::paste::{cut_and_paste, instance_voxels};
 use crate::finetune::{
     FinetuneSettings, Method, finetune, finetune_fit_settings, newly_visible, trainable_voxels,
@@ -230,7 +230,7 @@ pub struct UpdateResult {
     pub views: Vec<usize>,
     pub identification: Option<Identification>,
     pub geometry: GeometryField,
-    pub features: Option<crate::field::feature_step::FeatureField>,
+    pub features: Option<crate::field::FeatureField>,
     pub visibility: Option<VisibilityField>,
     /// Tree nodes of the finetuned instances.
     pub finetuned: Vec<usize>,

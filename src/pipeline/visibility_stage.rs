@@ -9,8 +9,8 @@ use serde::Serialize;
 use super::{Rewrite, StageError};
 use crate::artifact;
 use crate::data::{Dataset, DatasetWriter, Split};
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::points::DEFAULT_ALPHA;
-use crate::field::raymarch::{MarchSettings, RayMarcher};
 use crate::gpu::GpuContext;
 use crate::visibility::{
     VisibilityField, render_visibility, save_visibility, training_pixel_rays, visibility_field,

@@ -127,7 +127,7 @@ pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError>
                 format!("{p} is not an earlier node (parents come before their children)"),
             ));
         }
-        let levels = crate::world::masks::LEVELS;
+        let levels = crate::base::LEVELS;
         let named = std::iter::once(("level", &node.level))
             .chain(node.also_levels.iter().map(|l| ("also_levels", l)));
         if let Some((key, l)) = named

@@ -17,12 +17,12 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::field::FieldError;
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
 use crate::field::grid::{DenseGrid, GridParams};
-use crate::field::lattice::Lattice;
-use crate::field::occupancy::{OccupancyBuilder, OccupancyParams, occupancy_cpu};
+use crate::field::kernels::lattice::Lattice;
+use crate::field::kernels::occupancy::{OccupancyBuilder, OccupancyParams, occupancy_cpu};
+use crate::field::kernels::raymarch::MarchSettings;
 use crate::field::ray::{GpuRay, softplus};
-use crate::field::raymarch::MarchSettings;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};
 
@@ -241,7 +241,7 @@ pub fn mask_to_objects(
 /// Every pixel ray of the dataset's training frames.
 pub fn training_pixel_rays(data: &crate::data::Dataset) -> Vec<GpuRay> {
     data.frames_in(crate::data::Split::Train)
-        .flat_map(crate::field::training_rays::frame_rays)
+        .flat_map(crate::field::train::training_rays::frame_rays)
         .map(|(o, d, _)| GpuRay::new(o, d))
         .collect()
 }

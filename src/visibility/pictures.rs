@@ -5,11 +5,11 @@
 use super::{NOT_OBJECT, VisibilityField};
 use crate::data::Frame;
 use crate::field::FieldError;
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
 use crate::field::grid::DenseGrid;
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::ray::GpuRay;
-use crate::field::raymarch::{MarchSettings, RayMarcher};
-use crate::field::training_rays::frame_rays;
+use crate::field::train::training_rays::frame_rays;
 use crate::gpu::GpuContext;
 
 /// Visibility per voxel for compositing: off-object voxels take the highest visibility of

@@ -9,7 +9,7 @@ use glam::IVec3;
 
 use super::masks::Groupings;
 use super::scene::{Scene, surface_samples};
-use crate::field::geometry_step::GeometryField;
+use crate::field::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::points::SurfacePoints;
 use crate::rng::Rng;
@@ -182,7 +182,7 @@ pub fn oracle_sweep(scene: &std::path::Path, cell_voxels: u32) -> Result<OracleS
         .flat_map(|c| (0..64 * 64).map(move |p| c.pixel_ray(p % 64, p / 64)))
         .map(|(o, d)| crate::field::GpuRay::new(o, d))
         .collect();
-    let march = crate::field::raymarch::MarchSettings::for_voxel(voxel);
+    let march = crate::field::kernels::raymarch::MarchSettings::for_voxel(voxel);
     let acc: Vec<AtomicU32> = (0..field.grid.voxel_count())
         .map(|_| AtomicU32::new(0))
         .collect();

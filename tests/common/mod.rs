@@ -1,6 +1,9 @@
 #![allow(dead_code)]
 //! Shared test helpers.
 
+pub mod cells;
+pub mod grids;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use ingrid::data::Dataset;
-use ingrid::field::fit::FitSettings;
+use ingrid::field::train::fit::FitSettings;
 use ingrid::gpu::GpuContext;
 
 use super::output;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ingrid::artifact;
-use ingrid::field::fit::FitSettings;
+use ingrid::field::train::fit::FitSettings;
 use ingrid::gpu::GpuContext;
 use ingrid::pipeline::{Event, InteractionPaths, InteractionSettings, Stage, interact};
 use ingrid::world::Scene;

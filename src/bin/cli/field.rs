@@ -4,8 +4,8 @@ use std::path::Path;
 
 use anyhow::Result;
 use ingrid::data::Dataset;
-use ingrid::field::fit::FitSettings;
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::fit::FitSettings;
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 
 use super::progress;
@@ -33,7 +33,7 @@ pub fn fit_command(
         load.elapsed().as_secs_f64(),
         ctx.summary.name
     ));
-    let mut progress = |step: u32, l: &ingrid::field::fit::StepLosses, rate: f64| {
+    let mut progress = |step: u32, l: &ingrid::field::train::fit::StepLosses, rate: f64| {
         let figures = format!(
             "mask {:.4}  normal {:.4}  background {:.5}  consistency {:.4}  distortion {:.4}  contrastive {:.4}  mean opacity {:.3}",
             l.mask,

@@ -11,7 +11,7 @@ use eframe::egui::{self, Color32, Pos2, Stroke, TextureHandle, TextureOptions, V
 use glam::Vec3;
 use ingrid::base::camera::{Camera, Intrinsics};
 use ingrid::data::Split;
-use ingrid::field::fit::FitSettings;
+use ingrid::field::train::fit::FitSettings;
 use ingrid::gpu::GpuContext;
 
 use super::files::RunFiles;

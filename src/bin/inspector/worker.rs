@@ -9,11 +9,11 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use ingrid::artifact;
 use ingrid::base::camera::Camera;
 use ingrid::data::{Dataset, Frame, Split};
-use ingrid::field::fit::{FitSettings, StepLosses};
 use ingrid::field::io::FieldFile;
-use ingrid::field::raymarch::{MarchSettings, RayMarcher};
+use ingrid::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use ingrid::field::render_field::render_frame;
-use ingrid::field::training_rays::TrainingRays;
+use ingrid::field::train::fit::{FitSettings, StepLosses};
+use ingrid::field::train::training_rays::TrainingRays;
 use ingrid::gpu::GpuContext;
 use ingrid::visibility::{VisibilityField, render_visibility};
 

@@ -5,8 +5,8 @@
 
 use glam::{UVec3, Vec3};
 
-use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
+use crate::field::grid::GridParams;
 use crate::gpu::constants::LATTICE_MARGIN;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,7 +46,7 @@ impl Lattice {
         step: f32,
         max_samples: u32,
     ) -> Self {
-        let (near, far) = super::ray::clip_to_box(origin, dir, g.min(), g.max());
+        let (near, far) = crate::field::ray::clip_to_box(origin, dir, g.min(), g.max());
         Self::over(
             origin,
             dir,
@@ -136,7 +136,7 @@ mod tests {
                 }
                 let dir = dir.normalize();
                 let (near, far) =
-                    super::super::ray::clip_to_box(origin, dir, grid.min(), grid.max());
+                    crate::field::ray::clip_to_box(origin, dir, grid.min(), grid.max());
                 let step = [0.005, 0.0037, 0.01][r % 3];
                 let l = Lattice::over(origin, dir, near.max(0.0), far, step, 10_000);
                 let expect: Vec<u32> = (0..l.count)

@@ -9,9 +9,9 @@
 
 use glam::{IVec3, UVec3};
 
-use super::FieldError;
-use super::grid::GridParams;
 use super::occupancy::{OccupancyParams, pack_cell};
+use crate::field::FieldError;
+use crate::field::grid::GridParams;
 use crate::gpu::constants::{CELL_HOLDS_TRAINABLE, CELL_NEAR_TRAINABLE, MAX_WORKGROUPS_PER_DIM};
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};

@@ -8,20 +8,23 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use super::FieldError;
-use super::active_cells::{CellLists, all_trainable, trainable_cells};
-use super::adam::{Adam, AdamParams, AdamSettings};
 use super::feature_fit::FeatureFitter;
-use super::feature_step::FeatureField;
 pub use super::fit_settings::FitSettings;
-use super::geometry_step::{
-    GeometryField, GeometryParams, GeometryStep, RayLoss, StepGroups, TrainRay,
-};
-use super::grid::GridParams;
-use super::occupancy::{self, OccupancyBuildParams, OccupancyBuilder, OccupancyParams};
 use super::training_rays::TrainingRays;
-use super::tv::{TotalVariation, TvParams};
 use crate::data::{DataError, Dataset};
+use crate::field::FeatureField;
+use crate::field::FieldError;
+use crate::field::GeometryField;
+use crate::field::grid::GridParams;
+use crate::field::kernels::active_cells::{CellLists, all_trainable, trainable_cells};
+use crate::field::kernels::adam::{Adam, AdamParams, AdamSettings};
+use crate::field::kernels::geometry_step::{
+    GeometryParams, GeometryStep, RayLoss, StepGroups, TrainRay,
+};
+use crate::field::kernels::occupancy::{
+    self, OccupancyBuildParams, OccupancyBuilder, OccupancyParams,
+};
+use crate::field::kernels::tv::{TotalVariation, TvParams};
 use crate::gpu::constants::{LEVELS, MAX_SPLIT_BINDINGS};
 use crate::gpu::split::SplitLayout;
 use crate::gpu::{GpuContext, buffers};

@@ -6,64 +6,16 @@
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
-use super::FieldError;
-use super::grid::GridParams;
 use super::lattice::Lattice;
 use super::live_rays::LiveRays;
 use super::occupancy::OccupancyParams;
-use super::ray::softplus;
 use super::raymarch::MarchSettings;
+use crate::field::grid::GridParams;
+use crate::field::ray::softplus;
+use crate::field::{FieldError, GeometryField};
 use crate::gpu::kernel::GradKernel;
 use crate::gpu::timing::GpuTimer;
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
-
-/// Density and normal grids in one buffer. Keep in sync with shaders/geometry_step.wgsl:
-/// `values[0..V)` raw density, `values[V + 3 v + j]` raw normal channel j of voxel v.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GeometryField {
-    pub grid: GridParams,
-    pub values: Vec<f32>,
-}
-
-impl GeometryField {
-    pub const CHANNELS: usize = 4;
-
-    /// Uniform raw density `density`, normals at sigmoid(0) (i.e. the zero vector decoded).
-    pub fn new(grid: GridParams, density: f32) -> Self {
-        let v = grid.voxel_count();
-        let mut values = vec![0.0; v * Self::CHANNELS];
-        values[..v].fill(density);
-        Self { grid, values }
-    }
-
-    /// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel `v` in a field of
-    /// `voxels` voxels; twin of `geometry_element` in shaders/shared/grid.wgsl.
-    pub fn element(voxels: usize, v: usize, ch: usize) -> usize {
-        if ch == 0 { v } else { voxels + 3 * v + ch - 1 }
-    }
-
-    pub fn density(&self) -> &[f32] {
-        &self.values[..self.grid.voxel_count()]
-    }
-
-    /// Per voxel: whether its alpha over one voxel length, 1 - exp(-softplus(d + shift)),
-    /// reaches `alpha` (the object voxels of `points`, `visibility` and the action sweep).
-    pub fn solid(&self, shift: f32, alpha: f32) -> Vec<bool> {
-        self.density()
-            .iter()
-            .map(|&d| 1.0 - (-super::ray::softplus(d + shift)).exp() >= alpha)
-            .collect()
-    }
-
-    /// The raw density as a one-channel grid, as the ray marcher takes it.
-    pub fn density_grid(&self) -> super::grid::DenseGrid {
-        super::grid::DenseGrid {
-            params: self.grid,
-            channels: 1,
-            data: self.density().to_vec(),
-        }
-    }
-}
 
 /// Loss weights before normalisation by ray counts.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,11 +4,11 @@
 use bytemuck::{Pod, Zeroable};
 use rayon::prelude::*;
 
-use super::FieldError;
 use super::active_cells::CellLists;
-use super::geometry_step::GeometryField;
-use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
+use crate::field::FieldError;
+use crate::field::GeometryField;
+use crate::field::grid::GridParams;
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
 

@@ -4,57 +4,18 @@
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
-use super::FieldError;
 use super::adam::TouchedList;
-use super::grid::GridParams;
 use super::lattice::Lattice;
 use super::occupancy::OccupancyParams;
-use super::ray::softplus;
 use super::raymarch::MarchSettings;
+use crate::field::grid::GridParams;
+use crate::field::ray::softplus;
+use crate::field::{FeatureField, FieldError};
 use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT};
 use crate::gpu::kernel::{GradKernel, Variant};
 use crate::gpu::shaders::SINGLE_BINDING;
 use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
-use crate::rng::Rng;
-
-/// Three feature grids of `dim` channels in one buffer. Keep in sync with the shader:
-/// voxel v, level l, channel c at `values[(v * LEVELS + l) * dim + c]`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FeatureField {
-    pub grid: GridParams,
-    pub dim: usize,
-    pub values: Vec<f32>,
-}
-
-impl FeatureField {
-    /// Small random values (normal, std 0.1): identical zeros would give every pair distance 0.
-    pub fn random(grid: GridParams, dim: usize, seed: u64) -> Self {
-        let mut rng = Rng::new(seed);
-        let values = (0..grid.voxel_count() * LEVELS as usize * dim)
-            .map(|_| 0.1 * rng.normal())
-            .collect();
-        Self { grid, dim, values }
-    }
-
-    pub fn index(&self, v: usize, level: usize, c: usize) -> usize {
-        (v * LEVELS as usize + level) * self.dim + c
-    }
-
-    /// One level (0 coarse, 1 mid, 2 fine) as a `dim`-channel grid, as the ray marcher takes it.
-    pub fn level_grid(&self, level: usize) -> super::grid::DenseGrid {
-        let v = self.grid.voxel_count();
-        let data = (0..v)
-            .flat_map(|x| (0..self.dim).map(move |c| self.index(x, level, c)))
-            .map(|i| self.values[i])
-            .collect();
-        super::grid::DenseGrid {
-            params: self.grid,
-            channels: self.dim,
-            data,
-        }
-    }
-}
 
 /// Keep in sync with `FeatureParams` in shaders/feature_step.wgsl.
 #[repr(C)]

@@ -1,185 +1,27 @@
-//! The sparse optimiser kernels against their CPU twins on random inputs: the cell lists
-//! (active_cells.wgsl), total variation (tv.wgsl), the geometry Adam with freeze and clear
-//! (adam.wgsl) and the feature Adam over touched voxels (adam_blocks.wgsl).
+//! `shaders/adam.wgsl` (masked Adam with freeze and clear) and `shaders/adam_blocks.wgsl`
+//! (sparse Adam over the touched blocks, over split bindings) against their CPU twins.
 
 mod common;
 
-use glam::Vec3;
-use ingrid::field::GridParams;
-use ingrid::field::active_cells::{CellLists, active_cells_cpu, all_trainable, trainable_cells};
-use ingrid::field::adam::{AdamSettings, AdamStep, adam_update};
-use ingrid::field::occupancy::{OccupancyParams, unpack_cell};
-use ingrid::gpu::GpuContext;
+use common::cells::*;
+use ingrid::field::kernels::active_cells::{active_cells_cpu, all_trainable};
+use ingrid::field::kernels::adam::{AdamSettings, AdamStep, adam_update};
 use ingrid::gpu::buffers;
 use ingrid::gpu::harness::{Tolerance, compare, random_vec};
 use ingrid::rng::Rng;
 
-/// A grid whose last cells along each axis are partial (its voxel counts are not multiples of
-/// the 4-voxel cell), with a random occupancy (one cell in 25 occupied, so that about half the
-/// cells are active, as in a carved tabletop).
-fn case(rng: &mut Rng) -> (GridParams, OccupancyParams, Vec<u32>) {
-    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.2, 0.15, 0.1), 0.005);
-    let occ = OccupancyParams::for_grid(&grid, 4);
-    let occupancy = (0..occ.cell_count())
-        .map(|_| (rng.below(25) == 0) as u32)
-        .collect();
-    (grid, occ, occupancy)
-}
-
-fn lists_on_device(ctx: &GpuContext, occ: &OccupancyParams, occupancy: &[u32]) -> CellLists {
-    masked_lists_on_device(ctx, occ, occupancy, &all_trainable(occ))
-}
-
-fn masked_lists_on_device(
-    ctx: &GpuContext,
-    occ: &OccupancyParams,
-    occupancy: &[u32],
-    trainable_cells: &[u32],
-) -> CellLists {
-    let buf = buffers::upload(ctx, "occupancy", occupancy).unwrap();
-    let mask = buffers::upload(ctx, "trainable cells", trainable_cells).unwrap();
-    let lists = CellLists::new(ctx, occ, &buf, &mask).unwrap();
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    lists.encode(&mut encoder);
-    ctx.queue.submit([encoder.finish()]);
-    lists
-}
-
-/// Whether voxel `v` lies in a cell of `list`.
-fn in_cells(grid: &GridParams, occ: &OccupancyParams, list: &[u32], v: usize) -> bool {
-    let [nx, ny, _] = grid.dims.map(|d| d as usize);
-    let voxel = glam::UVec3::new(
-        (v % nx) as u32,
-        ((v / nx) % ny) as u32,
-        (v / (nx * ny)) as u32,
-    );
-    let cell = occ.cell_index(voxel >> occ.cell_shift);
-    list.iter().any(|&c| occ.cell_index(unpack_cell(c)) == cell)
-}
-
-#[test]
-fn cell_lists_match_cpu_twin_and_size_their_dispatch() {
-    let ctx = common::gpu();
-    let mut rng = Rng::new(4);
-    let (_, occ, occupancy) = case(&mut rng);
-    let [occupied, active] = active_cells_cpu(&occ, &occupancy, &all_trainable(&occ));
-    assert!(!occupied.is_empty() && active.len() > occupied.len());
-    assert!(
-        active.len() < occ.cell_count(),
-        "{} of {}",
-        active.len(),
-        occ.cell_count()
-    );
-    // read_back also checks each list's indirect dispatch against its length
-    let [mut gpu_occupied, mut gpu_active] = lists_on_device(&ctx, &occ, &occupancy)
-        .read_back(&ctx)
-        .unwrap();
-    gpu_occupied.sort_unstable();
-    gpu_active.sort_unstable();
-    let sorted = |mut v: Vec<u32>| {
-        v.sort_unstable();
-        v
-    };
-    assert_eq!(gpu_occupied, sorted(occupied));
-    assert_eq!(gpu_active, sorted(active));
-    // no occupied cell: both lists empty, dispatches of zero workgroups
-    let none = vec![0; occ.cell_count()];
-    let [a, b] = lists_on_device(&ctx, &occ, &none).read_back(&ctx).unwrap();
-    assert!(a.is_empty() && b.is_empty());
-}
-
-#[test]
-fn trainable_cells_mark_the_cells_that_hold_a_trainable_voxel_and_their_neighbours() {
-    use ingrid::gpu::constants::{CELL_HOLDS_TRAINABLE as HOLDS, CELL_NEAR_TRAINABLE as NEAR};
-    // 20 x 12 x 8 voxels in cells of 4: 5 x 3 x 2 cells; one trainable voxel, (9, 0, 5), in
-    // cell (2, 0, 1)
-    let grid = GridParams::covering(Vec3::ZERO, Vec3::new(0.095, 0.055, 0.035), 0.005);
-    let occ = OccupancyParams::for_grid(&grid, 4);
-    assert_eq!((grid.dims, occ.dims), ([20, 12, 8], [5, 3, 2]));
-    let mut trainable = vec![0; grid.voxel_count()];
-    trainable[grid.index(9, 0, 5)] = 1;
-    let cells = trainable_cells(&grid, &occ, &trainable);
-    for z in 0..2u32 {
-        for y in 0..3u32 {
-            for x in 0..5u32 {
-                let expect = match (x, y, z) {
-                    (2, 0, 1) => HOLDS | NEAR,
-                    (1..=3, 0..=1, _) => NEAR,
-                    _ => 0,
-                };
-                let c = occ.cell_index(glam::UVec3::new(x, y, z));
-                assert_eq!(cells[c], expect, "cell ({x}, {y}, {z})");
-            }
+/// Masked Adam over every parameter: the reference the sparse block step must equal.
+fn masked_adam(step: &AdamStep, values: &mut [f32], grads: &[f32], m1: &mut [f32], m2: &mut [f32]) {
+    for i in 0..values.len() {
+        if grads[i] != 0.0 {
+            values[i] -= adam_update(grads[i], &mut m1[i], &mut m2[i], step);
         }
     }
-    assert!(all_trainable(&occ).iter().all(|&c| c == HOLDS | NEAR));
-}
-
-#[test]
-fn cell_lists_keep_to_the_cells_that_hold_a_trainable_voxel() {
-    let ctx = common::gpu();
-    let mut rng = Rng::new(6);
-    let (grid, occ, occupancy) = case(&mut rng);
-    let trainable: Vec<u32> = (0..grid.voxel_count())
-        .map(|_| (rng.below(300) == 0) as u32)
-        .collect();
-    let cells = trainable_cells(&grid, &occ, &trainable);
-    let [occupied, active] = active_cells_cpu(&occ, &occupancy, &cells);
-    let [_, every] = active_cells_cpu(&occ, &occupancy, &all_trainable(&occ));
-    assert!(
-        !occupied.is_empty() && active.len() * 2 < every.len(),
-        "{} of {} active cells",
-        active.len(),
-        every.len()
-    );
-    let [mut gpu_occupied, mut gpu_active] = masked_lists_on_device(&ctx, &occ, &occupancy, &cells)
-        .read_back(&ctx)
-        .unwrap();
-    gpu_occupied.sort_unstable();
-    gpu_active.sort_unstable();
-    assert_eq!(gpu_occupied, occupied);
-    assert_eq!(gpu_active, active);
-}
-
-#[test]
-fn total_variation_matches_cpu_twin() {
-    use ingrid::field::tv::{TotalVariation, TvParams, tv_grad_cpu};
-    let ctx = common::gpu();
-    let mut rng = Rng::new(8);
-    let (grid, occ, occupancy) = case(&mut rng);
-    let v = grid.voxel_count();
-    let values = random_vec(&mut rng, 4 * v, -3.0, 3.0);
-    // the geometry step's gradient is already there: TV adds to it
-    let before = random_vec(&mut rng, 4 * v, -1e-3, 1e-3);
-    let p = TvParams::new(&grid, occ, 1e-2);
-    let mut cpu = before.clone();
-    tv_grad_cpu(&p, &values, &occupancy, &mut cpu);
-    let changed = cpu.iter().zip(&before).filter(|(a, b)| a != b).count();
-    assert!(
-        changed > v / 8 && changed < 4 * v - v / 8,
-        "{changed} of {}",
-        4 * v
-    );
-    let cells = lists_on_device(&ctx, &occ, &occupancy);
-    let values_buf = buffers::upload(&ctx, "values", &values).unwrap();
-    let grads_buf = buffers::upload(&ctx, "grads", &before).unwrap();
-    let params = buffers::uniform(&ctx, "tv params", &p);
-    let tv = TotalVariation::new(&ctx).unwrap();
-    let group = tv.bind(&ctx, &params, &values_buf, &cells, &grads_buf);
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    tv.encode(&mut encoder, &group, &cells, None);
-    ctx.queue.submit([encoder.finish()]);
-    let gpu: Vec<f32> = buffers::read_back(&ctx, &grads_buf, 4 * v).unwrap();
-    let tol = Tolerance {
-        abs: 1e-9,
-        rel: 1e-5,
-    };
-    compare("tv", &gpu, &cpu, tol).unwrap();
 }
 
 #[test]
 fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
-    use ingrid::field::adam::{Adam, AdamParams, adam_cpu};
+    use ingrid::field::kernels::adam::{Adam, AdamParams, adam_cpu};
     let ctx = common::gpu();
     let mut rng = Rng::new(5);
     let (grid, occ, occupancy) = case(&mut rng);
@@ -253,18 +95,11 @@ fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
     );
 }
 
-/// Masked Adam over every parameter: the reference the sparse block step must equal.
-fn masked_adam(step: &AdamStep, values: &mut [f32], grads: &[f32], m1: &mut [f32], m2: &mut [f32]) {
-    for i in 0..values.len() {
-        if grads[i] != 0.0 {
-            values[i] -= adam_update(grads[i], &mut m1[i], &mut m2[i], step);
-        }
-    }
-}
-
 #[test]
 fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
-    use ingrid::field::adam::{AdamBlocks, AdamBlocksParams, TouchedList, adam_blocks_cpu};
+    use ingrid::field::kernels::adam::{
+        AdamBlocks, AdamBlocksParams, TouchedList, adam_blocks_cpu,
+    };
     use ingrid::gpu::constants::TOUCHED_FROZEN;
     use ingrid::gpu::split::{SplitBuffer, SplitLayout};
     let ctx = common::gpu();

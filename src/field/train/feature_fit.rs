@@ -1,13 +1,13 @@
 //! The feature half of a fit: the three feature grids, their gradient and Adam moments on the
 //! GPU, and one contrastive step per training step (pairs from `TrainingRays::sample_pairs`).
 
-use super::FieldError;
-use super::adam::{AdamBlocks, AdamBlocksParams, AdamSettings, TouchedList};
-use super::feature_step::{FeatureField, FeaturePair, FeatureParams, FeatureStep};
-use super::grid::GridParams;
-use super::occupancy::OccupancyParams;
-use super::raymarch::MarchSettings;
 use super::training_rays::TrainingRays;
+use crate::field::grid::GridParams;
+use crate::field::kernels::adam::{AdamBlocks, AdamBlocksParams, AdamSettings, TouchedList};
+use crate::field::kernels::feature_step::{FeaturePair, FeatureParams, FeatureStep};
+use crate::field::kernels::occupancy::OccupancyParams;
+use crate::field::kernels::raymarch::MarchSettings;
+use crate::field::{FeatureField, FieldError};
 use crate::gpu::constants::{LEVELS, TOUCHED_FROZEN};
 use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::timing::GpuTimer;

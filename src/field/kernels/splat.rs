@@ -4,8 +4,8 @@
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
-use super::FieldError;
-use super::grid::GridParams;
+use crate::field::FieldError;
+use crate::field::grid::GridParams;
 use crate::gpu::kernel::GradKernel;
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 

@@ -3,11 +3,11 @@
 
 use glam::{Mat3, Vec3};
 
-use super::feature_step::FeaturePair;
 use super::fit::FitError;
-use super::geometry_step::TrainRay;
-use super::grid::GridParams;
 use crate::data::{DataError, Dataset, Frame, Split};
+use crate::field::grid::GridParams;
+use crate::field::kernels::feature_step::FeaturePair;
+use crate::field::kernels::geometry_step::TrainRay;
 use crate::gpu::constants::LEVELS;
 use crate::rng::Rng;
 

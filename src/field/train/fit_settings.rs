@@ -5,8 +5,8 @@ use serde::Serialize;
 
 use super::feature_fit::FeatureSettings;
 use super::fit::FitError;
-use super::geometry_step::GeometryWeights;
-use super::raymarch::MarchSettings;
+use crate::field::kernels::geometry_step::GeometryWeights;
+use crate::field::kernels::raymarch::MarchSettings;
 
 /// Everything a fit is configured by; defaults are the predecessors' (see method notes).
 #[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]

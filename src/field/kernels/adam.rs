@@ -4,10 +4,10 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use super::FieldError;
 use super::active_cells::{CellList, CellLists};
-use super::grid::GridParams;
 use super::occupancy::OccupancyParams;
+use crate::field::FieldError;
+use crate::field::grid::GridParams;
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
 

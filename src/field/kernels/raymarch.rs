@@ -11,13 +11,13 @@
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
-use super::FieldError;
-use super::grid::{DenseGrid, GridParams};
 use super::lattice::Lattice;
 use super::occupancy::{
     DEFAULT_CELL, OccupancyBuildParams, OccupancyBuilder, OccupancyParams, occupancy_cpu,
 };
-use super::ray::{GpuRay, softplus};
+use crate::field::FieldError;
+use crate::field::grid::{DenseGrid, GridParams};
+use crate::field::ray::{GpuRay, softplus};
 use crate::gpu::constants::MAX_RAY_CHANNELS;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, GpuError, buffers};

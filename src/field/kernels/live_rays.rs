@@ -7,9 +7,9 @@
 
 use glam::Vec3;
 
-use super::FieldError;
 use super::geometry_step::{GeometryParams, TrainRay};
 use super::lattice::Lattice;
+use crate::field::FieldError;
 use crate::gpu::constants::CELL_NEAR_TRAINABLE;
 use crate::gpu::kernel::Kernel;
 use crate::gpu::{GpuContext, buffers};

@@ -8,9 +8,9 @@
 use bytemuck::{Pod, Zeroable};
 use glam::{UVec3, Vec3};
 
-use super::FieldError;
-use super::grid::GridParams;
-use super::ray::softplus;
+use crate::field::FieldError;
+use crate::field::grid::GridParams;
+use crate::field::ray::softplus;
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
 
