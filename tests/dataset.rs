@@ -4,7 +4,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use ingrid::data::{Dataset, DatasetWriter, Split, check::check};
+use ingrid::data::{Dataset, DatasetWriter, Split};
+use ingrid::pipeline::check_dataset as check;
 use ingrid::world::Scene;
 use ingrid::world::synth::{SynthSettings, render_dataset};
 

@@ -474,7 +474,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::CheckData { dir, data } => {
             let dir = dataset_dir(dir, data)?;
-            let summary = data::check::check(&dir)?;
+            let summary = ingrid::pipeline::check_dataset(&dir)?;
             if output::json() {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
                 return Ok(());

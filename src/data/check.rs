@@ -36,8 +36,14 @@ pub struct DataSummary {
     pub warnings: Vec<String>,
 }
 
+/// The dataset's summary and what would keep it from training well, as far as the dataset
+/// alone tells (`pipeline::check_dataset` adds what the fit's grid would need).
 pub fn check(dir: &Path) -> Result<DataSummary, DataError> {
-    let data = Dataset::open(dir)?;
+    summarise(&Dataset::open(dir)?)
+}
+
+/// `check` of an opened dataset.
+pub fn summarise(data: &Dataset) -> Result<DataSummary, DataError> {
     let per_frame: Vec<[(usize, usize); 3]> = data
         .frames
         .par_iter()
@@ -57,7 +63,7 @@ pub fn check(dir: &Path) -> Result<DataSummary, DataError> {
         .iter()
         .map(|f| (f.camera.intrinsics.w * f.camera.intrinsics.h) as usize)
         .sum();
-    let levels = ["coarse", "mid", "fine"]
+    let levels = crate::base::LEVELS
         .iter()
         .enumerate()
         .map(|(l, &level)| {
@@ -72,16 +78,15 @@ pub fn check(dir: &Path) -> Result<DataSummary, DataError> {
             }
         })
         .collect();
-    let mut warnings = label_warnings(&data, &per_frame);
+    let mut warnings = label_warnings(data, &per_frame);
     if data.frames_in(Split::Train).next().is_none() {
         warnings.insert(
             0,
             "no frame has split \"train\": `fit` refuses this dataset".into(),
         );
     }
-    warnings.extend(grid_warnings(&data));
-    warnings.extend(camera_warnings(&data));
-    warnings.extend(duplicate_warnings(&data));
+    warnings.extend(camera_warnings(data));
+    warnings.extend(duplicate_warnings(data));
     let k = data.frames[0].camera.intrinsics;
     Ok(DataSummary {
         frames_train: data.frames_in(Split::Train).count(),
@@ -121,28 +126,6 @@ fn label_warnings(data: &Dataset, per_frame: &[[(usize, usize); 3]]) -> Vec<Stri
             )
         })
         .collect()
-}
-
-/// A workspace whose grid at the default voxel size is too large to fit (as `fit` would
-/// refuse it, before allocating).
-fn grid_warnings(data: &Dataset) -> Vec<String> {
-    let voxel = crate::field::train::fit::FitSettings::default().voxel;
-    let grid = crate::field::GridParams::covering(data.workspace_min, data.workspace_max, voxel);
-    let voxels = grid.dims.iter().map(|&d| d as f64).product::<f64>();
-    // the density and normal grids alone, 4 floats a voxel, before features and Adam moments
-    let mib = voxels * 16.0 / (1024.0 * 1024.0);
-    const LIMIT_MIB: f64 = 4096.0;
-    if mib <= LIMIT_MIB {
-        return Vec::new();
-    }
-    vec![format!(
-        "the workspace {:?}..{:?} m at the default {voxel} m voxels is a {:?} grid whose density \
-         and normals alone need {mib:.0} MiB: `fit` refuses it; shrink the workspace to the table \
-         or fit with a coarser --voxel",
-        data.workspace_min.to_array(),
-        data.workspace_max.to_array(),
-        grid.dims
-    )]
 }
 
 /// Training cameras whose image shows none of the workspace box (its corners and centre all

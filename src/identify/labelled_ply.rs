@@ -83,7 +83,7 @@ pub fn write_labelled_ply(
         for v in p.to_array().into_iter().chain(n.to_array()) {
             bytes.extend(v.to_le_bytes());
         }
-        bytes.extend(label.map_or(UNLABELLED, |l| crate::pipeline::palette(l.instance)));
+        bytes.extend(label.map_or(UNLABELLED, |l| crate::base::palette(l.instance)));
         bytes.extend(index(label.map(|l| l.instance)));
         bytes.extend(index(label.map(|l| l.node)));
         bytes.extend(index(label.map(|l| l.component)));

@@ -240,3 +240,34 @@ pub(super) fn remove_artifacts<'a>(
     }
     Ok(removed)
 }
+
+/// `check-data`: the dataset's own checks (`data::check`) and whether the default fit's grid
+/// over its workspace fits in memory.
+pub fn check_dataset(dir: &std::path::Path) -> Result<crate::data::check::DataSummary, StageError> {
+    let data = crate::data::Dataset::open(dir)?;
+    let mut summary = crate::data::check::summarise(&data)?;
+    summary.warnings.extend(grid_warnings(&data));
+    Ok(summary)
+}
+
+/// A workspace whose grid at the default voxel size is too large to fit (as `fit` would
+/// refuse it, before allocating).
+fn grid_warnings(data: &crate::data::Dataset) -> Vec<String> {
+    let voxel = crate::field::train::fit::FitSettings::default().voxel;
+    let grid = crate::field::GridParams::covering(data.workspace_min, data.workspace_max, voxel);
+    let voxels = grid.dims.iter().map(|&d| d as f64).product::<f64>();
+    // the density and normal grids alone, 4 floats a voxel, before features and Adam moments
+    let mib = voxels * 16.0 / (1024.0 * 1024.0);
+    const LIMIT_MIB: f64 = 4096.0;
+    if mib <= LIMIT_MIB {
+        return Vec::new();
+    }
+    vec![format!(
+        "the workspace {:?}..{:?} m at the default {voxel} m voxels is a {:?} grid whose density \
+         and normals alone need {mib:.0} MiB: `fit` refuses it; shrink the workspace to the table \
+         or fit with a coarser --voxel",
+        data.workspace_min.to_array(),
+        data.workspace_max.to_array(),
+        grid.dims
+    )]
+}

@@ -20,6 +20,8 @@ mod tree_stage;
 mod update_stage;
 mod visibility_stage;
 
+/// Moved to `crate::base`; this path keeps working.
+pub use crate::base::palette;
 pub use eval_stage::{
     EvalReport, EvalSettings, Table1Row, Table2Row, read_eval, run_eval_and_report, run_eval_stage,
 };
@@ -27,8 +29,8 @@ pub use execute_stage::{
     Execution, FAILED_EXECUTION, MADE_FROM_THE_EXECUTION, MAX_ACTIONS_TRIED, run_execute_stage,
 };
 pub use fit_stage::{
-    FitOutcome, MADE_FROM_THE_FIELD, check_fit_target, invalidate_run, load_run_field,
-    run_fit_stage,
+    FitOutcome, MADE_FROM_THE_FIELD, check_dataset, check_fit_target, invalidate_run,
+    load_run_field, run_fit_stage,
 };
 pub use inputs::{
     InputChecker, check_all_inputs, check_inputs, record_inputs, record_inputs_of_all,
@@ -41,7 +43,6 @@ pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use points_stage::{PointsStage, run_points_stage};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
 pub use render_field_stage::run_render_field_stage;
-pub use report::palette;
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, load_points_and_tree, run_tree_stage,
     write_tree_eval,

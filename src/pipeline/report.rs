@@ -9,6 +9,7 @@ use glam::Vec3;
 use super::eval_stage::EvalReport;
 use super::{RunState, StageError};
 use crate::artifact;
+use crate::base::palette;
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::GeometryField;
 use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
@@ -16,21 +17,6 @@ use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
 use crate::robot::execution::read_execution;
 use crate::visibility::render_visibility;
-
-/// A distinct colour per index (golden-ratio hues).
-pub fn palette(i: usize) -> [u8; 3] {
-    let h = (i as f32 * 0.618_034).fract() * 6.0;
-    let x = 1.0 - (h % 2.0 - 1.0).abs();
-    let (r, g, b) = match h as u32 {
-        0 => (1.0, x, 0.0),
-        1 => (x, 1.0, 0.0),
-        2 => (0.0, 1.0, x),
-        3 => (0.0, x, 1.0),
-        4 => (x, 0.0, 1.0),
-        _ => (1.0, 0.0, x),
-    };
-    [r, g, b].map(|c| (40.0 + 200.0 * c) as u8)
-}
 
 /// The surface points seen from above (orthographic over the workspace), the target's points
 /// in red and an arrow of the displacement.

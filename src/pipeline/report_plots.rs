@@ -24,7 +24,7 @@ pub enum Scale {
 }
 
 fn colour(i: usize) -> String {
-    let [r, g, b] = super::palette(i);
+    let [r, g, b] = crate::base::palette(i);
     format!("rgb({r},{g},{b})")
 }
 

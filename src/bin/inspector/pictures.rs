@@ -4,8 +4,8 @@
 use eframe::egui::{self, Color32, ColorImage, Pos2, Stroke, TextureHandle, TextureOptions};
 use glam::Vec3;
 use ingrid::base::camera::Camera;
+use ingrid::base::palette;
 use ingrid::data::Dataset;
-use ingrid::pipeline::palette;
 
 use super::files::RunFiles;
 use super::view::PointColour;
