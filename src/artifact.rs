@@ -28,6 +28,8 @@ pub const INSTANCES: &str = "instances.json";
 pub const INSTANCES_PLY: &str = "instances.ply";
 /// A folder: a mesh per instance of the answer, `instance_K.obj` (`identify::instance_mesh`).
 pub const MESHES: &str = "meshes";
+/// A folder: the updated run (`RUN/update/`: its field, visibility and `update.json`).
+pub const UPDATE_DIR: &str = "update";
 /// In the updated run's folder (`RUN/update/`): what the update did.
 pub const UPDATE_SUMMARY: &str = "update.json";
 /// What each artifact was made from: its inputs' content hashes (`pipeline::check_inputs`).

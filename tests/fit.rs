@@ -477,11 +477,22 @@ fn a_tiny_fit_learns_the_mug() {
         std::fs::read(next.join("field.safetensors")).unwrap(),
         std::fs::read(trained.join("update").join("field.safetensors")).unwrap()
     );
-    let fit = ingrid::pipeline::fit_file::read_fit(&next.join("fit.json")).unwrap();
+    let fit = ingrid::pipeline::Run::at(&next).fit().unwrap();
     assert_eq!(
         fit.data_fingerprint.as_deref(),
         Some(&*after_data.fingerprint)
     );
+    // its visibility.json says where the visibility came from, and names the after-dataset
+    match ingrid::pipeline::Run::at(&next)
+        .visibility_summary()
+        .unwrap()
+    {
+        ingrid::pipeline::VisibilityFile::Updated(u) => {
+            assert!(u.from_update.ends_with("update"), "{u:?}");
+            assert!(Path::new(&u.data).ends_with(after_dir.file_name().unwrap()));
+        }
+        other => panic!("{other:?}"),
+    }
     let next_s = next.to_str().unwrap();
     common::ingrid_ok(&["tree", "--run", next_s, "--data", after_s]);
     let out = common::ingrid(&["tree", "--run", next_s, "--data", data_s, "--overwrite"]);
@@ -556,6 +567,7 @@ fn a_tiny_fit_learns_the_mug() {
         serde_json::from_slice(&std::fs::read(trained.join("eval.json")).unwrap()).unwrap();
     let rows = eval["table1"].as_array().unwrap();
     assert_eq!(rows.len(), 3);
+    every_artifact_reads_back_typed(&trained);
     for key in [
         "method",
         "views",
@@ -1174,4 +1186,52 @@ fn copy_dir(from: &Path, to: &Path) {
             std::fs::copy(entry.path(), target).unwrap();
         }
     }
+}
+
+/// Every artifact of a run that has been through fit .. eval passes its provenance check and
+/// reads back through `Run`'s typed readers, consistent with one another.
+fn every_artifact_reads_back_typed(dir: &Path) {
+    use ingrid::pipeline::{Run, VisibilityFile};
+    let run = Run::at(dir);
+    assert!(run.fit().unwrap().report.iters > 0);
+    let field = run.field().unwrap();
+    let made = [
+        "points.safetensors",
+        "tree.json",
+        "visibility.safetensors",
+        "actions.json",
+    ];
+    run.check(&made).unwrap();
+    let points = run.points().unwrap();
+    let tree = run.tree(points.positions.len()).unwrap();
+    assert!(
+        tree.nodes
+            .iter()
+            .all(|n| n.points.len() <= points.positions.len())
+    );
+    let visibility = run.visibility().unwrap();
+    assert_eq!(visibility.grid, field.geometry.grid);
+    match run.visibility_summary().unwrap() {
+        VisibilityFile::Computed(s) => assert!(s.rays > 0 && !s.data.is_empty(), "{s:?}"),
+        other => panic!("{other:?}"),
+    }
+    let plan = run.actions(&tree).unwrap();
+    assert!(!plan.components.is_empty());
+    assert!(run.execution().unwrap().success);
+    let instances = run.instances(&tree).unwrap();
+    assert!(!instances.instances.is_empty());
+    let update = run.update_summary().unwrap();
+    assert_eq!(update.views.len(), 2);
+    let eval = run.eval().unwrap();
+    assert_eq!(eval.table1.len(), 3);
+    let provenance = run.provenance().unwrap();
+    for made in [
+        "points.safetensors",
+        "tree.json",
+        "actions.json",
+        "instances.json",
+    ] {
+        assert!(provenance.contains_key(made), "{made}: {provenance:?}");
+    }
+    assert!(Run::at(dir.join("missing")).fit().is_err());
 }

@@ -30,7 +30,7 @@ pub struct MethodScores {
 }
 
 /// `RUN/tree_eval.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TreeEval {
     pub methods: Vec<MethodScores>,
     pub matching: String,

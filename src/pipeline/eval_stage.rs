@@ -137,13 +137,6 @@ fn first_view(train_frames: usize, views: usize, trial: usize, trials: usize) ->
     trial * gap / trials.max(1)
 }
 
-/// The key of visibility.json that names the dataset of the run's views (the visibility
-/// stage's summary has it, and so has the demo's record of an updated run's visibility).
-#[derive(Deserialize)]
-struct NamesItsData {
-    data: String,
-}
-
 /// Reads RUN/eval.json.
 pub fn read_eval(path: &Path) -> Result<EvalReport, StageError> {
     crate::input::read_json(path).map_err(|message| StageError::Run {
@@ -159,10 +152,10 @@ pub(super) fn before_dataset(
 ) -> Result<Option<Dataset>, StageError> {
     let dir: Option<PathBuf> = match before {
         Some(b) => Some(b.into()),
-        None => crate::input::read_to_string(run.join(artifact::VISIBILITY_SUMMARY))
+        None => super::Run::at(run)
+            .visibility_summary()
             .ok()
-            .and_then(|t| crate::input::parse_json::<NamesItsData>(&t).ok())
-            .map(|v| PathBuf::from(v.data))
+            .map(|v| PathBuf::from(v.data()))
             .filter(|p| p.join("transforms.json").exists()),
     };
     let data = dir.map(|d| Dataset::open(&d)).transpose()?;

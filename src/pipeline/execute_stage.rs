@@ -9,7 +9,7 @@ use glam::{DVec3, Vec3};
 
 use super::StageError;
 use super::simulated_world::SimulatedWorld;
-use crate::action::{ActionPlan, read_action_plan};
+use crate::action::ActionPlan;
 use crate::artifact;
 use crate::field::points::SurfacePoints;
 use crate::robot::collision::Obstacles;
@@ -305,7 +305,7 @@ pub fn run_execute_stage(
     // the plan and, through its record, everything it was made from
     super::check_all_inputs(run, &[artifact::ACTIONS, artifact::POINTS, artifact::TREE])?;
     let (mut points, tree) = super::tree_stage::read_points_and_tree(run)?;
-    let plan = read_action_plan(&actions_path, &tree)?;
+    let plan = super::Run::at(run).actions(&tree)?;
     let base = settings.base.world_from_base();
     let mut file = ExecutionFile {
         success: false,
@@ -491,7 +491,7 @@ pub const MADE_FROM_THE_EXECUTION: [&str; 12] = [
     artifact::INSTANCES,
     artifact::INSTANCES_PLY,
     artifact::MESHES,
-    "update",
+    artifact::UPDATE_DIR,
     ".update.partial",
     artifact::EVAL,
     artifact::REPORT,

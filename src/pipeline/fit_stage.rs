@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use super::StageError;
-use super::fit_file::{FitEval, FitFile, read_fit, write_fit};
+use super::fit_file::{FitEval, FitFile, write_fit};
 use crate::artifact;
 use crate::data::Dataset;
 use crate::eval::{evaluate_features, fit_figures};
@@ -104,11 +104,11 @@ pub fn check_fitted_on(
     data: &crate::data::Dataset,
     flag: &str,
 ) -> Result<(), StageError> {
-    let path = run.join(artifact::FIT);
-    if !path.exists() {
+    let run = super::Run::at(run);
+    if !run.has(artifact::FIT) {
         return Ok(());
     }
-    let fit = read_fit(&path)?;
+    let fit = run.fit()?;
     match fit.data_fingerprint.as_deref() {
         Some(f) if f != data.fingerprint => Err(StageError::Run {
             path: data.root.join("transforms.json"),

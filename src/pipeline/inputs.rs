@@ -15,7 +15,7 @@ use super::StageError;
 use crate::artifact;
 
 /// Artifact name -> (input name -> hash).
-type Records = BTreeMap<String, BTreeMap<String, String>>;
+type Records = super::Provenance;
 
 fn hash_of(run: &Path, name: &str) -> Option<String> {
     std::fs::read(run.join(name))

@@ -15,6 +15,7 @@ mod provenance;
 mod render_field_stage;
 mod report;
 mod report_plots;
+mod run;
 mod simulated_world;
 mod tree_stage;
 mod update_stage;
@@ -43,6 +44,7 @@ pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use points_stage::{PointsStage, run_points_stage};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
 pub use render_field_stage::run_render_field_stage;
+pub use run::{Provenance, Run, VisibilityFile};
 pub use tree_stage::{
     TreeStage, TreeStageSettings, load_or_extract_points, load_points_and_tree, run_tree_stage,
     write_tree_eval,
@@ -73,6 +75,8 @@ pub enum StageError {
     ExecutionFile(#[from] crate::robot::execution::ExecutionFileError),
     #[error(transparent)]
     Data(#[from] crate::data::DataError),
+    #[error(transparent)]
+    InstancesFile(#[from] crate::identify::InstancesFileError),
     #[error(transparent)]
     Field(#[from] crate::field::FieldError),
     #[error(transparent)]

@@ -6,20 +6,20 @@
 
 use std::path::Path;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::StageError;
-use super::fit_file::{read_fit, write_fit};
+use super::fit_file::write_fit;
 use crate::artifact;
 use crate::data::Dataset;
 
 /// `visibility.json` of a run made by `next_run`: the update's visibility has no summary of
 /// its own, only where it came from.
-#[derive(Serialize)]
-struct UpdatedVisibility {
-    data: String,
-    definition: &'static str,
-    from_update: String,
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct UpdatedVisibility {
+    pub data: String,
+    pub definition: String,
+    pub from_update: String,
 }
 
 /// Makes `next` (created when absent) the run of the next interaction after `run`'s update,
@@ -32,12 +32,12 @@ pub fn next_run(run: &Path, after: &Dataset, next: &Path) -> Result<(), StageErr
     // the update and, through its record, what it was made from
     super::check_inputs(run, super::update_stage::UPDATED_SUMMARY)?;
     std::fs::create_dir_all(next).map_err(|e| fail(next, e))?;
-    let update = run.join("update");
+    let update = run.join(artifact::UPDATE_DIR);
     for name in [artifact::FIELD, artifact::VISIBILITY] {
         let from = update.join(name);
         crate::atomic::copy(&from, &next.join(name)).map_err(|e| fail(&from, e))?;
     }
-    let mut fit = read_fit(&run.join(artifact::FIT))?;
+    let mut fit = super::Run::at(run).fit()?;
     fit.data = Some(after.root.display().to_string());
     fit.data_fingerprint = Some(after.fingerprint.clone());
     write_fit(&next.join(artifact::FIT), &fit)?;
@@ -47,7 +47,8 @@ pub fn next_run(run: &Path, after: &Dataset, next: &Path) -> Result<(), StageErr
             .display()
             .to_string(),
         definition: "the update's visibility: the previous run's (moved with the identified \
-                     instances) and the new views' per voxel, the better of the two",
+                     instances) and the new views' per voxel, the better of the two"
+            .into(),
         from_update: update.display().to_string(),
     };
     super::write_json(&next.join(artifact::VISIBILITY_SUMMARY), &summary)

@@ -9,7 +9,6 @@ use crate::artifact;
 use crate::data::Dataset;
 use crate::field::points::DEFAULT_ALPHA;
 use crate::gpu::GpuContext;
-use crate::visibility::load_visibility;
 
 /// What the stage had to compute before planning.
 #[derive(Debug, Default)]
@@ -41,14 +40,11 @@ pub fn run_plan_stage(
     // plan this stage replaces
     let mut inputs = PlanInputs::default();
     // the inputs present, at once, so that each file is hashed once
-    super::check_all_inputs(
-        run,
-        &[artifact::VISIBILITY, artifact::POINTS, artifact::TREE],
-    )?;
-    let file = super::load_run_field(run)?;
-    let vis_path = run.join(artifact::VISIBILITY);
-    let vis = if vis_path.exists() {
-        load_visibility(&vis_path)?
+    let run = &super::Run::at(run);
+    run.check(&[artifact::VISIBILITY, artifact::POINTS, artifact::TREE])?;
+    let file = run.field()?;
+    let vis = if run.has(artifact::VISIBILITY) {
+        run.visibility()?
     } else {
         inputs.computed_visibility = true;
         let (vis, summary) = run_visibility_stage(ctx, run, data, &[], true, &mut |_, _| {})?;
@@ -57,7 +53,7 @@ pub fn run_plan_stage(
     };
     if vis.grid != file.geometry.grid {
         return Err(StageError::Run {
-            path: vis_path,
+            path: run.file(artifact::VISIBILITY),
             message: "its grid is not the field's: recompute it with `ingrid-gpu visibility`"
                 .into(),
         });

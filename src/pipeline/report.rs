@@ -15,7 +15,6 @@ use crate::field::GeometryField;
 use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
-use crate::robot::execution::read_execution;
 use crate::visibility::render_visibility;
 
 /// The surface points seen from above (orthographic over the workspace), the target's points
@@ -239,7 +238,7 @@ pub fn write_report(
         ));
     }
     // the report shows what it can: an unreadable execution.json is a picture without a target
-    let execution = read_execution(&run.join(artifact::EXECUTION)).ok();
+    let execution = super::Run::at(run).execution().ok();
     let moves = execution.as_ref().map(|e| e.moves()).unwrap_or_default();
     let node = moves.first().map(|m| m.node);
     let action = action_picture(
@@ -298,7 +297,8 @@ pub fn write_report(
         }
     }
     // an updated run's fit.json is its first fit's; a run without one has no losses to plot
-    let history = super::fit_file::read_fit(&run.join(artifact::FIT))
+    let history = super::Run::at(run)
+        .fit()
         .map(|f| f.report.history)
         .unwrap_or_default();
     for (file, caption, svg) in super::report_plots::report_plots(&history, report) {

@@ -109,7 +109,7 @@ pub fn load_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), StageEr
 /// `load_points_and_tree` for a caller that has checked their inputs.
 pub(super) fn read_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), StageError> {
     let (points, _) = read_or_extract_points(run)?;
-    let tree = crate::tree::read_tree(&run.join(artifact::TREE), points.positions.len())?;
+    let tree = super::Run::at(run).tree(points.positions.len())?;
     Ok((points, tree))
 }
 
@@ -121,9 +121,9 @@ pub fn write_tree_eval(
     stage: &TreeStage,
 ) -> Result<TreeEval, StageError> {
     super::fit_stage::check_fitted_on(run, data, "--data")?;
-    let vis_path = run.join(artifact::VISIBILITY);
-    let seen = if vis_path.exists() {
-        let vis = crate::visibility::load_visibility(&vis_path)?;
+    let run = super::Run::at(run);
+    let seen = if run.has(artifact::VISIBILITY) {
+        let vis = run.visibility()?;
         (vis.grid.voxel_size == stage.points.voxel_size)
             .then(|| vis.seen_points(&stage.points, super::LOW_VISIBILITY))
     } else {

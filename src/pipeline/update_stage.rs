@@ -29,11 +29,9 @@ use crate::identify::{
     Executed, Grasped, Identification, IdentifySettings, InstancesFile, identify, load_views,
     write_instances,
 };
-use crate::robot::execution::{ExecutionFile, read_execution};
+use crate::robot::execution::ExecutionFile;
 use crate::tree::Tree;
-use crate::visibility::{
-    VisibilityField, load_visibility, save_visibility, training_pixel_rays, visibility_field,
-};
+use crate::visibility::{VisibilityField, save_visibility, training_pixel_rays, visibility_field};
 
 /// What an update reads from the run, loaded once (eval runs many updates on it).
 pub struct RunState {
@@ -80,9 +78,10 @@ pub const UPDATED_SUMMARY: &str = "update/update.json";
 
 impl RunState {
     pub fn load(run: &Path) -> Result<Self, StageError> {
+        let run = &super::Run::at(run);
         // every input at once, so that each file is hashed once (a field: about 0.2 s)
-        super::check_all_inputs(run, &MADE_FROM)?;
-        let field = super::load_run_field(run)?;
+        run.check(&MADE_FROM)?;
+        let field = run.field()?;
         let (points, tree) = super::tree_stage::read_points_and_tree(run)?;
         let vis_path = run.join(artifact::VISIBILITY);
         if !vis_path.exists() {
@@ -91,7 +90,7 @@ impl RunState {
                 "missing: run `ingrid-gpu visibility` first",
             ));
         }
-        let visibility = load_visibility(&vis_path)?;
+        let visibility = run.visibility()?;
         if visibility.grid != field.geometry.grid {
             return Err(run_error(
                 &vis_path,
@@ -100,7 +99,7 @@ impl RunState {
         }
         let execution_path = run.join(artifact::EXECUTION);
         let executed = match execution_path.exists() {
-            true => Some(read_execution(&execution_path)?),
+            true => Some(run.execution()?),
             false => None,
         }
         .filter(|e| e.success)
@@ -116,7 +115,7 @@ impl RunState {
             },
         };
         Ok(Self {
-            run: run.into(),
+            run: run.to_path_buf(),
             field,
             points,
             tree,
@@ -456,7 +455,7 @@ pub fn run_update_stage(
     let frames = crate::identify::farthest_point_views(&after, views, first_view);
     let result = update(ctx, &state, &after, &frames, s)?;
     // everything is written into a staging folder first, then moved into place
-    let out = run.join("update");
+    let out = run.join(artifact::UPDATE_DIR);
     let staging = run.join(".update.partial");
     if staging.exists() {
         std::fs::remove_dir_all(&staging).map_err(|e| run_error(&staging, e.to_string()))?;

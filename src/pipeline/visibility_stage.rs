@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{Rewrite, StageError};
 use crate::artifact;
@@ -20,7 +20,7 @@ use crate::visibility::{
 pub const LOW_VISIBILITY: f32 = 0.5;
 
 /// `RUN/visibility.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct VisibilitySummary {
     pub rays: usize,
     pub seconds: f64,
@@ -33,7 +33,7 @@ pub struct VisibilitySummary {
     pub low_threshold: f32,
     pub surface_alpha: f32,
     pub pictures: Vec<String>,
-    pub definition: &'static str,
+    pub definition: String,
     /// The dataset the visibility was computed from (eval finds the before-dataset here).
     pub data: String,
     /// What was made from the old visibility and removed (`--overwrite`, `provenance`).
@@ -109,7 +109,7 @@ pub fn run_visibility_stage(
         pictures: names,
         definition: "U = max over training-ray samples nearest the voxel of the transmittance \
                      before the sample; object voxels only (alpha over one voxel >= surface_alpha), \
-                     -1 elsewhere",
+                     -1 elsewhere".into(),
         data: std::fs::canonicalize(&data.root)
             .unwrap_or_else(|_| data.root.clone())
             .display()

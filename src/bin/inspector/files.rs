@@ -5,15 +5,15 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::SystemTime;
 
-use ingrid::action::{ActionPlan, read_action_plan};
+use ingrid::action::ActionPlan;
 use ingrid::artifact;
 use ingrid::data::Dataset;
 use ingrid::field::io::{FieldFile, load_field};
-use ingrid::field::points::{SurfacePoints, read_safetensors};
-use ingrid::identify::{InstancesFile, read_instances};
-use ingrid::pipeline::{EvalReport, InputChecker, UPDATED_SUMMARY, read_eval};
-use ingrid::tree::{Tree, read_tree};
-use ingrid::visibility::{VisibilityField, load_visibility};
+use ingrid::field::points::SurfacePoints;
+use ingrid::identify::InstancesFile;
+use ingrid::pipeline::{EvalReport, InputChecker, Run, UPDATED_SUMMARY};
+use ingrid::tree::Tree;
+use ingrid::visibility::VisibilityField;
 
 /// The files the inspector reads, relative to the run folder.
 pub const WATCHED: [&str; 12] = [
@@ -86,56 +86,47 @@ impl RunFiles {
         let mut keep = |what: String| out.problems.push(what);
         // an artifact whose inputs changed since it was made is shown as a problem, not read
         let mut checker = InputChecker::open(run).map_err(|e| e.to_string());
-        let exists = |f: &str| run.join(f).exists();
+        let run = Run::at(run);
+        let exists = |f: &str| run.has(f);
         if exists(artifact::FIELD) {
-            match load_field(&run.join(artifact::FIELD)) {
+            match load_field(&run.file(artifact::FIELD)) {
                 Ok(f) => out.field = Some(Arc::new(f)),
                 Err(e) => keep(e.to_string()),
             }
         }
         if exists(artifact::POINTS) {
-            match checked(&mut checker, artifact::POINTS, || {
-                read_safetensors(&run.join(artifact::POINTS))
-            }) {
+            match checked(&mut checker, artifact::POINTS, || run.points()) {
                 Ok(p) => out.points = Some(Arc::new(p)),
                 Err(e) => keep(e),
             }
         }
         if let (true, Some(p)) = (exists(artifact::TREE), &out.points) {
-            match checked(&mut checker, artifact::TREE, || {
-                read_tree(&run.join(artifact::TREE), p.positions.len())
-            }) {
+            match checked(&mut checker, artifact::TREE, || run.tree(p.positions.len())) {
                 Ok(t) => out.tree = Some(t),
                 Err(e) => keep(e),
             }
         }
         if exists(artifact::VISIBILITY) {
-            match checked(&mut checker, artifact::VISIBILITY, || {
-                load_visibility(&run.join(artifact::VISIBILITY))
-            }) {
+            match checked(&mut checker, artifact::VISIBILITY, || run.visibility()) {
                 Ok(v) => out.visibility = Some(Arc::new(v)),
                 Err(e) => keep(e),
             }
         }
         if let (true, Some(t)) = (exists(artifact::ACTIONS), &out.tree) {
-            match checked(&mut checker, artifact::ACTIONS, || {
-                read_action_plan(&run.join(artifact::ACTIONS), t)
-            }) {
+            match checked(&mut checker, artifact::ACTIONS, || run.actions(t)) {
                 Ok(a) => out.actions = Some(a),
                 Err(e) => keep(e),
             }
         }
         if let (true, Some(t)) = (exists(artifact::INSTANCES), &out.tree) {
-            match checked(&mut checker, artifact::INSTANCES, || {
-                read_instances(&run.join(artifact::INSTANCES), t.nodes.len())
-            }) {
+            match checked(&mut checker, artifact::INSTANCES, || run.instances(t)) {
                 Ok(i) => out.instances = Some(i),
                 Err(e) => keep(e),
             }
         }
         if exists("update/field.safetensors") {
             let updated = checked(&mut checker, UPDATED_SUMMARY, || {
-                load_field(&run.join("update/field.safetensors"))
+                load_field(&run.updated().file(artifact::FIELD))
             });
             match updated {
                 Ok(f) => out.updated = Some(Arc::new(f)),
@@ -143,9 +134,7 @@ impl RunFiles {
             }
         }
         if exists(artifact::EVAL) {
-            match checked(&mut checker, artifact::EVAL, || {
-                read_eval(&run.join(artifact::EVAL))
-            }) {
+            match checked(&mut checker, artifact::EVAL, || run.eval()) {
                 Ok(e) => out.eval = Some(e),
                 Err(e) => keep(e),
             }
