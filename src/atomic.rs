@@ -24,8 +24,17 @@ pub fn copy(from: &Path, to: &Path) -> std::io::Result<()> {
     std::fs::rename(&tmp, to)
 }
 
+/// Why `write_json` wrote nothing (the callers add the path).
+#[derive(Debug, thiserror::Error)]
+pub enum WriteJsonError {
+    #[error("{0}")]
+    Serialize(#[from] serde_json::Error),
+    #[error("{0}")]
+    Write(#[from] std::io::Error),
+}
+
 /// Writes `value` as pretty JSON to `path` atomically (the callers add the path to the error).
-pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), String> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
-    write(path, text.as_bytes()).map_err(|e| e.to_string())
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), WriteJsonError> {
+    let text = serde_json::to_string_pretty(value)?;
+    Ok(write(path, text.as_bytes())?)
 }

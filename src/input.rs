@@ -40,29 +40,43 @@ pub fn read_to_string(path: impl AsRef<Path>) -> io::Result<String> {
     std::fs::read_to_string(path)
 }
 
+/// A JSON input that cannot be used, as `parse_json` and `read_json` report it; the callers
+/// add the file's path.
+#[derive(Debug, thiserror::Error)]
+pub enum JsonError {
+    #[error("cannot read: {0}")]
+    Read(#[from] io::Error),
+    /// `field` is the path to where it went wrong (`components[2].node`), absent at the top.
+    #[error("{}{message}", field.as_ref().map_or(String::new(), |f| format!("{f}: ")))]
+    Parse {
+        field: Option<String>,
+        message: String,
+    },
+}
+
 /// `text` as JSON of a `T`, with an error that names the field where it went wrong
 /// (`components[2].node: invalid type: string "x", expected usize at line 9 column 20`), not
 /// only the line and column.
-pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, JsonError> {
     let mut de = serde_json::Deserializer::from_str(text);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.into_inner();
-        if path == "." {
-            inner.to_string()
-        } else {
-            format!("{path}: {inner}")
+        JsonError::Parse {
+            field: (path != ".").then_some(path),
+            message: e.into_inner().to_string(),
         }
     })?;
-    de.end().map_err(|e| e.to_string())?;
+    de.end().map_err(|e| JsonError::Parse {
+        field: None,
+        message: e.to_string(),
+    })?;
     Ok(value)
 }
 
 /// The JSON file at `path` as a `T`: "cannot read: ..." or `parse_json`'s message naming the
 /// field (the callers add the path).
-pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, String> {
-    let text = read_to_string(path).map_err(|e| format!("cannot read: {e}"))?;
-    parse_json(&text)
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, JsonError> {
+    parse_json(&read_to_string(path)?)
 }
 
 #[cfg(test)]
@@ -99,17 +113,25 @@ mod tests {
     #[test]
     fn json_errors_name_the_field() {
         let err = parse_json::<Plan>(r#"{"components": [{"node": 1}, {"node": "x"}]}"#);
+        let err = err.unwrap_err();
         assert!(
-            err.unwrap_err()
+            matches!(&err, JsonError::Parse { field: Some(f), .. } if f == "components[1].node"),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string()
                 .starts_with("components[1].node: invalid type")
         );
-        let err = parse_json::<Plan>(r#"{"components": [{}]}"#).unwrap_err();
+        let err = parse_json::<Plan>(r#"{"components": [{}]}"#)
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("components[0]") && err.contains("missing field `node`"),
             "{err}"
         );
         let err = parse_json::<Plan>(r#"{"components": []} x"#).unwrap_err();
-        assert!(err.contains("trailing characters"), "{err}");
+        assert!(matches!(&err, JsonError::Parse { field: None, .. }));
+        assert!(err.to_string().contains("trailing characters"), "{err}");
         assert_eq!(
             parse_json::<Plan>(r#"{"components": []}"#)
                 .unwrap()

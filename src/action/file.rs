@@ -22,7 +22,7 @@ pub fn read_action_plan(path: &Path, tree: &Tree) -> Result<ActionPlan, ActionPl
     };
     let text = crate::input::read_to_string(path)
         .map_err(|e| fail(format!("cannot read ({e}): run `ingrid-gpu plan` first")))?;
-    let plan: ActionPlan = crate::input::parse_json(&text).map_err(fail)?;
+    let plan: ActionPlan = crate::input::parse_json(&text).map_err(|e| fail(e.to_string()))?;
     match plan.problem(tree) {
         Some((field, message)) => Err(fail(format!("{field}: {message}"))),
         None => Ok(plan),

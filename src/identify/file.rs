@@ -100,9 +100,9 @@ pub struct InstancesFileError {
 }
 
 pub fn write_instances(path: &Path, f: &InstancesFile) -> Result<(), InstancesFileError> {
-    crate::atomic::write_json(path, f).map_err(|message| InstancesFileError {
+    crate::atomic::write_json(path, f).map_err(|e| InstancesFileError {
         path: path.into(),
-        message,
+        message: e.to_string(),
     })
 }
 
@@ -113,7 +113,7 @@ pub fn read_instances(path: &Path, nodes: usize) -> Result<InstancesFile, Instan
         path: path.into(),
         message,
     };
-    let f: InstancesFile = crate::input::read_json(path).map_err(fail)?;
+    let f: InstancesFile = crate::input::read_json(path).map_err(|e| fail(e.to_string()))?;
     for (k, n) in f.added_nodes.iter().enumerate() {
         if n.id != nodes + k {
             return Err(fail(format!(

@@ -139,9 +139,9 @@ fn first_view(train_frames: usize, views: usize, trial: usize, trials: usize) ->
 
 /// Reads RUN/eval.json.
 pub fn read_eval(path: &Path) -> Result<EvalReport, StageError> {
-    crate::input::read_json(path).map_err(|message| StageError::Run {
+    crate::input::read_json(path).map_err(|e| StageError::Run {
         path: path.into(),
-        message,
+        message: e.to_string(),
     })
 }
 

@@ -43,16 +43,16 @@ pub struct FitFileError {
 }
 
 pub fn read_fit(path: &Path) -> Result<FitFile, FitFileError> {
-    crate::input::read_json(path).map_err(|message| FitFileError {
+    crate::input::read_json(path).map_err(|e| FitFileError {
         path: path.into(),
-        message,
+        message: e.to_string(),
     })
 }
 
 /// Writes fit.json atomically.
 pub fn write_fit(path: &Path, fit: &FitFile) -> Result<(), FitFileError> {
-    crate::atomic::write_json(path, fit).map_err(|message| FitFileError {
+    crate::atomic::write_json(path, fit).map_err(|e| FitFileError {
         path: path.into(),
-        message,
+        message: e.to_string(),
     })
 }

@@ -28,7 +28,10 @@ fn read_records(run: &Path) -> Result<Records, StageError> {
     if !path.exists() {
         return Ok(Records::new());
     }
-    crate::input::read_json(&path).map_err(|message| StageError::Run { path, message })
+    crate::input::read_json(&path).map_err(|e| StageError::Run {
+        path,
+        message: e.to_string(),
+    })
 }
 
 /// Records that `made` (just written) was made from the run's `inputs` as they are now.

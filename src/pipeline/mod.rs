@@ -101,8 +101,8 @@ pub(crate) fn write_json<T: serde::Serialize>(
     path: &std::path::Path,
     value: &T,
 ) -> Result<(), StageError> {
-    crate::atomic::write_json(path, value).map_err(|message| StageError::Run {
+    crate::atomic::write_json(path, value).map_err(|e| StageError::Run {
         path: path.into(),
-        message,
+        message: e.to_string(),
     })
 }

@@ -193,7 +193,10 @@ impl Run {
 
     fn json<T: serde::de::DeserializeOwned>(&self, name: &str) -> Result<T, StageError> {
         let path = self.file(name);
-        crate::input::read_json(&path).map_err(|message| StageError::Run { path, message })
+        crate::input::read_json(&path).map_err(|e| StageError::Run {
+            path,
+            message: e.to_string(),
+        })
     }
 }
 

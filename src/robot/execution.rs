@@ -146,7 +146,7 @@ pub fn read_execution(path: &Path) -> Result<ExecutionFile, ExecutionFileError> 
         path: path.into(),
         message,
     };
-    let file: ExecutionFile = crate::input::read_json(path).map_err(fail)?;
+    let file: ExecutionFile = crate::input::read_json(path).map_err(|e| fail(e.to_string()))?;
     if let Some(k) = file
         .actions
         .iter()

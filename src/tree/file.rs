@@ -104,7 +104,8 @@ pub fn read_tree(path: &Path, point_count: usize) -> Result<Tree, TreeFileError>
     };
     let text =
         crate::input::read_to_string(path).map_err(|e| fail("(file)".into(), e.to_string()))?;
-    let json: TreeJson = crate::input::parse_json(&text).map_err(|e| fail("(json)".into(), e))?;
+    let json: TreeJson =
+        crate::input::parse_json(&text).map_err(|e| fail("(json)".into(), e.to_string()))?;
     let tree = json.tree;
     let n = tree.nodes.len();
     for (i, node) in tree.nodes.iter().enumerate() {

@@ -2,6 +2,7 @@
 //! Shared test helpers.
 
 pub mod cells;
+pub mod fits;
 pub mod grids;
 
 use std::path::PathBuf;

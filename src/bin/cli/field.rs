@@ -1,12 +1,16 @@
 //! The commands of the fit: `fit` and `render-field`.
 
+use anyhow::bail;
+use ingrid::artifact;
+use ingrid::data::Dataset;
+use ingrid::field::train::feature_fit::FeatureSettings;
+use ingrid::field::train::fit::FitSettings;
+use ingrid::gpu::GpuContext;
 use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::Result;
-use ingrid::data::Dataset;
-use ingrid::field::train::fit::FitSettings;
 use ingrid::field::train::training_rays::TrainingRays;
-use ingrid::gpu::GpuContext;
 
 use super::progress;
 
@@ -126,6 +130,140 @@ pub fn render_field_command(
                 (Some(near), Some(far)) => format!("{near:.3}-{far:.3}"),
                 _ => "none: no opaque pixel".into(),
             }
+        )
+    })
+}
+
+#[derive(clap::Args)]
+pub struct FitArgs {
+    /// The dataset folder (transforms.json; docs/dataset-format.md).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Run folder: receives field.safetensors and fit.json (also spelled `--run`, as the
+    /// later stages spell the run).
+    #[arg(long, visible_alias = "run")]
+    pub out: PathBuf,
+    /// Replace a fitted run's field, removing every artifact made from the old one
+    /// (points, tree, visibility, actions, execution, update, eval).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Training steps [default: 6000].
+    #[arg(long)]
+    pub iters: Option<u32>,
+    /// Voxel size, metres [default: 0.005].
+    #[arg(long)]
+    pub voxel: Option<f32>,
+    /// Rays per training step [default: 8192].
+    #[arg(long)]
+    pub rays: Option<u32>,
+    /// Feature channels per level (coarse, mid, fine); 0 trains geometry only [default: 8].
+    #[arg(long)]
+    pub feature_dim: Option<usize>,
+    /// Seed of the ray batches and the initial features.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Any other setting, KEY=VALUE with the keys of fit.json's `settings`
+    /// (e.g. --set w_consistency=0.05 --set features.margin=0.5); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+pub fn fit(args: FitArgs) -> Result<()> {
+    let FitArgs {
+        data,
+        out,
+        overwrite,
+        iters,
+        voxel,
+        rays,
+        feature_dim,
+        seed,
+        overrides,
+    } = args;
+    // a NaN would reach the overrides as JSON null and be reported as a bad --set
+    if let Some(v) = voxel.filter(|v| !(v.is_finite() && *v > 0.0)) {
+        bail!("--voxel must be a positive finite number of metres, got {v}");
+    }
+    let defaults = FitSettings::default();
+    let settings = FitSettings {
+        iters: iters.unwrap_or(defaults.iters),
+        voxel: voxel.unwrap_or(defaults.voxel),
+        rays_per_step: rays.unwrap_or(defaults.rays_per_step),
+        seed,
+        features: FeatureSettings {
+            dim: feature_dim.unwrap_or(defaults.features.dim),
+            ..defaults.features
+        },
+        ..defaults
+    }
+    .with_overrides(&overrides)?;
+    fit_command(&data, &out, settings, overwrite)
+}
+
+#[derive(clap::Args)]
+pub struct RenderFieldArgs {
+    /// Run folder of a fitted field (`fit --out`).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Dataset whose cameras are rendered.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Folder for the PNGs (written atomically; neither --run nor --data).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frame indices in transforms.json [default: the first train and the first eval frame].
+    #[arg(long, value_delimiter = ',')]
+    pub frames: Vec<usize>,
+    /// Replace --out when ingrid wrote it (it holds a `.ingrid-output` marker).
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn render_field(args: RenderFieldArgs) -> Result<()> {
+    let RenderFieldArgs {
+        run,
+        data,
+        out,
+        frames,
+        overwrite,
+    } = args;
+    render_field_command(&run, &data, &out, frames, overwrite)
+}
+
+#[derive(clap::Args)]
+pub struct PointsArgs {
+    /// Run folder of a fitted field (`fit --out`).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Surface threshold: alpha over one voxel length.
+    #[arg(long, default_value_t = ingrid::field::points::POINTS_ALPHA)]
+    pub alpha: f32,
+    /// Replace RUN/points.* although the run holds artifacts made from it (the tree, the plan, the
+    /// execution and what came of it), removing those first.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn points(args: PointsArgs) -> Result<()> {
+    let PointsArgs {
+        run,
+        alpha,
+        overwrite,
+    } = args;
+    let stage = ingrid::pipeline::run_points_stage(&run, alpha, overwrite)?;
+    crate::print_removed(&stage.removed, ingrid::pipeline::Rewrite::Points);
+    let ply = run.join(artifact::POINTS_PLY);
+    let result = serde_json::json!({
+        "points": stage.points.positions.len(),
+        "feature_dim": stage.points.dim,
+        "files": [run.join(artifact::POINTS), ply.clone()],
+    });
+    super::output::result(&result, || {
+        println!(
+            "{} surface points ({} feature channels per level) -> {}",
+            stage.points.positions.len(),
+            stage.points.dim,
+            ply.display()
         )
     })
 }

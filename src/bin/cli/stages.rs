@@ -1,14 +1,16 @@
 //! The commands of the interaction's stages before the update (`tree`, `visibility`, `plan`,
 //! `execute`) and their printers, which the demo uses too.
 
-use std::path::Path;
-
-use anyhow::{Result, bail};
-use ingrid::action::ActionPlan;
+use anyhow::bail;
 use ingrid::artifact;
 use ingrid::data::Dataset;
-use ingrid::eval::{TreeEval, figure};
 use ingrid::gpu::GpuContext;
+use std::path::Path;
+use std::path::PathBuf;
+
+use anyhow::Result;
+use ingrid::action::ActionPlan;
+use ingrid::eval::{TreeEval, figure};
 use ingrid::pipeline::{Execution, PlanInputs, Rewrite, TreeStage, VisibilitySummary};
 
 use super::{print_removed, progress};
@@ -252,4 +254,191 @@ pub fn print_plan(plan: &ingrid::action::ActionPlan) {
             ),
         }
     }
+}
+
+#[derive(clap::Args)]
+pub struct TreeArgs {
+    /// Run folder of a fitted field (`fit --out`).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Dataset with ground-truth objects and eval frames with instance images.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// HDBSCAN's smallest cluster, in surface points [default: 40].
+    #[arg(long)]
+    pub min_cluster_size: Option<usize>,
+    /// HDBSCAN's min_samples [default: 30].
+    #[arg(long)]
+    pub min_samples: Option<usize>,
+    /// HDBSCAN's cluster_selection_epsilon (standardised feature units) [default: 0].
+    #[arg(long)]
+    pub selection_epsilon: Option<f64>,
+    /// Any setting as KEY=VALUE (`cluster.max_points=50000`, `tree.duplicate_iou=0.85`);
+    /// the keys are those of tree.json's `clustering.settings` and `settings`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Replace RUN/tree.json although the run holds artifacts made from it (the plan, the
+    /// execution and what came of it), removing those first.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn tree(args: TreeArgs) -> Result<()> {
+    let TreeArgs {
+        run,
+        data,
+        min_cluster_size,
+        min_samples,
+        selection_epsilon,
+        overrides,
+        overwrite,
+    } = args;
+    let mut settings = ingrid::settings::with_overrides(
+        &ingrid::pipeline::TreeStageSettings::default(),
+        &overrides,
+    )
+    .map_err(anyhow::Error::msg)?;
+    let c = &mut settings.cluster;
+    c.min_cluster_size = min_cluster_size.unwrap_or(c.min_cluster_size);
+    c.min_samples = min_samples.unwrap_or(c.min_samples);
+    c.selection_epsilon = selection_epsilon.unwrap_or(c.selection_epsilon);
+    tree_command(&run, data.as_deref(), &settings, overwrite)
+}
+
+#[derive(clap::Args)]
+pub struct VisibilityArgs {
+    /// Run folder of a fitted field (`fit --out`).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The dataset the run was fitted on: its training rays are the views that saw.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Frame indices to render [default: four eval frames spread around the rig].
+    #[arg(long, value_delimiter = ',')]
+    pub frames: Vec<usize>,
+    /// Replace RUN/visibility.* although the run holds artifacts made from it (the plan, the
+    /// execution and what came of it), removing those first.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn visibility(args: VisibilityArgs) -> Result<()> {
+    let VisibilityArgs {
+        run,
+        data,
+        frames,
+        overwrite,
+    } = args;
+    visibility_command(&run, &data, &frames, overwrite)
+}
+
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// Run folder with a fitted field (its tree and visibility are made when absent).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The dataset the run was fitted on (for the tree and the visibility when absent).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Score with the CPU twin instead of the GPU kernel.
+    #[arg(long)]
+    pub cpu: bool,
+    /// Any action setting as KEY=VALUE (`views=16`, `view_size=96`, `max_distance_m=0.3`);
+    /// the keys are those of actions.json's `settings`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Replace RUN/actions.json although the run holds an execution made from it,
+    /// removing the execution and what came of it first.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn plan(args: PlanArgs) -> Result<()> {
+    let PlanArgs {
+        run,
+        data,
+        cpu,
+        overrides,
+        overwrite,
+    } = args;
+    let settings =
+        ingrid::settings::with_overrides(&ingrid::action::ActionSettings::default(), &overrides)
+            .map_err(anyhow::Error::msg)?;
+    let data = Dataset::open(&data)?;
+    let ctx = GpuContext::new_installing_driver()?;
+    let (plan, inputs) =
+        ingrid::pipeline::run_plan_stage(&ctx, !cpu, &run, &data, &settings, overwrite)?;
+    super::output::result(&plan, || print_plan_stage(&run, &plan, &inputs))
+}
+
+#[derive(clap::Args)]
+pub struct ExecuteArgs {
+    /// Run folder holding actions.json (`plan`), tree.json and the points.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The scene the run was captured from (simulation); without it, only plan.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Where to render the after-dataset (with --scene).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seed of the after-dataset's noise (added to the before-dataset's).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Lift height before the move and descent after it, metres.
+    #[arg(long, default_value_t = 0.2)]
+    pub lift_m: f64,
+    /// Fraction of the joint velocity limits the trajectory uses.
+    #[arg(long, default_value_t = 0.5)]
+    pub speed: f64,
+    /// Where the arm's base stands: X,Y,Z in metres in the world frame (the table at
+    /// z = 0), and optionally its heading YAW_DEG about +Z from facing +x (docs/robot.md).
+    #[arg(long, default_value = "-0.5,0,0", value_parser = ingrid::robot::RobotBase::parse)]
+    pub robot_base: ingrid::robot::RobotBase,
+    /// Replace the run's execution (and --out, when ingrid wrote it), removing what was
+    /// made from the old one (instances.json, update/, eval.json, report.md). A failed
+    /// execution never replaces a successful one.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn execute(args: ExecuteArgs) -> Result<()> {
+    let ExecuteArgs {
+        run,
+        scene,
+        out,
+        seed,
+        lift_m,
+        speed,
+        robot_base,
+        overwrite,
+    } = args;
+    if !((0.0..=0.5).contains(&lift_m) && lift_m > 0.0 && speed > 0.0 && speed <= 1.0) {
+        bail!("--lift-m must lie in (0, 0.5] m and --speed in (0, 1], got {lift_m} and {speed}");
+    }
+    if out.is_some() && scene.is_none() {
+        bail!("--out needs --scene: without a simulated world there is nothing to render");
+    }
+    if let Some(out) = out.as_ref().filter(|o| o.exists() && !overwrite) {
+        bail!(
+            "{}: already exists; choose a new folder for the after-dataset, or pass --overwrite",
+            out.display()
+        );
+    }
+    let settings = ingrid::robot::pick_place::PickPlaceSettings {
+        lift_m,
+        speed,
+        base: robot_base,
+        ..Default::default()
+    };
+    let e = ingrid::pipeline::run_execute_stage(
+        &run,
+        scene.as_deref(),
+        out.as_deref(),
+        seed,
+        &settings,
+        overwrite,
+    )?;
+    print_execution(&run, &e)?;
+    super::output::result(&e.file, || {})
 }

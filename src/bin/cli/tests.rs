@@ -26,7 +26,7 @@ fn fit_takes_its_run_as_out_or_run() {
     for flag in ["--out", "--run"] {
         let cli = super::Cli::try_parse_from(["ingrid-gpu", "fit", "--data", "D", flag, "R"]);
         match cli.map(|c| c.command) {
-            Ok(super::Command::Fit { out, .. }) => assert_eq!(out, std::path::Path::new("R")),
+            Ok(super::Command::Fit(a)) => assert_eq!(a.out, std::path::Path::new("R")),
             _ => panic!("fit {flag} R is not accepted"),
         }
     }
@@ -40,7 +40,7 @@ fn execute_takes_the_robot_base_as_x_y_z_and_yaw() {
     let base_of = |extra: &[&str]| {
         let args = [&["ingrid-gpu", "execute", "--run", "R"][..], extra].concat();
         match super::Cli::try_parse_from(args).map(|c| c.command) {
-            Ok(super::Command::Execute { robot_base, .. }) => Some(robot_base),
+            Ok(super::Command::Execute(a)) => Some(a.robot_base),
             _ => None,
         }
     };

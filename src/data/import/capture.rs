@@ -66,8 +66,8 @@ pub struct Capture {
 /// Reads `dir/transforms.json`; every error names the file and the field.
 pub fn read_capture(dir: &Path) -> Result<Capture, DataError> {
     let json = dir.join("transforms.json");
-    let capture: CaptureJson =
-        crate::input::read_json(&json).map_err(|e| DataError::new(&json, "(json)", e))?;
+    let capture: CaptureJson = crate::input::read_json(&json)
+        .map_err(|e| DataError::new(&json, "(json)", e.to_string()))?;
     let model = capture.camera_model.as_deref().unwrap_or("PINHOLE");
     if capture.frames.is_empty() {
         return Err(DataError::new(&json, "frames", "no frame"));
