@@ -1,0 +1,92 @@
+"""The Python package on a tiny rendered scene: a fit and the stages after it write the same
+run folder as the command line, `Run` reads it back, and bad input raises IngridError naming
+the file."""
+
+import json
+import pathlib
+
+import pytest
+
+import ingrid
+
+SCENES = pathlib.Path(__file__).resolve().parents[2] / "assets" / "scenes"
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ingrid")
+    data, run = root / "data", root / "run"
+    ingrid.render(SCENES / "single_mug.json", data, size=64, views=16, eval_views=2,
+                  mask_noise=0.0)
+    # tests/fit.rs's tiny fit: enough for a surface at 1 cm
+    fit = ingrid.fit(data, run, iters=400, voxel=0.01, rays=2048,
+                     overrides=["features.pairs_per_level=64", "features.start_fraction=0.3"])
+    return data, run, fit
+
+
+def test_fit_writes_the_run_folder_the_cli_writes(fitted):
+    data, run, fit = fitted
+    assert fit["iters"] == 400 and fit["eval"]["mask_iou"] > 0.5
+    on_disk = json.loads((run / "fit.json").read_text())
+    assert on_disk["iters"] == 400
+    assert on_disk["data_fingerprint"] == fit["data_fingerprint"]
+    assert (run / "field.safetensors").is_file()
+    summary = ingrid.check_data(data)
+    assert summary["frames_train"] == 16 and summary["frames_eval"] == 2
+
+
+def test_stages_after_the_fit_and_their_artifacts_read_back(fitted):
+    data, run, _ = fitted
+    tree = ingrid.tree(run)
+    vis = ingrid.visibility(run, data)
+    assert vis["rays"] > 0 and 0.0 <= vis["mean_visibility"] <= 1.0
+    plan = ingrid.plan(run, data, overrides=["view_size=32"])
+    r = ingrid.Run(run)
+    assert r.tree()["nodes"] == tree["nodes"]
+    assert r.actions()["components"] == plan["components"]
+    assert r.visibility()["rays"] == vis["rays"]
+    positions, normals = r.points()
+    assert positions.shape == normals.shape and positions.shape[0] > 0
+    assert positions.shape[1] == 3 and str(positions.dtype) == "float32"
+    # the mug stands on the table: its points lie above z = 0, their normals are unit length
+    assert positions[:, 2].min() > -0.02
+    assert abs(float((normals ** 2).sum(axis=1).mean()) - 1.0) < 0.05
+    r.check("tree.json", "actions.json")
+    assert "actions.json" in r.provenance()
+    assert r.path == run
+
+
+def test_an_interaction_through_python(fitted, tmp_path):
+    """execute in the simulated world, update from its new views, evaluate: the Python version
+    of the demo's loop after the fit."""
+    data, run, _ = fitted
+    execution = ingrid.execute(run, scene=SCENES / "single_mug.json", out=tmp_path / "after")
+    if not execution["success"]:
+        # a 400-step field may offer no reachable grasp: then the record says why, and the
+        # update refuses a run whose execution moved nothing
+        assert execution["failure"]
+        with pytest.raises(ingrid.IngridError):
+            ingrid.update(run, tmp_path / "after")
+        return
+    updated = ingrid.update(run, tmp_path / "after", views=2,
+                            overrides=["finetune.iters=5", "finetune.scratch_iters=10"])
+    on_disk = ingrid.Run(run).update()
+    assert len(updated["update"]["views"]) == 2
+    assert on_disk["views"] == updated["update"]["views"]
+    assert on_disk["finetuned_nodes"] == updated["update"]["finetuned_nodes"]
+    report = ingrid.evaluate(run, tmp_path / "after", views=[2], trials=1,
+                             methods=["update"], overrides=["finetune.iters=5"])
+    assert report["table1"][0]["method"] == "update"
+    assert ingrid.Run(run).eval()["table1"] == report["table1"]
+
+
+def test_bad_input_raises_ingrid_error_naming_the_file(tmp_path):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "transforms.json").write_text("{ not json")
+    with pytest.raises(ingrid.IngridError, match="transforms.json"):
+        ingrid.check_data(bad)
+    with pytest.raises(ingrid.IngridError):
+        ingrid.Run(tmp_path / "no_run").fit()
+    with pytest.raises(ingrid.IngridError, match="iters"):
+        ingrid.fit(bad, tmp_path / "run", overrides=["iters=many"])
