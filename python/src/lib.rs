@@ -57,18 +57,9 @@ fn fit(
     overrides: Vec<String>,
     overwrite: bool,
 ) -> PyResult<String> {
-    let defaults = FitSettings::default();
-    let mut settings = FitSettings {
-        iters: iters.unwrap_or(defaults.iters),
-        voxel: voxel.unwrap_or(defaults.voxel),
-        rays_per_step: rays.unwrap_or(defaults.rays_per_step),
-        seed,
-        ..defaults
-    };
-    settings.features.dim = feature_dim.unwrap_or(settings.features.dim);
-    let settings = settings
-        .with_overrides(&overrides)
-        .map_err(|e| IngridError::new_err(e.to_string()))?;
+    let settings = FitSettings::with_choices(iters, voxel, rays, feature_dim, seed)
+        .and_then(|s| s.with_overrides(&overrides))
+        .map_err(fail)?;
     pipeline::check_fit_target(&run, &data, overwrite).map_err(fail)?;
     let ctx = gpu()?;
     let data = Dataset::open(&data).map_err(fail)?;
@@ -153,28 +144,20 @@ fn execute(
 /// The update method named `name` (`update`, `update+finetune`, ...).
 fn method(name: &str) -> PyResult<ingrid::finetune::Method> {
     use ingrid::finetune::Method;
-    Method::ALL
-        .into_iter()
-        .find(|m| m.name() == name)
-        .ok_or_else(|| {
-            let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
-            IngridError::new_err(format!(
-                "method {name}: expected one of {}",
-                names.join(", ")
-            ))
-        })
+    Method::parse(name).ok_or_else(|| {
+        let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+        IngridError::new_err(format!(
+            "method {name}: expected one of {}",
+            names.join(", ")
+        ))
+    })
 }
 
 fn update_settings(
     method: ingrid::finetune::Method,
     overrides: &[String],
 ) -> PyResult<pipeline::UpdateSettings> {
-    let base = pipeline::UpdateSettings {
-        method,
-        identify: ingrid::identify::IdentifySettings::default(),
-        finetune: ingrid::finetune::FinetuneSettings::default(),
-    };
-    ingrid::settings::with_overrides(&base, overrides).map_err(IngridError::new_err)
+    pipeline::UpdateSettings::for_method(method, overrides).map_err(IngridError::new_err)
 }
 
 /// `update`: identifies the instances in `views` new views of the changed scene (the dataset
@@ -189,9 +172,6 @@ fn update(
     method: &str,
     overrides: Vec<String>,
 ) -> PyResult<String> {
-    if views == 0 {
-        return Err(IngridError::new_err("views must be at least 1"));
-    }
     let s = update_settings(self::method(method)?, &overrides)?;
     let ctx = gpu()?;
     let (r, file) =
@@ -216,11 +196,6 @@ fn evaluate(
     methods: Vec<String>,
     overrides: Vec<String>,
 ) -> PyResult<String> {
-    if views.is_empty() || views.contains(&0) || trials == 0 {
-        return Err(IngridError::new_err(
-            "views needs numbers of at least 1 and trials at least 1",
-        ));
-    }
     let methods = match methods.is_empty() {
         true => ingrid::finetune::Method::ALL.to_vec(),
         false => methods.iter().map(|m| method(m)).collect::<PyResult<_>>()?,
@@ -271,8 +246,7 @@ impl RunFiles {
     }
 
     fn tree(&self) -> PyResult<String> {
-        let points = self.0.points().map_err(fail)?;
-        json(&self.0.tree(points.positions.len()).map_err(fail)?)
+        json(&self.tree_of_run()?)
     }
 
     fn visibility(&self) -> PyResult<String> {

@@ -32,6 +32,18 @@ pub struct EvalSettings {
     pub update: UpdateSettings,
 }
 
+impl EvalSettings {
+    /// Refuses no numbers of views, a number of 0, or no trials.
+    fn check(&self) -> Result<(), StageError> {
+        if self.views.is_empty() || self.views.contains(&0) || self.trials == 0 {
+            return Err(StageError::Settings(
+                "--views needs numbers of at least 1 and --trials at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table1Row {
     pub method: String,
@@ -322,6 +334,7 @@ pub fn run_eval_stage(
     s: &EvalSettings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<EvalReport, StageError> {
+    s.check()?;
     let after = Dataset::open(after_dir)?;
     after_problem(&after, s)?;
     let state = RunState::load(run)?;
@@ -438,6 +451,7 @@ pub fn run_eval_and_report(
     s: &EvalSettings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(EvalReport, PathBuf), StageError> {
+    s.check()?;
     let after = Dataset::open(after_dir)?;
     after_problem(&after, s)?;
     let state = RunState::load(run)?;

@@ -291,6 +291,17 @@ pub fn run_execute_stage(
     settings: &PickPlaceSettings,
     overwrite: bool,
 ) -> Result<Execution, StageError> {
+    if out.is_some() && scene.is_none() {
+        return Err(StageError::Settings(
+            "--out needs --scene: without a simulated world there is nothing to render".into(),
+        ));
+    }
+    if let Some(out) = out.filter(|o| o.exists() && !overwrite) {
+        return Err(StageError::Settings(format!(
+            "{}: already exists; choose a new folder for the after-dataset, or pass --overwrite",
+            out.display()
+        )));
+    }
     let execution_path = run.join(artifact::EXECUTION);
     let previous = previous_execution(&execution_path, overwrite)?;
     // before the points, which a run without them would have extracted and written

@@ -51,7 +51,7 @@ pub use tree_stage::{
 };
 pub use update_stage::{
     RunState, UPDATED_SUMMARY, UpdateFile, UpdateResult, UpdateSettings, UpdateTimes,
-    run_update_stage, update,
+    check_views as check_update_views, run_update_stage, update,
 };
 pub use visibility_stage::{LOW_VISIBILITY, VisibilitySummary, run_visibility_stage};
 

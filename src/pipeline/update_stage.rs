@@ -196,6 +196,27 @@ pub struct UpdateSettings {
     pub finetune: FinetuneSettings,
 }
 
+impl UpdateSettings {
+    /// The defaults of `method`'s identification and finetuning with `key=value` overrides
+    /// applied (keys as in update.json's `settings`), as `update --set` takes them.
+    pub fn for_method(method: Method, overrides: &[String]) -> Result<Self, String> {
+        let base = UpdateSettings {
+            method,
+            identify: IdentifySettings::default(),
+            finetune: FinetuneSettings::default(),
+        };
+        crate::settings::with_overrides(&base, overrides)
+    }
+}
+
+/// Refuses an update from no new view (the CLI checks before it says what it will do).
+pub fn check_views(views: usize) -> Result<(), StageError> {
+    match views {
+        0 => Err(StageError::Settings("--views must be at least 1".into())),
+        _ => Ok(()),
+    }
+}
+
 /// Seconds per stage of one update.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UpdateTimes {
@@ -445,6 +466,7 @@ pub fn run_update_stage(
     s: &UpdateSettings,
 ) -> Result<(UpdateResult, UpdateFile), StageError> {
     // the flags first: a refusal should not wait for the run to load
+    check_views(views)?;
     let after = Dataset::open(after_dir)?;
     if let Some(problem) = crate::identify::views_problem(&after, views, first_view) {
         return Err(StageError::Settings(format!(

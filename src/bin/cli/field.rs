@@ -1,9 +1,7 @@
 //! The commands of the fit: `fit` and `render-field`.
 
-use anyhow::bail;
 use ingrid::artifact;
 use ingrid::data::Dataset;
-use ingrid::field::train::feature_fit::FeatureSettings;
 use ingrid::field::train::fit::FitSettings;
 use ingrid::gpu::GpuContext;
 use std::path::Path;
@@ -180,23 +178,8 @@ pub fn fit(args: FitArgs) -> Result<()> {
         seed,
         overrides,
     } = args;
-    // a NaN would reach the overrides as JSON null and be reported as a bad --set
-    if let Some(v) = voxel.filter(|v| !(v.is_finite() && *v > 0.0)) {
-        bail!("--voxel must be a positive finite number of metres, got {v}");
-    }
-    let defaults = FitSettings::default();
-    let settings = FitSettings {
-        iters: iters.unwrap_or(defaults.iters),
-        voxel: voxel.unwrap_or(defaults.voxel),
-        rays_per_step: rays.unwrap_or(defaults.rays_per_step),
-        seed,
-        features: FeatureSettings {
-            dim: feature_dim.unwrap_or(defaults.features.dim),
-            ..defaults.features
-        },
-        ..defaults
-    }
-    .with_overrides(&overrides)?;
+    let settings = FitSettings::with_choices(iters, voxel, rays, feature_dim, seed)?
+        .with_overrides(&overrides)?;
     fit_command(&data, &out, settings, overwrite)
 }
 

@@ -5,9 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 use clap::Args;
-use ingrid::finetune::{FinetuneSettings, Method};
+use ingrid::finetune::Method;
 use ingrid::gpu::GpuContext;
-use ingrid::identify::IdentifySettings;
 use ingrid::pipeline::{
     EvalReport, EvalSettings, UpdateResult, UpdateSettings, run_eval_and_report, run_update_stage,
 };
@@ -46,18 +45,11 @@ pub fn method(name: &str) -> Result<Method> {
 }
 
 pub fn update_settings(method: Method, overrides: &[String]) -> Result<UpdateSettings> {
-    let base = UpdateSettings {
-        method,
-        identify: IdentifySettings::default(),
-        finetune: FinetuneSettings::default(),
-    };
-    ingrid::settings::with_overrides(&base, overrides).map_err(anyhow::Error::msg)
+    UpdateSettings::for_method(method, overrides).map_err(anyhow::Error::msg)
 }
 
 pub fn update(a: UpdateArgs) -> Result<()> {
-    if a.views == 0 {
-        bail!("--views must be at least 1");
-    }
+    ingrid::pipeline::check_update_views(a.views)?;
     let s = update_settings(method(&a.method)?, &a.overrides)?;
     let ctx = GpuContext::new_installing_driver()?;
     print_update_start(s.method, a.views, &a.data);
@@ -165,9 +157,6 @@ pub struct EvalArgs {
 }
 
 pub fn eval_settings(a: &EvalArgs) -> Result<EvalSettings> {
-    if a.views.is_empty() || a.views.contains(&0) || a.trials == 0 {
-        bail!("--views needs numbers of at least 1 and --trials at least 1");
-    }
     let methods = if a.methods.is_empty() {
         Method::ALL.to_vec()
     } else {

@@ -416,15 +416,6 @@ pub fn execute(args: ExecuteArgs) -> Result<()> {
     if !((0.0..=0.5).contains(&lift_m) && lift_m > 0.0 && speed > 0.0 && speed <= 1.0) {
         bail!("--lift-m must lie in (0, 0.5] m and --speed in (0, 1], got {lift_m} and {speed}");
     }
-    if out.is_some() && scene.is_none() {
-        bail!("--out needs --scene: without a simulated world there is nothing to render");
-    }
-    if let Some(out) = out.as_ref().filter(|o| o.exists() && !overwrite) {
-        bail!(
-            "{}: already exists; choose a new folder for the after-dataset, or pass --overwrite",
-            out.display()
-        );
-    }
     let settings = ingrid::robot::pick_place::PickPlaceSettings {
         lift_m,
         speed,

@@ -79,6 +79,36 @@ impl Default for FitSettings {
 }
 
 impl FitSettings {
+    /// The defaults with a front end's common choices (`--iters`, `--voxel`, `--rays`,
+    /// `--feature-dim`; each `None` keeps its default) and the batches' seed. A voxel size
+    /// must be a positive finite number of metres: a NaN would reach the overrides as JSON
+    /// null and be reported as a bad `--set`.
+    pub fn with_choices(
+        iters: Option<u32>,
+        voxel: Option<f32>,
+        rays: Option<u32>,
+        feature_dim: Option<usize>,
+        seed: u64,
+    ) -> Result<Self, FitError> {
+        if let Some(v) = voxel.filter(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(FitError::Settings(format!(
+                "--voxel must be a positive finite number of metres, got {v}"
+            )));
+        }
+        let defaults = FitSettings::default();
+        Ok(FitSettings {
+            iters: iters.unwrap_or(defaults.iters),
+            voxel: voxel.unwrap_or(defaults.voxel),
+            rays_per_step: rays.unwrap_or(defaults.rays_per_step),
+            seed,
+            features: FeatureSettings {
+                dim: feature_dim.unwrap_or(defaults.features.dim),
+                ..defaults.features
+            },
+            ..defaults
+        })
+    }
+
     /// These settings with `key=value` overrides applied, keys as in fit.json's `settings`
     /// (`w_consistency=0.05`, `features.margin=0.5`).
     pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, FitError> {
