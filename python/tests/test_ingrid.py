@@ -77,7 +77,16 @@ def test_an_interaction_through_python(fitted, tmp_path):
     report = ingrid.evaluate(run, tmp_path / "after", views=[2], trials=1,
                              methods=["update"], overrides=["finetune.iters=5"])
     assert report["table1"][0]["method"] == "update"
-    assert ingrid.Run(run).eval()["table1"] == report["table1"]
+    # eval.json read back: the same rows; floats within a few ulps (JSON text is parsed
+    # without exact rounding)
+    on_disk = ingrid.Run(run).eval()["table1"]
+    assert len(on_disk) == len(report["table1"])
+    for read, returned in zip(on_disk, report["table1"]):
+        for key, value in returned.items():
+            if isinstance(value, (float, dict)):
+                assert read[key] == pytest.approx(value, rel=1e-12), key
+            else:
+                assert read[key] == value, key
 
 
 def test_bad_input_raises_ingrid_error_naming_the_file(tmp_path):
