@@ -18,12 +18,17 @@ use pyo3::prelude::*;
 create_exception!(_ingrid, IngridError, PyException);
 
 /// Any error of the library as an `IngridError`, its causes joined as the CLI prints them.
-fn fail(e: impl std::error::Error) -> PyErr {
+/// A remedy the library knows is said as the function to call (`run ingrid.fit() first`).
+fn fail(e: impl std::error::Error + 'static) -> PyErr {
     let mut message = e.to_string();
     let mut source = e.source();
     while let Some(s) = source {
         message.push_str(&format!(": {s}"));
         source = s.source();
+    }
+    if let Some(r) = pipeline::remedy_of(&e) {
+        let call = |m: pipeline::Maker| format!("ingrid.{}()", m.name());
+        message.push_str(&format!(": {}", r.words(call)));
     }
     IngridError::new_err(message)
 }

@@ -12,6 +12,8 @@ use crate::tree::Tree;
 pub struct ActionPlanFileError {
     pub path: PathBuf,
     pub message: String,
+    /// The file could not be read at all (missing): `plan` has to run first.
+    pub unreadable: bool,
 }
 
 /// Reads and checks actions.json against `tree` (`ActionPlan::problem`).
@@ -19,9 +21,12 @@ pub fn read_action_plan(path: &Path, tree: &Tree) -> Result<ActionPlan, ActionPl
     let fail = |message: String| ActionPlanFileError {
         path: path.into(),
         message,
+        unreadable: false,
     };
-    let text = crate::input::read_to_string(path)
-        .map_err(|e| fail(format!("cannot read ({e}): run `ingrid-gpu plan` first")))?;
+    let text = crate::input::read_to_string(path).map_err(|e| ActionPlanFileError {
+        unreadable: true,
+        ..fail(format!("cannot read ({e})"))
+    })?;
     let plan: ActionPlan = crate::input::parse_json(&text).map_err(|e| fail(e.to_string()))?;
     match plan.problem(tree) {
         Some((field, message)) => Err(fail(format!("{field}: {message}"))),

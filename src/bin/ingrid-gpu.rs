@@ -115,9 +115,17 @@ fn main() {
     end_quietly_on_a_closed_pipe();
     progress::init_logging();
     if let Err(e) = run(Cli::parse()) {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {e:#}{}", remedy(&e));
         std::process::exit(1);
     }
+}
+
+/// What the library says would put `e` right, as the command to run.
+fn remedy(e: &anyhow::Error) -> String {
+    let command = |m: ingrid::pipeline::Maker| format!("`ingrid-gpu {}`", m.name());
+    ingrid::pipeline::remedy_of(&**e)
+        .map(|r| format!(": {}", r.words(command)))
+        .unwrap_or_default()
 }
 
 /// Rust ignores SIGPIPE, so `println!` to a closed pipe (`ingrid-gpu check-data DIR | head -1`)

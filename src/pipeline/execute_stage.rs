@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 
-use super::StageError;
+use super::{Maker, Remedy, StageError};
 use super::simulated_world::SimulatedWorld;
 use crate::action::ActionPlan;
 use crate::artifact;
@@ -307,10 +307,11 @@ pub fn run_execute_stage(
     // before the points, which a run without them would have extracted and written
     let actions_path = run.join(artifact::ACTIONS);
     if !actions_path.is_file() {
-        return Err(StageError::Run {
-            path: actions_path,
-            message: "missing: run `ingrid-gpu plan` first".into(),
-        });
+        return Err(super::needs(
+            &actions_path,
+            "missing",
+            Remedy::RunFirst(Maker::Plan),
+        ));
     }
     let mut scene = scene.map(SimulatedWorld::load).transpose()?;
     // the plan and, through its record, everything it was made from

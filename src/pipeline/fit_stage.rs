@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::StageError;
+use super::{Maker, Remedy, StageError};
 use super::fit_file::{FitEval, FitFile, write_fit};
 use crate::artifact;
 use crate::data::Dataset;
@@ -77,10 +77,11 @@ pub fn run_fit_stage(
 pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
     let path = run.join(artifact::FIELD);
     if !path.exists() {
-        return Err(StageError::Run {
-            path: run.into(),
-            message: "no field.safetensors: run `ingrid-gpu fit` first".into(),
-        });
+        return Err(super::needs(
+            run,
+            "no field.safetensors",
+            Remedy::RunFirst(Maker::Fit),
+        ));
     }
     if ![artifact::FIT, artifact::UPDATE_SUMMARY]
         .iter()

@@ -12,6 +12,7 @@ mod next_run;
 mod plan_stage;
 mod points_stage;
 mod provenance;
+mod remedy;
 mod render_field_stage;
 mod report;
 mod report_plots;
@@ -42,6 +43,7 @@ pub use interact::{
 pub use next_run::next_run;
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use points_stage::{PointsStage, run_points_stage};
+pub use remedy::{Maker, Remedy, remedy_of};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
 pub use render_field_stage::run_render_field_stage;
 pub use run::{Provenance, Run, VisibilityFile};
@@ -86,6 +88,34 @@ pub enum StageError {
     Settings(String),
     #[error("{}: {message}", path.display())]
     Run { path: PathBuf, message: String },
+    /// A file of the run that another stage must make (again) first: `remedy` says which,
+    /// in words each front end chooses (`remedy_of`).
+    #[error("{}: {message}", path.display())]
+    Needs {
+        path: PathBuf,
+        message: String,
+        remedy: Remedy,
+    },
+}
+
+impl StageError {
+    /// What the user can do about it, when the library knows.
+    pub fn remedy(&self) -> Option<Remedy> {
+        match self {
+            StageError::Needs { remedy, .. } => Some(*remedy),
+            StageError::ActionPlanFile(e) => remedy::action_plan_remedy(e),
+            _ => None,
+        }
+    }
+}
+
+/// `path` is missing or unusable until `maker` runs (again): the error that says so.
+pub(crate) fn needs(path: &std::path::Path, message: &str, remedy: Remedy) -> StageError {
+    StageError::Needs {
+        path: path.into(),
+        message: message.into(),
+        remedy,
+    }
 }
 
 /// A run folder's file that cannot be used, and why.

@@ -3,7 +3,9 @@
 
 use std::path::Path;
 
-use super::{Rewrite, StageError, TreeStageSettings, run_tree_stage, run_visibility_stage};
+use super::{
+    Maker, Remedy, Rewrite, StageError, TreeStageSettings, run_tree_stage, run_visibility_stage,
+};
 use crate::action::{ActionPlan, ActionSettings, SweepScene, plan_actions};
 use crate::artifact;
 use crate::data::Dataset;
@@ -52,11 +54,11 @@ pub fn run_plan_stage(
         vis
     };
     if vis.grid != file.geometry.grid {
-        return Err(StageError::Run {
-            path: run.file(artifact::VISIBILITY),
-            message: "its grid is not the field's: recompute it with `ingrid-gpu visibility`"
-                .into(),
-        });
+        return Err(super::needs(
+            &run.file(artifact::VISIBILITY),
+            "its grid is not the field's",
+            Remedy::Recompute(Maker::Visibility),
+        ));
     }
     let tree_path = run.join(artifact::TREE);
     let (points, tree) = if tree_path.exists() {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{Rewrite, StageError};
+use super::{Maker, Remedy, Rewrite, StageError};
 use crate::artifact;
 use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
@@ -46,11 +46,11 @@ fn read_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageErro
         return Ok((read_safetensors(&path)?, false));
     }
     if !run.join(artifact::FIELD).exists() {
-        return Err(StageError::Run {
-            path: run.into(),
-            message: "neither points.safetensors nor field.safetensors: run `ingrid-gpu fit` first"
-                .into(),
-        });
+        return Err(super::needs(
+            run,
+            "neither points.safetensors nor field.safetensors",
+            Remedy::RunFirst(Maker::Fit),
+        ));
     }
     let file = super::load_run_field(run)?;
     let points = surface_points(

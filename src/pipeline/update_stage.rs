@@ -10,7 +10,7 @@ use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::fit_file::read_fit;
-use super::{StageError, run_error};
+use super::{Maker, Remedy, StageError, run_error};
 use crate::artifact;
 use crate::data::{Dataset, RenderSource, Split};
 use crate::field::GeometryField;
@@ -85,9 +85,10 @@ impl RunState {
         let (points, tree) = super::tree_stage::read_points_and_tree(run)?;
         let vis_path = run.join(artifact::VISIBILITY);
         if !vis_path.exists() {
-            return Err(run_error(
+            return Err(super::needs(
                 &vis_path,
-                "missing: run `ingrid-gpu visibility` first",
+                "missing",
+                Remedy::RunFirst(Maker::Visibility),
             ));
         }
         let visibility = run.visibility()?;
