@@ -90,7 +90,7 @@ fn fit(
 fn tree(run: PathBuf, overrides: Vec<String>, overwrite: bool) -> PyResult<String> {
     let settings =
         ingrid::settings::with_overrides(&pipeline::TreeStageSettings::default(), &overrides)
-            .map_err(IngridError::new_err)?;
+            .map_err(fail)?;
     let stage = pipeline::run_tree_stage(&run, &settings, overwrite).map_err(fail)?;
     json(&stage.tree)
 }
@@ -114,7 +114,7 @@ fn visibility(run: PathBuf, data: PathBuf, overwrite: bool) -> PyResult<String> 
 fn plan(run: PathBuf, data: PathBuf, overrides: Vec<String>, overwrite: bool) -> PyResult<String> {
     let settings =
         ingrid::settings::with_overrides(&ingrid::action::ActionSettings::default(), &overrides)
-            .map_err(IngridError::new_err)?;
+            .map_err(fail)?;
     let ctx = gpu()?;
     let data = Dataset::open(&data).map_err(fail)?;
     let (plan, _) =
@@ -162,7 +162,7 @@ fn update_settings(
     method: ingrid::finetune::Method,
     overrides: &[String],
 ) -> PyResult<pipeline::UpdateSettings> {
-    pipeline::UpdateSettings::for_method(method, overrides).map_err(IngridError::new_err)
+    pipeline::UpdateSettings::for_method(method, overrides).map_err(fail)
 }
 
 /// `update`: identifies the instances in `views` new views of the changed scene (the dataset

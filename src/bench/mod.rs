@@ -24,6 +24,21 @@ pub use crate::world::oracle::{OracleSweep, oracle_sweep};
 pub use fit_step::fit_step;
 pub use stages::{robot, sweep, tree, update};
 
+/// Why a stage benchmark could not run: the stage's own error.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Scene(#[from] crate::world::scene::SceneError),
+    #[error(transparent)]
+    Cluster(#[from] crate::cluster::ClusterError),
+    #[error(transparent)]
+    Field(#[from] crate::field::FieldError),
+    #[error(transparent)]
+    Identify(#[from] crate::identify::IdentifyError),
+    #[error(transparent)]
+    Oracle(#[from] crate::world::oracle::OracleError),
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {
     pub name: String,

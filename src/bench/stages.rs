@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-use super::BenchRow;
+use super::{BenchError, BenchRow};
 use crate::base::camera::RigSettings;
 use crate::gpu::GpuContext;
 use crate::rng::Rng;
@@ -14,11 +14,11 @@ use crate::world::Scene;
 
 /// Clustering (all three levels) and tree building on oracle points of `scene`, at voxel sizes
 /// that give about `target` points each: one row for clustering, one for the tree, per size.
-pub fn tree(scene: &Path, targets: &[usize]) -> Result<Vec<BenchRow>, String> {
+pub fn tree(scene: &Path, targets: &[usize]) -> Result<Vec<BenchRow>, BenchError> {
     use crate::cluster::{ClusterSettings, cluster_points};
     use crate::tree::{TreeSettings, build_tree};
     use crate::world::oracle::oracle_points;
-    let scene = Scene::load(scene).map_err(|e| e.to_string())?;
+    let scene = Scene::load(scene)?;
     let base = oracle_points(&scene, 0.005, 8, 0.05, 0).0.positions.len() as f32;
     let mut rows = Vec::new();
     for &target in targets {
@@ -27,8 +27,7 @@ pub fn tree(scene: &Path, targets: &[usize]) -> Result<Vec<BenchRow>, String> {
         let (points, _) = oracle_points(&scene, voxel, 8, 0.05, 0);
         let n = points.positions.len() as u64;
         let start = Instant::now();
-        let levels =
-            cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
+        let levels = cluster_points(&points, &ClusterSettings::default())?;
         let cluster_s = start.elapsed().as_secs_f64();
         let start = Instant::now();
         let tree = build_tree(&points, &levels, &TreeSettings::default());
@@ -60,7 +59,7 @@ pub fn tree(scene: &Path, targets: &[usize]) -> Result<Vec<BenchRow>, String> {
 
 /// The action sweep over every target of a scene's oracle tree, on the GPU and on the CPU
 /// twin: actions/s (feasible actions scored per second of rendering) and the wall time.
-pub fn sweep(ctx: &GpuContext, scene: &Path, repeats: usize) -> Result<Vec<BenchRow>, String> {
+pub fn sweep(ctx: &GpuContext, scene: &Path, repeats: usize) -> Result<Vec<BenchRow>, BenchError> {
     use crate::action::{ActionSettings, plan_actions};
     let o = crate::world::oracle::oracle_sweep(scene, 2)?;
     let s = ActionSettings::default();
@@ -71,8 +70,7 @@ pub fn sweep(ctx: &GpuContext, scene: &Path, repeats: usize) -> Result<Vec<Bench
         let mut times = Vec::new();
         let mut last = None;
         for _ in 0..repeats.max(1) {
-            let plan = plan_actions(gpu.then_some(ctx), &o.sweep, &o.tree, ws, &s)
-                .map_err(|e| e.to_string())?;
+            let plan = plan_actions(gpu.then_some(ctx), &o.sweep, &o.tree, ws, &s)?;
             times.push(plan.render_seconds);
             last = Some(plan);
         }
@@ -196,16 +194,16 @@ pub fn robot(repeats: usize) -> Vec<BenchRow> {
 
 /// Identification (CPU) on oracle points of `touching_blocks` with the left block moved 15 cm,
 /// from V synthetic new views at 128 px (finetuning's freeze is part of the fit step's Adam).
-pub fn update(repeats: usize) -> Result<Vec<BenchRow>, String> {
+pub fn update(repeats: usize) -> Result<Vec<BenchRow>, BenchError> {
     use crate::cluster::{ClusterSettings, cluster_points};
     use crate::identify::chamfer::ObservedView;
     use crate::identify::{Executed, IdentifySettings, identify};
     use crate::tree::{TreeSettings, build::build_tree};
     use crate::world::oracle::oracle_points;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/touching_blocks.json");
-    let scene = Scene::load(&path).map_err(|e| e.to_string())?;
+    let scene = Scene::load(&path)?;
     let (points, ids) = oracle_points(&scene, 0.005, 8, 0.05, 1);
-    let levels = cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
+    let levels = cluster_points(&points, &ClusterSettings::default())?;
     let tree = build_tree(&points, &levels, &TreeSettings::default());
     let d = Vec3::new(0.0, -0.15, 0.0);
     let after: Vec<Vec3> = points
@@ -235,8 +233,7 @@ pub fn update(repeats: usize) -> Result<Vec<BenchRow>, String> {
                 &views,
                 &[Executed::moved_by(d)],
                 &IdentifySettings::default(),
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
             times.push(start.elapsed().as_secs_f64());
             last = Some(id);
         }

@@ -27,12 +27,29 @@ pub fn may_install() -> bool {
         && Command::new("apt-get").arg("--version").output().is_ok()
 }
 
+/// Why lavapipe could not be installed.
+#[derive(Debug, thiserror::Error)]
+pub enum InstallError {
+    #[error("the install was already tried in this run")]
+    AlreadyTried,
+    #[error("could not run {program}: {error}")]
+    CannotRun {
+        program: String,
+        error: std::io::Error,
+    },
+    #[error("`{command}` failed ({status})")]
+    Failed {
+        command: String,
+        status: std::process::ExitStatus,
+    },
+}
+
 /// Installs `LAVAPIPE_PACKAGES` with apt-get (through sudo when not root), once per process,
 /// telling stderr what it runs. `Err` says why it could not.
-pub fn install_lavapipe() -> Result<(), String> {
+pub fn install_lavapipe() -> Result<(), InstallError> {
     let mut tried = TRIED.lock().unwrap_or_else(|e| e.into_inner());
     if *tried {
-        return Err("the install was already tried in this run".into());
+        return Err(InstallError::AlreadyTried);
     }
     *tried = true;
     let root = Command::new("id")
@@ -40,7 +57,7 @@ pub fn install_lavapipe() -> Result<(), String> {
         .output()
         .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
     // through `env`: sudo resets the environment, and apt must not stop to ask
-    let run = |args: &[&str]| -> Result<(), String> {
+    let run = |args: &[&str]| -> Result<(), InstallError> {
         let mut line = vec!["env", "DEBIAN_FRONTEND=noninteractive"];
         line.extend(args);
         if !root {
@@ -50,11 +67,17 @@ pub fn install_lavapipe() -> Result<(), String> {
         let status = Command::new(line[0])
             .args(&line[1..])
             .status()
-            .map_err(|e| format!("could not run {}: {e}", line[0]))?;
+            .map_err(|error| InstallError::CannotRun {
+                program: line[0].into(),
+                error,
+            })?;
         if status.success() {
             Ok(())
         } else {
-            Err(format!("`{}` failed ({status})", args.join(" ")))
+            Err(InstallError::Failed {
+                command: args.join(" "),
+                status,
+            })
         }
     };
     eprintln!(

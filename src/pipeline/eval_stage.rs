@@ -357,8 +357,7 @@ fn evaluate_run(
         shift: state.field.shift,
         ..MarchSettings::for_voxel(state.field.geometry.grid.voxel_size)
     };
-    let stale = score_geometry(ctx, &marcher, after, &state.field.geometry, &march)
-        .map_err(|e| StageError::Settings(e.to_string()))?;
+    let stale = score_geometry(ctx, &marcher, after, &state.field.geometry, &march)?;
     let train = after.frames_in(Split::Train).count();
     let mut table1 = Vec::new();
     let (mut table2_ids, mut ingrid_field) = (Vec::new(), None);
@@ -369,8 +368,7 @@ fn evaluate_run(
             for &method in &s.methods {
                 let settings = UpdateSettings { method, ..s.update };
                 let r = update(ctx, state, after, &frames, &settings)?;
-                let g = score_geometry(ctx, &marcher, after, &r.geometry, &march)
-                    .map_err(|e| StageError::Settings(e.to_string()))?;
+                let g = score_geometry(ctx, &marcher, after, &r.geometry, &march)?;
                 progress(&format!(
                     "eval {}/{total}: {} from {v} view(s), trial {trial}: VSD {:.4}, depth {:.4} m, IoU {:.3}, {:.1} s",
                     table1.len() + 1,

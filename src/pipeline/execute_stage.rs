@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 
-use super::{Maker, Remedy, StageError};
 use super::simulated_world::SimulatedWorld;
+use super::{Maker, Remedy, StageError};
 use crate::action::ActionPlan;
 use crate::artifact;
 use crate::field::points::SurfacePoints;
@@ -376,9 +376,9 @@ pub fn run_execute_stage(
                         m.moved_object_ids = Some(ids);
                     }
                 }
-                Err(message) => {
+                Err(nothing_held) => {
                     entry.success = false;
-                    entry.failure = Some(message);
+                    entry.failure = Some(nothing_held.to_string());
                     actions.push(entry);
                     continue;
                 }

@@ -6,8 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{Maker, Remedy, StageError};
 use super::fit_file::{FitEval, FitFile, write_fit};
+use super::{Maker, Remedy, StageError};
 use crate::artifact;
 use crate::data::Dataset;
 use crate::eval::{evaluate_features, fit_figures};

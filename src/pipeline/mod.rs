@@ -43,8 +43,8 @@ pub use interact::{
 pub use next_run::next_run;
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use points_stage::{PointsStage, run_points_stage};
-pub use remedy::{Maker, Remedy, remedy_of};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
+pub use remedy::{Maker, Remedy, remedy_of};
 pub use render_field_stage::run_render_field_stage;
 pub use run::{Provenance, Run, VisibilityFile};
 pub use tree_stage::{
@@ -83,6 +83,11 @@ pub enum StageError {
     Field(#[from] crate::field::FieldError),
     #[error(transparent)]
     Fit(#[from] crate::field::train::fit::FitError),
+    #[error(transparent)]
+    Overrides(#[from] crate::settings::OverrideError),
+    #[cfg(feature = "sim")]
+    #[error(transparent)]
+    Scene(#[from] crate::world::scene::SceneError),
 
     #[error("{0}")]
     Settings(String),

@@ -17,6 +17,7 @@ pub use without_sim::SimulatedWorld;
 #[cfg(feature = "sim")]
 mod with_sim {
     use super::*;
+    use crate::robot::NothingHeld;
     use crate::robot::world_update::{apply_displacement, moved_objects};
     use crate::world::Scene;
     use crate::world::synth::{SynthSettings, render_dataset};
@@ -26,14 +27,16 @@ mod with_sim {
 
     impl SimulatedWorld {
         pub fn load(scene: &Path) -> Result<Self, StageError> {
-            Scene::load(scene)
-                .map(Self)
-                .map_err(|e| StageError::Settings(e.to_string()))
+            Ok(Self(Scene::load(scene)?))
         }
 
         /// Moves the objects held by a grasp at `grasp_centre` by `d` (metres, in the table
         /// plane); returns their ids, or why no object is held there.
-        pub fn move_grasped(&mut self, grasp_centre: Vec3, d: Vec3) -> Result<Vec<u16>, String> {
+        pub fn move_grasped(
+            &mut self,
+            grasp_centre: Vec3,
+            d: Vec3,
+        ) -> Result<Vec<u16>, NothingHeld> {
             let scene = &mut self.0;
             let moved = moved_objects(scene, grasp_centre, 0.03)?;
             let ids = moved.iter().map(|&i| scene.objects[i].spec.id).collect();
@@ -82,6 +85,7 @@ mod with_sim {
 #[cfg(not(feature = "sim"))]
 mod without_sim {
     use super::*;
+    use crate::robot::NothingHeld;
 
     /// No simulated world in this build: the type has no value.
     pub enum SimulatedWorld {}
@@ -95,7 +99,7 @@ mod without_sim {
             )))
         }
 
-        pub fn move_grasped(&mut self, _: Vec3, _: Vec3) -> Result<Vec<u16>, String> {
+        pub fn move_grasped(&mut self, _: Vec3, _: Vec3) -> Result<Vec<u16>, NothingHeld> {
             match *self {}
         }
 

@@ -200,7 +200,10 @@ pub struct UpdateSettings {
 impl UpdateSettings {
     /// The defaults of `method`'s identification and finetuning with `key=value` overrides
     /// applied (keys as in update.json's `settings`), as `update --set` takes them.
-    pub fn for_method(method: Method, overrides: &[String]) -> Result<Self, String> {
+    pub fn for_method(
+        method: Method,
+        overrides: &[String],
+    ) -> Result<Self, crate::settings::OverrideError> {
         let base = UpdateSettings {
             method,
             identify: IdentifySettings::default(),

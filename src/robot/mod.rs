@@ -35,6 +35,28 @@ impl Default for RobotBase {
     }
 }
 
+/// No object of the scene is between the fingers: the scene file disagrees with the run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "no object of the scene lies within {:.0} mm of the grasp at {grasp_centre} (nearest: {}): the scene file disagrees with the run",
+    1000.0 * max_distance_m,
+    nearest_m.map_or("none".to_string(), |d| format!("{:.0} mm", 1000.0 * d))
+)]
+pub struct NothingHeld {
+    pub grasp_centre: glam::Vec3,
+    pub max_distance_m: f32,
+    /// The distance to the nearest object's surface, if the scene has any object.
+    pub nearest_m: Option<f32>,
+}
+
+/// A robot base pose that cannot be used: the text as given and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{text:?}: {problem}")]
+pub struct RobotBaseError {
+    pub text: String,
+    pub problem: String,
+}
+
 impl RobotBase {
     /// `world_from_base`.
     pub fn world_from_base(&self) -> DMat4 {
@@ -43,26 +65,28 @@ impl RobotBase {
     }
 
     /// Parses `X,Y,Z` or `X,Y,Z,YAW_DEG` (metres and degrees).
-    pub fn parse(text: &str) -> Result<Self, String> {
+    pub fn parse(text: &str) -> Result<Self, RobotBaseError> {
+        let fail = |problem: String| RobotBaseError {
+            text: text.into(),
+            problem,
+        };
+        let expected = "expected X,Y,Z or X,Y,Z,YAW_DEG";
         let numbers: Vec<f64> = text
             .split(',')
             .map(|t| t.trim().parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|e| format!("{text:?}: {e}; expected X,Y,Z or X,Y,Z,YAW_DEG"))?;
+            .map_err(|e| fail(format!("{e}; {expected}")))?;
         let &([x, y, z] | [x, y, z, _]) = &numbers[..] else {
-            return Err(format!(
-                "{text:?}: {} numbers; expected X,Y,Z or X,Y,Z,YAW_DEG",
-                numbers.len()
-            ));
+            return Err(fail(format!("{} numbers; {expected}", numbers.len())));
         };
         let base = Self {
             position_m: [x, y, z],
             yaw_deg: numbers.get(3).copied().unwrap_or(0.0),
         };
-        if let Some(problem) = base.problem() {
-            return Err(format!("{text:?}: {problem}"));
+        match base.problem() {
+            Some(problem) => Err(fail(problem)),
+            None => Ok(base),
         }
-        Ok(base)
     }
 
     /// Why the base cannot be used, if it cannot.

@@ -473,7 +473,7 @@ mod world {
         assert_eq!(names(&bowl, &both), ["bowl", "cube"]);
         // a grasp in empty space: the scene disagrees with the run
         let err = moved_objects(&scene, Vec3::new(-0.2, -0.25, 0.05), 0.03).unwrap_err();
-        assert!(err.contains("disagrees"), "{err}");
+        assert!(err.to_string().contains("disagrees"), "{err}");
     }
 }
 

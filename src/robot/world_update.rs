@@ -4,6 +4,7 @@
 
 use glam::{Mat4, Vec3};
 
+use super::NothingHeld;
 use crate::world::Scene;
 use crate::world::scene::surface_samples;
 
@@ -14,7 +15,7 @@ pub fn moved_objects(
     scene: &Scene,
     grasp_centre: Vec3,
     max_distance_m: f32,
-) -> Result<Vec<usize>, String> {
+) -> Result<Vec<usize>, NothingHeld> {
     let nearest = scene
         .objects
         .iter()
@@ -34,11 +35,11 @@ pub fn moved_objects(
         grasp_centre.cmpge(o.bbox_min).all() && grasp_centre.cmple(o.bbox_max).all()
     };
     let Some((grasped, d)) = nearest.filter(|n| n.1 <= max_distance_m || inside(n.0)) else {
-        return Err(format!(
-            "no object of the scene lies within {:.0} mm of the grasp at {grasp_centre} (nearest: {}): the scene file disagrees with the run",
-            1000.0 * max_distance_m,
-            nearest.map_or("none".to_string(), |n| format!("{:.0} mm", 1000.0 * n.1))
-        ));
+        return Err(NothingHeld {
+            grasp_centre,
+            max_distance_m,
+            nearest_m: nearest.map(|n| n.1),
+        });
     };
     let _ = d;
     let touching = scene.touching_pairs();

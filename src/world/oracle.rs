@@ -162,12 +162,22 @@ pub struct OracleSweep {
     pub ids: Vec<u16>,
 }
 
-pub fn oracle_sweep(scene: &std::path::Path, cell_voxels: u32) -> Result<OracleSweep, String> {
+/// Why the oracle sweep could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum OracleError {
+    #[error(transparent)]
+    Scene(#[from] super::scene::SceneError),
+    #[error(transparent)]
+    Cluster(#[from] crate::cluster::ClusterError),
+}
+
+/// `OracleSweep` of the scene file `scene`, occupancy cells of `cell_voxels` voxels.
+pub fn oracle_sweep(scene: &std::path::Path, cell_voxels: u32) -> Result<OracleSweep, OracleError> {
     use crate::cluster::{ClusterSettings, cluster_points};
     use crate::tree::{TreeSettings, build_tree};
     use crate::visibility::{mask_to_objects, visibility_cpu};
     use std::sync::atomic::AtomicU32;
-    let scene = Scene::load(scene).map_err(|e| e.to_string())?;
+    let scene = Scene::load(scene)?;
     let voxel = 0.005;
     let field = oracle_field(&scene, voxel);
     let (ws_min, ws_max) = scene.workspace();
@@ -193,7 +203,7 @@ pub fn oracle_sweep(scene: &std::path::Path, cell_voxels: u32) -> Result<OracleS
         .collect();
     let vis = mask_to_objects(&field, march.shift, 0.5, raw);
     let (points, ids) = oracle_points(&scene, voxel, 8, 0.05, 1);
-    let levels = cluster_points(&points, &ClusterSettings::default()).map_err(|e| e.to_string())?;
+    let levels = cluster_points(&points, &ClusterSettings::default())?;
     let tree = build_tree(&points, &levels, &TreeSettings::default());
     let sweep = crate::action::SweepScene::build(
         &field,

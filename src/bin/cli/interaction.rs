@@ -45,7 +45,7 @@ pub fn method(name: &str) -> Result<Method> {
 }
 
 pub fn update_settings(method: Method, overrides: &[String]) -> Result<UpdateSettings> {
-    UpdateSettings::for_method(method, overrides).map_err(anyhow::Error::msg)
+    Ok(UpdateSettings::for_method(method, overrides)?)
 }
 
 pub fn update(a: UpdateArgs) -> Result<()> {

@@ -296,8 +296,7 @@ pub fn tree(args: TreeArgs) -> Result<()> {
     let mut settings = ingrid::settings::with_overrides(
         &ingrid::pipeline::TreeStageSettings::default(),
         &overrides,
-    )
-    .map_err(anyhow::Error::msg)?;
+    )?;
     let c = &mut settings.cluster;
     c.min_cluster_size = min_cluster_size.unwrap_or(c.min_cluster_size);
     c.min_samples = min_samples.unwrap_or(c.min_samples);
@@ -362,8 +361,7 @@ pub fn plan(args: PlanArgs) -> Result<()> {
         overwrite,
     } = args;
     let settings =
-        ingrid::settings::with_overrides(&ingrid::action::ActionSettings::default(), &overrides)
-            .map_err(anyhow::Error::msg)?;
+        ingrid::settings::with_overrides(&ingrid::action::ActionSettings::default(), &overrides)?;
     let data = Dataset::open(&data)?;
     let ctx = GpuContext::new_installing_driver()?;
     let (plan, inputs) =

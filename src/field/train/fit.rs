@@ -59,6 +59,8 @@ pub enum FitError {
     },
     #[error("{0}")]
     Settings(String),
+    #[error(transparent)]
+    Overrides(#[from] crate::settings::OverrideError),
     #[error(
         "training diverged: {count} values of the {what} grid are not finite after {step} \
          steps; nothing was saved (lower lr_density / lr_normal or the loss weights with --set)"

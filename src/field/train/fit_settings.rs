@@ -112,7 +112,7 @@ impl FitSettings {
     /// These settings with `key=value` overrides applied, keys as in fit.json's `settings`
     /// (`w_consistency=0.05`, `features.margin=0.5`).
     pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, FitError> {
-        crate::settings::with_overrides(self, overrides).map_err(FitError::Settings)
+        Ok(crate::settings::with_overrides(self, overrides)?)
     }
 
     pub fn march(&self) -> MarchSettings {
