@@ -89,6 +89,13 @@ pub enum StageError {
     #[error(transparent)]
     Scene(#[from] crate::world::scene::SceneError),
 
+    /// Identification from the after-dataset `after` failed (`error`, not `source`: the
+    /// message holds it, and `{:#}` would print it twice).
+    #[error("{}: {error}", after.display())]
+    Identify {
+        after: PathBuf,
+        error: crate::identify::IdentifyError,
+    },
     #[error("{0}")]
     Settings(String),
     #[error("{}: {message}", path.display())]

@@ -352,7 +352,10 @@ pub fn update(
         &state.executed,
         &s.identify,
     )
-    .map_err(|e| run_error(&after.root, e.to_string()))?;
+    .map_err(|error| StageError::Identify {
+        after: after.root.clone(),
+        error,
+    })?;
     times.identify_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
