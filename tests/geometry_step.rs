@@ -3,15 +3,17 @@
 
 mod common;
 
+use common::train_rays::{random_rays, small_grid, two_thirds_occupied};
 use glam::Vec3;
+use ingrid::field::kernels::occupancy::OccupancyParams;
+
 use ingrid::field::GeometryField;
 use ingrid::field::GridParams;
 use ingrid::field::kernels::active_cells::{all_trainable, trainable_cells};
 use ingrid::field::kernels::geometry_step::{
-    GeometryParams, GeometryStep, GeometryWeights, TrainRay, geometry_step_cpu, total_loss,
+    GeometryParams, GeometryStep, GeometryWeights, geometry_step_cpu, total_loss,
 };
 use ingrid::field::kernels::live_rays::live_rays_cpu;
-use ingrid::field::kernels::occupancy::OccupancyParams;
 use ingrid::field::kernels::raymarch::MarchSettings;
 use ingrid::gpu::FloatAtomics;
 use ingrid::gpu::harness::{Tolerance, compare, random_vec};
@@ -23,49 +25,6 @@ fn random_field(rng: &mut Rng, grid: GridParams) -> GeometryField {
     field.values[..v].copy_from_slice(&random_vec(rng, v, -2.0, 7.0));
     field.values[v..].copy_from_slice(&random_vec(rng, 3 * v, -2.0, 2.0));
     field
-}
-
-/// A 10 x 8 x 6 cm grid of 8 mm voxels.
-fn small_grid() -> GridParams {
-    GridParams::covering(
-        Vec3::new(-0.05, -0.04, 0.0),
-        Vec3::new(0.05, 0.04, 0.06),
-        0.008,
-    )
-}
-
-/// Occupancy cells of 2 voxels, two thirds of them occupied at random.
-fn two_thirds_occupied(rng: &mut Rng, grid: &GridParams) -> (OccupancyParams, Vec<u32>) {
-    let occ = OccupancyParams::for_grid(grid, 2);
-    let occupancy = (0..occ.cell_count())
-        .map(|_| (rng.below(3) > 0) as u32)
-        .collect();
-    (occ, occupancy)
-}
-
-fn random_rays(rng: &mut Rng, grid: GridParams, n: usize) -> Vec<TrainRay> {
-    let centre = 0.5 * (grid.min() + grid.max());
-    let size = (grid.max() - grid.min()).length();
-    (0..n)
-        .map(|k| {
-            let dir = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
-            let origin = centre - size * dir
-                + 0.2 * size * Vec3::new(rng.normal(), rng.normal(), rng.normal());
-            let labelled = k % 2 == 0;
-            let normal = match k % 4 {
-                0 => Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize(),
-                _ => Vec3::ZERO, // unknown normal, or a background ray
-            };
-            TrainRay {
-                origin: origin.to_array(),
-                t_min: 0.0,
-                dir: dir.to_array(),
-                t_max: f32::MAX,
-                normal: normal.to_array(),
-                labelled: if labelled { 1.0 } else { 0.0 },
-            }
-        })
-        .collect()
 }
 
 /// Checks the analytic gradient of one weighting of the losses against central differences.

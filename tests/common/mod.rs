@@ -4,6 +4,7 @@
 pub mod cells;
 pub mod fits;
 pub mod grids;
+pub mod train_rays;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -91,6 +91,7 @@ pub struct LiveRays {
     /// Per ray, its first occupied lattice index.
     pub first: wgpu::Buffer,
     counts: wgpu::Buffer,
+    max_rays: usize,
 }
 
 impl LiveRays {
@@ -102,6 +103,7 @@ impl LiveRays {
             order: buffers::zeroed(ctx, "ray order", bytes)?,
             first: buffers::zeroed(ctx, "first occupied sample", bytes)?,
             counts: buffers::zeroed(ctx, "live and dead rays", 8)?,
+            max_rays: rays,
         })
     }
 
@@ -139,5 +141,39 @@ impl LiveRays {
     /// The number of live rays of the last batch, for tests and tools.
     pub fn live_count(&self, ctx: &GpuContext) -> Result<u32, FieldError> {
         Ok(buffers::read_back::<u32>(ctx, &self.counts, 2)?[0])
+    }
+
+    /// Upload, run once, read back (for tests and tools): the order with each kind sorted
+    /// ascending, as the twin gives it.
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        p: &GeometryParams,
+        [occupancy, trainable_cells]: [&[u32]; 2],
+        rays: &[TrainRay],
+    ) -> Result<LiveOrder, FieldError> {
+        if rays.len() > self.max_rays {
+            return Err(FieldError::BatchTooLarge {
+                rays: rays.len(),
+                max: self.max_rays,
+            });
+        }
+        let params = buffers::uniform(ctx, "geometry params", p);
+        let rays_buf = buffers::upload(ctx, "train rays", rays)?;
+        let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
+        let trainable_cells = buffers::upload(ctx, "trainable cells", trainable_cells)?;
+        let group = self.bind(ctx, [&params, &rays_buf, &occupancy], &trainable_cells);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        self.encode(&mut encoder, &group, rays.len() as u32, None);
+        ctx.queue.submit([encoder.finish()]);
+        let live = self.live_count(ctx)? as usize;
+        let mut order: Vec<u32> = buffers::read_back(ctx, &self.order, rays.len())?;
+        order[..live.min(rays.len())].sort_unstable();
+        order[live.min(rays.len())..].sort_unstable();
+        Ok(LiveOrder {
+            order,
+            first: buffers::read_back(ctx, &self.first, rays.len())?,
+            live,
+        })
     }
 }
