@@ -235,4 +235,62 @@ mod tests {
         );
         assert_eq!(&*run, Path::new("/r"));
     }
+
+    /// The table of this module's documentation names the type each reader returns, and
+    /// docs/run-folder.md holds the same table.
+    #[test]
+    fn the_type_table_is_the_readers_and_is_in_the_docs() {
+        fn read<T, E>(_: impl Fn(&Run) -> Result<T, E>) -> &'static str {
+            std::any::type_name::<T>()
+        }
+        let tree = |r: &Run| r.tree(0);
+        let readers = [
+            (artifact::FIELD, read(Run::field)),
+            (artifact::FIT, read(Run::fit)),
+            (artifact::POINTS, read(Run::points)),
+            (artifact::TREE, read(tree)),
+            (artifact::TREE_EVAL, read(Run::tree_eval)),
+            (artifact::VISIBILITY, read(Run::visibility)),
+            (artifact::VISIBILITY_SUMMARY, read(Run::visibility_summary)),
+            (artifact::ACTIONS, read(|r: &Run| r.actions(&tree(r)?))),
+            (artifact::EXECUTION, read(Run::execution)),
+            (artifact::INSTANCES, read(|r: &Run| r.instances(&tree(r)?))),
+            (artifact::UPDATE_SUMMARY, read(Run::update_summary)),
+            (artifact::EVAL, read(Run::eval)),
+            (artifact::PROVENANCE, read(Run::provenance)),
+        ];
+        let module = include_str!("run.rs");
+        let rows: Vec<&str> = module
+            .lines()
+            .filter_map(|l| l.strip_prefix("//! | `"))
+            .map(|l| l.trim_end())
+            .collect();
+        assert_eq!(rows.len(), readers.len(), "one row per reader: {rows:?}");
+        let page = include_str!("../../docs/run-folder.md");
+        for (file, type_name) in readers {
+            let row = rows
+                .iter()
+                .find(|r| {
+                    r.trim_start_matches("update/")
+                        .starts_with(&format!("{file}`"))
+                })
+                .unwrap_or_else(|| panic!("no row for {file}"));
+            let named = row.split('`').nth(2).unwrap();
+            // the table may name a re-export (`eval::TreeEval` for `eval::methods::TreeEval`):
+            // its segments in order among the type's, ending with its name
+            // (a type alias has no name of its own at run time)
+            let mut segments = type_name.split("::");
+            let same = named.split("::").all(|n| segments.any(|s| s == n))
+                && segments.next().is_none()
+                || named == "Provenance" && type_name == std::any::type_name::<Provenance>();
+            assert!(
+                same,
+                "{file}: the table says `{named}`, the reader returns {type_name}"
+            );
+            assert!(
+                page.contains(&format!("| `{row}")),
+                "docs/run-folder.md lacks the row of {file}: | `{row}"
+            );
+        }
+    }
 }
