@@ -301,11 +301,10 @@ fn an_unfinished_dataset_leaves_nothing_behind() {
 
     // A finished one refuses to be overwritten unless asked.
     let dir = small_dataset(tmp.path(), 1);
+    let refused = DatasetWriter::create(&dir, false).unwrap_err();
     assert!(
-        DatasetWriter::create(&dir, false)
-            .unwrap_err()
-            .to_string()
-            .contains("--overwrite")
+        matches!(refused.remedy, Some(ingrid::base::Remedy::Overwrite(_))),
+        "{refused}"
     );
     let writer = DatasetWriter::create(&dir, true).unwrap();
     writer.write_u16("x.png", 1, 1, &[7]).unwrap();

@@ -18,7 +18,8 @@ use pyo3::prelude::*;
 create_exception!(_ingrid, IngridError, PyException);
 
 /// Any error of the library as an `IngridError`, its causes joined as the CLI prints them.
-/// A remedy the library knows is said as the function to call (`run ingrid.fit() first`).
+/// A remedy the library knows is said in Python's words (`run ingrid.fit() first`,
+/// `replace it with overwrite=True`).
 fn fail(e: impl std::error::Error + 'static) -> PyErr {
     let mut message = e.to_string();
     let mut source = e.source();
@@ -26,9 +27,12 @@ fn fail(e: impl std::error::Error + 'static) -> PyErr {
         message.push_str(&format!(": {s}"));
         source = s.source();
     }
+    let python = pipeline::Spelling {
+        call: |m| format!("ingrid.{}()", m.name()),
+        overwrite: "overwrite=True",
+    };
     if let Some(r) = pipeline::remedy_of(&e) {
-        let call = |m: pipeline::Maker| format!("ingrid.{}()", m.name());
-        message.push_str(&format!(": {}", r.words(call)));
+        message.push_str(&r.suffix(&python));
     }
     IngridError::new_err(message)
 }

@@ -1,13 +1,16 @@
 //! The vocabulary every stage shares, below `data/` and the simulator: cameras and their
 //! intrinsics (nerfstudio's OpenGL convention), axis-aligned boxes, the three mask levels, and
-//! the instances' colours (the same in the PLYs, the report and the inspector).
+//! the instances' colours (the same in the PLYs, the report and the inspector), and the
+//! remedies that errors carry for the front ends to word.
 //! Nothing here depends on another module of the crate.
 
 pub mod camera;
 pub mod level;
+pub mod remedy;
 
 pub use camera::{Camera, Intrinsics, RigSettings};
 pub use level::{LEVELS, Level};
+pub use remedy::{Maker, Remedy, Spelling};
 
 use glam::Vec3;
 

@@ -120,11 +120,14 @@ fn main() {
     }
 }
 
-/// What the library says would put `e` right, as the command to run.
+/// What the library says would put `e` right, in the command line's words.
 fn remedy(e: &anyhow::Error) -> String {
-    let command = |m: ingrid::pipeline::Maker| format!("`ingrid-gpu {}`", m.name());
+    let cli = ingrid::pipeline::Spelling {
+        call: |m| format!("`ingrid-gpu {}`", m.name()),
+        overwrite: "--overwrite",
+    };
     ingrid::pipeline::remedy_of(&**e)
-        .map(|r| format!(": {}", r.words(command)))
+        .map(|r| r.suffix(&cli))
         .unwrap_or_default()
 }
 

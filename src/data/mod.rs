@@ -23,6 +23,8 @@ pub struct DataError {
     pub file: PathBuf,
     pub field: String,
     pub message: String,
+    /// What the user can do about it, for the front end to word (`base::remedy`).
+    pub remedy: Option<crate::base::Remedy>,
 }
 
 impl DataError {
@@ -35,6 +37,15 @@ impl DataError {
             file: file.into(),
             field: field.into(),
             message: message.into(),
+            remedy: None,
+        }
+    }
+
+    /// The same error with `remedy`.
+    pub fn with_remedy(self, remedy: crate::base::Remedy) -> Self {
+        Self {
+            remedy: Some(remedy),
+            ..self
         }
     }
 }

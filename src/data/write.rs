@@ -39,11 +39,10 @@ impl DatasetWriter {
                     .map(|mut d| d.next().is_some())
                     .unwrap_or(true));
         if occupied && !overwrite {
-            return Err(DataError::new(
-                target,
-                "--out",
-                "exists and is not empty (pass --overwrite to replace it)",
-            ));
+            let again = crate::base::Remedy::Overwrite("replace it".into());
+            return Err(
+                DataError::new(target, "--out", "exists and is not empty").with_remedy(again)
+            );
         }
         if occupied {
             written_by_the_project(target)?;
@@ -197,7 +196,7 @@ fn written_by_the_project(target: &Path) -> Result<(), DataError> {
             target,
             "--out",
             format!(
-                "{why}; --overwrite replaces only folders that ingrid wrote (move it away or choose another --out)"
+                "{why}; only folders that ingrid wrote are replaced (move it away or choose another --out)"
             ),
         ))
     };

@@ -297,10 +297,11 @@ pub fn run_execute_stage(
         ));
     }
     if let Some(out) = out.filter(|o| o.exists() && !overwrite) {
-        return Err(StageError::Settings(format!(
-            "{}: already exists; choose a new folder for the after-dataset, or pass --overwrite",
-            out.display()
-        )));
+        return Err(super::needs(
+            out,
+            "already exists (or choose a new folder for the after-dataset)",
+            Remedy::Overwrite("replace it".into()),
+        ));
     }
     let execution_path = run.join(artifact::EXECUTION);
     let previous = previous_execution(&execution_path, overwrite)?;
@@ -472,12 +473,15 @@ fn previous_execution(path: &Path, overwrite: bool) -> Result<Previous, StageErr
         return Ok(Previous::Nothing);
     };
     if !overwrite {
-        return Err(StageError::Run {
-            path: path.into(),
-            message: "the run already holds an execution; pass --overwrite to replace it and \
-                      what was made from it (instances.json, update/, eval.json, report.md)"
-                .into(),
-        });
+        return Err(super::needs(
+            path,
+            "the run already holds an execution",
+            Remedy::Overwrite(
+                "replace it and what was made from it (instances.json, update/, eval.json, \
+                 report.md)"
+                    .into(),
+            ),
+        ));
     }
     // an unreadable record is no successful execution to protect
     let succeeded = crate::input::parse_json::<ExecutionFile>(&text).is_ok_and(|e| e.success);

@@ -87,12 +87,11 @@ pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
         .iter()
         .any(|f| run.join(f).exists())
     {
-        return Err(StageError::Run {
-            path: run.join(artifact::FIT),
-            message: "missing beside field.safetensors: the fit did not finish (killed or \
-                      failed); fit again with --overwrite"
-                .into(),
-        });
+        return Err(super::needs(
+            &run.join(artifact::FIT),
+            "missing beside field.safetensors: the fit did not finish (killed or failed)",
+            Remedy::Overwrite("fit again".into()),
+        ));
     }
     Ok(load_field(&path)?)
 }
@@ -153,13 +152,12 @@ fn is_fitted(run: &Path) -> bool {
 pub fn check_fit_target(run: &Path, data: &Path, overwrite: bool) -> Result<(), StageError> {
     crate::data::write::check_not_an_input(run, &[("--data", data)])?;
     if is_fitted(run) && !overwrite {
-        return Err(StageError::Run {
-            path: run.into(),
-            message: "already holds a fitted field (field.safetensors / fit.json); pass \
-                      --overwrite to replace it and every artifact made from it, or choose \
-                      another --out"
-                .into(),
-        });
+        return Err(super::needs(
+            run,
+            "already holds a fitted field (field.safetensors / fit.json; choose another --out \
+             to keep it)",
+            Remedy::Overwrite("replace it and every artifact made from it".into()),
+        ));
     }
     if run.exists() && !run.is_dir() {
         return Err(StageError::Run {

@@ -11,7 +11,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use super::StageError;
+use super::{Remedy, StageError};
 use crate::artifact;
 
 /// Artifact name -> (input name -> hash).
@@ -101,15 +101,13 @@ impl<'a> InputChecker<'a> {
                     .entry(input.clone())
                     .or_insert_with(|| hash_of(run, input));
                 if now.as_ref() != Some(recorded) {
-                    return Err(StageError::Run {
-                        path: run.join(&name),
-                        message: format!(
-                            "made from another {input} than the run holds now ({} records \
-                             hash {recorded}); make it again from this one (its stage with \
-                             --overwrite), or restore that {input}",
-                            artifact::PROVENANCE
-                        ),
-                    });
+                    let message = format!(
+                        "made from another {input} than the run holds now ({} records hash \
+                         {recorded}; or restore that {input})",
+                        artifact::PROVENANCE
+                    );
+                    let again = Remedy::Overwrite("make it again from this one".into());
+                    return Err(super::needs(&run.join(&name), message, again));
                 }
                 pending.push(input.clone());
             }

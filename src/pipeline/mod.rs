@@ -44,7 +44,7 @@ pub use next_run::next_run;
 pub use plan_stage::{PlanInputs, run_plan_stage};
 pub use points_stage::{PointsStage, run_points_stage};
 pub use provenance::{Rewrite, check_rewrite, made_from, remove_made_from};
-pub use remedy::{Maker, Remedy, remedy_of};
+pub use remedy::{Maker, Remedy, Spelling, remedy_of};
 pub use render_field_stage::run_render_field_stage;
 pub use run::{Provenance, Run, VisibilityFile};
 pub use tree_stage::{
@@ -114,15 +114,20 @@ impl StageError {
     /// What the user can do about it, when the library knows.
     pub fn remedy(&self) -> Option<Remedy> {
         match self {
-            StageError::Needs { remedy, .. } => Some(*remedy),
+            StageError::Needs { remedy, .. } => Some(remedy.clone()),
             StageError::ActionPlanFile(e) => remedy::action_plan_remedy(e),
+            StageError::Data(e) => e.remedy.clone(),
             _ => None,
         }
     }
 }
 
 /// `path` is missing or unusable until `maker` runs (again): the error that says so.
-pub(crate) fn needs(path: &std::path::Path, message: &str, remedy: Remedy) -> StageError {
+pub(crate) fn needs(
+    path: &std::path::Path,
+    message: impl Into<String>,
+    remedy: Remedy,
+) -> StageError {
     StageError::Needs {
         path: path.into(),
         message: message.into(),

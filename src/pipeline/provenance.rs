@@ -64,16 +64,13 @@ pub fn check_rewrite(run: &Path, what: Rewrite, overwrite: bool) -> Result<(), S
     if overwrite || stale.is_empty() {
         return Ok(());
     }
-    Err(StageError::Run {
-        path: run.into(),
-        message: format!(
-            "holds {} made from its {}; pass --overwrite to remove them and write a new {}, \
-             or work in a copy of the run",
-            stale.join(", "),
-            what.file(),
-            what.file()
-        ),
-    })
+    let message = format!(
+        "holds {} made from its {} (work in a copy of the run to keep them)",
+        stale.join(", "),
+        what.file()
+    );
+    let does = format!("remove them and write a new {}", what.file());
+    Err(super::needs(run, message, super::Remedy::Overwrite(does)))
 }
 
 /// Removes the artifacts made from `what` (right before the new one is written); returns
@@ -107,14 +104,15 @@ mod tests {
             "{:?}",
             made_from(run, Rewrite::Plan)
         );
-        let err = check_rewrite(run, Rewrite::Tree, false)
-            .unwrap_err()
-            .to_string();
+        let err = check_rewrite(run, Rewrite::Tree, false).unwrap_err();
+        let text = err.to_string();
         assert!(
-            err.contains(artifact::ACTIONS)
-                && err.contains(artifact::EXECUTION)
-                && err.contains("--overwrite"),
-            "{err}"
+            text.contains(artifact::ACTIONS) && text.contains(artifact::EXECUTION),
+            "{text}"
+        );
+        assert!(
+            matches!(err.remedy(), Some(crate::pipeline::Remedy::Overwrite(_))),
+            "{err:?}"
         );
         assert!(check_rewrite(run, Rewrite::Tree, true).is_ok());
         let removed = remove_made_from(run, Rewrite::Tree).unwrap();

@@ -1,46 +1,8 @@
-//! What a user can do about a stage error. The library's messages say what is wrong; which
-//! command (the CLI), function (the Python package) or button (the inspector) puts it right
-//! is each front end's to say, so an error carries its remedy as a value.
+//! Finding the remedy an error carries (`crate::base::remedy`) among its causes.
 
 use std::error::Error;
 
-/// A stage that makes the artifact an error is about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Maker {
-    Fit,
-    Visibility,
-    Plan,
-}
-
-impl Maker {
-    /// The name of the stage: its CLI command and its Python function.
-    pub fn name(self) -> &'static str {
-        match self {
-            Maker::Fit => "fit",
-            Maker::Visibility => "visibility",
-            Maker::Plan => "plan",
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Remedy {
-    /// The artifact is missing: the stage that makes it has not run yet.
-    RunFirst(Maker),
-    /// The artifact does not belong with the others: make it again.
-    Recompute(Maker),
-}
-
-impl Remedy {
-    /// The remedy in a front end's words; `call` names the front end's way to run a stage
-    /// (`|m| format!("`ingrid-gpu {}`", m.name())`).
-    pub fn words(self, call: impl Fn(Maker) -> String) -> String {
-        match self {
-            Remedy::RunFirst(m) => format!("run {} first", call(m)),
-            Remedy::Recompute(m) => format!("recompute it with {}", call(m)),
-        }
-    }
-}
+pub use crate::base::remedy::{Maker, Remedy, Spelling};
 
 /// The remedy of `error` or of the first of its causes that has one.
 pub fn remedy_of(error: &(dyn Error + 'static)) -> Option<Remedy> {
@@ -53,6 +15,8 @@ pub fn remedy_of(error: &(dyn Error + 'static)) -> Option<Remedy> {
                 super::InteractionError::Stage { source, .. } => source.remedy(),
                 _ => None,
             }
+        } else if let Some(d) = e.downcast_ref::<crate::data::DataError>() {
+            d.remedy.clone()
         } else {
             e.downcast_ref::<crate::action::ActionPlanFileError>()
                 .and_then(action_plan_remedy)
@@ -104,7 +68,13 @@ mod tests {
         assert_eq!(stage.remedy(), Some(Remedy::RunFirst(Maker::Plan)));
         let other = StageError::Settings("no".into());
         assert_eq!(remedy_of(&other), None);
-        let words = Remedy::RunFirst(Maker::Plan).words(|m| format!("`ingrid-gpu {}`", m.name()));
-        assert_eq!(words, "run `ingrid-gpu plan` first");
+        let cli = Spelling {
+            call: |m| format!("`ingrid-gpu {}`", m.name()),
+            overwrite: "--overwrite",
+        };
+        let said = Remedy::RunFirst(Maker::Plan).suffix(&cli);
+        assert_eq!(said, ": run `ingrid-gpu plan` first");
+        let said = Remedy::Overwrite("replace it".into()).suffix(&cli);
+        assert_eq!(said, "; replace it with --overwrite");
     }
 }
