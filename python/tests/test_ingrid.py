@@ -99,3 +99,16 @@ def test_bad_input_raises_ingrid_error_naming_the_file(tmp_path):
         ingrid.Run(tmp_path / "no_run").fit()
     with pytest.raises(ingrid.IngridError, match="iters"):
         ingrid.fit(bad, tmp_path / "run", overrides=["iters=many"])
+
+
+def test_errors_name_the_python_way_to_put_them_right(fitted, tmp_path):
+    """the library's remedies in Python's words, not the command line's"""
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ingrid.IngridError, match=r"run ingrid\.fit\(\) first") as missing:
+        ingrid.tree(empty)
+    assert "ingrid-gpu" not in str(missing.value)
+    data, run, _ = fitted
+    with pytest.raises(ingrid.IngridError, match="with overwrite=True") as again:
+        ingrid.fit(data, run, iters=5)
+    assert "--overwrite" not in str(again.value)
