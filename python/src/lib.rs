@@ -30,6 +30,7 @@ fn fail(e: impl std::error::Error + 'static) -> PyErr {
     let python = pipeline::Spelling {
         call: |m| format!("ingrid.{}()", m.name()),
         overwrite: "overwrite=True",
+        list_adapters: None,
     };
     if let Some(r) = pipeline::remedy_of(&e) {
         message.push_str(&r.suffix(&python));

@@ -31,6 +31,8 @@ pub enum Remedy {
     /// The same call again, allowed to replace what exists; says what that does
     /// ("replace it", "fit again").
     Overwrite(String),
+    /// No GPU adapter (or not the one asked for): the front end's list of the adapters found.
+    ListAdapters,
 }
 
 /// How a front end names its ways to act.
@@ -39,6 +41,8 @@ pub struct Spelling {
     pub call: fn(Maker) -> String,
     /// The way to allow replacing: "--overwrite", "overwrite=True".
     pub overwrite: &'static str,
+    /// The way to list the adapters found, where the front end has one: "`ingrid-gpu info`".
+    pub list_adapters: Option<&'static str>,
 }
 
 impl Remedy {
@@ -48,6 +52,9 @@ impl Remedy {
             Remedy::RunFirst(m) => format!(": run {} first", (say.call)(*m)),
             Remedy::Recompute(m) => format!(": recompute it with {}", (say.call)(*m)),
             Remedy::Overwrite(does) => format!("; {does} with {}", say.overwrite),
+            Remedy::ListAdapters => say.list_adapters.map_or(String::new(), |list| {
+                format!("; {list} lists them")
+            }),
         }
     }
 }

@@ -125,6 +125,7 @@ fn remedy(e: &anyhow::Error) -> String {
     let cli = ingrid::pipeline::Spelling {
         call: |m| format!("`ingrid-gpu {}`", m.name()),
         overwrite: "--overwrite",
+        list_adapters: Some("`ingrid-gpu info`"),
     };
     ingrid::pipeline::remedy_of(&**e)
         .map(|r| r.suffix(&cli))

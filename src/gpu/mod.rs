@@ -19,8 +19,8 @@ pub use context::{AdapterSummary, FloatAtomics, GpuContext};
 pub enum GpuError {
     #[error(
         "no GPU adapter found{detail}.\n  Install a Vulkan driver: on Debian/Ubuntu `apt-get install -y \
-         mesa-vulkan-drivers libvulkan1` gives Mesa's lavapipe (software Vulkan, runs anywhere);\n  \
-         then `ingrid-gpu info` should list `llvmpipe`. WGPU_BACKEND and WGPU_ADAPTER_NAME pick among several."
+         mesa-vulkan-drivers libvulkan1` gives Mesa's lavapipe (software Vulkan, runs anywhere).\n  \
+         WGPU_BACKEND and WGPU_ADAPTER_NAME pick among several adapters"
     )]
     NoAdapter { detail: String },
     // `error`, not `source`: the message holds it, and `{:#}` would print it twice

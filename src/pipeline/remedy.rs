@@ -17,6 +17,8 @@ pub fn remedy_of(error: &(dyn Error + 'static)) -> Option<Remedy> {
             }
         } else if let Some(d) = e.downcast_ref::<crate::data::DataError>() {
             d.remedy.clone()
+        } else if let Some(crate::gpu::GpuError::NoAdapter { .. }) = e.downcast_ref() {
+            Some(Remedy::ListAdapters)
         } else {
             e.downcast_ref::<crate::action::ActionPlanFileError>()
                 .and_then(action_plan_remedy)
@@ -71,10 +73,17 @@ mod tests {
         let cli = Spelling {
             call: |m| format!("`ingrid-gpu {}`", m.name()),
             overwrite: "--overwrite",
+            list_adapters: Some("`ingrid-gpu info`"),
         };
         let said = Remedy::RunFirst(Maker::Plan).suffix(&cli);
         assert_eq!(said, ": run `ingrid-gpu plan` first");
         let said = Remedy::Overwrite("replace it".into()).suffix(&cli);
         assert_eq!(said, "; replace it with --overwrite");
+        let no_gpu = crate::gpu::GpuError::NoAdapter {
+            detail: String::new(),
+        };
+        let said = remedy_of(&no_gpu).unwrap().suffix(&cli);
+        assert_eq!(said, "; `ingrid-gpu info` lists them");
+        assert!(!no_gpu.to_string().contains("ingrid-gpu"), "{no_gpu}");
     }
 }
