@@ -5,15 +5,8 @@ use std::path::Path;
 
 fn main() {
     let ctx = ingrid::gpu::GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
-    println!("| benchmark | device | work | median | throughput |\n|---|---|---|---|---|");
     let rows = ingrid::bench::raymarch(&ctx, 256, 4, 5).unwrap_or_else(|e| panic!("{e}"));
-    for row in &rows {
-        println!("{}", row.markdown());
-    }
-    println!(
-        "GPU / CPU-twin speed ratio: {:.2}",
-        rows[0].per_second / rows[1].per_second
-    );
+    print!("{}", ingrid::bench::BenchRow::table_with_ratio(&rows));
     let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes");
     for scene in ["stacked_cups", "ycb_clutter"] {
         let row = ingrid::bench::render(&scenes.join(format!("{scene}.json")), 256, 10, 3)

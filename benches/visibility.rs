@@ -4,13 +4,6 @@
 
 fn main() {
     let ctx = ingrid::gpu::GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
-    println!("| benchmark | device | work | median | throughput |\n|---|---|---|---|---|");
     let rows = ingrid::bench::visibility(&ctx, 128, 8, 3).unwrap_or_else(|e| panic!("{e}"));
-    for row in &rows {
-        println!("{}", row.markdown());
-    }
-    println!(
-        "GPU / CPU-twin speed ratio: {:.2}",
-        rows[0].per_second / rows[1].per_second
-    );
+    print!("{}", ingrid::bench::BenchRow::table_with_ratio(&rows));
 }

@@ -52,9 +52,9 @@ impl Remedy {
             Remedy::RunFirst(m) => format!(": run {} first", (say.call)(*m)),
             Remedy::Recompute(m) => format!(": recompute it with {}", (say.call)(*m)),
             Remedy::Overwrite(does) => format!("; {does} with {}", say.overwrite),
-            Remedy::ListAdapters => say.list_adapters.map_or(String::new(), |list| {
-                format!("; {list} lists them")
-            }),
+            Remedy::ListAdapters => say
+                .list_adapters
+                .map_or(String::new(), |list| format!("; {list} lists them")),
         }
     }
 }

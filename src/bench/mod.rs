@@ -17,11 +17,15 @@ use crate::world::Scene;
 use crate::world::render::Renderer;
 
 mod fit_step;
+mod kernels;
 mod stages;
 
 /// Moved to the simulator (`world::oracle`); this path keeps working.
 pub use crate::world::oracle::{OracleSweep, oracle_sweep};
 pub use fit_step::fit_step;
+pub use kernels::{
+    active_cells, adam, feature_step, geometry_step, live_rays, occupancy, splat, tv,
+};
 pub use stages::{robot, sweep, tree, update};
 
 /// Why a stage benchmark could not run: the stage's own error.
@@ -62,6 +66,24 @@ impl BenchRow {
             seconds,
             per_second: items as f64 / seconds,
         }
+    }
+
+    /// A GPU row and its twin's as a Markdown table, with the GPU / twin throughput ratio
+    /// (what the per-kernel benches print).
+    pub fn table_with_ratio(gpu_and_twin: &[BenchRow]) -> String {
+        let mut out = String::from(
+            "| benchmark | device | work | median | throughput |\n|---|---|---|---|---|\n",
+        );
+        for row in gpu_and_twin {
+            out += &format!("{}\n", row.markdown());
+        }
+        if let [gpu, twin, ..] = gpu_and_twin {
+            out += &format!(
+                "GPU / CPU-twin speed ratio: {:.2}\n",
+                gpu.per_second / twin.per_second
+            );
+        }
+        out
     }
 
     pub fn markdown(&self) -> String {

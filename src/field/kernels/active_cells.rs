@@ -70,15 +70,16 @@ fn any_neighbour(o: &OccupancyParams, c: UVec3, test: impl Fn(usize) -> bool) ->
 }
 
 /// CPU twin: the two lists in ascending cell order (the device appends in any order), of the
-/// cells that `trainable_cells` says hold a trainable voxel.
+/// cells that `trainable_cells` says hold a trainable voxel; in parallel over z slices.
 pub fn active_cells_cpu(
     o: &OccupancyParams,
     occupancy: &[u32],
     trainable_cells: &[u32],
 ) -> [Vec<u32>; 2] {
+    use rayon::prelude::*;
     let d = UVec3::from(o.dims);
-    let (mut occupied, mut active) = (Vec::new(), Vec::new());
-    for z in 0..d.z {
+    let slice = |z: u32| {
+        let (mut occupied, mut active) = (Vec::new(), Vec::new());
         for y in 0..d.y {
             for x in 0..d.x {
                 let c = UVec3::new(x, y, z);
@@ -93,8 +94,11 @@ pub fn active_cells_cpu(
                 }
             }
         }
-    }
-    [occupied, active]
+        (occupied, active)
+    };
+    let slices: Vec<(Vec<u32>, Vec<u32>)> = (0..d.z).into_par_iter().map(slice).collect();
+    let (occupied, active): (Vec<_>, Vec<_>) = slices.into_iter().unzip();
+    [occupied.concat(), active.concat()]
 }
 
 /// The lists on the device, rebuilt from one occupancy buffer and one trainable-cell mask.

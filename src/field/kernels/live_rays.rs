@@ -60,15 +60,16 @@ pub struct LiveOrder {
     pub live: usize,
 }
 
-/// CPU twin.
+/// CPU twin, in parallel over rays.
 pub fn live_rays_cpu(
     p: &GeometryParams,
     occupancy: &[u32],
     trainable_cells: &[u32],
     rays: &[TrainRay],
 ) -> LiveOrder {
+    use rayon::prelude::*;
     let walks: Vec<(u32, u32)> = rays
-        .iter()
+        .par_iter()
         .map(|r| first_occupied(p, occupancy, trainable_cells, r))
         .collect();
     let is_live = |i: &u32| walks[*i as usize].0 < walks[*i as usize].1;

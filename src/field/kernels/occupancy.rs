@@ -110,14 +110,15 @@ pub fn unpack_cell(packed: u32) -> UVec3 {
     UVec3::new(packed & 1023, (packed >> 10) & 1023, packed >> 20)
 }
 
-/// CPU twin of the rebuild kernel.
+/// CPU twin of the rebuild kernel, in parallel over cells.
 pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
+    use rayon::prelude::*;
     let o = p.occ;
     let cell = o.cell();
     let g = &p.grid;
     let [nx, ny, nz] = o.dims;
-    let mut out = Vec::with_capacity(o.cell_count());
-    for cz in 0..nz {
+    let slice = |cz: u32| {
+        let mut out = Vec::with_capacity((nx * ny) as usize);
         for cy in 0..ny {
             for cx in 0..nx {
                 let c = [cx, cy, cz];
@@ -136,8 +137,10 @@ pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
                 out.push((alpha >= p.threshold) as u32);
             }
         }
-    }
-    out
+        out
+    };
+    let slices: Vec<Vec<u32>> = (0..nz).into_par_iter().map(slice).collect();
+    slices.concat()
 }
 
 /// The GPU rebuild.

@@ -1,0 +1,9 @@
+//! `cargo bench --bench live_rays`: the order of a training batch (shaders/live_rays.wgsl) against its CPU twin on the tabletop
+//! grid of a real fit, by wall clock (`ingrid::bench::live_rays`). Rows print as Markdown for
+//! BENCHMARKS.md.
+
+fn main() {
+    let ctx = ingrid::gpu::GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
+    let rows = ingrid::bench::live_rays(&ctx, 5).unwrap_or_else(|e| panic!("{e}"));
+    print!("{}", ingrid::bench::BenchRow::table_with_ratio(&rows));
+}

@@ -1,0 +1,9 @@
+//! `cargo bench --bench splat`: trilinear splatting (shaders/splat.wgsl) against its CPU twin on the tabletop
+//! grid of a real fit, by wall clock (`ingrid::bench::splat`). Rows print as Markdown for
+//! BENCHMARKS.md.
+
+fn main() {
+    let ctx = ingrid::gpu::GpuContext::new().unwrap_or_else(|e| panic!("{e}"));
+    let rows = ingrid::bench::splat(&ctx, 5).unwrap_or_else(|e| panic!("{e}"));
+    print!("{}", ingrid::bench::BenchRow::table_with_ratio(&rows));
+}
