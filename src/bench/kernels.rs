@@ -50,14 +50,7 @@ fn tabletop() -> Tabletop {
         .for_each(|n| *n = rng.range(-2.0, 2.0));
     let occ = OccupancyParams::for_grid(&grid, occupancy::DEFAULT_CELL);
     let march = MarchSettings::for_voxel(grid.voxel_size);
-    let build = OccupancyBuildParams {
-        grid,
-        occ,
-        shift: march.shift,
-        interval: march.step / grid.voxel_size,
-        threshold: occupancy::DEFAULT_THRESHOLD,
-        _pad: 0,
-    };
+    let build = OccupancyBuildParams::training(grid, occ, &march);
     let occupancy = occupancy_cpu(&build, &density.data);
     Tabletop {
         field,

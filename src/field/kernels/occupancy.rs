@@ -10,6 +10,7 @@ use glam::{UVec3, Vec3};
 
 use crate::field::FieldError;
 use crate::field::grid::GridParams;
+use crate::field::kernels::raymarch::MarchSettings;
 use crate::field::ray::softplus;
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
@@ -38,6 +39,21 @@ pub struct OccupancyBuildParams {
     pub _pad: u32,
 }
 const _: () = assert!(std::mem::size_of::<OccupancyBuildParams>() == 64);
+
+impl OccupancyBuildParams {
+    /// The training's rebuild of `occ` over `grid`: alpha over one step of `march`, empty
+    /// below `DEFAULT_THRESHOLD`.
+    pub fn training(grid: GridParams, occ: OccupancyParams, march: &MarchSettings) -> Self {
+        Self {
+            grid,
+            occ,
+            shift: march.shift,
+            interval: march.step / grid.voxel_size,
+            threshold: DEFAULT_THRESHOLD,
+            _pad: 0,
+        }
+    }
+}
 
 /// Alpha below which a voxel counts as empty (DVGO's `fast_color_thres`).
 pub const DEFAULT_THRESHOLD: f32 = 1e-4;

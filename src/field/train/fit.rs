@@ -266,15 +266,7 @@ impl<'a> Fitter<'a> {
             &trainable_cells,
             &grads,
         );
-        let march = settings.march();
-        let build = OccupancyBuildParams {
-            grid,
-            occ,
-            shift: march.shift,
-            interval: march.step / grid.voxel_size,
-            threshold: occupancy::DEFAULT_THRESHOLD,
-            _pad: 0,
-        };
+        let build = OccupancyBuildParams::training(grid, occ, &settings.march());
         let occupancy_builder = OccupancyBuilder::new(ctx)?;
         let build = buffers::uniform(ctx, "occupancy params", &build);
         let occupancy_group = occupancy_builder.bind(ctx, &build, &field_buf, &occupancy);
