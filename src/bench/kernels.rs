@@ -107,22 +107,29 @@ fn times<T>(
     Ok(out)
 }
 
-/// The GPU row and the twin's (on rayon's threads; splat's twin sums serially, and its row
-/// says so).
+/// The GPU row and the twin's, the twin on rayon's threads.
 fn pair_rows(
+    ctx: &GpuContext,
+    name: &str,
+    work: (u64, &'static str),
+    gpu: Vec<f64>,
+    twin: Vec<f64>,
+) -> Vec<BenchRow> {
+    let threads = format!("CPU twin, rayon x{}", rayon::current_num_threads());
+    rows_as(ctx, name, work, gpu, (twin, &threads))
+}
+
+/// The GPU row and the twin's, the twin's device as `twin_label` says.
+fn rows_as(
     ctx: &GpuContext,
     name: &str,
     (items, unit): (u64, &'static str),
     gpu: Vec<f64>,
-    twin: Vec<f64>,
+    (twin, twin_label): (Vec<f64>, &str),
 ) -> Vec<BenchRow> {
-    let threads = match name.starts_with("splat") {
-        true => "CPU twin, 1 thread (sums in order)".to_string(),
-        false => format!("CPU twin, rayon x{}", rayon::current_num_threads()),
-    };
     vec![
         BenchRow::new(name, &ctx.summary.name, items, unit, gpu),
-        BenchRow::new(name, &threads, items, unit, twin),
+        BenchRow::new(name, twin_label, items, unit, twin),
     ]
 }
 
@@ -283,12 +290,13 @@ pub fn splat(ctx: &GpuContext, repeats: usize) -> Result<Vec<BenchRow>, FieldErr
     let gpu = times(repeats, || splatter.splat(ctx, &grid, &points))?;
     let twin = times(repeats, || Ok(splat_cpu(&grid, &points)))?;
     let name = format!("splat {} points (upload to read-back)", points.len());
-    Ok(pair_rows(
+    let serial = (twin, "CPU twin, 1 thread (sums in order)");
+    Ok(rows_as(
         ctx,
         &name,
         (points.len() as u64, "points"),
         gpu,
-        twin,
+        serial,
     ))
 }
 

@@ -297,7 +297,7 @@ pub fn run_execute_stage(
         ));
     }
     if let Some(out) = out.filter(|o| o.exists() && !overwrite) {
-        return Err(super::needs(
+        return Err(super::refused(
             out,
             "already exists (or choose a new folder for the after-dataset)",
             Remedy::Overwrite("replace it".into()),
@@ -308,7 +308,7 @@ pub fn run_execute_stage(
     // before the points, which a run without them would have extracted and written
     let actions_path = run.join(artifact::ACTIONS);
     if !actions_path.is_file() {
-        return Err(super::needs(
+        return Err(super::refused(
             &actions_path,
             "missing",
             Remedy::RunFirst(Maker::Plan),
@@ -473,7 +473,7 @@ fn previous_execution(path: &Path, overwrite: bool) -> Result<Previous, StageErr
         return Ok(Previous::Nothing);
     };
     if !overwrite {
-        return Err(super::needs(
+        return Err(super::refused(
             path,
             "the run already holds an execution",
             Remedy::Overwrite(

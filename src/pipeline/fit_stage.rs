@@ -77,7 +77,7 @@ pub fn run_fit_stage(
 pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
     let path = run.join(artifact::FIELD);
     if !path.exists() {
-        return Err(super::needs(
+        return Err(super::refused(
             run,
             "no field.safetensors",
             Remedy::RunFirst(Maker::Fit),
@@ -87,7 +87,7 @@ pub fn load_run_field(run: &Path) -> Result<FieldFile, StageError> {
         .iter()
         .any(|f| run.join(f).exists())
     {
-        return Err(super::needs(
+        return Err(super::refused(
             &run.join(artifact::FIT),
             "missing beside field.safetensors: the fit did not finish (killed or failed)",
             Remedy::Overwrite("fit again".into()),
@@ -152,7 +152,7 @@ fn is_fitted(run: &Path) -> bool {
 pub fn check_fit_target(run: &Path, data: &Path, overwrite: bool) -> Result<(), StageError> {
     crate::data::write::check_not_an_input(run, &[("--data", data)])?;
     if is_fitted(run) && !overwrite {
-        return Err(super::needs(
+        return Err(super::refused(
             run,
             "already holds a fitted field (field.safetensors / fit.json; choose another --out \
              to keep it)",

@@ -107,7 +107,7 @@ impl<'a> InputChecker<'a> {
                         artifact::PROVENANCE
                     );
                     let again = Remedy::Overwrite("make it again from this one".into());
-                    return Err(super::needs(&run.join(&name), message, again));
+                    return Err(super::refused(&run.join(&name), message, again));
                 }
                 pending.push(input.clone());
             }

@@ -100,10 +100,10 @@ pub enum StageError {
     Settings(String),
     #[error("{}: {message}", path.display())]
     Run { path: PathBuf, message: String },
-    /// A file of the run that another stage must make (again) first: `remedy` says which,
-    /// in words each front end chooses (`remedy_of`).
+    /// A refusal the user can put right by `remedy` (a missing or stale artifact, or one that
+    /// only `overwrite` may replace), which each front end words its own way (`remedy_of`).
     #[error("{}: {message}", path.display())]
-    Needs {
+    Refused {
         path: PathBuf,
         message: String,
         remedy: Remedy,
@@ -114,7 +114,7 @@ impl StageError {
     /// What the user can do about it, when the library knows.
     pub fn remedy(&self) -> Option<Remedy> {
         match self {
-            StageError::Needs { remedy, .. } => Some(remedy.clone()),
+            StageError::Refused { remedy, .. } => Some(remedy.clone()),
             StageError::ActionPlanFile(e) => remedy::action_plan_remedy(e),
             StageError::Data(e) => e.remedy.clone(),
             _ => None,
@@ -122,13 +122,13 @@ impl StageError {
     }
 }
 
-/// `path` is missing or unusable until `maker` runs (again): the error that says so.
-pub(crate) fn needs(
+/// The refusal of `path` for `message`, which `remedy` puts right.
+pub(crate) fn refused(
     path: &std::path::Path,
     message: impl Into<String>,
     remedy: Remedy,
 ) -> StageError {
-    StageError::Needs {
+    StageError::Refused {
         path: path.into(),
         message: message.into(),
         remedy,

@@ -54,7 +54,7 @@ pub fn run_plan_stage(
         vis
     };
     if vis.grid != file.geometry.grid {
-        return Err(super::needs(
+        return Err(super::refused(
             &run.file(artifact::VISIBILITY),
             "its grid is not the field's",
             Remedy::Recompute(Maker::Visibility),

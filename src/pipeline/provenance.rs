@@ -70,7 +70,7 @@ pub fn check_rewrite(run: &Path, what: Rewrite, overwrite: bool) -> Result<(), S
         what.file()
     );
     let does = format!("remove them and write a new {}", what.file());
-    Err(super::needs(run, message, super::Remedy::Overwrite(does)))
+    Err(super::refused(run, message, super::Remedy::Overwrite(does)))
 }
 
 /// Removes the artifacts made from `what` (right before the new one is written); returns

@@ -38,7 +38,7 @@ pub(super) fn action_plan_remedy(e: &crate::action::ActionPlanFileError) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::{InteractionError, Stage, StageError, load_run_field, needs};
+    use crate::pipeline::{InteractionError, Stage, StageError, load_run_field, refused};
 
     #[test]
     fn a_remedy_is_found_through_causes_and_is_not_in_the_message() {
@@ -50,7 +50,7 @@ mod tests {
         assert!(!missing.to_string().contains("ingrid-gpu"), "{missing}");
         let wrapped = InteractionError::Stage {
             stage: Stage::Tree,
-            source: needs(dir.path(), "stale", Remedy::Recompute(Maker::Visibility)),
+            source: refused(dir.path(), "stale", Remedy::Recompute(Maker::Visibility)),
         };
         assert_eq!(
             remedy_of(&wrapped),

@@ -46,7 +46,7 @@ fn read_or_extract_points(run: &Path) -> Result<(SurfacePoints, bool), StageErro
         return Ok((read_safetensors(&path)?, false));
     }
     if !run.join(artifact::FIELD).exists() {
-        return Err(super::needs(
+        return Err(super::refused(
             run,
             "neither points.safetensors nor field.safetensors",
             Remedy::RunFirst(Maker::Fit),

@@ -85,7 +85,7 @@ impl RunState {
         let (points, tree) = super::tree_stage::read_points_and_tree(run)?;
         let vis_path = run.join(artifact::VISIBILITY);
         if !vis_path.exists() {
-            return Err(super::needs(
+            return Err(super::refused(
                 &vis_path,
                 "missing",
                 Remedy::RunFirst(Maker::Visibility),
