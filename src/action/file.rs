@@ -12,8 +12,8 @@ use crate::tree::Tree;
 pub struct ActionPlanFileError {
     pub path: PathBuf,
     pub message: String,
-    /// The file could not be read at all (missing): `plan` has to run first.
-    pub unreadable: bool,
+    /// What the user can do about it (`plan` first, where the file cannot be read at all).
+    pub remedy: Option<crate::base::Remedy>,
 }
 
 /// Reads and checks actions.json against `tree` (`ActionPlan::problem`).
@@ -21,10 +21,10 @@ pub fn read_action_plan(path: &Path, tree: &Tree) -> Result<ActionPlan, ActionPl
     let fail = |message: String| ActionPlanFileError {
         path: path.into(),
         message,
-        unreadable: false,
+        remedy: None,
     };
     let text = crate::input::read_to_string(path).map_err(|e| ActionPlanFileError {
-        unreadable: true,
+        remedy: Some(crate::base::Remedy::RunFirst(crate::base::Maker::Plan)),
         ..fail(format!("cannot read ({e})"))
     })?;
     let plan: ActionPlan = crate::input::parse_json(&text).map_err(|e| fail(e.to_string()))?;

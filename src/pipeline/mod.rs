@@ -115,7 +115,7 @@ impl StageError {
     pub fn remedy(&self) -> Option<Remedy> {
         match self {
             StageError::Refused { remedy, .. } => Some(remedy.clone()),
-            StageError::ActionPlanFile(e) => remedy::action_plan_remedy(e),
+            StageError::ActionPlanFile(e) => e.remedy.clone(),
             StageError::Data(e) => e.remedy.clone(),
             _ => None,
         }

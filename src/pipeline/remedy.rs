@@ -21,7 +21,7 @@ pub fn remedy_of(error: &(dyn Error + 'static)) -> Option<Remedy> {
             Some(Remedy::ListAdapters)
         } else {
             e.downcast_ref::<crate::action::ActionPlanFileError>()
-                .and_then(action_plan_remedy)
+                .and_then(|a| a.remedy.clone())
         };
         if found.is_some() {
             return found;
@@ -29,10 +29,6 @@ pub fn remedy_of(error: &(dyn Error + 'static)) -> Option<Remedy> {
         next = e.source();
     }
     None
-}
-
-pub(super) fn action_plan_remedy(e: &crate::action::ActionPlanFileError) -> Option<Remedy> {
-    e.unreadable.then_some(Remedy::RunFirst(Maker::Plan))
 }
 
 #[cfg(test)]

@@ -44,13 +44,9 @@ pub fn method(name: &str) -> Result<Method> {
     }
 }
 
-pub fn update_settings(method: Method, overrides: &[String]) -> Result<UpdateSettings> {
-    Ok(UpdateSettings::for_method(method, overrides)?)
-}
-
 pub fn update(a: UpdateArgs) -> Result<()> {
     ingrid::pipeline::check_update_views(a.views)?;
-    let s = update_settings(method(&a.method)?, &a.overrides)?;
+    let s = UpdateSettings::for_method(method(&a.method)?, &a.overrides)?;
     let ctx = GpuContext::new_installing_driver()?;
     print_update_start(s.method, a.views, &a.data);
     let (r, file) = run_update_stage(&ctx, &a.run, &a.data, a.views, a.first_view, &s)?;
@@ -166,7 +162,7 @@ pub fn eval_settings(a: &EvalArgs) -> Result<EvalSettings> {
         views: a.views.clone(),
         trials: a.trials,
         methods,
-        update: update_settings(Method::UpdateFinetuneVisibility, &a.overrides)?,
+        update: UpdateSettings::for_method(Method::UpdateFinetuneVisibility, &a.overrides)?,
     })
 }
 

@@ -169,8 +169,9 @@ impl LiveRays {
         ctx.queue.submit([encoder.finish()]);
         let live = self.live_count(ctx)? as usize;
         let mut order: Vec<u32> = buffers::read_back(ctx, &self.order, rays.len())?;
-        order[..live.min(rays.len())].sort_unstable();
-        order[live.min(rays.len())..].sort_unstable();
+        let (live_part, dead_part) = order.split_at_mut(live.min(rays.len()));
+        live_part.sort_unstable();
+        dead_part.sort_unstable();
         Ok(LiveOrder {
             order,
             first: buffers::read_back(ctx, &self.first, rays.len())?,
