@@ -4,6 +4,9 @@ the file."""
 
 import json
 import pathlib
+import shutil
+import threading
+import time
 
 import pytest
 
@@ -112,3 +115,56 @@ def test_errors_name_the_python_way_to_put_them_right(fitted, tmp_path):
     with pytest.raises(ingrid.IngridError, match="with overwrite=True") as again:
         ingrid.fit(data, run, iters=5)
     assert "--overwrite" not in str(again.value)
+
+
+def test_render_field_and_execute_settings(fitted, tmp_path):
+    data, run, _ = fitted
+    pictures = ingrid.render_field(run, data, tmp_path / "pictures", frames=[0])
+    assert pictures["frames"] == [0]
+    assert any((tmp_path / "pictures").glob("*.png"))
+    with pytest.raises(ingrid.IngridError, match="lift_m"):
+        ingrid.execute(run, lift_m=0.0)
+    with pytest.raises(ingrid.IngridError, match="robot_base"):
+        ingrid.execute(run, robot_base=(0.0, 1.0))
+    with pytest.raises(ingrid.IngridError, match="scale"):
+        ingrid.import_capture(tmp_path, tmp_path, tmp_path, tmp_path / "imported")
+    with pytest.raises(ingrid.IngridError, match="transforms.json"):
+        ingrid.import_capture(tmp_path / "none", tmp_path, tmp_path, tmp_path / "imported",
+                              metric=True)
+
+
+def test_interact_runs_the_loop_after_the_fit(fitted, tmp_path):
+    data, run, _ = fitted
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    try:
+        done = ingrid.interact(copy, data, SCENES / "single_mug.json", tmp_path / "after",
+                               eval_views=[2], trials=1, methods=["update"],
+                               overrides=["finetune.iters=5", "finetune.scratch_iters=10"])
+    except ingrid.IngridError as e:
+        # a 400-step field may offer no reachable grasp: the interaction stops there
+        assert "nothing was moved" in str(e)
+        return
+    assert pathlib.Path(done["report"]).is_file()
+    assert done["eval"]["table1"][0]["method"] == "update"
+    assert ingrid.Run(copy).execution()["success"]
+
+
+def test_stages_let_other_python_threads_run(tmp_path):
+    """the stage runs without the interpreter's lock: this thread counts on meanwhile"""
+    stamps, span = [], {}
+
+    def render():
+        span["start"] = time.perf_counter()
+        ingrid.render(SCENES / "single_mug.json", tmp_path / "data", size=48, views=8,
+                      eval_views=1, mask_noise=0.0)
+        span["end"] = time.perf_counter()
+
+    worker = threading.Thread(target=render)
+    worker.start()
+    while worker.is_alive():
+        stamps.append(time.perf_counter())
+    worker.join()
+    start, end = span["start"], span["end"]
+    middle = [t for t in stamps if start + 0.25 * (end - start) < t < end - 0.25 * (end - start)]
+    assert len(middle) > 100, (len(middle), end - start)

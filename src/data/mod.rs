@@ -1,6 +1,7 @@
 //! The dataset format (docs/dataset-format.md): nerfstudio's transforms.json plus normals, three
 //! mask levels and, for evaluation, depth and instance images. Read, validated and written here.
 
+pub mod arrays;
 pub mod check;
 pub mod format;
 pub mod import;

@@ -291,6 +291,12 @@ pub fn run_execute_stage(
     settings: &PickPlaceSettings,
     overwrite: bool,
 ) -> Result<Execution, StageError> {
+    if !settings.motion_in_range() {
+        return Err(StageError::Settings(format!(
+            "lift_m must lie in (0, 0.5] m and speed in (0, 1], got {} and {}",
+            settings.lift_m, settings.speed
+        )));
+    }
     if out.is_some() && scene.is_none() {
         return Err(StageError::Settings(
             "--out needs --scene: without a simulated world there is nothing to render".into(),

@@ -57,6 +57,13 @@ impl Default for PickPlaceSettings {
     }
 }
 
+impl PickPlaceSettings {
+    /// The lift lies in (0, 0.5] m and the speed in (0, 1] (NaN in neither).
+    pub fn motion_in_range(&self) -> bool {
+        self.lift_m > 0.0 && self.lift_m <= 0.5 && self.speed > 0.0 && self.speed <= 1.0
+    }
+}
+
 /// One sample of the executed trajectory with the gripper's opening.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {

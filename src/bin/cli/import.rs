@@ -64,28 +64,10 @@ pub fn run(args: ImportArgs) -> Result<()> {
              0.30 m edge that measures 1.2 units in the capture viewer gives 0.25) or --metric"
         ),
     };
-    let positive = |v: f32| v.is_finite() && v > 0.0;
-    if !args.workspace_size.iter().all(|&v| positive(v)) {
-        bail!("--workspace-size must be three positive lengths in metres");
-    }
-    if !(positive(args.table_area) && args.table_area <= 1.0) {
-        bail!("--table-area must lie in (0, 1]");
-    }
-    if !positive(args.plane_tolerance) {
-        bail!("--plane-tolerance must be a positive distance in metres");
-    }
     let table_plane = match args.table_plane.as_deref() {
-        Some([a, b, c, d]) => {
-            let n = Vec3::new(*a, *b, *c);
-            let len = n.length();
-            if !(len.is_finite() && len > 0.0 && d.is_finite()) {
-                bail!("--table-plane A,B,C,D needs a non-zero normal (A, B, C)");
-            }
-            Some(Plane {
-                normal: n / len,
-                d: d / len,
-            })
-        }
+        Some(&[a, b, c, d]) => Some(Plane::from_coefficients([a, b, c, d]).ok_or_else(|| {
+            anyhow::anyhow!("--table-plane A,B,C,D needs a non-zero normal (A, B, C)")
+        })?),
         Some(_) => bail!("--table-plane takes four numbers A,B,C,D"),
         None => None,
     };

@@ -411,15 +411,15 @@ pub fn execute(args: ExecuteArgs) -> Result<()> {
         robot_base,
         overwrite,
     } = args;
-    if !((0.0..=0.5).contains(&lift_m) && lift_m > 0.0 && speed > 0.0 && speed <= 1.0) {
-        bail!("--lift-m must lie in (0, 0.5] m and --speed in (0, 1], got {lift_m} and {speed}");
-    }
     let settings = ingrid::robot::pick_place::PickPlaceSettings {
         lift_m,
         speed,
         base: robot_base,
         ..Default::default()
     };
+    if !settings.motion_in_range() {
+        bail!("--lift-m must lie in (0, 0.5] m and --speed in (0, 1], got {lift_m} and {speed}");
+    }
     let e = ingrid::pipeline::run_execute_stage(
         &run,
         scene.as_deref(),

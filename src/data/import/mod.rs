@@ -57,6 +57,30 @@ pub struct ImportSettings {
     pub eval_every: usize,
 }
 
+impl ImportSettings {
+    /// The first setting out of range, named by its flag (`--workspace-size`).
+    pub fn check(&self) -> Result<(), DataError> {
+        let positive = |v: f32| v.is_finite() && v > 0.0;
+        let bad = |flag: &str, message: &str| Err(DataError::new(&self.capture, flag, message));
+        if !positive(self.scale) {
+            return bad("--scale", "must be a positive number");
+        }
+        if !self.workspace_size.to_array().into_iter().all(positive) {
+            return bad(
+                "--workspace-size",
+                "must be three positive lengths in metres",
+            );
+        }
+        if !(positive(self.table_area) && self.table_area <= 1.0) {
+            return bad("--table-area", "must lie in (0, 1]");
+        }
+        if !positive(self.plane_tolerance_m) {
+            return bad("--plane-tolerance", "must be a positive distance in metres");
+        }
+        Ok(())
+    }
+}
+
 /// What an import did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ImportSummary {
@@ -79,13 +103,7 @@ pub fn import(
     overwrite: bool,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<ImportSummary, DataError> {
-    if !(s.scale.is_finite() && s.scale > 0.0) {
-        return Err(DataError::new(
-            &s.capture,
-            "--scale",
-            "must be a positive number",
-        ));
-    }
+    s.check()?;
     let inputs = [
         ("--capture", &s.capture),
         ("--sam", &s.sam),

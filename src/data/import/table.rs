@@ -17,6 +17,16 @@ pub struct Plane {
 }
 
 impl Plane {
+    /// The plane A x + B y + C z = D, normalised; `None` without a finite non-zero normal.
+    pub fn from_coefficients([a, b, c, d]: [f32; 4]) -> Option<Self> {
+        let n = Vec3::new(a, b, c);
+        let len = n.length();
+        (len.is_finite() && len > 0.0 && d.is_finite()).then(|| Self {
+            normal: n / len,
+            d: d / len,
+        })
+    }
+
     pub fn distance(&self, p: Vec3) -> f32 {
         self.normal.dot(p) - self.d
     }
