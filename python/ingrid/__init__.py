@@ -37,6 +37,7 @@ __all__ = [
     "update",
     "evaluate",
     "interact",
+    "record",
 ]
 
 
@@ -281,3 +282,6 @@ class Run:
 
     def __repr__(self) -> str:
         return f"Run({self.path!r})"
+
+
+from .recording import record  # noqa: E402  (recording.py uses Run, defined above)

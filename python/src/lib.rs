@@ -6,6 +6,7 @@
 //! message the command line prints (the file and the field named).
 
 mod arrays;
+mod robot;
 mod run_files;
 mod stages;
 
@@ -62,6 +63,7 @@ fn _ingrid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("IngridError", m.py().get_type::<IngridError>())?;
     stages::add(m)?;
     m.add_function(wrap_pyfunction!(arrays::write_dataset, m)?)?;
+    m.add_function(wrap_pyfunction!(robot::arm_points, m)?)?;
     m.add_class::<run_files::RunFiles>()?;
     Ok(())
 }

@@ -257,25 +257,7 @@ fn plan(
 /// The pick and place settings of `execute` and `interact`: the lift and speed of the
 /// trajectory and where the arm's base stands, `(x, y, z)` or `(x, y, z, yaw_deg)`.
 fn pick_place(lift_m: f64, speed: f64, robot_base: &[f64]) -> PyResult<PickPlaceSettings> {
-    let base = match *robot_base {
-        [x, y, z] | [x, y, z, _] if [x, y, z].iter().all(|v| v.is_finite()) => {
-            ingrid::robot::RobotBase {
-                position_m: [x, y, z],
-                yaw_deg: robot_base.get(3).copied().unwrap_or(0.0),
-            }
-        }
-        _ => {
-            return Err(bad_argument(
-                "robot_base",
-                format!(
-                    "{robot_base:?}: expected finite (x, y, z) or (x, y, z, yaw_deg), metres and degrees"
-                ),
-            ));
-        }
-    };
-    if !base.yaw_deg.is_finite() {
-        return Err(bad_argument("robot_base", "yaw_deg must be finite"));
-    }
+    let base = super::robot::robot_base_of(robot_base)?;
     Ok(PickPlaceSettings {
         lift_m,
         speed,

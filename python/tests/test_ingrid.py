@@ -5,6 +5,7 @@ the file."""
 import json
 import pathlib
 import shutil
+import sys
 import threading
 import time
 
@@ -144,10 +145,41 @@ def test_interact_runs_the_loop_after_the_fit(fitted, tmp_path):
     except ingrid.IngridError as e:
         # a 400-step field may offer no reachable grasp: the interaction stops there
         assert "nothing was moved" in str(e)
+        recorded(copy, tmp_path / "run.rrd", moved=False)
         return
     assert pathlib.Path(done["report"]).is_file()
     assert done["eval"]["table1"][0]["method"] == "update"
     assert ingrid.Run(copy).execution()["success"]
+    recorded(copy, tmp_path / "run.rrd", moved=True)
+
+
+def recorded(run, out, moved):
+    """the run as a rerun recording, read back with rerun's own reader"""
+    from rerun.chunk import RrdReader
+
+    summary = ingrid.record(run, out)
+    assert summary["cameras"] == 16 and summary["points"] > 0
+    assert summary["instances"] >= 1 and summary["actions"] >= 1
+    store = RrdReader(out).store()
+    paths = set(store.schema().entity_paths())
+    expected = {"/world/points", "/world/instances", "/world/actions", "/world/robot/base",
+                "/world/cameras/train_000"}
+    assert expected <= paths, paths
+    if moved:
+        # the arm along its trajectory, and the update's meshes
+        assert summary["arm_samples"] > 0
+        assert {"/world/robot/arm", "/world/robot/tcp"} <= paths
+        assert "robot_time" in str(store.summary())
+        assert sum(p.startswith("/world/meshes/") for p in paths) == summary["meshes"] >= 1
+    assert not list(out.parent.glob(".recording-*")), "no temporary file left"
+
+
+def test_record_without_the_rerun_sdk_says_how_to_get_it(fitted, tmp_path, monkeypatch):
+    _, run, _ = fitted
+    monkeypatch.setitem(sys.modules, "rerun", None)
+    with pytest.raises(ingrid.IngridError, match="pip install"):
+        ingrid.record(run, tmp_path / "run.rrd")
+    assert not (tmp_path / "run.rrd").exists()
 
 
 def test_stages_let_other_python_threads_run(tmp_path):
@@ -168,3 +200,22 @@ def test_stages_let_other_python_threads_run(tmp_path):
     start, end = span["start"], span["end"]
     middle = [t for t in stamps if start + 0.25 * (end - start) < t < end - 0.25 * (end - start)]
     assert len(middle) > 100, (len(middle), end - start)
+
+
+def test_arm_points_follow_the_base():
+    """the Panda's forward kinematics: 11 points from the base to the TCP, moved and turned
+    with the base"""
+    import numpy as np
+
+    home = [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
+    at = lambda base: np.frombuffer(ingrid._ingrid.arm_points([home], base),
+                                    dtype="<f8").reshape(11, 3)
+    origin = at([0.0, 0.0, 0.0])
+    assert np.allclose(origin[0], 0.0)
+    assert 0.3 < np.linalg.norm(origin[-1]) < 0.9, origin[-1]
+    assert np.allclose(at([1.0, 2.0, 0.5]), origin + [1.0, 2.0, 0.5], atol=1e-9)
+    turned = at([0.0, 0.0, 0.0, 90.0])
+    assert np.allclose(turned[:, 0], -origin[:, 1], atol=1e-9)
+    assert np.allclose(turned[:, 1], origin[:, 0], atol=1e-9)
+    with pytest.raises(ingrid.IngridError, match=r"joints\[0\]"):
+        ingrid._ingrid.arm_points([home[:6]], [0.0, 0.0, 0.0])
