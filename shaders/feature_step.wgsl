@@ -109,10 +109,12 @@ fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
 }
 #endif
 
-// Flags voxel v and lists it the first time this step; a frozen voxel keeps its flag.
-fn touch(v: u32) {
-    if (atomicMax(&touched[v], 1u) != 0u) {
-        return;
+// Flags voxel v and lists it the first time this step. False for a voxel finetuning keeps
+// (it keeps its flag): nothing reads its gradient, so the splat skips its atomics.
+fn touch(v: u32) -> bool {
+    let was = atomicMax(&touched[v], 1u);
+    if (was != 0u) {
+        return was != TOUCHED_FROZEN;
     }
     let n = atomicAdd(&touched_args[0], 1u) + 1u;
     touched_list[n - 1u] = v;
@@ -121,6 +123,7 @@ fn touch(v: u32) {
     atomicMax(&touched_args[1], min(groups, MAX_WORKGROUPS_PER_DIM));
     atomicMax(&touched_args[2], (groups + MAX_WORKGROUPS_PER_DIM - 1u) / MAX_WORKGROUPS_PER_DIM);
     atomicMax(&touched_args[3], 1u);
+    return true;
 }
 
 // The samples of one ray that carry feature weight: lattice indices [first, end) of its walk
@@ -187,9 +190,10 @@ fn march(b: Band, level: u32, splat: bool, grad: Feature) -> Feature {
                 let cw = corners.weight[c8] * w;
                 let slot = feature_slot(v, level);
                 if (splat) {
-                    touch(v);
-                    for (var c = 0u; c < FEATURE_DIM; c++) {
-                        split_grad_add(slot.x, slot.y + c, cw * grad[c]);
+                    if (touch(v)) {
+                        for (var c = 0u; c < FEATURE_DIM; c++) {
+                            split_grad_add(slot.x, slot.y + c, cw * grad[c]);
+                        }
                     }
                 } else {
                     for (var c = 0u; c < FEATURE_DIM; c++) {

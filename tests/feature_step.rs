@@ -1,5 +1,5 @@
-//! The contrastive feature step: finite differences on its CPU twin, and the kernel against
-//! the twin in both float-atomic modes.
+//! The contrastive feature step: finite differences on its CPU twin, the kernel against the
+//! twin in both float-atomic modes, and finetuning's frozen voxels.
 
 mod common;
 
@@ -7,7 +7,7 @@ use glam::Vec3;
 use ingrid::field::FeatureField;
 use ingrid::field::GridParams;
 use ingrid::field::kernels::feature_step::{
-    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu,
+    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu, feature_step_cpu_frozen,
 };
 use ingrid::field::kernels::occupancy::OccupancyParams;
 use ingrid::field::kernels::raymarch::MarchSettings;
@@ -174,4 +174,65 @@ fn kernel_matches_cpu_twin_in_both_atomic_modes_in_one_and_split_bindings() {
         .unwrap();
     }
     assert!(cpu_grads.iter().filter(|g| **g != 0.0).count() > 1000);
+}
+
+#[test]
+fn frozen_voxels_get_no_gradient_and_the_others_theirs_unchanged() {
+    // finetuning keeps most voxels: the splat skips their atomics, which must leave every
+    // trainable voxel's gradient as it was without the freeze
+    let ctx = common::gpu();
+    let c = case(9, 0.005, 400, 8, true);
+    let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
+    let mut rng = Rng::new(11);
+    let frozen: Vec<bool> = (0..c.features.grid.voxel_count())
+        .map(|_| rng.below(4) > 0)
+        .collect();
+    let (d, f, o, pairs) = (&c.density, &c.features, &c.occupancy, &c.pairs);
+    let all = feature_step_cpu(d, f, &p, o, pairs);
+    let cpu = feature_step_cpu_frozen(d, f, &p, o, pairs, &frozen);
+    let block = 3 * c.features.dim;
+    let mut kept = 0;
+    for (v, &is_frozen) in frozen.iter().enumerate() {
+        let (g, g_all) = (
+            &cpu.grads[v * block..][..block],
+            &all.grads[v * block..][..block],
+        );
+        if is_frozen {
+            assert!(
+                g.iter().all(|x| *x == 0.0),
+                "frozen voxel {v} got a gradient"
+            );
+            assert_eq!(cpu.touched[v], ingrid::gpu::constants::TOUCHED_FROZEN);
+        } else {
+            assert_eq!(g, g_all, "trainable voxel {v}: the same sums");
+            assert_eq!(cpu.touched[v], all.touched[v]);
+            kept += (all.touched[v] == 1) as usize;
+        }
+    }
+    assert!(
+        kept > 50 && cpu.touched_list.len() == kept,
+        "{kept} trainable voxels touched"
+    );
+    assert_eq!(
+        cpu.losses, all.losses,
+        "the loss does not depend on the freeze"
+    );
+    let scale = all.grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let layout = FeatureStep::layout(&ctx, &c.features, None).unwrap();
+    let step =
+        FeatureStep::new(&ctx, FloatAtomics::CompareExchange, c.features.dim, layout).unwrap();
+    let gpu = step.run_frozen(&ctx, d, f, &p, o, pairs, &frozen).unwrap();
+    ingrid::gpu::harness::compare_exact("touched, frozen", &gpu.touched, &cpu.touched).unwrap();
+    assert_eq!(gpu.touched_list, cpu.touched_list);
+    let tolerance = Tolerance {
+        abs: 1e-4 * scale,
+        rel: 1e-3,
+    };
+    compare(
+        "feature gradient, frozen",
+        &gpu.grads,
+        &cpu.grads,
+        tolerance,
+    )
+    .unwrap();
 }

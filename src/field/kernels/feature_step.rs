@@ -11,7 +11,7 @@ use super::raymarch::MarchSettings;
 use crate::field::grid::GridParams;
 use crate::field::ray::softplus;
 use crate::field::{FeatureField, FieldError};
-use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT};
+use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT, TOUCHED_FROZEN};
 use crate::gpu::kernel::{GradKernel, Variant};
 use crate::gpu::shaders::SINGLE_BINDING;
 use crate::gpu::split::{SplitBuffer, SplitLayout};
@@ -248,9 +248,10 @@ pub struct FeatureStepOutput {
     pub losses: Vec<f32>,
     /// Gradient with respect to the features.
     pub grads: Vec<f32>,
-    /// 1 for every voxel that received a gradient contribution.
+    /// 1 for every voxel that received a gradient contribution, `TOUCHED_FROZEN` for a frozen
+    /// one.
     pub touched: Vec<u32>,
-    /// The same voxels as a list, ascending (the kernel lists them in any order).
+    /// The voxels flagged 1 as a list, ascending (the kernel lists them in any order).
     pub touched_list: Vec<u32>,
 }
 
@@ -262,11 +263,25 @@ pub fn feature_step_cpu(
     occupancy: &[u32],
     pairs: &[FeaturePair],
 ) -> FeatureStepOutput {
+    let frozen = vec![false; f.grid.voxel_count()];
+    feature_step_cpu_frozen(density, f, p, occupancy, pairs, &frozen)
+}
+
+/// The twin where finetuning keeps the voxels `frozen`: they are never listed, and nothing
+/// is summed into their gradient.
+pub fn feature_step_cpu_frozen(
+    density: &[f32],
+    f: &FeatureField,
+    p: &FeatureParams,
+    occupancy: &[u32],
+    pairs: &[FeaturePair],
+    frozen: &[bool],
+) -> FeatureStepOutput {
     let mut grads = vec![0.0; f.values.len()];
-    let mut touched = vec![0u32; f.grid.voxel_count()];
+    let mut touched = touched_flags(frozen);
     let losses = feature_step_cpu_into(density, f, p, occupancy, pairs, &mut grads, &mut touched);
     let touched_list = (0..touched.len() as u32)
-        .filter(|&v| touched[v as usize] != 0)
+        .filter(|&v| touched[v as usize] == 1)
         .collect();
     FeatureStepOutput {
         losses,
@@ -274,6 +289,14 @@ pub fn feature_step_cpu(
         touched,
         touched_list,
     }
+}
+
+/// The touched flags a step starts from: `TOUCHED_FROZEN` where finetuning keeps a voxel.
+fn touched_flags(frozen: &[bool]) -> Vec<u32> {
+    frozen
+        .iter()
+        .map(|&f| if f { TOUCHED_FROZEN } else { 0 })
+        .collect()
 }
 
 /// The twin into persistent buffers: adds the gradient into `grads` and flags `touched`, and
@@ -299,10 +322,13 @@ pub fn feature_step_cpu_into(
     for (loss, splat) in per_pair {
         losses.push(loss);
         for (at, value) in splat {
-            grads[at] += value;
-            // as the kernel's atomicMax: a frozen voxel keeps its flag
+            // as the kernel's atomicMax: a frozen voxel keeps its flag, and its gradient,
+            // which nothing reads, is not summed
             let flag = &mut touched[at / block];
             *flag = (*flag).max(1);
+            if *flag != TOUCHED_FROZEN {
+                grads[at] += value;
+            }
         }
     }
     losses
@@ -400,6 +426,22 @@ impl FeatureStep {
         occupancy: &[u32],
         pairs: &[FeaturePair],
     ) -> Result<FeatureStepOutput, FieldError> {
+        let frozen = vec![false; f.grid.voxel_count()];
+        self.run_frozen(ctx, density, f, p, occupancy, pairs, &frozen)
+    }
+
+    /// `run` with the voxels `frozen` kept, as finetuning keeps them.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_frozen(
+        &self,
+        ctx: &GpuContext,
+        density: &[f32],
+        f: &FeatureField,
+        p: &FeatureParams,
+        occupancy: &[u32],
+        pairs: &[FeaturePair],
+        frozen: &[bool],
+    ) -> Result<FeatureStepOutput, FieldError> {
         let layout = self.layout;
         let params = buffers::uniform(ctx, "feature params", &p.split(&layout));
         let density = buffers::upload(ctx, "density", density)?;
@@ -408,7 +450,7 @@ impl FeatureStep {
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
         let v = f.grid.voxel_count();
-        let touched = buffers::zeroed(ctx, "touched", v as u64 * 4)?;
+        let touched = buffers::upload(ctx, "touched", &touched_flags(frozen))?;
         let list = TouchedList::new(ctx, v)?;
         let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
         let inputs = [&params, &density, &pairs_buf, &occupancy, &losses, &touched];
