@@ -120,14 +120,8 @@ pub fn fit_step(
         FEATURE_WARM_UP,
         &features,
     )?);
-    // Selective finetuning trains a few percent of the voxels (40,000-130,000 of 745,000 after
-    // the built-in scenes' interactions): here the middle third of the grid along x and y.
-    let grid = fitter.grid();
-    let [nx, ny, _] = grid.dims.map(|d| d as usize);
-    let middle = |i: usize, n: usize| (n / 3..n - n / 3).contains(&i);
-    let trainable: Vec<u32> = (0..grid.voxel_count())
-        .map(|v| (middle(v % nx, nx) && middle((v / nx) % ny, ny)) as u32)
-        .collect();
+    // Selective finetuning trains a few percent of the voxels
+    let trainable = super::middle_ninth_trainable(&fitter.grid());
     fitter.set_trainable(&trainable)?;
     let share = 100.0 * trainable.iter().sum::<u32>() as f64 / trainable.len() as f64;
     let label = format!("selective finetuning, {share:.0}% of voxels trainable");

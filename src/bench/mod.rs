@@ -105,6 +105,17 @@ impl BenchRow {
     }
 }
 
+/// Selective finetuning's mask as the benches take it: the middle third of `grid` along x
+/// and y trainable (about 12% of the voxels; the built-in scenes' interactions train 40,000-
+/// 130,000 of 745,000), 1 per trainable voxel.
+pub fn middle_ninth_trainable(grid: &GridParams) -> Vec<u32> {
+    let [nx, ny, _] = grid.dims.map(|d| d as usize);
+    let middle = |i: usize, n: usize| (n / 3..n - n / 3).contains(&i);
+    (0..grid.voxel_count())
+        .map(|v| (middle(v % nx, nx) && middle((v / nx) % ny, ny)) as u32)
+        .collect()
+}
+
 /// A tabletop-like density grid over the default workspace at `voxel` metres: dense blobs
 /// resting on the table in empty air, like a trained field.
 pub fn tabletop_density(voxel: f32, seed: u64) -> DenseGrid {
