@@ -100,7 +100,12 @@ def write_dataset(out: PathLike, images: Any, normals: Any, masks: Any,
         if not _np.isfinite(d).all() or d.min() < 0:
             raise IngridError("depth_m: depths must be finite and not negative, metres")
         depth = _np.round(d * 1000.0).clip(0, 65535).astype("<u2").tobytes()
-    ids = None if instances is None else _array("instances", instances, "<u2", (n, h, w)).tobytes()
+    ids = None
+    if instances is not None:
+        i = _array("instances", instances, _np.int64, (n, h, w))
+        if i.size and (i.min() < 0 or i.max() > 65535):
+            raise IngridError("instances: object ids must lie in 0..65535")
+        ids = i.astype("<u2").tobytes()
     return _ingrid.write_dataset(
         _path(out), w, h, rgb.tobytes(), nrm.tobytes(),
         _np.stack(levels).astype("<u2").tobytes(), poses.tolist(), k.tolist(), splits,

@@ -102,6 +102,8 @@ def test_bad_arrays_raise_naming_the_argument(tmp_path):
         write(out, n=2, normals=bad)
     with pytest.raises(ingrid.IngridError, match="splits"):
         write(out, n=2, splits=["train", "test"])
+    with pytest.raises(ingrid.IngridError, match="instances: object ids"):
+        write(out, n=2, instances=-masks.astype(np.int64))
     with pytest.raises(ingrid.IngridError, match="workspace"):
         write(out, n=2, workspace_max=(0.1, 0.1, 0.0))
     assert not out.exists()
