@@ -10,18 +10,8 @@ use super::bad_argument;
 
 /// The arm's base from (x, y, z) or (x, y, z, yaw_deg), metres and degrees.
 pub fn robot_base_of(values: &[f64]) -> PyResult<RobotBase> {
-    match *values {
-        [x, y, z] | [x, y, z, _] if values.iter().all(|v| v.is_finite()) => Ok(RobotBase {
-            position_m: [x, y, z],
-            yaw_deg: values.get(3).copied().unwrap_or(0.0),
-        }),
-        _ => Err(bad_argument(
-            "robot_base",
-            format!(
-                "{values:?}: expected finite (x, y, z) or (x, y, z, yaw_deg), metres and degrees"
-            ),
-        )),
-    }
+    RobotBase::from_values(values)
+        .map_err(|problem| bad_argument("robot_base", format!("{values:?}: {problem}")))
 }
 
 /// The world positions of the arm's base, its 7 joint frames, the flange, the hand and the

@@ -57,6 +57,9 @@ pub struct RobotBaseError {
     pub problem: String,
 }
 
+/// The forms a robot base takes.
+const EXPECTED_BASE: &str = "expected X,Y,Z or X,Y,Z,YAW_DEG";
+
 impl RobotBase {
     /// `world_from_base`.
     pub fn world_from_base(&self) -> DMat4 {
@@ -70,21 +73,25 @@ impl RobotBase {
             text: text.into(),
             problem,
         };
-        let expected = "expected X,Y,Z or X,Y,Z,YAW_DEG";
         let numbers: Vec<f64> = text
             .split(',')
             .map(|t| t.trim().parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|e| fail(format!("{e}; {expected}")))?;
-        let &([x, y, z] | [x, y, z, _]) = &numbers[..] else {
-            return Err(fail(format!("{} numbers; {expected}", numbers.len())));
+            .map_err(|e| fail(format!("{e}; {EXPECTED_BASE}")))?;
+        Self::from_values(&numbers).map_err(fail)
+    }
+
+    /// The base from `[x, y, z]` or `[x, y, z, yaw_deg]` (metres and degrees), or why not.
+    pub fn from_values(numbers: &[f64]) -> Result<Self, String> {
+        let &([x, y, z] | [x, y, z, _]) = numbers else {
+            return Err(format!("{} numbers; {EXPECTED_BASE}", numbers.len()));
         };
         let base = Self {
             position_m: [x, y, z],
             yaw_deg: numbers.get(3).copied().unwrap_or(0.0),
         };
         match base.problem() {
-            Some(problem) => Err(fail(problem)),
+            Some(problem) => Err(problem),
             None => Ok(base),
         }
     }
