@@ -11,21 +11,6 @@ use pyo3::prelude::*;
 
 use super::{bad_argument, detached, fail};
 
-/// Splits `bytes` into `n` equal parts of `T`s read by `read` from `size`-byte chunks; `None`
-/// when it does not divide.
-fn per_frame<T>(bytes: &[u8], n: usize, size: usize, read: fn(&[u8]) -> T) -> Option<Vec<Vec<T>>> {
-    if n == 0 || !bytes.len().is_multiple_of(n * size) {
-        return None;
-    }
-    let part = bytes.len() / n;
-    Some(
-        bytes
-            .chunks_exact(part)
-            .map(|p| p.chunks_exact(size).map(read).collect())
-            .collect(),
-    )
-}
-
 fn u16_le(b: &[u8]) -> u16 {
     u16::from_le_bytes([b[0], b[1]])
 }
@@ -34,7 +19,8 @@ fn f32_le(b: &[u8]) -> f32 {
     f32::from_le_bytes([b[0], b[1], b[2], b[3]])
 }
 
-/// `n` frames' worth of one array, or an error naming it.
+/// `bytes` split into `n` equal parts of `T`s, each read by `read` from `size` bytes, or an
+/// error naming the array when they do not divide.
 fn frames_of<T>(
     name: &str,
     bytes: &[u8],
@@ -42,12 +28,15 @@ fn frames_of<T>(
     size: usize,
     read: fn(&[u8]) -> T,
 ) -> PyResult<Vec<Vec<T>>> {
-    per_frame(bytes, n, size, read).ok_or_else(|| {
-        bad_argument(
-            name,
-            format!("{} bytes do not split into {n} frames", bytes.len()),
-        )
-    })
+    if n == 0 || !bytes.len().is_multiple_of(n * size) {
+        let message = format!("{} bytes do not split into {n} frames", bytes.len());
+        return Err(bad_argument(name, message));
+    }
+    let part = bytes.len() / n;
+    Ok(bytes
+        .chunks_exact(part)
+        .map(|p| p.chunks_exact(size).map(read).collect())
+        .collect())
 }
 
 /// Writes the views as the dataset folder `out`. `rgb` is uint8 (N, H, W, 3); `normals`
