@@ -7,7 +7,7 @@ use glam::Vec3;
 use ingrid::field::FeatureField;
 use ingrid::field::GridParams;
 use ingrid::field::kernels::feature_step::{
-    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu, feature_step_cpu_frozen,
+    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu, feature_step_cpu_masked,
 };
 use ingrid::field::kernels::occupancy::OccupancyParams;
 use ingrid::field::kernels::raymarch::MarchSettings;
@@ -184,15 +184,16 @@ fn frozen_voxels_get_no_gradient_and_the_others_theirs_unchanged() {
     let c = case(9, 0.005, 400, 8, true);
     let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
     let mut rng = Rng::new(11);
-    let frozen: Vec<bool> = (0..c.features.grid.voxel_count())
-        .map(|_| rng.below(4) > 0)
+    let trainable: Vec<u32> = (0..c.features.grid.voxel_count())
+        .map(|_| (rng.below(4) == 0) as u32)
         .collect();
     let (d, f, o, pairs) = (&c.density, &c.features, &c.occupancy, &c.pairs);
     let all = feature_step_cpu(d, f, &p, o, pairs);
-    let cpu = feature_step_cpu_frozen(d, f, &p, o, pairs, &frozen);
+    let cpu = feature_step_cpu_masked(d, f, &p, o, pairs, &trainable);
     let block = 3 * c.features.dim;
     let mut kept = 0;
-    for (v, &is_frozen) in frozen.iter().enumerate() {
+    for (v, &t) in trainable.iter().enumerate() {
+        let is_frozen = t == 0;
         let (g, g_all) = (
             &cpu.grads[v * block..][..block],
             &all.grads[v * block..][..block],
@@ -221,7 +222,9 @@ fn frozen_voxels_get_no_gradient_and_the_others_theirs_unchanged() {
     let layout = FeatureStep::layout(&ctx, &c.features, None).unwrap();
     let step =
         FeatureStep::new(&ctx, FloatAtomics::CompareExchange, c.features.dim, layout).unwrap();
-    let gpu = step.run_frozen(&ctx, d, f, &p, o, pairs, &frozen).unwrap();
+    let gpu = step
+        .run_masked(&ctx, d, f, &p, o, pairs, &trainable)
+        .unwrap();
     ingrid::gpu::harness::compare_exact("touched, frozen", &gpu.touched, &cpu.touched).unwrap();
     assert_eq!(gpu.touched_list, cpu.touched_list);
     let tolerance = Tolerance {

@@ -13,7 +13,7 @@ use super::{BenchRow, tabletop_density};
 use crate::field::kernels::active_cells::{CellLists, active_cells_cpu, all_trainable};
 use crate::field::kernels::adam::{Adam, AdamParams, AdamSettings, TouchedList, adam_cpu};
 use crate::field::kernels::feature_step::{
-    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu_frozen,
+    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu_masked, touched_flags,
 };
 use crate::field::kernels::geometry_step::{
     GeometryParams, GeometryStep, GeometryWeights, RayLoss, TrainRay, geometry_step_cpu,
@@ -26,7 +26,6 @@ use crate::field::kernels::raymarch::MarchSettings;
 use crate::field::kernels::splat::{SplatPoint, Splatter, splat_cpu};
 use crate::field::kernels::tv::{TotalVariation, TvParams, tv_grad_cpu};
 use crate::field::{FeatureField, FieldError, GeometryField, GridParams};
-use crate::gpu::constants::TOUCHED_FROZEN;
 use crate::gpu::split::SplitBuffer;
 use crate::gpu::{GpuContext, buffers};
 use crate::rng::Rng;
@@ -398,28 +397,30 @@ pub fn feature_step(ctx: &GpuContext, repeats: usize) -> Result<Vec<BenchRow>, F
     let density = &t.field.values[..grid.voxel_count()];
     let v = grid.voxel_count();
     let n = pairs.len() as u32;
+    let params = buffers::uniform(ctx, "feature params", &p.split(&layout));
+    let density_buf = buffers::upload(ctx, "density", density)?;
+    let pairs_buf = buffers::upload(ctx, "pairs", &pairs)?;
+    let occupancy = buffers::upload(ctx, "occupancy", &t.occupancy)?;
+    let on_device = SplitBuffer::upload(ctx, "features", layout, &features.values)?;
     // every voxel trainable (a fit), then selective finetuning's mask: frozen voxels' splats
     // are skipped
-    let all = vec![false; v];
-    let ninth: Vec<bool> = super::middle_ninth_trainable(&grid)
-        .iter()
-        .map(|&t| t == 0)
-        .collect();
+    let all = vec![1; v];
+    let ninth = super::middle_ninth_trainable(&grid);
     let mut rows = Vec::new();
-    for (what, frozen) in [("", &all), (", 12% of voxels trainable", &ninth)] {
-        let flags: Vec<u32> = frozen.iter().map(|&f| f as u32 * TOUCHED_FROZEN).collect();
+    for (what, trainable) in [("", &all), (", 12% of voxels trainable", &ninth)] {
+        let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
+        let touched = buffers::upload(ctx, "touched", &touched_flags(trainable))?;
         let inputs = [
-            buffers::uniform(ctx, "feature params", &p.split(&layout)),
-            buffers::upload(ctx, "density", density)?,
-            buffers::upload(ctx, "pairs", &pairs)?,
-            buffers::upload(ctx, "occupancy", &t.occupancy)?,
-            buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?,
-            buffers::upload(ctx, "touched", &flags)?,
+            &params,
+            &density_buf,
+            &pairs_buf,
+            &occupancy,
+            &losses,
+            &touched,
         ];
         let list = TouchedList::new(ctx, v)?;
-        let on_device = SplitBuffer::upload(ctx, "features", layout, &features.values)?;
         let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
-        let groups = step.bind_step(ctx, inputs.each_ref(), &list, &on_device, &grads);
+        let groups = step.bind_step(ctx, inputs, &list, &on_device, &grads);
         let gpu = times(repeats, || {
             submit(ctx, |e| {
                 list.clear(e);
@@ -427,13 +428,13 @@ pub fn feature_step(ctx: &GpuContext, repeats: usize) -> Result<Vec<BenchRow>, F
             })
         })?;
         let twin = times(repeats, || {
-            Ok(feature_step_cpu_frozen(
+            Ok(feature_step_cpu_masked(
                 density,
                 &features,
                 &p,
                 &t.occupancy,
                 &pairs,
-                frozen,
+                trainable,
             ))
         })?;
         let name = format!("feature step, {n} pairs{what}");

@@ -263,22 +263,22 @@ pub fn feature_step_cpu(
     occupancy: &[u32],
     pairs: &[FeaturePair],
 ) -> FeatureStepOutput {
-    let frozen = vec![false; f.grid.voxel_count()];
-    feature_step_cpu_frozen(density, f, p, occupancy, pairs, &frozen)
+    let trainable = vec![1; f.grid.voxel_count()];
+    feature_step_cpu_masked(density, f, p, occupancy, pairs, &trainable)
 }
 
-/// The twin where finetuning keeps the voxels `frozen`: they are never listed, and nothing
-/// is summed into their gradient.
-pub fn feature_step_cpu_frozen(
+/// The twin under finetuning's mask (`trainable`, one entry per voxel, 0 where finetuning
+/// keeps the voxel): kept voxels are never listed, and nothing is summed into their gradient.
+pub fn feature_step_cpu_masked(
     density: &[f32],
     f: &FeatureField,
     p: &FeatureParams,
     occupancy: &[u32],
     pairs: &[FeaturePair],
-    frozen: &[bool],
+    trainable: &[u32],
 ) -> FeatureStepOutput {
     let mut grads = vec![0.0; f.values.len()];
-    let mut touched = touched_flags(frozen);
+    let mut touched = touched_flags(trainable);
     let losses = feature_step_cpu_into(density, f, p, occupancy, pairs, &mut grads, &mut touched);
     let touched_list = (0..touched.len() as u32)
         .filter(|&v| touched[v as usize] == 1)
@@ -291,11 +291,12 @@ pub fn feature_step_cpu_frozen(
     }
 }
 
-/// The touched flags a step starts from: `TOUCHED_FROZEN` where finetuning keeps a voxel.
-fn touched_flags(frozen: &[bool]) -> Vec<u32> {
-    frozen
+/// The touched flags a step starts from under the mask `trainable` (one entry per voxel):
+/// `TOUCHED_FROZEN` where it is 0, the voxels finetuning keeps.
+pub fn touched_flags(trainable: &[u32]) -> Vec<u32> {
+    trainable
         .iter()
-        .map(|&f| if f { TOUCHED_FROZEN } else { 0 })
+        .map(|&t| if t == 0 { TOUCHED_FROZEN } else { 0 })
         .collect()
 }
 
@@ -426,13 +427,13 @@ impl FeatureStep {
         occupancy: &[u32],
         pairs: &[FeaturePair],
     ) -> Result<FeatureStepOutput, FieldError> {
-        let frozen = vec![false; f.grid.voxel_count()];
-        self.run_frozen(ctx, density, f, p, occupancy, pairs, &frozen)
+        let trainable = vec![1; f.grid.voxel_count()];
+        self.run_masked(ctx, density, f, p, occupancy, pairs, &trainable)
     }
 
-    /// `run` with the voxels `frozen` kept, as finetuning keeps them.
+    /// `run` under finetuning's mask (`trainable`, 0 where a voxel is kept).
     #[allow(clippy::too_many_arguments)]
-    pub fn run_frozen(
+    pub fn run_masked(
         &self,
         ctx: &GpuContext,
         density: &[f32],
@@ -440,7 +441,7 @@ impl FeatureStep {
         p: &FeatureParams,
         occupancy: &[u32],
         pairs: &[FeaturePair],
-        frozen: &[bool],
+        trainable: &[u32],
     ) -> Result<FeatureStepOutput, FieldError> {
         let layout = self.layout;
         let params = buffers::uniform(ctx, "feature params", &p.split(&layout));
@@ -450,7 +451,7 @@ impl FeatureStep {
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let losses = buffers::output(ctx, "pair losses", pairs.len() as u64 * 4)?;
         let v = f.grid.voxel_count();
-        let touched = buffers::upload(ctx, "touched", &touched_flags(frozen))?;
+        let touched = buffers::upload(ctx, "touched", &touched_flags(trainable))?;
         let list = TouchedList::new(ctx, v)?;
         let grads = SplitBuffer::zeroed(ctx, "feature grads", layout)?;
         let inputs = [&params, &density, &pairs_buf, &occupancy, &losses, &touched];

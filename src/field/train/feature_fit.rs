@@ -4,11 +4,11 @@
 use super::training_rays::TrainingRays;
 use crate::field::grid::GridParams;
 use crate::field::kernels::adam::{AdamBlocks, AdamBlocksParams, AdamSettings, TouchedList};
-use crate::field::kernels::feature_step::{FeaturePair, FeatureParams, FeatureStep};
+use crate::field::kernels::feature_step::{FeaturePair, FeatureParams, FeatureStep, touched_flags};
 use crate::field::kernels::occupancy::OccupancyParams;
 use crate::field::kernels::raymarch::MarchSettings;
 use crate::field::{FeatureField, FieldError};
-use crate::gpu::constants::{LEVELS, TOUCHED_FROZEN};
+use crate::gpu::constants::LEVELS;
 use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::timing::GpuTimer;
 use crate::gpu::{GpuContext, GpuError, buffers};
@@ -193,10 +193,7 @@ impl FeatureFitter {
     /// From now on only voxels whose `trainable` entry is non-zero change: the others are
     /// flagged frozen, so the step never lists them for Adam. Call before the first step.
     pub fn set_trainable(&mut self, ctx: &GpuContext, trainable: &[u32]) {
-        let flags: Vec<u32> = trainable
-            .iter()
-            .map(|&t| if t == 0 { TOUCHED_FROZEN } else { 0 })
-            .collect();
+        let flags = touched_flags(trainable);
         ctx.queue
             .write_buffer(&self.touched, 0, bytemuck::cast_slice(&flags));
     }
