@@ -1,6 +1,6 @@
 // A batch of training rays and the geometry step's parameters, shared by the step
-// (geometry_step.wgsl) and the pass that orders its batch (live_rays.wgsl), which bind the same
-// buffers. Twins: field::geometry_step::{GeometryParams, TrainRay}. Keep in sync.
+// (geometry_step.wgsl) and the passes that order its batch (live_rays.wgsl,
+// live_rays_order.wgsl), which bind the same buffers. Twins: field::geometry_step::{GeometryParams, TrainRay}. Keep in sync.
 #import grid
 #import occupancy
 
@@ -30,4 +30,11 @@ struct TrainRay {
     t_max: f32,
     normal: vec3<f32>,   // observed normal in the world frame, unit; zero = unknown
     labelled: f32,       // 1 where some mask level labels the pixel, 0 = background
+}
+
+// The order's bucket of a ray with `samples` occupied lattice positions (0: a dead ray): the
+// most samples first, every ray with RAY_BUCKETS - 1 or more in bucket 0, dead rays last.
+// Twin: field::live_rays::ray_bucket.
+fn ray_bucket(samples: u32) -> u32 {
+    return RAY_BUCKETS - 1u - min(samples, RAY_BUCKETS - 1u);
 }

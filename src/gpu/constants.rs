@@ -34,6 +34,10 @@ pub const TOUCHED_FROZEN: u32 = 2;
 /// trainable voxel gradient: its trilinear corners reach one voxel past the cell).
 pub const CELL_HOLDS_TRAINABLE: u32 = 1;
 pub const CELL_NEAR_TRAINABLE: u32 = 2;
+/// Buckets of the geometry step's batch order (shaders/live_rays.wgsl): live rays by their
+/// occupied lattice positions, most first (bucket 0 holds every ray with RAY_BUCKETS - 1 or
+/// more), dead rays in the last bucket.
+pub const RAY_BUCKETS: u32 = 256;
 
 /// The WGSL declarations of the constants above.
 pub fn wgsl_prelude() -> String {
@@ -48,6 +52,7 @@ pub fn wgsl_prelude() -> String {
          const LATTICE_MARGIN: f32 = {LATTICE_MARGIN:e};\n\
          const TOUCHED_FROZEN: u32 = {TOUCHED_FROZEN}u;\n\
          const CELL_HOLDS_TRAINABLE: u32 = {CELL_HOLDS_TRAINABLE}u;\n\
-         const CELL_NEAR_TRAINABLE: u32 = {CELL_NEAR_TRAINABLE}u;\n"
+         const CELL_NEAR_TRAINABLE: u32 = {CELL_NEAR_TRAINABLE}u;\n\
+         const RAY_BUCKETS: u32 = {RAY_BUCKETS}u;\n"
     )
 }

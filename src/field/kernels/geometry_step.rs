@@ -7,7 +7,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 use super::lattice::Lattice;
-use super::live_rays::LiveRays;
+use super::live_rays::{LiveGroups, LiveRays, ray_bucket, ray_walk};
 use super::occupancy::OccupancyParams;
 use super::raymarch::MarchSettings;
 use crate::field::grid::GridParams;
@@ -364,6 +364,37 @@ pub struct MarchCounters {
     pub occupied_samples: u64,
     /// Occupied samples whose weight reaches 1e-4 (the feature step's band).
     pub weighted_samples: u64,
+    /// Occupied samples as groups of `SIMD_LANES` live rays walk them in the order of
+    /// `live_rays`: a group runs as long as its longest ray (lavapipe's masked lanes cost as
+    /// much as active ones), so this is `SIMD_LANES` x the sum of each group's most samples.
+    pub simd_samples: u64,
+    /// The same with the live rays in batch order (the order before the sort by length).
+    pub simd_samples_batch_order: u64,
+    /// The same with the live rays sorted by their samples, most first: the least an order
+    /// can cost.
+    pub simd_samples_sorted: u64,
+    /// Of `simd_samples`, those of groups that hold a ray with an observed normal: the ones
+    /// that read and write the normal channels.
+    pub simd_normal_samples: u64,
+}
+
+/// Lanes of one SIMD group on this machine's lavapipe (256-bit vectors of f32).
+pub const SIMD_LANES: usize = 8;
+
+/// One live ray's walk, for the SIMD counters.
+struct LiveWalk {
+    samples: u64,
+    order_key: u32,
+    has_normal: bool,
+}
+
+/// `SIMD_LANES` x the sum over consecutive groups of `SIMD_LANES` of their most samples, of
+/// every group or only of those that hold a ray with a normal.
+fn simd_cost(walks: &[LiveWalk], normal_groups_only: bool) -> u64 {
+    let groups = walks.chunks(SIMD_LANES);
+    let counted = groups.filter(|g| !normal_groups_only || g.iter().any(|w| w.has_normal));
+    let longest = counted.map(|g| g.iter().map(|w| w.samples).max().unwrap_or(0));
+    SIMD_LANES as u64 * longest.sum::<u64>()
 }
 
 impl MarchCounters {
@@ -374,7 +405,9 @@ impl MarchCounters {
         format!(
             "lattice walk of {} rays: {:.1}% live (cross an occupied cell); per ray {:.1} lattice \
              positions, {:.1} loop trips, {:.2} occupied samples ({:.2}% of positions), {:.2} \
-             with weight >= 1e-4",
+             with weight >= 1e-4; walked in SIMD groups of {}, {:.1} samples per ray in the \
+             step's order ({:.2}x the samples; {:.1} in batch order, {:.1} sorted by the samples \
+             themselves), {:.1} of them in groups that read normals",
             self.rays,
             share(self.live_rays, self.rays),
             per_ray(self.lattice_positions),
@@ -382,6 +415,12 @@ impl MarchCounters {
             per_ray(self.occupied_samples),
             share(self.occupied_samples, self.lattice_positions),
             per_ray(self.weighted_samples),
+            SIMD_LANES,
+            per_ray(self.simd_samples),
+            self.simd_samples as f64 / self.occupied_samples.max(1) as f64,
+            per_ray(self.simd_samples_batch_order),
+            per_ray(self.simd_samples_sorted),
+            per_ray(self.simd_normal_samples),
         )
     }
 }
@@ -399,16 +438,18 @@ pub fn march_counters(
         rays: rays.len() as u64,
         ..Default::default()
     };
+    let every_cell = vec![crate::gpu::constants::CELL_NEAR_TRAINABLE; p.occ.cell_count()];
+    let mut live_walks = Vec::with_capacity(rays.len());
     for ray in rays {
         let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
         let span = (ray.t_min, ray.t_max);
         let mut walk = Lattice::for_ray(g, (origin, dir), span, p.step, p.max_samples);
-        let (mut transmittance, mut live) = (1.0f32, false);
+        let mut transmittance = 1.0f32;
         let (mut k, trips) = walk.next_occupied(&p.occ, g, occupancy, 0);
         c.iterations += trips as u64;
+        let mut samples = 0u64;
         while k < walk.count {
-            live = true;
-            c.occupied_samples += 1;
+            samples += 1;
             let x = walk.point(k);
             let alpha =
                 1.0 - (-softplus(sample_at(field, x, false).raw + p.shift) * interval).exp();
@@ -422,10 +463,23 @@ pub fn march_counters(
             c.iterations += trips as u64;
             k = next;
         }
-        let n = walk.count;
-        c.lattice_positions += n as u64;
-        c.live_rays += live as u64;
+        c.lattice_positions += walk.count as u64;
+        c.occupied_samples += samples;
+        if samples > 0 {
+            c.live_rays += 1;
+            live_walks.push(LiveWalk {
+                samples,
+                order_key: ray_bucket(ray_walk(p, occupancy, &every_cell, ray).samples),
+                has_normal: ray.labelled > 0.5 && Vec3::from(ray.normal).length_squared() > 0.5,
+            });
+        }
     }
+    c.simd_samples_batch_order = simd_cost(&live_walks, false);
+    live_walks.sort_by_key(|w| w.order_key);
+    c.simd_samples = simd_cost(&live_walks, false);
+    c.simd_normal_samples = simd_cost(&live_walks, true);
+    live_walks.sort_by_key(|w| std::cmp::Reverse(w.samples));
+    c.simd_samples_sorted = simd_cost(&live_walks, false);
     c
 }
 
@@ -437,16 +491,16 @@ pub fn total_loss(losses: &[RayLoss]) -> f64 {
         .sum()
 }
 
-/// The GPU kernel, with the pass that orders its batch (`live_rays`).
+/// The GPU kernel, with the passes that order its batch (`live_rays`).
 pub struct GeometryStep {
     kernel: GradKernel,
     live: LiveRays,
     max_rays: usize,
 }
 
-/// The bind groups of one batch's buffers: the ordering pass's and the step's.
+/// The bind groups of one batch's buffers: the ordering passes' and the step's.
 pub struct StepGroups {
-    live: wgpu::BindGroup,
+    live: LiveGroups,
     step: [wgpu::BindGroup; 2],
 }
 
@@ -487,7 +541,7 @@ impl GeometryStep {
         }
     }
 
-    /// Records the ordering pass and the step over `n` rays (at most `max_rays`), timed as one.
+    /// Records the ordering passes and the step over `n` rays (at most `max_rays`), timed as one.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,

@@ -1,28 +1,40 @@
-//! The order of a batch for the geometry step: owns shaders/live_rays.wgsl; `live_rays_cpu` is
-//! its twin. Live rays (whose lattice meets an occupied cell) come first and dead ones after,
-//! so that the step's SIMD groups hold one kind only; each ray's first occupied lattice index
-//! comes with it, so the step starts its walk there. Nothing a ray computes changes, except
-//! under selective finetuning: a ray whose occupied samples are all far from every trainable
-//! voxel (no `CELL_NEAR_TRAINABLE` cell) is dead as well, its gradient changing nothing.
+//! The order of a batch for the geometry step: owns shaders/live_rays.wgsl (each ray's first
+//! occupied lattice index and its count of occupied positions, and the rays per bucket of that
+//! count) and shaders/live_rays_order.wgsl (the order from them); `live_rays_cpu` is the twin of
+//! both. Live rays (whose lattice meets an occupied cell) come first, those with the most
+//! occupied positions first, so that the step's SIMD groups hold rays of like length; dead ones
+//! come last. Nothing a ray computes changes, except under selective finetuning: a ray whose
+//! occupied samples are all far from every trainable voxel (no `CELL_NEAR_TRAINABLE` cell) is
+//! dead as well, its gradient changing nothing.
 
 use glam::Vec3;
 
 use super::geometry_step::{GeometryParams, TrainRay};
 use super::lattice::Lattice;
 use crate::field::FieldError;
-use crate::gpu::constants::CELL_NEAR_TRAINABLE;
+use crate::gpu::constants::{CELL_NEAR_TRAINABLE, RAY_BUCKETS};
 use crate::gpu::kernel::Kernel;
+use crate::gpu::timing::GpuTimer;
 use crate::gpu::{GpuContext, buffers};
 
-/// Each ray's first occupied lattice index, and its lattice's length: the length for a ray
-/// with no occupied sample or none in a cell that `trainable_cells` marks near a trainable
-/// voxel.
-pub fn first_occupied(
+/// What the first pass finds on one ray.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayWalk {
+    /// The first occupied lattice index; the lattice's length for a ray with no occupied
+    /// sample or none in a cell that the trainable-cell mask marks near a trainable voxel.
+    pub first: u32,
+    /// Occupied lattice positions from `first` on (0 for a dead ray), terminated or not: the
+    /// sort key, known before the march.
+    pub samples: u32,
+}
+
+/// The first pass on one ray.
+pub fn ray_walk(
     p: &GeometryParams,
     occupancy: &[u32],
     trainable_cells: &[u32],
     ray: &TrainRay,
-) -> (u32, u32) {
+) -> RayWalk {
     let walk = Lattice::for_ray(
         &p.grid,
         (Vec3::from(ray.origin), Vec3::from(ray.dir)),
@@ -40,27 +52,60 @@ pub fn first_occupied(
         let next = walk.after_cell(&p.occ, &p.grid, c, useful);
         useful = walk.next_occupied(&p.occ, &p.grid, occupancy, next).0;
     }
-    let first = if useful < walk.count {
-        first
-    } else {
-        walk.count
-    };
-    (first, walk.count)
+    if useful >= walk.count {
+        return RayWalk {
+            first: walk.count,
+            samples: 0,
+        };
+    }
+    // a cell at a time, as the kernel counts: the samples of [j, after) all lie in cell c
+    let (mut samples, mut j) = (0, first);
+    while j < walk.count {
+        let c = p.occ.cell_coords(&p.grid, walk.point(j));
+        let after = walk.after_cell(&p.occ, &p.grid, c, j);
+        if occupancy[p.occ.cell_index(c)] != 0 {
+            samples += after - j;
+        }
+        j = after;
+    }
+    RayWalk { first, samples }
 }
 
-/// What the pass computes for a batch.
+/// The bucket of a ray with `samples` occupied positions: the most first, dead rays (0) last.
+/// Twin of `ray_bucket` in shaders/shared/train_batch.wgsl.
+pub fn ray_bucket(samples: u32) -> u32 {
+    RAY_BUCKETS - 1 - samples.min(RAY_BUCKETS - 1)
+}
+
+/// What the passes compute for a batch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveOrder {
-    /// Ray indices, the live rays ascending then the dead ones ascending (the kernel appends
-    /// each kind in any order).
+    /// Ray indices by bucket (`ray_bucket`), ascending inside each bucket (the kernel places
+    /// them in any order there): the live rays, most occupied positions first, then the dead.
     pub order: Vec<u32>,
     /// Per ray, its first occupied lattice index.
     pub first: Vec<u32>,
+    /// Per ray, its occupied lattice positions (0 for a dead ray).
+    pub samples: Vec<u32>,
     /// How many rays are live: `order[..live]`.
     pub live: usize,
 }
 
-/// CPU twin, in parallel over rays.
+impl LiveOrder {
+    /// From each ray's walk: the order by bucket, ascending inside each bucket.
+    fn from_walks(walks: &[RayWalk]) -> Self {
+        let mut order: Vec<u32> = (0..walks.len() as u32).collect();
+        order.sort_by_key(|&i| ray_bucket(walks[i as usize].samples));
+        LiveOrder {
+            order,
+            first: walks.iter().map(|w| w.first).collect(),
+            samples: walks.iter().map(|w| w.samples).collect(),
+            live: walks.iter().filter(|w| w.samples > 0).count(),
+        }
+    }
+}
+
+/// CPU twin of both passes, in parallel over rays.
 pub fn live_rays_cpu(
     p: &GeometryParams,
     occupancy: &[u32],
@@ -68,84 +113,107 @@ pub fn live_rays_cpu(
     rays: &[TrainRay],
 ) -> LiveOrder {
     use rayon::prelude::*;
-    let walks: Vec<(u32, u32)> = rays
+    let walks: Vec<RayWalk> = rays
         .par_iter()
-        .map(|r| first_occupied(p, occupancy, trainable_cells, r))
+        .map(|r| ray_walk(p, occupancy, trainable_cells, r))
         .collect();
-    let is_live = |i: &u32| walks[*i as usize].0 < walks[*i as usize].1;
-    let all = 0..rays.len() as u32;
-    let mut order: Vec<u32> = all.clone().filter(is_live).collect();
-    let live = order.len();
-    order.extend(all.filter(|i| !is_live(i)));
-    LiveOrder {
-        order,
-        first: walks.iter().map(|w| w.0).collect(),
-        live,
-    }
+    LiveOrder::from_walks(&walks)
 }
 
-/// The kernel with its per-batch outputs.
+/// The two kernels with their per-batch outputs.
 pub struct LiveRays {
-    kernel: Kernel,
+    walk: Kernel,
+    place: Kernel,
     /// Ray indices, live first.
     pub order: wgpu::Buffer,
     /// Per ray, its first occupied lattice index.
     pub first: wgpu::Buffer,
-    counts: wgpu::Buffer,
+    samples: wgpu::Buffer,
+    /// Rays per bucket, and rays placed per bucket so far.
+    buckets: wgpu::Buffer,
+    placed: wgpu::Buffer,
     max_rays: usize,
+}
+
+/// The bind groups of the two passes over one batch's buffers.
+pub struct LiveGroups {
+    walk: wgpu::BindGroup,
+    place: wgpu::BindGroup,
 }
 
 impl LiveRays {
     /// For batches of up to `rays` rays.
     pub fn new(ctx: &GpuContext, rays: usize) -> Result<Self, FieldError> {
         let bytes = rays.max(1) as u64 * 4;
+        let bucket_bytes = RAY_BUCKETS as u64 * 4;
         Ok(Self {
-            kernel: Kernel::new(ctx, "live_rays")?,
+            walk: Kernel::new(ctx, "live_rays")?,
+            place: Kernel::new(ctx, "live_rays_order")?,
             order: buffers::zeroed(ctx, "ray order", bytes)?,
             first: buffers::zeroed(ctx, "first occupied sample", bytes)?,
-            counts: buffers::zeroed(ctx, "live and dead rays", 8)?,
+            samples: buffers::zeroed(ctx, "occupied samples per ray", bytes)?,
+            buckets: buffers::zeroed(ctx, "rays per bucket", bucket_bytes)?,
+            placed: buffers::zeroed(ctx, "rays placed per bucket", bucket_bytes)?,
             max_rays: rays,
         })
     }
 
-    /// Bind group over the geometry step's (params, rays, occupancy), this pass's outputs and
-    /// the optimiser's trainable-cell mask.
+    /// Bind groups over the geometry step's (params, rays, occupancy), these passes' outputs
+    /// and the optimiser's trainable-cell mask.
     pub fn bind(
         &self,
         ctx: &GpuContext,
         [params, rays, occupancy]: [&wgpu::Buffer; 3],
         trainable_cells: &wgpu::Buffer,
-    ) -> wgpu::BindGroup {
-        let all = [
+    ) -> LiveGroups {
+        let walk = [
             params,
             rays,
             occupancy,
-            &self.order,
             &self.first,
-            &self.counts,
+            &self.samples,
+            &self.buckets,
             trainable_cells,
         ];
-        self.kernel.bind(ctx, 0, &all)
+        let place = [
+            params,
+            &self.samples,
+            &self.buckets,
+            &self.placed,
+            &self.order,
+        ];
+        LiveGroups {
+            walk: self.walk.bind(ctx, 0, &walk),
+            place: self.place.bind(ctx, 0, &place),
+        }
     }
 
+    /// Records both passes over `rays` rays, timed as one.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        group: &wgpu::BindGroup,
+        groups: &LiveGroups,
         rays: u32,
         timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
     ) {
-        encoder.clear_buffer(&self.counts, 0, None);
-        self.kernel.dispatch_1d(encoder, &[group], rays, timestamps);
+        encoder.clear_buffer(&self.buckets, 0, None);
+        encoder.clear_buffer(&self.placed, 0, None);
+        let walk = GpuTimer::spread(timestamps.clone(), 0, 2);
+        self.walk.dispatch_1d(encoder, &[&groups.walk], rays, walk);
+        let place = GpuTimer::spread(timestamps, 1, 2);
+        self.place
+            .dispatch_1d(encoder, &[&groups.place], rays, place);
     }
 
-    /// The number of live rays of the last batch, for tests and tools.
+    /// The number of live rays of the last batch (all but the last bucket's), for tests and
+    /// tools.
     pub fn live_count(&self, ctx: &GpuContext) -> Result<u32, FieldError> {
-        Ok(buffers::read_back::<u32>(ctx, &self.counts, 2)?[0])
+        let buckets = buffers::read_back::<u32>(ctx, &self.buckets, RAY_BUCKETS as usize)?;
+        Ok(buckets[..buckets.len() - 1].iter().sum())
     }
 
-    /// Upload, run once, read back (for tests and tools): the order with each kind sorted
-    /// ascending, as the twin gives it.
+    /// Upload, run once, read back (for tests and tools): the order with each run of one bucket
+    /// sorted ascending, as the twin gives it (a ray out of its bucket's place stays out).
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -169,12 +237,15 @@ impl LiveRays {
         ctx.queue.submit([encoder.finish()]);
         let live = self.live_count(ctx)? as usize;
         let mut order: Vec<u32> = buffers::read_back(ctx, &self.order, rays.len())?;
-        let (live_part, dead_part) = order.split_at_mut(live.min(rays.len()));
-        live_part.sort_unstable();
-        dead_part.sort_unstable();
+        let samples: Vec<u32> = buffers::read_back(ctx, &self.samples, rays.len())?;
+        let bucket = |i: &u32| samples.get(*i as usize).map(|&n| ray_bucket(n));
+        for run in order.chunk_by_mut(|a, b| bucket(a) == bucket(b)) {
+            run.sort_unstable();
+        }
         Ok(LiveOrder {
             order,
             first: buffers::read_back(ctx, &self.first, rays.len())?,
+            samples,
             live,
         })
     }
