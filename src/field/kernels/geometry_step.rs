@@ -470,7 +470,7 @@ pub fn march_counters(
             live_walks.push(LiveWalk {
                 samples,
                 order_key: ray_bucket(ray_walk(p, occupancy, &every_cell, ray).samples),
-                has_normal: ray.labelled > 0.5 && Vec3::from(ray.normal).length_squared() > 0.5,
+                has_normal: ray.has_normal(),
             });
         }
     }
