@@ -48,11 +48,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
         useful = next_occupied(walk, params.occ, g, lattice_after_cell(walk, params.occ, g, c, useful));
     }
-    let live = useful < walk.count;
-    first[i] = select(walk.count, k, live);
+    let start = select(walk.count, k, useful < walk.count);
+    first[i] = start;
     // the occupied positions, a cell at a time: the samples of [j, after) all lie in cell c
     var n = 0u;
-    var j = select(walk.count, k, live);
+    var j = start;
     while (j < walk.count) {
         let c = occupancy_cell_coords(params.occ, g, lattice_point(walk, j));
         let after = lattice_after_cell(walk, params.occ, g, c, j);

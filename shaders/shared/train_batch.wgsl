@@ -1,6 +1,7 @@
 // A batch of training rays and the geometry step's parameters, shared by the step
 // (geometry_step.wgsl) and the passes that order its batch (live_rays.wgsl,
-// live_rays_order.wgsl), which bind the same buffers. Twins: field::geometry_step::{GeometryParams, TrainRay}. Keep in sync.
+// live_rays_order.wgsl), which bind the same buffers. Twins:
+// field::geometry_step::{GeometryParams, TrainRay}. Keep in sync.
 #import grid
 #import occupancy
 

@@ -6,6 +6,7 @@
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
+use super::active_cells::all_trainable;
 use super::lattice::Lattice;
 use super::live_rays::{LiveGroups, LiveRays, ray_bucket, ray_walk};
 use super::occupancy::OccupancyParams;
@@ -438,7 +439,7 @@ pub fn march_counters(
         rays: rays.len() as u64,
         ..Default::default()
     };
-    let every_cell = vec![crate::gpu::constants::CELL_NEAR_TRAINABLE; p.occ.cell_count()];
+    let every_cell = all_trainable(&p.occ);
     let mut live_walks = Vec::with_capacity(rays.len());
     for ray in rays {
         let (origin, dir) = (Vec3::from(ray.origin), Vec3::from(ray.dir));
