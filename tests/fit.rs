@@ -337,4 +337,18 @@ fn carving_empties_air_and_keeps_objects() {
         air_carved as f32 > 0.7 * air as f32,
         "{air_carved} of {air} air voxels carved"
     );
+    // the hull: what carving keeps of what the views see
+    let hull = rays.hull(&grid, 0.2);
+    assert!(hull.iter().zip(&empty).all(|(&h, &e)| !(h && e)));
+    let kept_seen = hull.iter().filter(|&&h| h).count();
+    let kept = empty.iter().filter(|&&e| !e).count();
+    assert!(kept_seen > 10 && kept_seen <= kept);
+    // far above the rig no camera sees: carving keeps it, the hull does not hold it
+    let high = ingrid::field::GridParams::covering(
+        glam::Vec3::new(-0.1, -0.1, 5.0),
+        glam::Vec3::new(0.1, 0.1, 5.2),
+        0.05,
+    );
+    assert!(rays.carve(&high, 0.2).iter().all(|&e| !e));
+    assert!(rays.hull(&high, 0.2).iter().all(|&h| !h));
 }

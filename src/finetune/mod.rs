@@ -6,7 +6,10 @@
 //! - `update+finetune+visibility` (INGRID): only instances showing surface that was unseen
 //!   before (visibility < `keep_visibility`) and is seen now from the new views are finetuned,
 //!   and within them only the low-visibility voxels and the empty space around; their
-//!   well-seen voxels and every other instance stay exactly as pasted (masked Adam's trainable mask);
+//!   well-seen voxels and every other instance stay exactly as pasted (masked Adam's trainable
+//!   mask). The trainable voxels of the stale space (what the cut emptied, where a moved
+//!   instance now stands) inside the new views' visual hull start as a fit starts
+//!   (`reopen_unknown_space`), so that surface can grow where the old field had none;
 //! - `scratch`: a new field trained on the new images alone.
 
 pub mod paste;
@@ -15,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::field::FeatureField;
 use crate::field::GeometryField;
-use crate::field::train::fit::{FitError, FitSettings, Fitter};
+use crate::field::train::fit::{FitError, FitSettings, Fitter, INITIAL_DENSITY};
 use crate::field::train::training_rays::TrainingRays;
 use crate::gpu::GpuContext;
 use crate::visibility::VisibilityField;
@@ -79,6 +82,10 @@ pub struct FinetuneSettings {
     /// Contrastive pairs per level per finetuning step (the fit's 256 would double the
     /// finetune's time; 0 leaves the features as pasted).
     pub feature_pairs_per_level: usize,
+    /// Raw density that the selective finetuning's trainable voxels inside the new views'
+    /// visual hull start from at least (`reopen_unknown_space`); the fit's own starting value
+    /// by default, and -8 (carved space) or lower keeps the pasted field as it is.
+    pub unknown_density: f32,
 }
 
 impl Default for FinetuneSettings {
@@ -92,6 +99,7 @@ impl Default for FinetuneSettings {
             region_pad_m: 0.02,
             scratch_iters: 400,
             feature_pairs_per_level: 64,
+            unknown_density: INITIAL_DENSITY,
         }
     }
 }
@@ -164,6 +172,56 @@ pub fn trainable_voxels(pasted: &Pasted, targets: &[bool], s: &FinetuneSettings)
             (in_region && !seen) as u32
         })
         .collect()
+}
+
+/// Per voxel, whether the old field's emptiness there says nothing of the scene after the
+/// move: the voxels the cut emptied (`owner_before` held a moved instance there, now nobody
+/// does: what the instance hid or touched, such as the face of a cup it sat in) and the
+/// region a moved `targets` instance now occupies (its box + `region_pad_m` at its new pose,
+/// not owned by another instance: a lifted cup's hidden bottom is empty space where the cup
+/// now stands). Everywhere else the old views' empty space still holds (the inside of a bowl
+/// the cube left: the new views' masks could not carve that concavity again).
+pub fn stale_space(
+    pasted: &Pasted,
+    owner_before: &[u32],
+    instances: &[crate::identify::Instance],
+    targets: &[bool],
+    s: &FinetuneSettings,
+) -> Vec<bool> {
+    let moved_targets: Vec<bool> = targets
+        .iter()
+        .zip(instances)
+        .map(|(&t, i)| t && i.moved())
+        .collect();
+    let around_moved = trainable_voxels(pasted, &moved_targets, s);
+    (0..pasted.owner.len())
+        .map(|v| {
+            let vacated = owner_before[v] != NO_INSTANCE && pasted.owner[v] == NO_INSTANCE;
+            vacated || around_moved[v] != 0
+        })
+        .collect()
+}
+
+/// The field a selective finetuning starts from: `pasted` with the density of every
+/// `trainable` voxel in `reopen` (the stale space, `stale_space`, inside the new views' visual
+/// hull, `TrainingRays::hull`) raised to at least `unknown_density`. That space holds the
+/// carved density (-8), which the occupancy grid skips (no ray samples it, no gradient reaches
+/// it) and which 60 steps at lr 0.05 could not raise anyway, so the new views could not grow
+/// surface there; the hull keeps what they see as background empty.
+pub fn reopen_unknown_space(
+    pasted: &GeometryField,
+    trainable: &[u32],
+    reopen: &[bool],
+    unknown_density: f32,
+) -> GeometryField {
+    let mut start = pasted.clone();
+    let density = &mut start.values[..pasted.grid.voxel_count()];
+    for ((d, &t), &inside) in density.iter_mut().zip(trainable).zip(reopen) {
+        if t != 0 && inside && *d < unknown_density {
+            *d = unknown_density;
+        }
+    }
+    start
 }
 
 /// Finetunes `init` (and `features`, when given and `settings` keep feature fields) with

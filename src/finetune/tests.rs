@@ -171,3 +171,91 @@ fn trainable_voxels_skip_well_seen_and_other_instances() {
     );
     assert_eq!(t[far], 0, "space far from it stays");
 }
+
+#[test]
+fn unknown_space_reopens_only_trainable_voxels_it_is_asked_to() {
+    let grid = crate::field::grid::GridParams::covering(Vec3::ZERO, Vec3::splat(0.05), 0.01);
+    let v = grid.voxel_count();
+    let mut field = crate::field::GeometryField::new(grid, 0.0);
+    // densities on both sides of the floor, normals that must not move
+    for (i, x) in field.values.iter_mut().enumerate() {
+        *x = ((i * 37 % 23) as f32 - 11.0) * 0.75;
+    }
+    let trainable: Vec<u32> = (0..v).map(|i| (i % 3 != 0) as u32).collect();
+    let reopen: Vec<bool> = (0..v).map(|i| i % 5 != 0).collect();
+    let floor = INITIAL_DENSITY;
+    let start = reopen_unknown_space(&field, &trainable, &reopen, floor);
+    let mut raised = 0;
+    for i in 0..field.values.len() {
+        let (before, after) = (field.values[i], start.values[i]);
+        let reopens = i < v && trainable[i] != 0 && reopen[i] && before < floor;
+        if reopens {
+            assert_eq!(after, floor, "voxel {i}");
+            raised += 1;
+        } else {
+            assert_eq!(before.to_bits(), after.to_bits(), "entry {i} must not move");
+        }
+    }
+    assert!(raised > v / 10, "{raised} of {v} voxels reopened");
+    // a floor at or below every density keeps the pasted field
+    let lowest = field.values[..v]
+        .iter()
+        .fold(f32::INFINITY, |a, &b| a.min(b));
+    let kept = reopen_unknown_space(&field, &trainable, &reopen, lowest);
+    assert!(
+        field
+            .values
+            .iter()
+            .zip(&kept.values)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
+}
+
+#[test]
+fn stale_space_is_what_the_cut_emptied_and_where_a_moved_instance_stands() {
+    let grid = crate::field::grid::GridParams::covering(Vec3::ZERO, Vec3::splat(0.2), 0.01);
+    let v = grid.voxel_count();
+    let at = |x: f32, y: f32, z: f32| grid.nearest_index(Vec3::new(x, y, z));
+    // instance 0 moved from x = 0.03 to x = 0.13; instance 1 stayed at y = 0.15
+    let (old_place, new_place, still) = (
+        at(0.03, 0.03, 0.03),
+        at(0.13, 0.03, 0.03),
+        at(0.03, 0.15, 0.03),
+    );
+    let mut owner_before = vec![NO_INSTANCE; v];
+    owner_before[old_place] = 0;
+    owner_before[still] = 1;
+    let mut owner = vec![NO_INSTANCE; v];
+    owner[new_place] = 0;
+    owner[still] = 1;
+    let pasted = Pasted {
+        geometry: crate::field::GeometryField::new(grid, 0.0),
+        features: None,
+        visibility: crate::visibility::VisibilityField {
+            grid,
+            values: vec![NOT_OBJECT; v],
+        },
+        owner,
+        vacated: 1,
+        pasted: 1,
+    };
+    let moved = Mat4::from_translation(Vec3::new(0.1, 0.0, 0.0));
+    let instances = [instance(0, moved), instance(1, Mat4::IDENTITY)];
+    let s = FinetuneSettings::default();
+    let stale = stale_space(&pasted, &owner_before, &instances, &[true, true], &s);
+    assert!(stale[old_place], "what the cut emptied");
+    assert!(stale[new_place], "the moved instance's voxel");
+    assert!(
+        stale[at(0.13, 0.03, 0.045)],
+        "empty space around where it now stands"
+    );
+    assert!(!stale[still], "the instance that stayed");
+    assert!(
+        !stale[at(0.03, 0.15, 0.045)],
+        "empty space around the instance that stayed"
+    );
+    assert!(!stale[at(0.13, 0.15, 0.15)], "space far from both");
+    // an instance that is not finetuned leaves its new surroundings as they were
+    let stale = stale_space(&pasted, &owner_before, &instances, &[false, true], &s);
+    assert!(stale[old_place] && !stale[at(0.13, 0.03, 0.045)]);
+}

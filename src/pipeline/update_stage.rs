@@ -21,7 +21,8 @@ use crate::field::train::fit::{FitSettings, Fitter};
 use crate::field::train::training_rays::TrainingRays;
 use crate::finetune::paste::{cut_and_paste, instance_voxels};
 use crate::finetune::{
-    FinetuneSettings, Method, finetune, finetune_fit_settings, newly_visible, trainable_voxels,
+    FinetuneSettings, Method, finetune, finetune_fit_settings, newly_visible, reopen_unknown_space,
+    stale_space, trainable_voxels,
 };
 use crate::gpu::GpuContext;
 use crate::identify::mask_split::{MASK_LEVEL, PointLabels, point_labels, split_instances};
@@ -420,10 +421,24 @@ pub fn update(
                 let t = Instant::now();
                 let trainable = trainable_voxels(&pasted, &targets, &s.finetune);
                 trainable_count = trainable.iter().filter(|&&x| x != 0).count();
+                // carving as the run's fit carved (none when it did not)
+                let grid = pasted.geometry.grid;
+                let hull = match state.fit.carve_fraction {
+                    f if f > 0.0 => rays.hull(&grid, f),
+                    _ => vec![true; grid.voxel_count()],
+                };
+                let stale = stale_space(&pasted, &owner, &id.instances, &targets, &s.finetune);
+                let reopen: Vec<bool> = hull.iter().zip(&stale).map(|(&h, &s)| h && s).collect();
+                let start = reopen_unknown_space(
+                    &pasted.geometry,
+                    &trainable,
+                    &reopen,
+                    s.finetune.unknown_density,
+                );
                 (geometry, features) = finetune(
                     ctx,
                     workspace,
-                    &pasted.geometry,
+                    &start,
                     pasted.features.as_ref(),
                     &rays,
                     finetune_fit_settings(&state.fit, &s.finetune, views.len()),

@@ -117,6 +117,9 @@ fn check_size(
 /// Raw density given to carved voxels: alpha ~1e-6 per half-voxel step, below the occupancy
 /// threshold, so their cells are skipped from the first step.
 const CARVED_DENSITY: f32 = -8.0;
+/// Raw density every voxel that carving keeps starts from: alpha `FitSettings::alpha_init`
+/// over one voxel (the settings' `shift`).
+pub const INITIAL_DENSITY: f32 = 0.0;
 
 /// Per-step loss means, as logged.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
@@ -239,7 +242,7 @@ impl<'a> Fitter<'a> {
                     "the initial field's grid does not match the workspace".into(),
                 ));
             }
-            None => GeometryField::new(grid, 0.0),
+            None => GeometryField::new(grid, INITIAL_DENSITY),
         };
         let v = grid.voxel_count();
         let occ = OccupancyParams::for_grid(&grid, occupancy::DEFAULT_CELL);
@@ -335,7 +338,7 @@ impl<'a> Fitter<'a> {
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
         settings.check()?;
         check_size(ctx, workspace, &settings)?;
-        let mut init = GeometryField::new(grid, 0.0);
+        let mut init = GeometryField::new(grid, INITIAL_DENSITY);
         if settings.carve_fraction > 0.0 {
             let carved = rays.carve(&grid, settings.carve_fraction);
             for (v, _) in carved.iter().enumerate().filter(|(_, empty)| **empty) {

@@ -222,28 +222,24 @@ impl TrainingRays {
     /// region in a few views; voxels hidden behind objects are never carved. The kept region is
     /// then grown by one voxel, so pixel-sized silhouette errors do not eat the surface.
     pub fn carve(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
-        let empty = self.carve_votes(grid, min_fraction);
-        let [nx, ny, nz] = grid.dims.map(|d| d as i64);
-        let kept_near = |v: usize| {
-            let (x, y, z) = (v as i64 % nx, (v as i64 / nx) % ny, v as i64 / (nx * ny));
-            (-1..=1).any(|dz: i64| {
-                (-1..=1).any(|dy: i64| {
-                    (-1..=1).any(|dx: i64| {
-                        let (a, b, c) = (x + dx, y + dy, z + dz);
-                        (0..nx).contains(&a)
-                            && (0..ny).contains(&b)
-                            && (0..nz).contains(&c)
-                            && !empty[(a + nx * (b + ny * c)) as usize]
-                    })
-                })
-            })
-        };
-        (0..empty.len())
-            .map(|v| empty[v] && !kept_near(v))
+        carved(grid, &self.votes(grid), min_fraction)
+    }
+
+    /// The views' visual hull: the voxels at least one view sees that carving keeps. Voxels
+    /// no view sees are outside it: nothing in these views can tell what fills them.
+    pub fn hull(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
+        let votes = self.votes(grid);
+        let carved = carved(grid, &votes, min_fraction);
+        votes
+            .iter()
+            .zip(&carved)
+            .map(|(&(seen, _), &empty)| seen > 0 && !empty)
             .collect()
     }
 
-    fn carve_votes(&self, grid: &GridParams, min_fraction: f32) -> Vec<bool> {
+    /// Per voxel: how many views see it (it projects inside the image) and how many of them
+    /// see background there.
+    fn votes(&self, grid: &GridParams) -> Vec<(u32, u32)> {
         use rayon::prelude::*;
         let views: Vec<(glam::Mat4, crate::base::Intrinsics, usize)> = self
             .cameras
@@ -274,8 +270,34 @@ impl TrainingRays {
                     let pixel = first + (w as usize) * k.w as usize + u as usize;
                     background += (self.rays[pixel].labelled < 0.5) as u32;
                 }
-                seen > 0 && background as f32 >= min_fraction * seen as f32
+                (seen, background)
             })
             .collect()
     }
+}
+
+/// Carving from per-voxel `(seen, background)` votes (`TrainingRays::carve`).
+fn carved(grid: &GridParams, votes: &[(u32, u32)], min_fraction: f32) -> Vec<bool> {
+    let empty: Vec<bool> = votes
+        .iter()
+        .map(|&(seen, background)| seen > 0 && background as f32 >= min_fraction * seen as f32)
+        .collect();
+    let [nx, ny, nz] = grid.dims.map(|d| d as i64);
+    let kept_near = |v: usize| {
+        let (x, y, z) = (v as i64 % nx, (v as i64 / nx) % ny, v as i64 / (nx * ny));
+        (-1..=1).any(|dz: i64| {
+            (-1..=1).any(|dy: i64| {
+                (-1..=1).any(|dx: i64| {
+                    let (a, b, c) = (x + dx, y + dy, z + dz);
+                    (0..nx).contains(&a)
+                        && (0..ny).contains(&b)
+                        && (0..nz).contains(&c)
+                        && !empty[(a + nx * (b + ny * c)) as usize]
+                })
+            })
+        })
+    };
+    (0..empty.len())
+        .map(|v| empty[v] && !kept_near(v))
+        .collect()
 }
