@@ -69,6 +69,11 @@ pub struct FinetuneSettings {
     /// with the number of views.
     pub iters: u32,
     pub rays_per_step: u32,
+    /// Adam's rate for every field. Twice the fit's starting rate: a finetuning has 60-170
+    /// steps to grow what the new views show. On the seven built-in scenes (noisy 1,000-step
+    /// runs, trial 0) U+F+V's mean IoU from 2 / 16 views was 0.899 / 0.924 at 0.05, 0.909 /
+    /// 0.932 at 0.1, 0.914 / 0.937 at 0.2 and 0.912 / 0.940 at 0.4, where single_mug fell
+    /// from 0.885 (0.05) to 0.862 from 2 views (BENCHMARKS.md, 2026-12-21, tenth session).
     pub lr: f32,
     /// Voxels seen at least this well before (visibility) are kept as pasted.
     pub keep_visibility: f32,
@@ -93,7 +98,7 @@ impl Default for FinetuneSettings {
         Self {
             iters: 60,
             rays_per_step: 4096,
-            lr: 0.05,
+            lr: 0.2,
             keep_visibility: 0.5,
             min_newly_visible: 10,
             region_pad_m: 0.02,
@@ -206,7 +211,7 @@ pub fn stale_space(
 /// `trainable` voxel in `reopen` (the stale space, `stale_space`, inside the new views' visual
 /// hull, `TrainingRays::hull`) raised to at least `unknown_density`. That space holds the
 /// carved density (-8), which the occupancy grid skips (no ray samples it, no gradient reaches
-/// it) and which 60 steps at lr 0.05 could not raise anyway, so the new views could not grow
+/// it) and which 60 Adam steps (each moves a parameter by about the rate) could barely raise, so the new views could not grow
 /// surface there; the hull keeps what they see as background empty.
 pub fn reopen_unknown_space(
     pasted: &GeometryField,
