@@ -87,9 +87,9 @@ pub struct FinetuneSettings {
     /// Contrastive pairs per level per finetuning step (the fit's 256 would double the
     /// finetune's time; 0 leaves the features as pasted).
     pub feature_pairs_per_level: usize,
-    /// Raw density that the selective finetuning's trainable voxels inside the new views'
-    /// visual hull start from at least (`reopen_unknown_space`); the fit's own starting value
-    /// by default, and -8 (carved space) or lower keeps the pasted field as it is.
+    /// Raw density that the selective finetuning's stale trainable voxels inside the new
+    /// views' visual hull start from at least (`reopen_unknown_space`); the fit's own starting
+    /// value by default; one below every density (-100) keeps the pasted field as it is.
     pub unknown_density: f32,
 }
 
@@ -211,8 +211,9 @@ pub fn stale_space(
 /// `trainable` voxel in `reopen` (the stale space, `stale_space`, inside the new views' visual
 /// hull, `TrainingRays::hull`) raised to at least `unknown_density`. That space holds the
 /// carved density (-8), which the occupancy grid skips (no ray samples it, no gradient reaches
-/// it) and which 60 Adam steps (each moves a parameter by about the rate) could barely raise, so the new views could not grow
-/// surface there; the hull keeps what they see as background empty.
+/// it) and which 60 Adam steps (each moves a parameter by about the rate) could barely raise,
+/// so the new views could not grow surface there; the hull keeps what they see as background
+/// empty.
 pub fn reopen_unknown_space(
     pasted: &GeometryField,
     trainable: &[u32],
