@@ -139,6 +139,18 @@ fn pasted_normals_turn_with_the_instance() {
     assert_eq!(pasted.geometry.values[c], 10.0);
 }
 
+/// A pasted field of empty space over `grid` with the given owners and visibility.
+fn pasted_over(grid: crate::field::grid::GridParams, owner: Vec<u32>, values: Vec<f32>) -> Pasted {
+    Pasted {
+        geometry: crate::field::GeometryField::new(grid, 0.0),
+        features: None,
+        visibility: crate::visibility::VisibilityField { grid, values },
+        owner,
+        vacated: 0,
+        pasted: 0,
+    }
+}
+
 #[test]
 fn trainable_voxels_skip_well_seen_and_other_instances() {
     let grid = crate::field::grid::GridParams::covering(Vec3::ZERO, Vec3::splat(0.1), 0.01);
@@ -152,14 +164,7 @@ fn trainable_voxels_skip_well_seen_and_other_instances() {
     let mut values = vec![NOT_OBJECT; v];
     values[a] = 0.9;
     values[b] = 0.1;
-    let pasted = Pasted {
-        geometry: crate::field::GeometryField::new(grid, 0.0),
-        features: None,
-        visibility: crate::visibility::VisibilityField { grid, values },
-        owner,
-        vacated: 0,
-        pasted: 0,
-    };
+    let pasted = pasted_over(grid, owner, values);
     let s = FinetuneSettings::default();
     let t = trainable_voxels(&pasted, &[true, false], &s);
     assert_eq!(t[a], 0, "a well-seen voxel of a finetuned instance stays");
@@ -228,17 +233,7 @@ fn stale_space_is_what_the_cut_emptied_and_where_a_moved_instance_stands() {
     let mut owner = vec![NO_INSTANCE; v];
     owner[new_place] = 0;
     owner[still] = 1;
-    let pasted = Pasted {
-        geometry: crate::field::GeometryField::new(grid, 0.0),
-        features: None,
-        visibility: crate::visibility::VisibilityField {
-            grid,
-            values: vec![NOT_OBJECT; v],
-        },
-        owner,
-        vacated: 1,
-        pasted: 1,
-    };
+    let pasted = pasted_over(grid, owner, vec![NOT_OBJECT; v]);
     let moved = Mat4::from_translation(Vec3::new(0.1, 0.0, 0.0));
     let instances = [instance(0, moved), instance(1, Mat4::IDENTITY)];
     let s = FinetuneSettings::default();
