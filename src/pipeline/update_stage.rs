@@ -428,7 +428,11 @@ pub fn update(
                     _ => vec![true; grid.voxel_count()],
                 };
                 let stale = stale_space(&pasted, &owner, &id.instances, &targets, &s.finetune);
-                let reopen: Vec<bool> = hull.iter().zip(&stale).map(|(&h, &s)| h && s).collect();
+                let reopen: Vec<bool> = hull
+                    .iter()
+                    .zip(&stale)
+                    .map(|(&inside, &old)| inside && old)
+                    .collect();
                 let start = reopen_unknown_space(
                     &pasted.geometry,
                     &trainable,
