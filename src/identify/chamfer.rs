@@ -75,6 +75,27 @@ impl InstanceCost {
     pub fn error_px(&self) -> f64 {
         (self.forward_sum + self.backward_sum) / (self.forward_n + self.backward_n).max(1) as f64
     }
+
+    /// Mean capped distance of the forward residuals (the instance's points), pixels.
+    pub fn forward_px(&self) -> f64 {
+        self.forward_sum / self.forward_n.max(1) as f64
+    }
+
+    /// Mean capped distance of the backward residuals (the foreground charged to it), pixels.
+    pub fn backward_px(&self) -> f64 {
+        self.backward_sum / self.backward_n.max(1) as f64
+    }
+
+    /// The costs of several instances as one (their residuals pooled).
+    pub fn pooled(&self, other: &Self) -> Self {
+        Self {
+            forward_sum: self.forward_sum + other.forward_sum,
+            forward_n: self.forward_n + other.forward_n,
+            backward_sum: self.backward_sum + other.backward_sum,
+            backward_n: self.backward_n + other.backward_n,
+            squared: self.squared + other.squared,
+        }
+    }
 }
 
 /// The Gauss-Newton normal equations of one instance: H = sum w J^T J, g = sum w J^T r over

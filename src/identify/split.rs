@@ -25,13 +25,7 @@ pub fn remainder(tree: &Tree, node: usize, min_points: usize) -> Option<Vec<u32>
     if n.children.is_empty() {
         return None;
     }
-    let mut held: Vec<u32> = n
-        .children
-        .iter()
-        .flat_map(|&c| tree.nodes[c].points.iter().copied())
-        .collect();
-    held.sort_unstable();
-    held.dedup();
+    let held = tree.points_of(n.children.iter().copied());
     let rest: Vec<u32> = n
         .points
         .iter()

@@ -102,6 +102,17 @@ impl Tree {
         self.nodes.iter().filter(|n| n.is_leaf())
     }
 
+    /// The points of `nodes`, each once, ascending.
+    pub fn points_of(&self, nodes: impl IntoIterator<Item = usize>) -> Vec<u32> {
+        let mut points: Vec<u32> = nodes
+            .into_iter()
+            .flat_map(|n| self.nodes[n].points.iter().copied())
+            .collect();
+        points.sort_unstable();
+        points.dedup();
+        points
+    }
+
     /// The root above `node` (parents come before their children, so the walk ends).
     pub fn root_of(&self, mut node: usize) -> usize {
         for _ in 0..self.nodes.len() {
