@@ -41,6 +41,10 @@ pub struct InstancesFile {
     /// its parts; `null` where no before-dataset's masks were asked.
     #[serde(default)]
     pub mask_splits: Option<Vec<super::mask_split::MaskSplit>>,
+    /// The instances that the same masks show as one object, joined into a new node with the
+    /// motion that explains the new views best; `null` where no masks were asked.
+    #[serde(default)]
+    pub mask_joins: Option<Vec<super::mask_join::MaskJoin>>,
 }
 
 pub const OBJECTIVE: &str = "per view: mean distance (pixels at settings.image_size, capped at \
@@ -88,6 +92,7 @@ impl InstancesFile {
             objective: OBJECTIVE.into(),
             added_nodes: id.added_nodes.clone(),
             mask_splits: id.mask_splits.clone(),
+            mask_joins: id.mask_joins.clone(),
         }
     }
 }

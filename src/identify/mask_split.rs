@@ -17,14 +17,16 @@
 //!    labels join their nearest labelled member, and a part under `min_part_points` points is a
 //!    mask artefact or a rim the grasp took, so its points rejoin their nearest part.
 //!
-//! Each part keeps the instance's motion (the new views fitted them as one body).
+//! Each part keeps the instance's motion (the new views fitted them as one body); `mask_join`
+//! then joins a part with another instance where the same masks show them as one object.
 
-use glam::Vec3;
+use glam::{IVec3, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::Identification;
 use crate::base::camera::Camera;
+use crate::cluster::spatial::{CellMap, cell_of};
 use crate::data::{DataError, Dataset, Split};
 use crate::field::points::SurfacePoints;
 use crate::tree::Tree;
@@ -293,6 +295,121 @@ fn join_nearest(points: &SurfacePoints, members: &[u32], part: &mut [Option<usiz
     part.copy_from_slice(&nearest);
 }
 
+/// An island of a part farther than this many voxels per axis from the part's largest piece is
+/// detached from it.
+pub const ISLAND_GAP_VOXELS: i32 = 4;
+
+/// Hands every detached island of a part (a set of its points connected through neighbours
+/// within a voxel per axis, more than `ISLAND_GAP_VOXELS` from the part's largest piece) to the
+/// part whose points it touches most, when it touches another part: a cup's rim that the masks
+/// gave to the plate behind it in most views, or a few of the plate's points given to the cup,
+/// lie away from the rest of their part and against the part they belong to. Islands near
+/// their part (a can's side broken by a contact) stay.
+fn absorb_islands(points: &SurfacePoints, members: &[u32], part: &mut [Option<usize>]) {
+    let cell = points.voxel_size.max(f32::MIN_POSITIVE);
+    let position = |k: usize| points.positions[members[k] as usize];
+    let mut cells: CellMap<Vec<usize>> = CellMap::default();
+    for k in 0..members.len() {
+        cells.entry(cell_of(position(k), cell)).or_default().push(k);
+    }
+    let neighbours = |k: usize| {
+        let c = cell_of(position(k), cell);
+        let cells = &cells;
+        (-1..=1).flat_map(move |z| {
+            (-1..=1).flat_map(move |y| {
+                (-1..=1).flat_map(move |x| {
+                    cells
+                        .get(&(c + IVec3::new(x, y, z)))
+                        .into_iter()
+                        .flatten()
+                        .copied()
+                })
+            })
+        })
+    };
+    // the connected pieces of every part, through neighbours of the same part
+    let mut piece = vec![usize::MAX; members.len()];
+    let mut pieces: Vec<(usize, Vec<usize>)> = Vec::new(); // (part, members)
+    for start in 0..members.len() {
+        let Some(p) = part[start] else { continue };
+        if piece[start] != usize::MAX {
+            continue;
+        }
+        let id = pieces.len();
+        let (mut queue, mut held) = (vec![start], vec![start]);
+        piece[start] = id;
+        while let Some(k) = queue.pop() {
+            for j in neighbours(k) {
+                if piece[j] == usize::MAX && part[j] == Some(p) {
+                    piece[j] = id;
+                    queue.push(j);
+                    held.push(j);
+                }
+            }
+        }
+        pieces.push((p, held));
+    }
+    let parts = part.iter().flatten().max().map_or(0, |&m| m + 1);
+    let mut largest = vec![usize::MAX; parts];
+    for (id, (p, held)) in pieces.iter().enumerate() {
+        if largest[*p] == usize::MAX || held.len() > pieces[largest[*p]].1.len() {
+            largest[*p] = id;
+        }
+    }
+    let near_main = |k: usize, main: usize| {
+        let c = cell_of(position(k), cell);
+        let r = ISLAND_GAP_VOXELS;
+        (-r..=r).any(|z| {
+            (-r..=r).any(|y| {
+                (-r..=r).any(|x| {
+                    let at = cells.get(&(c + IVec3::new(x, y, z)));
+                    at.is_some_and(|v| v.iter().any(|&j| piece[j] == main))
+                })
+            })
+        })
+    };
+    let moves: Vec<(usize, usize)> = pieces
+        .iter()
+        .enumerate()
+        .filter(|(id, (p, held))| {
+            largest[*p] != *id && !held.iter().any(|&k| near_main(k, largest[*p]))
+        })
+        .filter_map(|(id, (p, held))| {
+            let mut touches = vec![0usize; parts];
+            for &k in held {
+                for j in neighbours(k) {
+                    match part[j] {
+                        Some(q) if q != *p => touches[q] += 1,
+                        _ => {}
+                    }
+                }
+            }
+            let (best, n) = touches
+                .iter()
+                .enumerate()
+                .fold((0, 0), |b, (q, &n)| if n > b.1 { (q, n) } else { b });
+            (n > 0).then_some((id, best))
+        })
+        .collect();
+    for (id, to) in moves {
+        for &k in &pieces[id].1 {
+            part[k] = Some(to);
+        }
+    }
+}
+
+/// At most `SAMPLES` of `members`, evenly spaced among those labelled in at least
+/// `MIN_LABELLED_VIEWS` views.
+pub(super) fn labelled_samples(labels: &PointLabels, members: &[u32]) -> Vec<u32> {
+    let candidates: Vec<u32> = members
+        .iter()
+        .copied()
+        .filter(|&m| labels.labelled_views(m as usize) >= MIN_LABELLED_VIEWS)
+        .collect();
+    let stride = candidates.len().div_ceil(SAMPLES).max(1);
+    candidates.into_iter().step_by(stride).collect()
+}
+
 /// The parts of `members` that the masks show as separate objects (the module's steps 2-3),
 /// each sorted, largest first; `members` alone when they are one.
 pub fn mask_parts(
@@ -302,16 +419,10 @@ pub fn mask_parts(
     min_part_points: usize,
 ) -> Vec<Vec<u32>> {
     let whole = || vec![members.to_vec()];
-    let candidates: Vec<u32> = members
-        .iter()
-        .copied()
-        .filter(|&m| labels.labelled_views(m as usize) >= MIN_LABELLED_VIEWS)
-        .collect();
-    if candidates.len() < 2 * MIN_GROUP_SAMPLES {
+    let samples = labelled_samples(labels, members);
+    if samples.len() < 2 * MIN_GROUP_SAMPLES {
         return whole();
     }
-    let stride = candidates.len().div_ceil(SAMPLES).max(1);
-    let samples: Vec<u32> = candidates.iter().copied().step_by(stride).collect();
     let min_group = MIN_GROUP_SAMPLES.max((MIN_GROUP_SHARE * samples.len() as f32).ceil() as usize);
     let groups: Vec<Vec<usize>> = agreeing_groups(labels, &samples)
         .into_iter()
@@ -358,6 +469,7 @@ pub fn mask_parts(
         return whole();
     }
     join_nearest(points, members, &mut part);
+    absorb_islands(points, members, &mut part);
     let mut parts: Vec<Vec<u32>> = (0..groups.len())
         .map(|g| {
             members
@@ -426,4 +538,4 @@ pub fn split_instances(
 
 #[cfg(test)]
 #[path = "mask_split_tests.rs"]
-mod tests;
+pub(super) mod tests;

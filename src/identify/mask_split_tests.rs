@@ -13,7 +13,10 @@ use crate::world::oracle::oracle_points;
 use crate::world::render::Renderer;
 
 /// A scene's oracle points, their object ids and their labels in `views` noisy mid masks.
-fn labelled(name: &str, views: usize) -> (SurfacePoints, Vec<u16>, PointLabels) {
+pub(in crate::identify) fn labelled(
+    name: &str,
+    views: usize,
+) -> (SurfacePoints, Vec<u16>, PointLabels) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("assets/scenes/{name}.json"));
     let scene = Scene::load(&path).unwrap();
     let (points, ids) = oracle_points(&scene, 0.005, 4, 0.05, 1);
@@ -40,6 +43,42 @@ fn labelled(name: &str, views: usize) -> (SurfacePoints, Vec<u16>, PointLabels) 
         .collect();
     let n = points.positions.len();
     (points, ids, PointLabels::new(per_view, n))
+}
+
+/// The indices of the points whose object id (`ids`) is that of `scene`'s object `name`.
+pub(in crate::identify) fn object_points(scene: &str, ids: &[u16], name: &str) -> Vec<u32> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("assets/scenes/{scene}.json"));
+    let scene = Scene::load(&path).unwrap();
+    let id = scene
+        .objects
+        .iter()
+        .find(|o| o.spec.name == name)
+        .unwrap()
+        .spec
+        .id;
+    (0..ids.len() as u32)
+        .filter(|&p| ids[p as usize] == id)
+        .collect()
+}
+
+/// An identification of `instances` from two views, with `added_nodes`, nothing else.
+pub(in crate::identify) fn identification(
+    instances: Vec<super::super::Instance>,
+    added_nodes: Vec<crate::tree::Node>,
+) -> Identification {
+    Identification {
+        instances,
+        history: vec![],
+        converged: true,
+        chamfer_px: 1.0,
+        views: vec![0, 1],
+        settings: Default::default(),
+        seconds: 0.0,
+        added_nodes,
+        executed: vec![],
+        mask_splits: None,
+        mask_joins: None,
+    }
 }
 
 /// The share of `part` that is `object`'s.
@@ -168,20 +207,7 @@ fn one_object_or_touching_look_alikes_stay_whole() {
     // the mid masks merge touching look-alikes, so the masks cannot tell the two blocks
     // apart (the interaction must); and one object stays one through the masks' splits
     let (points, ids, labels) = labelled("touching_blocks", 16);
-    let by_name = |name: &str| -> Vec<u32> {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/touching_blocks.json");
-        let scene = Scene::load(&path).unwrap();
-        let id = scene
-            .objects
-            .iter()
-            .find(|o| o.spec.name == name)
-            .unwrap()
-            .spec
-            .id;
-        (0..ids.len() as u32)
-            .filter(|&p| ids[p as usize] == id)
-            .collect()
-    };
+    let by_name = |name: &str| object_points("touching_blocks", &ids, name);
     let blocks: Vec<u32> = [by_name("block_left"), by_name("block_right")].concat();
     assert_eq!(mask_parts(&points, &labels, &blocks, 40).len(), 1);
     let mug = by_name("mug");
@@ -213,18 +239,7 @@ fn a_split_instance_keeps_its_motion_and_its_component_is_not_resolved_by_it() {
         forward_px: 0.3,
         backward_px: 0.5,
     };
-    let mut id = Identification {
-        instances: vec![still.clone()],
-        history: vec![],
-        converged: true,
-        chamfer_px: 0.4,
-        views: vec![0],
-        settings: Default::default(),
-        seconds: 0.0,
-        added_nodes: vec![],
-        executed: vec![],
-        mask_splits: None,
-    };
+    let mut id = identification(vec![still.clone()], vec![]);
     let splits = split_instances(&mut id, &tree, &points, &labels, 40);
     assert_eq!(
         splits,
@@ -254,4 +269,44 @@ fn a_split_instance_keeps_its_motion_and_its_component_is_not_resolved_by_it() {
     let answer = super::super::answer(&tree, &id);
     assert!(!answer[0].resolved);
     assert_eq!(answer[0].nodes, vec![0]);
+}
+
+/// Points of a `w` x `h` patch at 1 cm spacing from `corner`, in the plane z = corner.z.
+fn patch(corner: Vec3, w: usize, h: usize) -> Vec<Vec3> {
+    (0..w * h)
+        .map(|k| corner + 0.01 * Vec3::new((k % w) as f32, (k / w) as f32, 0.0))
+        .collect()
+}
+
+#[test]
+fn a_detached_island_goes_to_the_part_it_touches_and_one_near_its_part_stays() {
+    let absorbed = |pieces: Vec<(Vec<Vec3>, usize)>| {
+        let mut p = Vec::new();
+        let mut part = Vec::new();
+        for (points, owner) in pieces {
+            part.extend(vec![Some(owner); points.len()]);
+            p.extend(points);
+        }
+        let points = SurfacePoints::bare(p, 0.01);
+        let members: Vec<u32> = (0..points.positions.len() as u32).collect();
+        absorb_islands(&points, &members, &mut part);
+        part
+    };
+    // part 0 on the table, part 1 a layer 10 cm above, and an island of part 0 just under
+    // part 1: 9 voxels from its part, so it goes to the part it touches
+    let part = absorbed(vec![
+        (patch(Vec3::ZERO, 6, 6), 0),
+        (patch(Vec3::new(0.0, 0.0, 0.10), 6, 6), 1),
+        (patch(Vec3::new(0.01, 0.01, 0.09), 3, 3), 0),
+    ]);
+    let expected: Vec<Option<usize>> = [vec![Some(0); 36], vec![Some(1); 45]].concat();
+    assert_eq!(part, expected);
+    // the same island 3 voxels beside its part, touching part 1: it stays
+    let part = absorbed(vec![
+        (patch(Vec3::ZERO, 6, 6), 0),
+        (patch(Vec3::new(0.08, 0.0, 0.0), 1, 3), 0),
+        (patch(Vec3::new(0.09, 0.0, 0.0), 6, 6), 1),
+    ]);
+    let expected: Vec<Option<usize>> = [vec![Some(0); 39], vec![Some(1); 36]].concat();
+    assert_eq!(part, expected);
 }

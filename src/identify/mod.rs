@@ -16,6 +16,7 @@ pub mod distance;
 mod file;
 pub mod instance_mesh;
 pub mod labelled_ply;
+pub mod mask_join;
 pub mod mask_split;
 mod proposal;
 mod solve;
@@ -167,6 +168,9 @@ pub struct Identification {
     /// The instances the training views' masks split (`mask_split`); `None` where that was
     /// not asked (no before-dataset, or `mask_split` off).
     pub mask_splits: Option<Vec<mask_split::MaskSplit>>,
+    /// The instances the same masks show as one object, joined (`mask_join`); `None` where
+    /// the masks were not asked.
+    pub mask_joins: Option<Vec<mask_join::MaskJoin>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -412,8 +416,8 @@ pub fn identify(
                 node,
                 new_from_old,
                 error_px: c.error_px() as f32,
-                forward_px: (c.forward_sum / c.forward_n.max(1) as f64) as f32,
-                backward_px: (c.backward_sum / c.backward_n.max(1) as f64) as f32,
+                forward_px: c.forward_px() as f32,
+                backward_px: c.backward_px() as f32,
             })
             .collect();
         if let Some(worst) = instances
@@ -438,6 +442,7 @@ pub fn identify(
             added_nodes: work.nodes.split_off(tree.nodes.len()),
             executed: displacements,
             mask_splits: None,
+            mask_joins: None,
         });
     }
 }

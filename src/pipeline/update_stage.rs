@@ -25,10 +25,12 @@ use crate::finetune::{
     stale_space, trainable_voxels,
 };
 use crate::gpu::GpuContext;
+use crate::identify::chamfer::ObservedView;
+use crate::identify::mask_join::join_instances;
 use crate::identify::mask_split::{MASK_LEVEL, PointLabels, point_labels, split_instances};
 use crate::identify::{
-    Executed, Grasped, Identification, IdentifySettings, InstancesFile, identify, load_views,
-    write_instances,
+    Executed, Grasped, Identification, IdentifySettings, Instance, InstancesFile, identify,
+    load_views, write_instances,
 };
 use crate::robot::execution::ExecutionFile;
 use crate::tree::Tree;
@@ -272,9 +274,14 @@ fn with_views(data: &Dataset, views: &[usize]) -> Dataset {
 }
 
 /// Splits the instances of `id` that the run's training views' mid masks show as several
-/// objects (`identify::mask_split`), when the run names its dataset (visibility.json) and
-/// `mask_split_min_points` is not 0; `id.mask_splits` stays `None` otherwise.
-fn split_by_training_masks(state: &RunState, id: &mut Identification) -> Result<(), StageError> {
+/// objects (`identify::mask_split`) and joins those they show as one (`identify::mask_join`,
+/// each moved as best explains `views`), when the run names its dataset (visibility.json) and
+/// `mask_split_min_points` is not 0; `id.mask_splits` and `mask_joins` stay `None` otherwise.
+fn check_with_training_masks(
+    state: &RunState,
+    id: &mut Identification,
+    views: &[ObservedView],
+) -> Result<(), StageError> {
     let min_points = id.settings.mask_split_min_points;
     if min_points == 0 {
         return Ok(());
@@ -296,8 +303,65 @@ fn split_by_training_masks(state: &RunState, id: &mut Identification) -> Result<
             labels,
             min_points,
         ));
+        id.mask_joins = Some(join_instances(
+            id,
+            &state.tree,
+            &state.points,
+            labels,
+            views,
+        ));
     }
     Ok(())
+}
+
+/// The bodies the geometry update moves: `id`'s instances with the parts of a mask split that
+/// kept its motion put back together, so that the paste, the visibility and the choice of what
+/// to finetune are those of whole bodies, as the new views fitted them (a joined instance
+/// counts as a part of the instance its largest member came from). Returns the extended tree
+/// with a node per put-together body, the bodies as instances of it, and each instance's body.
+fn bodies(
+    tree: &Tree,
+    surface: &SurfacePoints,
+    id: &Identification,
+) -> (Tree, Vec<Instance>, Vec<usize>) {
+    let mut extended = id.extended_tree(tree);
+    let mut keys: Vec<(usize, glam::Mat4)> = Vec::new();
+    let mut members: Vec<Vec<usize>> = Vec::new();
+    let mut body_of = Vec::with_capacity(id.instances.len());
+    for (k, i) in id.instances.iter().enumerate() {
+        // a join's parent is its largest member, itself maybe a mask split's part
+        let mut origin = i.node;
+        for _ in 0..2 {
+            origin = id.identified_node(tree, origin);
+        }
+        let key = (origin, i.new_from_old);
+        let b = match keys.iter().position(|&x| x == key) {
+            Some(b) => b,
+            None => {
+                keys.push(key);
+                members.push(Vec::new());
+                keys.len() - 1
+            }
+        };
+        members[b].push(k);
+        body_of.push(b);
+    }
+    let bodies = members
+        .iter()
+        .zip(&keys)
+        .map(|(m, &(key, _))| {
+            let first = id.instances[m[0]].clone();
+            if m.len() == 1 {
+                return first;
+            }
+            let points = extended.points_of(m.iter().map(|&k| id.instances[k].node));
+            let node = extended.nodes.len();
+            let n = crate::tree::build::node(surface, node, Some(key), "body", points);
+            extended.nodes.push(n);
+            Instance { node, ..first }
+        })
+        .collect();
+    (extended, bodies, body_of)
 }
 
 /// One update of the run from the new training frames `views` of `after`.
@@ -357,24 +421,28 @@ pub fn update(
         after: after.root.clone(),
         error,
     })?;
+    // before the geometry: a join changes what moves
+    let mut id = id;
+    check_with_training_masks(state, &mut id, &observed)?;
     times.identify_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     let field = &state.field;
     let solid = field.geometry.solid(field.shift, DEFAULT_ALPHA);
+    let (body_tree, bodies, body_of) = bodies(&state.tree, &state.points, &id);
     let owner = instance_voxels(
         &field.geometry.grid,
         &solid,
         &state.points,
-        &id.extended_tree(&state.tree),
-        &id.instances,
+        &body_tree,
+        &bodies,
     );
     let pasted = cut_and_paste(
         &field.geometry,
         field.features.as_ref(),
         &state.visibility,
         &owner,
-        &id.instances,
+        &bodies,
     );
     times.paste_s = t.elapsed().as_secs_f64();
 
@@ -412,7 +480,7 @@ pub fn update(
             trainable_count = geometry.grid.voxel_count();
         }
         Method::UpdateFinetuneVisibility => {
-            let counts = newly_visible(&pasted, &seen_now, id.instances.len(), &s.finetune);
+            let counts = newly_visible(&pasted, &seen_now, bodies.len(), &s.finetune);
             let targets: Vec<bool> = counts
                 .iter()
                 .map(|&c| c >= s.finetune.min_newly_visible)
@@ -427,7 +495,7 @@ pub fn update(
                     f if f > 0.0 => rays.hull(&grid, f),
                     _ => vec![true; grid.voxel_count()],
                 };
-                let stale = stale_space(&pasted, &owner, &id.instances, &targets, &s.finetune);
+                let stale = stale_space(&pasted, &owner, &bodies, &targets, &s.finetune);
                 let reopen: Vec<bool> = hull
                     .iter()
                     .zip(&stale)
@@ -452,20 +520,14 @@ pub fn update(
                 finetuned = id
                     .instances
                     .iter()
-                    .zip(&targets)
-                    .filter(|(_, t)| **t)
+                    .zip(&body_of)
+                    .filter(|(_, b)| targets[**b])
                     .map(|(i, _)| i.node)
                     .collect();
             }
         }
         Method::Update | Method::Scratch => {}
     }
-    // after the geometry: its parts keep the instance's motion, so the paste is the same, and
-    // the finetuning chooses whole bodies by what the new views newly see of them
-    let t = Instant::now();
-    let mut id = id;
-    split_by_training_masks(state, &mut id)?;
-    times.identify_s += t.elapsed().as_secs_f64();
     times.total_s = start.elapsed().as_secs_f64();
     Ok(UpdateResult {
         method: s.method,

@@ -99,6 +99,14 @@ pub fn print_update(run: &Path, r: &UpdateResult) {
             ),
             None => {}
         }
+        for j in id.mask_joins.iter().flatten() {
+            eprintln!(
+                "identify: the training views' mid masks show nodes {:?} as one object: node {} ({})",
+                j.nodes,
+                j.joined,
+                if j.moved { "moved" } else { "in place" }
+            );
+        }
         for i in &id.instances {
             let (_, rot, t) = i.new_from_old.to_scale_rotation_translation();
             println!(
