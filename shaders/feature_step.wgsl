@@ -35,7 +35,7 @@ struct FeatureParams {
     margin: f32,
     weight: f32,
     chunk_len: u32,      // feature (and gradient) elements per binding
-    _pad0: u32,
+    density_stride: u32, // floats from one voxel's density to the next (1, or 4: the training field)
     _pad1: u32,
     _pad2: u32,
 }
@@ -53,7 +53,7 @@ struct FeaturePair {
 }
 
 @group(0) @binding(0) var<uniform> params: FeatureParams;
-@group(0) @binding(1) var<storage, read> density: array<f32>;   // the geometry field; density first
+@group(0) @binding(1) var<storage, read> density: array<f32>;   // density[density_stride * v]
 @group(0) @binding(2) var<storage, read> features0: array<f32>;
 @group(0) @binding(3) var<storage, read> pairs: array<FeaturePair>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
@@ -137,7 +137,7 @@ struct Band {
 fn density_alpha(corners: Corners, interval: f32) -> f32 {
     var raw = 0.0;
     for (var k = 0u; k < 8u; k++) {
-        raw += corners.weight[k] * density[corners.index[k]];
+        raw += corners.weight[k] * density[corners.index[k] * params.density_stride];
     }
     return 1.0 - exp(-softplus(raw + params.shift) * interval);
 }

@@ -3,8 +3,9 @@
 // storage; see ../shared notes: dL/dsigma_i = delta * g . (T_{i+1} c_i - C_after_i)).
 // Gradients go to bind group 1 (shared/grad_atomics.wgsl). CPU twin: field::geometry_step.
 //
-// Field layout (keep in sync with field::geometry_step::GeometryField): V = voxel count;
-// field[0..V) raw density, field[V + 3 v + j] raw normal channel j of voxel v. Grads alike.
+// Field layout (GeometryField::device_values): field[v] = (raw density, raw normal xyz) of voxel
+// v, one 16-byte load per trilinear corner (on lavapipe a quarter of the per-lane loads of four
+// scalars). Grads alike, flat: grads[4 v + ch] (shared/grid.wgsl's geometry_element).
 //
 // Losses per ray (weights arrive already divided by their ray counts):
 //   mask:       w_mask * (O - labelled)^2                       (every ray)
@@ -36,7 +37,7 @@ struct RayLoss {
 }
 
 @group(0) @binding(0) var<uniform> params: GeometryParams;
-@group(0) @binding(1) var<storage, read> field: array<f32>;
+@group(0) @binding(1) var<storage, read> field: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> rays: array<TrainRay>;
 @group(0) @binding(3) var<storage, read_write> losses: array<RayLoss>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
@@ -50,15 +51,9 @@ struct Sample {
     corners: Corners,
 }
 
-fn voxel_total() -> u32 {
-    let d = params.grid.dims;
-    return d.x * d.y * d.z;
-}
-
-// The sample at p; the normal channels only `with_normal` (a ray without an observed normal has
-// no normal loss, so its normal composite never matters and reads nothing).
-fn sample_at(p: vec3<f32>, with_normal: bool) -> Sample {
-    let nv = voxel_total();
+// The sample at p. Each corner's normal comes in the same load as its density; on a ray without
+// an observed normal it is composited but never matters (its normal loss and gradient are 0).
+fn sample_at(p: vec3<f32>) -> Sample {
     var s: Sample;
     s.corners = trilinear_corners(params.grid, p);
     s.raw = 0.0;
@@ -66,10 +61,9 @@ fn sample_at(p: vec3<f32>, with_normal: bool) -> Sample {
     for (var c = 0u; c < 8u; c++) {
         let v = s.corners.index[c];
         let w = s.corners.weight[c];
-        s.raw += w * field[v];
-        if (with_normal) {
-            s.k += w * vec3<f32>(field[nv + 3u * v], field[nv + 3u * v + 1u], field[nv + 3u * v + 2u]);
-        }
+        let x = field[v];
+        s.raw += w * x.x;
+        s.k += w * x.yzw;
     }
     return s;
 }
@@ -79,7 +73,7 @@ fn sample_at(p: vec3<f32>, with_normal: bool) -> Sample {
 fn raw_gradient(d: array<vec3<f32>, 8>, corners: Corners) -> vec3<f32> {
     var grad = vec3<f32>(0.0);
     for (var c = 0u; c < 8u; c++) {
-        grad += d[c] * field[corners.index[c]];
+        grad += d[c] * field[corners.index[c]].x;
     }
     return grad;
 }
@@ -122,7 +116,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var k = first[i]; // = next_occupied(walk, params.occ, g, 0u)
     while (k < walk.count) {
         let p = lattice_point(walk, k);
-        let s = sample_at(p, has_normal);
+        let s = sample_at(p);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
         let w = transmittance * alpha;
@@ -181,7 +175,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     );
 
     // Backward: replay the same samples, with prefix sums giving what lies behind each one.
-    let nv = voxel_total();
     transmittance = 1.0;
     var opacity_before = 0.0;
     var normal_before = vec3<f32>(0.0);
@@ -192,7 +185,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     k = first[i];
     while (k < walk.count) {
         let p = lattice_point(walk, k);
-        let s = sample_at(p, has_normal);
+        let s = sample_at(p);
         let sigma = softplus(s.raw + params.shift);
         let alpha = 1.0 - exp(-sigma * interval);
         let w = transmittance * alpha;
@@ -236,11 +229,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             if (consistent) {
                 v_corner += w * d_sigma * dot(v_grad, d_weights[c]);
             }
-            grad_add(v, v_corner);
+            grad_add(geometry_element(v, 0u), v_corner);
             if (any(v_k != vec3<f32>(0.0))) {
-                grad_add(nv + 3u * v, cw * v_k.x);
-                grad_add(nv + 3u * v + 1u, cw * v_k.y);
-                grad_add(nv + 3u * v + 2u, cw * v_k.z);
+                grad_add(geometry_element(v, 1u), cw * v_k.x);
+                grad_add(geometry_element(v, 2u), cw * v_k.y);
+                grad_add(geometry_element(v, 3u), cw * v_k.z);
             }
         }
         transmittance = t_next;

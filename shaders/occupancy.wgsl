@@ -1,4 +1,5 @@
-// Rebuilds the occupancy grid from the density (field[0..V)), one invocation per cell.
+// Rebuilds the occupancy grid from the density (field[density_stride * v]: a density grid, or
+// the training kernels' geometry field), one invocation per cell.
 // CPU twin: field::occupancy::occupancy_cpu.
 #import dispatch
 #import grid
@@ -12,7 +13,7 @@ struct OccupancyBuildParams {
     shift: f32,
     interval: f32,       // step / voxel size
     threshold: f32,      // alpha below which a voxel is empty
-    _pad: u32,
+    density_stride: u32, // floats from one voxel's density to the next
 }
 
 @group(0) @binding(0) var<uniform> params: OccupancyBuildParams;
@@ -35,7 +36,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     for (var z = lo.z; z <= hi.z; z++) {
         for (var y = lo.y; y <= hi.y; y++) {
             for (var x = lo.x; x <= hi.x; x++) {
-                raw = max(raw, field[voxel_index(g, u32(x), u32(y), u32(z))]);
+                raw = max(raw, field[voxel_index(g, u32(x), u32(y), u32(z)) * params.density_stride]);
             }
         }
     }

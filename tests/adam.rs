@@ -40,8 +40,9 @@ fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
         lr: 0.01,
         ..Default::default()
     };
-    // gradients only where one can arrive (active cells), a fifth of them exactly zero
-    let owner = |i: usize| if i < v { i } else { (i - v) / 3 };
+    // gradients only where one can arrive (active cells), a fifth of them exactly zero; the
+    // training kernels' layout: voxel x's four parameters at 4 x .. 4 x + 4
+    let owner = |i: usize| i / 4;
     let reachable: Vec<bool> = (0..v).map(|x| in_cells(&grid, &occ, &active, x)).collect();
     for t in 1..=4u32 {
         let mut grads: Vec<f32> = (0..4 * v)
@@ -88,10 +89,13 @@ fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
     // frozen voxels and unreachable ones kept their moments; trainable reachable ones moved
     let frozen = (0..v).find(|&x| trainable[x] == 0 && reachable[x]).unwrap();
     let moved = (0..v).find(|&x| trainable[x] == 1 && reachable[x]).unwrap();
-    assert_eq!((m2[frozen], m2[v + 3 * frozen + 1]), (0.0, 0.0));
-    assert!(m2[moved] > 0.0 && m2[v + 3 * moved + 2] > 0.0);
+    assert_eq!((m2[4 * frozen], m2[4 * frozen + 2]), (0.0, 0.0));
+    assert!(m2[4 * moved] > 0.0 && m2[4 * moved + 3] > 0.0);
     assert!(
-        (0..v).any(|x| !reachable[x]) && (0..v).filter(|&x| !reachable[x]).all(|x| m2[x] == 0.0)
+        (0..v).any(|x| !reachable[x])
+            && (0..v)
+                .filter(|&x| !reachable[x])
+                .all(|x| m2[4 * x..4 * x + 4] == [0.0; 4])
     );
 }
 

@@ -239,3 +239,32 @@ fn frozen_voxels_get_no_gradient_and_the_others_theirs_unchanged() {
     )
     .unwrap();
 }
+
+#[test]
+fn the_density_reads_the_same_from_the_training_kernels_field() {
+    let ctx = common::gpu();
+    let c = case(6, 0.005, 200, 8, true);
+    let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
+    let alone = feature_step_cpu(&c.density, &c.features, &p, &c.occupancy, &c.pairs);
+    // the normal channels between the densities would saturate any sample that read one
+    let field: Vec<f32> = c
+        .density
+        .iter()
+        .flat_map(|&d| [d, 50.0, 50.0, 50.0])
+        .collect();
+    let p = p.on_training_field();
+    let cpu = feature_step_cpu(&field, &c.features, &p, &c.occupancy, &c.pairs);
+    assert_eq!((&cpu.losses, &cpu.grads), (&alone.losses, &alone.grads));
+    let layout = FeatureStep::layout(&ctx, &c.features, None).unwrap();
+    let step = FeatureStep::new(&ctx, FloatAtomics::CompareExchange, c.features.dim, layout);
+    let gpu = step
+        .unwrap()
+        .run(&ctx, &field, &c.features, &p, &c.occupancy, &c.pairs);
+    let gpu = gpu.unwrap();
+    let tol = Tolerance {
+        abs: 1e-7,
+        rel: 1e-3,
+    };
+    compare("pair losses", &gpu.losses, &cpu.losses, tol).unwrap();
+    assert!(cpu.grads.iter().any(|g| *g != 0.0));
+}

@@ -23,25 +23,43 @@ fn occupancy_rebuild_matches_cpu_twin() {
         .collect();
     let occ = OccupancyParams::for_grid(&grid, 4);
     let settings = MarchSettings::for_voxel(grid.voxel_size);
-    let p = OccupancyBuildParams {
-        grid,
-        occ,
-        shift: settings.shift,
-        interval: 0.5,
-        threshold: 1e-4,
-        _pad: 0,
-    };
-    let cpu = occupancy_cpu(&p, &density);
-    let builder = OccupancyBuilder::new(&ctx).unwrap();
-    let params = buffers::uniform(&ctx, "p", &p);
-    let field = buffers::upload(&ctx, "density", &density).unwrap();
-    let out = buffers::output(&ctx, "occupancy", occ.cell_count() as u64 * 4).unwrap();
-    let group = builder.bind(&ctx, &params, &field, &out);
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    builder.encode(&mut encoder, &group, occ.cell_count() as u32);
-    ctx.queue.submit([encoder.finish()]);
-    let gpu: Vec<u32> = buffers::read_back(&ctx, &out, occ.cell_count()).unwrap();
-    ingrid::gpu::harness::compare_exact("occupancy", &gpu, &cpu).unwrap();
+    // Read as a density grid and as the training kernels' field, whose normal channels (here
+    // large, so that reading one as a density would fill the cell) lie between the densities.
+    let interleaved: Vec<f32> = density.iter().flat_map(|&d| [d, 9.0, 9.0, 9.0]).collect();
+    let mut cpu = Vec::new();
+    for (stride, values) in [(1, &density), (4, &interleaved)] {
+        let p = OccupancyBuildParams {
+            grid,
+            occ,
+            shift: settings.shift,
+            interval: 0.5,
+            threshold: 1e-4,
+            density_stride: stride,
+        };
+        cpu = occupancy_cpu(&p, values);
+        let builder = OccupancyBuilder::new(&ctx).unwrap();
+        let params = buffers::uniform(&ctx, "p", &p);
+        let field = buffers::upload(&ctx, "density", values).unwrap();
+        let out = buffers::output(&ctx, "occupancy", occ.cell_count() as u64 * 4).unwrap();
+        let group = builder.bind(&ctx, &params, &field, &out);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        builder.encode(&mut encoder, &group, occ.cell_count() as u32);
+        ctx.queue.submit([encoder.finish()]);
+        let gpu: Vec<u32> = buffers::read_back(&ctx, &out, occ.cell_count()).unwrap();
+        ingrid::gpu::harness::compare_exact("occupancy", &gpu, &cpu).unwrap();
+        if stride == 4 {
+            assert_eq!(
+                cpu,
+                occupancy_cpu(
+                    &OccupancyBuildParams {
+                        density_stride: 1,
+                        ..p
+                    },
+                    &density
+                )
+            );
+        }
+    }
     let empty = cpu.iter().filter(|&&c| c == 0).count();
     assert!(
         empty > 0 && empty < cpu.len(),

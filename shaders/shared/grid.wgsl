@@ -16,10 +16,11 @@ struct Corners {
     weight: array<f32, 8>,
 }
 
-// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel v in a geometry field of
-// `voxels` voxels: [density; V] then [normal xyz; V]. Twin: GeometryField::element.
-fn geometry_element(v: u32, ch: u32, voxels: u32) -> u32 {
-    return select(voxels + 3u * v + ch - 1u, v, ch == 0u);
+// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel v in the training kernels'
+// geometry field: each voxel's (density, normal xyz) side by side, so that a trilinear corner is
+// one vec4 load. Twin: GeometryField::device_element.
+fn geometry_element(v: u32, ch: u32) -> u32 {
+    return 4u * v + ch;
 }
 
 fn voxel_index(g: GridParams, x: u32, y: u32, z: u32) -> u32 {

@@ -145,6 +145,7 @@ fn twin_step(
     ),
     crate::field::train::fit::FitError,
 > {
+    use crate::field::GeometryField;
     use crate::field::kernels::adam::{
         AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
     };
@@ -174,27 +175,40 @@ fn twin_step(
     // persistent, as on the device: the feature Adam resets what the step wrote
     let mut feature_grads = vec![0.0; f1.len()];
     let mut feature_touched = vec![0u32; v];
+    // The twins of TV and Adam take the training kernels' layout, the geometry step's twin the
+    // field's own: the conversions between them are left out of the time.
+    let mut values = field.device_values();
     let mut cpu = Vec::new();
     for _ in 0..3 {
         let start = Instant::now();
         if let Some(f) = features.as_mut() {
             let fs = settings.features;
             let fp =
-                FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len());
+                FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len())
+                    .on_training_field();
             let (grads, touched) = (&mut feature_grads, &mut feature_touched);
-            feature_step_cpu_into(&field.values, f, &fp, &occupancy, &pairs, grads, touched);
+            feature_step_cpu_into(&values, f, &fp, &occupancy, &pairs, grads, touched);
             let blocks =
                 AdamBlocksParams::new(&AdamSettings::default(), 1, 0, v, f.values.len() / v);
             adam_blocks_cpu(&blocks, &mut f.values, grads, &mut f1, &mut f2, touched);
         }
-        let (_, mut grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
+        let (_, grads) = geometry_step_cpu(&field, &p, &occupancy, &batch);
+        let mut elapsed = start.elapsed().as_secs_f64();
+        let grid = field.grid;
+        let mut grads = GeometryField {
+            grid,
+            values: grads,
+        }
+        .device_values();
+        let start = Instant::now();
         let tv = TvParams::new(&field.grid, occ, settings.w_tv);
-        tv_grad_cpu(&tv, &field.values, &occupancy, &mut grads);
+        tv_grad_cpu(&tv, &values, &occupancy, &mut grads);
         let adam = AdamSettings::default();
         let adam = AdamParams::new(field.grid, occ, &adam, &adam, 1);
-        let (values, m1, m2) = (&mut field.values, &mut m1, &mut m2);
-        adam_cpu(&adam, values, &mut grads, m1, m2, &trainable);
-        cpu.push(start.elapsed().as_secs_f64());
+        adam_cpu(&adam, &mut values, &mut grads, &mut m1, &mut m2, &trainable);
+        elapsed += start.elapsed().as_secs_f64();
+        field = GeometryField::from_device(grid, &values);
+        cpu.push(elapsed);
     }
     let threads = format!("CPU twins, rayon x{}", rayon::current_num_threads());
     let name = "fit step (with features): all passes, wall clock";

@@ -33,6 +33,8 @@ use crate::rng::Rng;
 /// The fixture: the tabletop field (density and random normals) and its occupancy.
 struct Tabletop {
     field: GeometryField,
+    /// `field` in the training kernels' layout, as the fit holds it on the device.
+    device: Vec<f32>,
     occ: OccupancyParams,
     build: OccupancyBuildParams,
     occupancy: Vec<u32>,
@@ -51,9 +53,11 @@ fn tabletop() -> Tabletop {
     let occ = OccupancyParams::for_grid(&grid, occupancy::DEFAULT_CELL);
     let march = MarchSettings::for_voxel(grid.voxel_size);
     let build = OccupancyBuildParams::training(grid, occ, &march);
-    let occupancy = occupancy_cpu(&build, &density.data);
+    let device = field.device_values();
+    let occupancy = occupancy_cpu(&build, &device);
     Tabletop {
         field,
+        device,
         occ,
         build,
         occupancy,
@@ -150,16 +154,14 @@ pub fn occupancy(ctx: &GpuContext, repeats: usize) -> Result<Vec<BenchRow>, Fiel
     let v = t.field.grid.voxel_count();
     let builder = OccupancyBuilder::new(ctx)?;
     let params = buffers::uniform(ctx, "occupancy params", &t.build);
-    let density = buffers::upload(ctx, "density", &t.field.values[..v])?;
+    let field = buffers::upload(ctx, "field", &t.device)?;
     let out = buffers::output(ctx, "occupancy", t.occ.cell_count() as u64 * 4)?;
-    let group = builder.bind(ctx, &params, &density, &out);
+    let group = builder.bind(ctx, &params, &field, &out);
     let cells = t.occ.cell_count() as u32;
     let gpu = times(repeats, || {
         submit(ctx, |e| builder.encode(e, &group, cells))
     })?;
-    let twin = times(repeats, || {
-        Ok(occupancy_cpu(&t.build, &t.field.values[..v]))
-    })?;
+    let twin = times(repeats, || Ok(occupancy_cpu(&t.build, &t.device)))?;
     let name = format!("occupancy rebuild, {cells} cells of a {v}-voxel grid");
     Ok(pair_rows(ctx, &name, (cells as u64, "cells"), gpu, twin))
 }
@@ -200,7 +202,7 @@ fn optimiser(ctx: &GpuContext) -> Result<Optimiser, FieldError> {
     let lists = CellLists::new(ctx, &t.occ, &occupancy, &mask)?;
     submit(ctx, |e| lists.encode(e))?;
     Ok(Optimiser {
-        values_buf: buffers::upload(ctx, "values", &t.field.values)?,
+        values_buf: buffers::upload(ctx, "values", &t.device)?,
         grads_buf: buffers::upload(ctx, "grads", &grads)?,
         t,
         grads,
@@ -220,7 +222,7 @@ pub fn tv(ctx: &GpuContext, repeats: usize) -> Result<Vec<BenchRow>, FieldError>
     })?;
     let mut grads = o.grads.clone();
     let twin = times(repeats, || {
-        tv_grad_cpu(&p, &o.t.field.values, &o.t.occupancy, &mut grads);
+        tv_grad_cpu(&p, &o.t.device, &o.t.occupancy, &mut grads);
         Ok(())
     })?;
     let v = o.t.field.grid.voxel_count() as u64;
@@ -253,7 +255,7 @@ pub fn adam(ctx: &GpuContext, repeats: usize) -> Result<Vec<BenchRow>, FieldErro
     let gpu = times(repeats, || {
         submit(ctx, |e| adam.encode(e, &group, &o.lists, None))
     })?;
-    let mut values = o.t.field.values.clone();
+    let mut values = o.t.device.clone();
     let n = values.len();
     let (mut m1, mut m2) = (vec![0.0; n], vec![0.0; n]);
     let every = vec![1u32; v];
@@ -324,7 +326,7 @@ fn batch_on_device(
     Ok((
         [
             buffers::uniform(ctx, "geometry params", p),
-            buffers::upload(ctx, "field", &t.field.values)?,
+            buffers::upload(ctx, "field", &t.field.device_values())?,
             buffers::upload(ctx, "train rays", rays)?,
             buffers::output(ctx, "ray losses", losses)?,
             buffers::upload(ctx, "occupancy", &t.occupancy)?,

@@ -6,8 +6,9 @@ use super::grid::{DenseGrid, GridParams};
 use crate::gpu::constants::LEVELS;
 use crate::rng::Rng;
 
-/// Density and normal grids in one buffer. Keep in sync with shaders/geometry_step.wgsl:
-/// `values[0..V)` raw density, `values[V + 3 v + j]` raw normal channel j of voxel v.
+/// Density and normal grids in one buffer: `values[0..V)` raw density, `values[V + 3 v + j]`
+/// raw normal channel j of voxel v, as the files and every stage hold them. The training
+/// kernels take them interleaved (`device_values`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeometryField {
     pub grid: GridParams,
@@ -25,10 +26,45 @@ impl GeometryField {
         Self { grid, values }
     }
 
-    /// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel `v` in a field of
-    /// `voxels` voxels; twin of `geometry_element` in shaders/shared/grid.wgsl.
+    /// Element of channel `ch` (0 density, 1..3 the raw normal) of voxel `v` in the `values` of
+    /// a field of `voxels` voxels.
     pub fn element(voxels: usize, v: usize, ch: usize) -> usize {
         if ch == 0 { v } else { voxels + 3 * v + ch - 1 }
+    }
+
+    /// Floats between one voxel's density and the next in the training kernels' layout.
+    pub const DEVICE_STRIDE: usize = 4;
+
+    /// Element of channel `ch` of voxel `v` in the training kernels' layout (`device_values`);
+    /// twin of `geometry_element` in shaders/shared/grid.wgsl.
+    pub fn device_element(v: usize, ch: usize) -> usize {
+        Self::DEVICE_STRIDE * v + ch
+    }
+
+    /// The values in the training kernels' layout: each voxel's density and raw normal side by
+    /// side, `[4 v + ch]`. A trilinear corner is then one 16-byte load, which on lavapipe costs
+    /// about what one scalar load does (BENCHMARKS.md, 2026-12-21, twelfth session).
+    pub fn device_values(&self) -> Vec<f32> {
+        let v = self.grid.voxel_count();
+        let mut out = vec![0.0; v * Self::CHANNELS];
+        for (x, voxel) in out.chunks_exact_mut(Self::CHANNELS).enumerate() {
+            for (ch, value) in voxel.iter_mut().enumerate() {
+                *value = self.values[Self::element(v, x, ch)];
+            }
+        }
+        out
+    }
+
+    /// The field of `device` values (`device_values`' layout) over `grid`.
+    pub fn from_device(grid: GridParams, device: &[f32]) -> Self {
+        let v = grid.voxel_count();
+        let mut values = vec![0.0; v * Self::CHANNELS];
+        for (x, voxel) in device.chunks_exact(Self::CHANNELS).enumerate() {
+            for (ch, &value) in voxel.iter().enumerate() {
+                values[Self::element(v, x, ch)] = value;
+            }
+        }
+        Self { grid, values }
     }
 
     pub fn density(&self) -> &[f32] {

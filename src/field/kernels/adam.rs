@@ -6,8 +6,8 @@ use bytemuck::{Pod, Zeroable};
 
 use super::active_cells::{CellList, CellLists};
 use super::occupancy::OccupancyParams;
-use crate::field::FieldError;
 use crate::field::grid::GridParams;
+use crate::field::{FieldError, GeometryField};
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
 
@@ -97,7 +97,8 @@ impl AdamParams {
 /// CPU twin of the geometry step, over the whole grid (the kernel visits the active cells,
 /// which hold every non-zero gradient): each parameter's gradient is reset to zero; a voxel
 /// that is not `trainable`, or a parameter whose gradient is zero, keeps value and moments.
-/// In parallel over the density and the normal grid.
+/// The arrays are in the training kernels' layout (`GeometryField::device_values`); in
+/// parallel over voxels.
 pub fn adam_cpu(
     p: &AdamParams,
     values: &mut [f32],
@@ -107,26 +108,22 @@ pub fn adam_cpu(
     trainable: &[u32],
 ) {
     use rayon::prelude::*;
-    let v = p.grid.voxel_count();
-    let (vd, vn) = values.split_at_mut(v);
-    let (gd, gn) = grads.split_at_mut(v);
-    let (ad, an) = m1.split_at_mut(v);
-    let (bd, bn) = m2.split_at_mut(v);
-    let grids = [
-        (vd, gd, ad, bd, 1, &p.density),
-        (vn, gn, an, bn, 3, &p.normal),
-    ];
-    grids
-        .into_par_iter()
-        .for_each(|(values, grads, m1, m2, channels, step)| {
-            for i in 0..values.len() {
-                let g = std::mem::take(&mut grads[i]);
-                if g == 0.0 || trainable[i / channels] == 0 {
-                    continue;
-                }
-                values[i] -= adam_update(g, &mut m1[i], &mut m2[i], step);
+    let n = GeometryField::CHANNELS;
+    let voxels = values
+        .par_chunks_mut(n)
+        .zip(grads.par_chunks_mut(n))
+        .zip(m1.par_chunks_mut(n).zip(m2.par_chunks_mut(n)))
+        .zip(trainable.par_iter());
+    voxels.for_each(|(((values, grads), (m1, m2)), &trainable)| {
+        for ch in 0..n {
+            let g = std::mem::take(&mut grads[ch]);
+            if g == 0.0 || trainable == 0 {
+                continue;
             }
-        });
+            let step = if ch == 0 { &p.density } else { &p.normal };
+            values[ch] -= adam_update(g, &mut m1[ch], &mut m2[ch], step);
+        }
+    });
 }
 
 /// The Adam update of one parameter, twin of shaders/shared/adam.wgsl: updates the moments and

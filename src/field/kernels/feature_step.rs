@@ -10,7 +10,7 @@ use super::occupancy::OccupancyParams;
 use super::raymarch::MarchSettings;
 use crate::field::grid::GridParams;
 use crate::field::ray::softplus;
-use crate::field::{FeatureField, FieldError};
+use crate::field::{FeatureField, FieldError, GeometryField};
 use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT, TOUCHED_FROZEN};
 use crate::gpu::kernel::{GradKernel, Variant};
 use crate::gpu::shaders::SINGLE_BINDING;
@@ -33,7 +33,10 @@ pub struct FeatureParams {
     pub weight: f32,
     /// Feature elements per storage binding (gpu::split); the CPU twin ignores it.
     pub chunk_len: u32,
-    pub _pad: [u32; 3],
+    /// Floats from one voxel's density to the next in the density binding: 1 for a density
+    /// grid, 4 for the training kernels' geometry field (`on_training_field`).
+    pub density_stride: u32,
+    pub _pad: [u32; 2],
 }
 const _: () = assert!(std::mem::size_of::<FeatureParams>() == 96);
 
@@ -64,7 +67,17 @@ impl FeatureParams {
                 weight / n_pairs as f32
             },
             chunk_len: field.values.len().max(1) as u32,
-            _pad: [0; 3],
+            density_stride: 1,
+            _pad: [0; 2],
+        }
+    }
+
+    /// These parameters reading the density from the training kernels' geometry field
+    /// (`GeometryField::device_values`), as the fit binds it.
+    pub fn on_training_field(self) -> Self {
+        Self {
+            density_stride: GeometryField::DEVICE_STRIDE as u32,
+            ..self
         }
     }
 
@@ -108,7 +121,7 @@ fn density_alpha(
 ) -> f32 {
     let mut raw = 0.0;
     for k in 0..8 {
-        raw += weight[k] * density[index[k]];
+        raw += weight[k] * density[index[k] * p.density_stride as usize];
     }
     1.0 - (-softplus(raw + p.shift) * (p.step / p.grid.voxel_size)).exp()
 }

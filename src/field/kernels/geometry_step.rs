@@ -557,8 +557,8 @@ impl GeometryStep {
         self.kernel.encode(encoder, &groups.step, n, step);
     }
 
-    /// Upload, run once, read back: per-ray losses, the gradient and the number of live rays
-    /// (for tests and tools).
+    /// Upload, run once, read back: per-ray losses, the gradient (in `field.values`' layout,
+    /// as the twin's) and the number of live rays (for tests and tools).
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -576,7 +576,7 @@ impl GeometryStep {
         let params = buffers::uniform(ctx, "geometry params", p);
         let occupancy = buffers::upload(ctx, "occupancy", occupancy)?;
         let trainable_cells = buffers::upload(ctx, "trainable cells", trainable_cells)?;
-        let field_buf = buffers::upload(ctx, "geometry field", &field.values)?;
+        let field_buf = buffers::upload(ctx, "geometry field", &field.device_values())?;
         let rays_buf = buffers::upload(ctx, "train rays", rays)?;
         let losses = buffers::output(
             ctx,
@@ -591,7 +591,11 @@ impl GeometryStep {
         ctx.queue.submit([encoder.finish()]);
         Ok((
             buffers::read_back(ctx, &losses, rays.len())?,
-            buffers::read_back(ctx, &grads, field.values.len())?,
+            GeometryField::from_device(
+                field.grid,
+                &buffers::read_back(ctx, &grads, field.values.len())?,
+            )
+            .values,
             self.live.live_count(ctx)?,
         ))
     }

@@ -8,10 +8,10 @@
 use bytemuck::{Pod, Zeroable};
 use glam::{UVec3, Vec3};
 
-use crate::field::FieldError;
 use crate::field::grid::GridParams;
 use crate::field::kernels::raymarch::MarchSettings;
 use crate::field::ray::softplus;
+use crate::field::{FieldError, GeometryField};
 use crate::gpu::GpuContext;
 use crate::gpu::kernel::Kernel;
 
@@ -36,13 +36,15 @@ pub struct OccupancyBuildParams {
     pub shift: f32,
     pub interval: f32,
     pub threshold: f32,
-    pub _pad: u32,
+    /// Floats from one voxel's density to the next: 1 for a density grid, 4 for the training
+    /// kernels' geometry field (`GeometryField::device_values`).
+    pub density_stride: u32,
 }
 const _: () = assert!(std::mem::size_of::<OccupancyBuildParams>() == 64);
 
 impl OccupancyBuildParams {
-    /// The training's rebuild of `occ` over `grid`: alpha over one step of `march`, empty
-    /// below `DEFAULT_THRESHOLD`.
+    /// The training's rebuild of `occ` over `grid`, from the training kernels' geometry field:
+    /// alpha over one step of `march`, empty below `DEFAULT_THRESHOLD`.
     pub fn training(grid: GridParams, occ: OccupancyParams, march: &MarchSettings) -> Self {
         Self {
             grid,
@@ -50,7 +52,7 @@ impl OccupancyBuildParams {
             shift: march.shift,
             interval: march.step / grid.voxel_size,
             threshold: DEFAULT_THRESHOLD,
-            _pad: 0,
+            density_stride: GeometryField::DEVICE_STRIDE as u32,
         }
     }
 }
@@ -132,6 +134,7 @@ pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
     let o = p.occ;
     let cell = o.cell();
     let g = &p.grid;
+    let stride = p.density_stride as usize;
     let [nx, ny, nz] = o.dims;
     let slice = |cz: u32| {
         let mut out = Vec::with_capacity((nx * ny) as usize);
@@ -145,7 +148,7 @@ pub fn occupancy_cpu(p: &OccupancyBuildParams, density: &[f32]) -> Vec<u32> {
                 for z in lo[2]..=hi[2] {
                     for y in lo[1]..=hi[1] {
                         for x in lo[0]..=hi[0] {
-                            raw = raw.max(density[g.index(x, y, z)]);
+                            raw = raw.max(density[g.index(x, y, z) * stride]);
                         }
                     }
                 }

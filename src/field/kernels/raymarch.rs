@@ -64,7 +64,7 @@ impl MarchSettings {
             shift: self.shift,
             interval: self.step / grid.voxel_size,
             threshold: self.skip_alpha,
-            _pad: 0,
+            density_stride: 1,
         }
     }
 }

@@ -40,9 +40,10 @@ impl TvParams {
         self.grid.voxel_count()
     }
 
-    /// Element of channel `ch` (0 density, 1..3 the normal) of voxel `v`.
+    /// Element of channel `ch` (0 density, 1..3 the normal) of voxel `v`, in the training
+    /// kernels' layout.
     fn element(&self, v: usize, ch: usize) -> usize {
-        GeometryField::element(self.voxels(), v, ch)
+        GeometryField::device_element(v, ch)
     }
 }
 
@@ -73,35 +74,28 @@ pub fn tv_loss_cpu(p: &TvParams, values: &[f32]) -> f64 {
 }
 
 /// CPU twin of the kernel: adds the TV gradient of the voxels in occupied cells into `grads`
-/// (the geometry field's layout), in parallel over z slices.
+/// (the training kernels' layout, `GeometryField::device_values`), in parallel over z slices.
 pub fn tv_grad_cpu(p: &TvParams, values: &[f32], occupancy: &[u32], grads: &mut [f32]) {
     let [nx, ny, _] = p.grid.dims.map(|d| d as usize);
     let slice = nx * ny;
     let at = |v: usize, c: usize| values[p.element(v, c)];
-    let (density, normals) = grads.split_at_mut(p.voxels());
-    let slices = density
-        .par_chunks_mut(slice)
-        .zip(normals.par_chunks_mut(3 * slice))
+    let slices = grads
+        .par_chunks_mut(GeometryField::CHANNELS * slice)
         .enumerate();
-    slices.for_each(|(z, (density, normals))| {
-        for (i, d) in density.iter_mut().enumerate() {
+    slices.for_each(|(z, grads)| {
+        for (i, voxel_grads) in grads.chunks_exact_mut(GeometryField::CHANNELS).enumerate() {
             let voxel = glam::UVec3::new((i % nx) as u32, (i / nx) as u32, z as u32);
             if occupancy[p.occ.cell_of_voxel(voxel)] == 0 {
                 continue;
             }
             let v = z * slice + i;
-            for c in 0..4 {
+            for (c, g) in voxel_grads.iter_mut().enumerate() {
                 let x = at(v, c);
                 let mut t = 0.0;
                 for (u, below) in neighbours(p.grid.dims, v) {
                     t += if below { x - at(u, c) } else { -(at(u, c) - x) };
                 }
                 if t != 0.0 {
-                    let g = if c == 0 {
-                        &mut *d
-                    } else {
-                        &mut normals[3 * i + c - 1]
-                    };
                     *g += 2.0 * p.weight * t;
                 }
             }
@@ -164,13 +158,13 @@ mod tests {
         // the corner voxel's density equal to its neighbours': a zero gradient, checked too
         let [nx, ny, _] = grid.dims.map(|d| d as usize);
         for v in [0, 1, nx, nx * ny] {
-            values[v] = 0.3;
+            values[GeometryField::device_element(v, 0)] = 0.3;
         }
         let occ = OccupancyParams::for_grid(&grid, 2);
         let p = TvParams::new(&grid, occ, 2.0);
         let mut grads = vec![0.0; values.len()];
         tv_grad_cpu(&p, &values, &occ.all_occupied(), &mut grads);
-        assert_eq!(grads[0], 0.0);
+        assert_eq!(grads[GeometryField::device_element(0, 0)], 0.0);
         let eps = 1e-2;
         for i in 0..values.len() {
             let keep = values[i];

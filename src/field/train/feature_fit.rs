@@ -124,7 +124,8 @@ impl FeatureFitter {
                 1.0,
                 1.0,
                 0,
-            ),
+            )
+            .on_training_field(),
         );
         let step_groups = step_kernel.bind_step(
             ctx,
@@ -233,7 +234,7 @@ impl FeatureFitter {
             s.weight,
             self.batch.len(),
         );
-        let params = params.split(&self.layout);
+        let params = params.split(&self.layout).on_training_field();
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let n = self.batch.len() as u32;
         self.touched_list.clear(encoder);

@@ -247,7 +247,7 @@ impl<'a> Fitter<'a> {
         let v = grid.voxel_count();
         let occ = OccupancyParams::for_grid(&grid, occupancy::DEFAULT_CELL);
         let n = settings.rays_per_step as usize;
-        let field_buf = buffers::upload(ctx, "field", &field.values)?;
+        let field_buf = buffers::upload(ctx, "field", &field.device_values())?;
         let grads = buffers::zeroed(ctx, "grads", needed)?;
         let m1 = buffers::zeroed(ctx, "adam m1", needed)?;
         let m2 = buffers::zeroed(ctx, "adam m2", needed)?;
@@ -495,10 +495,7 @@ impl<'a> Fitter<'a> {
             &self.field,
             self.grid.voxel_count() * GeometryField::CHANNELS,
         )?;
-        Ok(GeometryField {
-            grid: self.grid,
-            values,
-        })
+        Ok(GeometryField::from_device(self.grid, &values))
     }
 }
 
