@@ -43,7 +43,7 @@ impl GeometryField {
 
     /// The values in the training kernels' layout: each voxel's density and raw normal side by
     /// side, `[4 v + ch]`. A trilinear corner is then one 16-byte load, which on lavapipe costs
-    /// about what one scalar load does (BENCHMARKS.md, 2026-12-21, twelfth session).
+    /// under two scalar loads instead of four (BENCHMARKS.md, 2026-12-21, twelfth session).
     pub fn device_values(&self) -> Vec<f32> {
         let v = self.grid.voxel_count();
         let mut out = vec![0.0; v * Self::CHANNELS];
