@@ -326,7 +326,7 @@ fn batch_on_device(
     Ok((
         [
             buffers::uniform(ctx, "geometry params", p),
-            buffers::upload(ctx, "field", &t.field.device_values())?,
+            buffers::upload(ctx, "field", &t.device)?,
             buffers::upload(ctx, "train rays", rays)?,
             buffers::output(ctx, "ray losses", losses)?,
             buffers::upload(ctx, "occupancy", &t.occupancy)?,
