@@ -14,12 +14,15 @@ mod wgsl;
 
 /// Define sets every kernel must compile under: the portable compare-exchange float atomics
 /// and native `atomic<f32>`, each with split bindings and with one binding (`SINGLE_BINDING`,
-/// the grids that fit one storage binding). Keep in sync with `gpu::shaders`.
-const DEFINE_SETS: [&[&str]; 4] = [
+/// the grids that fit one storage binding), the last also with a voxel's channels read as
+/// `vec4`s (`VEC4_CHANNELS`). Keep in sync with `gpu::shaders`.
+const DEFINE_SETS: [&[&str]; 6] = [
     &[],
     &["NATIVE_F32_ATOMIC"],
     &["SINGLE_BINDING"],
     &["NATIVE_F32_ATOMIC", "SINGLE_BINDING"],
+    &["SINGLE_BINDING", "VEC4_CHANNELS"],
+    &["NATIVE_F32_ATOMIC", "SINGLE_BINDING", "VEC4_CHANNELS"],
 ];
 
 fn wgsl_files(dir: &Path) -> Vec<(String, PathBuf)> {

@@ -8,6 +8,8 @@
 // transmittance where it starts. Compositing and splatting walk only the band, so the feature
 // work touches the few samples that carry weight, and every sample outside it has weight
 // below the threshold and adds nothing by construction (the same sums as a full march).
+// Inside the band a voxel's weight is summed over the consecutive samples it is a corner of
+// (`Pending`), and its features read or its gradient added once per such run.
 //
 // Feature layout (keep in sync with field::feature_step::FeatureField): voxel v, level l,
 // channel c at element (v * LEVELS + l) * dim + c of an array split across MAX_SPLIT_BINDINGS
@@ -21,6 +23,7 @@
 #import grad_atomics_split
 #import occupancy
 #import lattice
+#import corner_runs
 
 // Keep in sync with field::feature_step::FeatureParams (96 bytes).
 struct FeatureParams {
@@ -54,7 +57,12 @@ struct FeaturePair {
 
 @group(0) @binding(0) var<uniform> params: FeatureParams;
 @group(0) @binding(1) var<storage, read> density: array<f32>;   // density[density_stride * v]
+#ifdef VEC4_CHANNELS
+// One binding and FEATURE_DIM a multiple of 4: one load per 4 channels.
+@group(0) @binding(2) var<storage, read> features0: array<vec4<f32>>;
+#else
 @group(0) @binding(2) var<storage, read> features0: array<f32>;
+#endif
 @group(0) @binding(3) var<storage, read> pairs: array<FeaturePair>;
 @group(0) @binding(4) var<storage, read> occupancy: array<u32>;
 @group(0) @binding(5) var<storage, read_write> losses: array<f32>;
@@ -82,9 +90,12 @@ fn feature_slot(v: u32, level: u32) -> vec2<u32> {
     return vec2<u32>(0u, feature_index(v, level, 0u));
 }
 
+#ifndef VEC4_CHANNELS
 fn feature_load(slot: vec2<u32>, c: u32) -> f32 {
     return features0[slot.y + c];
 }
+#endif
+
 #else
 @group(0) @binding(9) var<storage, read> features1: array<f32>;
 @group(0) @binding(10) var<storage, read> features2: array<f32>;
@@ -172,38 +183,102 @@ fn band_of(origin: vec3<f32>, dir: vec3<f32>) -> Band {
     return band;
 }
 
+// The corner runs of a band walk (shared/corner_runs.wgsl): the corners of the last weighted
+// sample, each with its weight summed over its run; a voxel's features are loaded (or its
+// gradient added) once per run, sum_k cw_k f_v = (sum_k cw_k) f_v.
+struct Pending {
+    index_lo: vec4<u32>,
+    index_hi: vec4<u32>,
+    weight_lo: vec4<f32>,
+    weight_hi: vec4<f32>,
+}
+
+// The summed weight of voxel v if it is pending, else 0 (a voxel is pending at most once).
+fn pending_weight(p: Pending, v: u32) -> f32 {
+    let zero = vec4<f32>(0.0);
+    let lo = select(zero, p.weight_lo, p.index_lo == vec4<u32>(v));
+    let hi = select(zero, p.weight_hi, p.index_hi == vec4<u32>(v));
+    return dot(lo + hi, vec4<f32>(1.0));
+}
+
+// Applies one voxel's summed weight: adds its features to `out`, or splats `grad` into it.
+fn apply(v: u32, weight: f32, level: u32, splat: bool, grad: Feature, out: ptr<function, Feature>) {
+    let slot = feature_slot(v, level);
+    if (splat) {
+        if (touch(v)) {
+            for (var c = 0u; c < FEATURE_DIM; c++) {
+                split_grad_add(slot.x, slot.y + c, weight * grad[c]);
+            }
+        }
+        return;
+    }
+#ifdef VEC4_CHANNELS
+    for (var q = 0u; q < FEATURE_DIM / 4u; q++) {
+        let f = features0[(slot.y >> 2u) + q];
+        (*out)[4u * q] += weight * f.x;
+        (*out)[4u * q + 1u] += weight * f.y;
+        (*out)[4u * q + 2u] += weight * f.z;
+        (*out)[4u * q + 3u] += weight * f.w;
+    }
+#else
+    for (var c = 0u; c < FEATURE_DIM; c++) {
+        (*out)[c] += weight * feature_load(slot, c);
+    }
+#endif
+}
+
+// `apply` for the lanes of one half of the pending corners where `on` holds.
+fn apply_half(index: vec4<u32>, weight: vec4<f32>, on: vec4<bool>, level: u32, splat: bool,
+              grad: Feature, out: ptr<function, Feature>) {
+    if (on.x) {
+        apply(index.x, weight.x, level, splat, grad, out);
+    }
+    if (on.y) {
+        apply(index.y, weight.y, level, splat, grad, out);
+    }
+    if (on.z) {
+        apply(index.z, weight.z, level, splat, grad, out);
+    }
+    if (on.w) {
+        apply(index.w, weight.w, level, splat, grad, out);
+    }
+}
+
 // Walks one ray's band; composites its features when `splat` is false, else splats `grad`.
 fn march(b: Band, level: u32, splat: bool, grad: Feature) -> Feature {
     let g = params.grid;
     let interval = params.step / g.voxel_size;
     var out: Feature;
+    let none = vec4<u32>(NO_VOXEL);
+    var pending = Pending(none, none, vec4<f32>(0.0), vec4<f32>(0.0));
     var transmittance = b.transmittance;
     var k = b.first;
     while (k < b.walk.count) {
-        let corners = trilinear_corners(g, lattice_point(b.walk, k));
-        let alpha = density_alpha(corners, interval);
+        let c = trilinear_corners(g, lattice_point(b.walk, k));
+        let alpha = density_alpha(c, interval);
         let w = transmittance * alpha;
         transmittance *= 1.0 - alpha;
         if (w >= MIN_FEATURE_WEIGHT) {
-            for (var c8 = 0u; c8 < 8u; c8++) {
-                let v = corners.index[c8];
-                let cw = corners.weight[c8] * w;
-                let slot = feature_slot(v, level);
-                if (splat) {
-                    if (touch(v)) {
-                        for (var c = 0u; c < FEATURE_DIM; c++) {
-                            split_grad_add(slot.x, slot.y + c, cw * grad[c]);
-                        }
-                    }
-                } else {
-                    for (var c = 0u; c < FEATURE_DIM; c++) {
-                        out[c] += cw * feature_load(slot, c);
-                    }
-                }
-            }
+            // carry each pending corner that is a corner here too; apply the others
+            let p = pending;
+            let lo = corners_lo(c);
+            let hi = corners_hi(c);
+            let carry_lo = vec4<f32>(pending_weight(p, lo.x), pending_weight(p, lo.y),
+                pending_weight(p, lo.z), pending_weight(p, lo.w));
+            let carry_hi = vec4<f32>(pending_weight(p, hi.x), pending_weight(p, hi.y),
+                pending_weight(p, hi.z), pending_weight(p, hi.w));
+            let w_lo = vec4<f32>(c.weight[0], c.weight[1], c.weight[2], c.weight[3]) * w;
+            let w_hi = vec4<f32>(c.weight[4], c.weight[5], c.weight[6], c.weight[7]) * w;
+            pending = Pending(lo, hi, w_lo + carry_lo, w_hi + carry_hi);
+            let done_lo = !corners_among(p.index_lo, c) & (p.index_lo != none);
+            let done_hi = !corners_among(p.index_hi, c) & (p.index_hi != none);
+            apply_half(p.index_lo, p.weight_lo, done_lo, level, splat, grad, &out);
+            apply_half(p.index_hi, p.weight_hi, done_hi, level, splat, grad, &out);
         }
         k = next_occupied(b.walk, params.occ, g, k + 1u);
     }
+    apply_half(pending.index_lo, pending.weight_lo, pending.index_lo != none, level, splat, grad, &out);
+    apply_half(pending.index_hi, pending.weight_hi, pending.index_hi != none, level, splat, grad, &out);
     return out;
 }
 

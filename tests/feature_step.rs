@@ -7,7 +7,8 @@ use glam::Vec3;
 use ingrid::field::FeatureField;
 use ingrid::field::GridParams;
 use ingrid::field::kernels::feature_step::{
-    FeaturePair, FeatureParams, FeatureStep, feature_step_cpu, feature_step_cpu_masked,
+    FeaturePair, FeatureParams, FeatureStep, feature_counters, feature_step_cpu,
+    feature_step_cpu_masked,
 };
 use ingrid::field::kernels::occupancy::OccupancyParams;
 use ingrid::field::kernels::raymarch::MarchSettings;
@@ -104,7 +105,19 @@ fn gradient_matches_finite_differences() {
         "{} parameters with gradient",
         candidates.len()
     );
-    for &i in candidates.iter().step_by(candidates.len() / 40 + 1) {
+    // and entries whose gradient is small or zero: a splat that lands on the wrong voxel or
+    // channel shows there
+    let small: Vec<usize> = (0..grads.len())
+        .filter(|&i| grads[i].abs() <= 1e-2 && grads[i] != 0.0)
+        .collect();
+    let zero: Vec<usize> = (0..grads.len()).filter(|&i| grads[i] == 0.0).collect();
+    assert!(small.len() > 10, "{} small gradients", small.len());
+    let sampled = candidates
+        .iter()
+        .step_by(candidates.len() / 40 + 1)
+        .chain(small.iter().step_by(small.len() / 15 + 1))
+        .chain(zero.iter().step_by(zero.len() / 10 + 1));
+    for &i in sampled {
         let keep = c.features.values[i];
         c.features.values[i] = keep + eps;
         let up = total(&c.features);
@@ -119,7 +132,7 @@ fn gradient_matches_finite_differences() {
         );
         checked += 1;
     }
-    assert!(checked >= 20);
+    assert!(checked >= 40);
 }
 
 #[test]
@@ -267,4 +280,56 @@ fn the_density_reads_the_same_from_the_training_kernels_field() {
     };
     compare("pair losses", &gpu.losses, &cpu.losses, tol).unwrap();
     assert!(cpu.grads.iter().any(|g| *g != 0.0));
+}
+
+#[test]
+fn a_channel_count_not_a_multiple_of_four_reads_the_features_one_by_one() {
+    // dim 8 reads vec4s from one binding (VEC4_CHANNELS); dim 6 takes the scalar path
+    let ctx = common::gpu();
+    let c = case(8, 0.005, 200, 6, true);
+    let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
+    let (d, f, o, pairs) = (&c.density, &c.features, &c.occupancy, &c.pairs);
+    let cpu = feature_step_cpu(d, f, &p, o, pairs);
+    let scale = cpu.grads.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let layout = FeatureStep::layout(&ctx, f, None).unwrap();
+    assert_eq!(layout.used, 1);
+    let step = FeatureStep::new(&ctx, FloatAtomics::CompareExchange, f.dim, layout).unwrap();
+    let gpu = step.run(&ctx, d, f, &p, o, pairs).unwrap();
+    let losses = Tolerance {
+        abs: 1e-7,
+        rel: 1e-3,
+    };
+    compare("pair losses, dim 6", &gpu.losses, &cpu.losses, losses).unwrap();
+    let grads = Tolerance {
+        abs: 1e-4 * scale,
+        rel: 1e-3,
+    };
+    compare("feature gradient, dim 6", &gpu.grads, &cpu.grads, grads).unwrap();
+    assert_eq!(gpu.touched_list, cpu.touched_list);
+    assert!(cpu.grads.iter().filter(|g| **g != 0.0).count() > 500);
+}
+
+#[test]
+fn the_counters_add_up() {
+    let c = case(4, 0.005, 64, 8, true);
+    let p = FeatureParams::new(&c.features, c.occ, &c.settings, 1.0, 1.0, c.pairs.len());
+    let (d, f, o, pairs) = (&c.density, &c.features, &c.occupancy, &c.pairs);
+    let n = feature_counters(d, f, &p, o, pairs);
+    let losses = feature_step_cpu(d, f, &p, o, pairs).losses;
+    assert_eq!(n.pairs, 64);
+    assert!(
+        n.splat_pairs > 0 && n.splat_pairs <= losses.iter().filter(|l| **l > 0.0).count() as u64
+    );
+    // a weighted sample's 8 corners join the runs of the sample before it or start new ones:
+    // at most 8 runs per weighted sample, and at least the first sample's 8
+    assert!(n.weighted > 100 && n.weighted <= n.composite && n.composite <= n.band_walk);
+    assert!(n.composite_applied <= 8 * n.weighted && n.composite_applied >= 8);
+    assert!(
+        n.composite_applied < 4 * n.weighted,
+        "runs span consecutive samples"
+    );
+    assert!(n.splat <= n.composite && n.splat_applied <= n.composite_applied);
+    let trips = n.band_walk + n.composite + n.splat;
+    assert!(n.simd_trips >= trips && n.simd_applied >= n.composite_applied + n.splat_applied);
+    assert!(n.summary().contains("64 pairs"), "{}", n.summary());
 }

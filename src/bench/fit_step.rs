@@ -4,6 +4,8 @@
 use std::time::Instant;
 
 use super::BenchRow;
+use crate::field::kernels::feature_step::FeatureCounters;
+use crate::field::kernels::geometry_step::MarchCounters;
 use crate::gpu::GpuContext;
 use crate::gpu::timing::GpuTimer;
 use crate::rng::Rng;
@@ -13,20 +15,14 @@ use crate::rng::Rng;
 /// ninth of the voxels trainable (selective finetuning's masked step). Each phase gives the
 /// GPU passes by timestamps and the wall clock of a whole step (encode, submit, wait for
 /// completion); then the CPU twins of one step with features, by wall clock, and what the
-/// rays' lattice walk does (`MarchCounters`).
+/// step's walks do (`StepCounters`).
 pub fn fit_step(
     ctx: &GpuContext,
     data: &crate::data::Dataset,
     settings: crate::field::train::fit::FitSettings,
     warm_up: u32,
     steps: u32,
-) -> Result<
-    (
-        Vec<BenchRow>,
-        crate::field::kernels::geometry_step::MarchCounters,
-    ),
-    crate::field::train::fit::FitError,
-> {
+) -> Result<(Vec<BenchRow>, StepCounters), crate::field::train::fit::FitError> {
     use crate::field::train::fit::{FitError, Fitter};
     use crate::field::train::training_rays::TrainingRays;
 
@@ -131,25 +127,40 @@ pub fn fit_step(
     Ok((rows, counters))
 }
 
+/// What one training step's walks do, from the twins' replays on the trained field.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StepCounters {
+    /// The geometry step's rays.
+    pub march: MarchCounters,
+    /// The contrastive step's pairs; `None` when the fit has no feature fields.
+    pub features: Option<FeatureCounters>,
+}
+
+impl StepCounters {
+    /// One paragraph per step kind.
+    pub fn summary(&self) -> String {
+        match &self.features {
+            Some(f) => format!("{}\n{}", self.march.summary(), f.summary()),
+            None => self.march.summary(),
+        }
+    }
+}
+
 /// The CPU twins of one training step with features, on the trained field and a fresh batch
-/// (the median of three runs: the first pays for touching fresh buffers), and the lattice
-/// counters of that batch.
+/// (the median of three runs: the first pays for touching fresh buffers), and the counters of
+/// that batch.
 fn twin_step(
     fitter: &crate::field::train::fit::Fitter,
     rays: &crate::field::train::training_rays::TrainingRays,
     settings: &crate::field::train::fit::FitSettings,
-) -> Result<
-    (
-        BenchRow,
-        crate::field::kernels::geometry_step::MarchCounters,
-    ),
-    crate::field::train::fit::FitError,
-> {
+) -> Result<(BenchRow, StepCounters), crate::field::train::fit::FitError> {
     use crate::field::GeometryField;
     use crate::field::kernels::adam::{
         AdamBlocksParams, AdamParams, AdamSettings, adam_blocks_cpu, adam_cpu,
     };
-    use crate::field::kernels::feature_step::{FeatureParams, feature_step_cpu_into};
+    use crate::field::kernels::feature_step::{
+        FeatureParams, feature_counters, feature_step_cpu_into,
+    };
     use crate::field::kernels::geometry_step::{GeometryParams, geometry_step_cpu, march_counters};
     use crate::field::kernels::tv::{TvParams, tv_grad_cpu};
 
@@ -172,22 +183,30 @@ fn twin_step(
         Some(f) => (vec![0.0; f.values.len()], vec![0.0; f.values.len()]),
         None => (Vec::new(), Vec::new()),
     };
+    let mut counters = StepCounters {
+        march: counters,
+        features: None,
+    };
     // persistent, as on the device: the feature Adam resets what the step wrote
     let mut feature_grads = vec![0.0; f1.len()];
     let mut feature_touched = vec![0u32; v];
     // The twins of TV and Adam take the training kernels' layout, the geometry step's twin the
     // field's own: the conversions between them are left out of the time.
     let mut values = field.device_values();
+    let fs = settings.features;
+    let feature_params = features.as_ref().map(|f| {
+        FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len())
+            .on_training_field()
+    });
+    if let (Some(f), Some(fp)) = (&features, &feature_params) {
+        counters.features = Some(feature_counters(&values, f, fp, &occupancy, &pairs));
+    }
     let mut cpu = Vec::new();
     for _ in 0..3 {
         let start = Instant::now();
-        if let Some(f) = features.as_mut() {
-            let fs = settings.features;
-            let fp =
-                FeatureParams::new(f, occ, &settings.march(), fs.margin, fs.weight, pairs.len())
-                    .on_training_field();
+        if let (Some(f), Some(fp)) = (features.as_mut(), &feature_params) {
             let (grads, touched) = (&mut feature_grads, &mut feature_touched);
-            feature_step_cpu_into(&values, f, &fp, &occupancy, &pairs, grads, touched);
+            feature_step_cpu_into(&values, f, fp, &occupancy, &pairs, grads, touched);
             let blocks =
                 AdamBlocksParams::new(&AdamSettings::default(), 1, 0, v, f.values.len() / v);
             adam_blocks_cpu(&blocks, &mut f.values, grads, &mut f1, &mut f2, touched);

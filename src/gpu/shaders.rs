@@ -10,6 +10,9 @@ mod embedded {
 pub const NATIVE_F32_ATOMIC: &str = "NATIVE_F32_ATOMIC";
 /// A split grid (gpu::split) that fits one binding: one binding, no switch over chunks.
 pub const SINGLE_BINDING: &str = "SINGLE_BINDING";
+/// For kernels over a voxel's channels whose count is a multiple of 4: the channels are read
+/// and written as `vec4`s (the feature step, with `SINGLE_BINDING`; the sparse Adam).
+pub const VEC4_CHANNELS: &str = "VEC4_CHANNELS";
 
 /// Names of every kernel under `shaders/` (file stems).
 pub fn kernel_names() -> impl Iterator<Item = &'static str> {

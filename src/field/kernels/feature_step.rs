@@ -5,6 +5,8 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 use super::adam::TouchedList;
+use super::corner_runs::CornerRuns;
+use super::geometry_step::SIMD_LANES;
 use super::lattice::Lattice;
 use super::occupancy::OccupancyParams;
 use super::raymarch::MarchSettings;
@@ -13,7 +15,7 @@ use crate::field::ray::softplus;
 use crate::field::{FeatureField, FieldError, GeometryField};
 use crate::gpu::constants::{LEVELS, MAX_FEATURE_DIM, MIN_FEATURE_WEIGHT, TOUCHED_FROZEN};
 use crate::gpu::kernel::{GradKernel, Variant};
-use crate::gpu::shaders::SINGLE_BINDING;
+use crate::gpu::shaders::{SINGLE_BINDING, VEC4_CHANNELS};
 use crate::gpu::split::{SplitBuffer, SplitLayout};
 use crate::gpu::{FloatAtomics, GpuContext, buffers};
 
@@ -126,8 +128,14 @@ fn density_alpha(
     1.0 - (-softplus(raw + p.shift) * (p.step / p.grid.voxel_size)).exp()
 }
 
-/// The density march alone: the ray's band (empty: `first == walk.count`).
-fn band_of(density: &[f32], p: &FeatureParams, occupancy: &[u32], origin: Vec3, dir: Vec3) -> Band {
+/// The density march alone: the ray's band (empty: `first == walk.count`) and the loop trips
+/// it took.
+fn band_of(
+    density: &[f32],
+    p: &FeatureParams,
+    occupancy: &[u32],
+    (origin, dir): (Vec3, Vec3),
+) -> (Band, u64) {
     let g = &p.grid;
     let walk = Lattice::for_ray(g, (origin, dir), (0.0, f32::MAX), p.step, p.max_samples);
     let mut band = Band {
@@ -135,9 +143,10 @@ fn band_of(density: &[f32], p: &FeatureParams, occupancy: &[u32], origin: Vec3, 
         first: walk.count,
         transmittance: 1.0,
     };
-    let (mut end, mut transmittance) = (0, 1.0f32);
+    let (mut end, mut transmittance, mut trips) = (0, 1.0f32, 0);
     let mut k = walk.next_occupied(&p.occ, g, occupancy, 0).0;
     while k < walk.count {
+        trips += 1;
         let alpha = density_alpha(density, g.trilinear_corners(walk.point(k)), p);
         if transmittance * alpha >= MIN_FEATURE_WEIGHT {
             if band.first == walk.count {
@@ -155,11 +164,22 @@ fn band_of(density: &[f32], p: &FeatureParams, occupancy: &[u32], origin: Vec3, 
     if band.first < walk.count {
         band.walk.count = end;
     }
-    band
+    (band, trips)
 }
 
 /// A ray's feature gradient as (feature element, value) in walk order.
 type Splat = Vec<(usize, f32)>;
+
+/// What one walk of a band does, counted for the bench (`FeatureCounters`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct WalkWork {
+    /// Loop trips: one per occupied sample in the band.
+    trips: u64,
+    /// Samples of weight >= `MIN_FEATURE_WEIGHT`.
+    weighted: u64,
+    /// Corner runs applied: each loads a voxel's features once, or adds its gradient.
+    applied: u64,
+}
 
 /// The CPU twin's walk of a band: composites features, or appends `grad`'s splat to `splat`.
 fn march(
@@ -170,59 +190,74 @@ fn march(
     b: &Band,
     level: usize,
     grad: Option<(&[f32], &mut Splat)>,
-) -> Vec<f32> {
+) -> (Vec<f32>, WalkWork) {
     let g = &p.grid;
     let mut out = vec![0.0; f.dim];
     let mut grad = grad;
+    let mut work = WalkWork::default();
+    let mut applied = 0;
+    let mut apply = |v: usize, weight: f32| {
+        applied += 1;
+        for c in 0..f.dim {
+            let at = f.index(v, level, c);
+            match grad.as_mut() {
+                Some((g, splat)) => splat.push((at, weight * g[c])),
+                None => out[c] += weight * f.values[at],
+            }
+        }
+    };
+    let mut runs = CornerRuns::new();
     let mut transmittance = b.transmittance;
     let mut k = b.first;
     while k < b.walk.count {
-        let (index, weight) = g.trilinear_corners(b.walk.point(k));
-        let alpha = density_alpha(density, (index, weight), p);
+        work.trips += 1;
+        let corners = g.trilinear_corners(b.walk.point(k));
+        let alpha = density_alpha(density, corners, p);
         let w = transmittance * alpha;
         transmittance *= 1.0 - alpha;
         if w >= MIN_FEATURE_WEIGHT {
-            for corner in 0..8 {
-                let cw = weight[corner] * w;
-                for c in 0..f.dim {
-                    let at = f.index(index[corner], level, c);
-                    match grad.as_mut() {
-                        Some((v, splat)) => splat.push((at, cw * v[c])),
-                        None => out[c] += cw * f.values[at],
-                    }
-                }
-            }
+            work.weighted += 1;
+            let (index, weight) = corners;
+            runs.push(index, weight.map(|cw| cw * w), &mut apply);
         }
         k = b.walk.next_occupied(&p.occ, g, occupancy, k + 1).0;
     }
-    out
+    runs.finish(&mut apply);
+    work.applied = applied;
+    (out, work)
 }
 
-/// One pair of the twin: its loss and the splat of both rays' gradients, in walk order.
+/// What the kernel's walks of one pair do (for `FeatureCounters`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct PairWork {
+    /// Loop trips of the density marches that find the bands of rays a and b.
+    band_walk: [u64; 2],
+    composite: [WalkWork; 2],
+    /// The splats' walks: zero for a pair without gradient.
+    splat: [WalkWork; 2],
+}
+
+/// One pair of the twin: its loss, the splat of both rays' gradients in walk order, and what
+/// its walks did.
 fn pair_cpu(
     density: &[f32],
     f: &FeatureField,
     p: &FeatureParams,
     occupancy: &[u32],
     pair: &FeaturePair,
-) -> (f32, Splat) {
+) -> (f32, Splat, PairWork) {
     let level = pair.level as usize;
-    let band_a = band_of(
-        density,
-        p,
-        occupancy,
-        pair.origin_a.into(),
-        pair.dir_a.into(),
-    );
-    let band_b = band_of(
-        density,
-        p,
-        occupancy,
-        pair.origin_b.into(),
-        pair.dir_b.into(),
-    );
-    let fa = march(density, f, p, occupancy, &band_a, level, None);
-    let fb = march(density, f, p, occupancy, &band_b, level, None);
+    let ray_a = (pair.origin_a.into(), pair.dir_a.into());
+    let ray_b = (pair.origin_b.into(), pair.dir_b.into());
+    let (band_a, trips_a) = band_of(density, p, occupancy, ray_a);
+    let (band_b, trips_b) = band_of(density, p, occupancy, ray_b);
+    let (fa, work_a) = march(density, f, p, occupancy, &band_a, level, None);
+    let (fb, work_b) = march(density, f, p, occupancy, &band_b, level, None);
+    let mut work = PairWork {
+        band_walk: [trips_a, trips_b],
+        composite: [work_a, work_b],
+        splat: Default::default(),
+    };
     let dist = fa
         .iter()
         .zip(&fb)
@@ -240,19 +275,12 @@ fn pair_cpu(
     if scale != 0.0 && dist != 0.0 {
         let ga: Vec<f32> = fa.iter().zip(&fb).map(|(a, b)| scale * (a - b)).collect();
         let gb: Vec<f32> = ga.iter().map(|g| -g).collect();
-        for (band, grad) in [(&band_a, &ga), (&band_b, &gb)] {
-            march(
-                density,
-                f,
-                p,
-                occupancy,
-                band,
-                level,
-                Some((grad, &mut splat)),
-            );
+        for (ray, (band, grad)) in [(&band_a, &ga), (&band_b, &gb)].into_iter().enumerate() {
+            let to = Some((&grad[..], &mut splat));
+            work.splat[ray] = march(density, f, p, occupancy, band, level, to).1;
         }
     }
-    (loss, splat)
+    (loss, splat, work)
 }
 
 /// What one feature step produces.
@@ -329,7 +357,10 @@ pub fn feature_step_cpu_into(
     // Pairs in parallel, their splats summed in pair order: the sums of a serial twin.
     let per_pair: Vec<(f32, Splat)> = pairs
         .par_iter()
-        .map(|pair| pair_cpu(density, f, p, occupancy, pair))
+        .map(|pair| {
+            let (loss, splat, _) = pair_cpu(density, f, p, occupancy, pair);
+            (loss, splat)
+        })
         .collect();
     let block = LEVELS as usize * f.dim;
     let mut losses = Vec::with_capacity(pairs.len());
@@ -377,10 +408,10 @@ impl FeatureStep {
             });
         }
         let variant = Variant {
-            defines: if layout.used == 1 {
-                vec![SINGLE_BINDING]
-            } else {
-                Vec::new()
+            defines: match (layout.used, dim % 4) {
+                (1, 0) => vec![SINGLE_BINDING, VEC4_CHANNELS],
+                (1, _) => vec![SINGLE_BINDING],
+                _ => Vec::new(),
             },
             constants: vec![("FEATURE_DIM", dim as f64)],
         };
@@ -480,4 +511,104 @@ impl FeatureStep {
             touched_list: list.read_back(ctx)?,
         })
     }
+}
+
+/// What a batch of pairs' walks do, from the twin's replay (for the bench: where the
+/// contrastive step's work goes). Sums over both rays of every pair.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct FeatureCounters {
+    pub pairs: u64,
+    /// Pairs with a gradient (the others are not splatted).
+    pub splat_pairs: u64,
+    /// Loop trips of the density marches that find each ray's band.
+    pub band_walk: u64,
+    /// Loop trips of the composites (one per occupied sample of the bands).
+    pub composite: u64,
+    /// Loop trips of the splats.
+    pub splat: u64,
+    /// Samples of weight >= `MIN_FEATURE_WEIGHT` in the composites.
+    pub weighted: u64,
+    /// Corner runs the composites apply (one feature load per run, not per sample).
+    pub composite_applied: u64,
+    /// Corner runs the splats apply (one touch and `dim` gradient atomics each).
+    pub splat_applied: u64,
+    /// Loop trips of all three walks as groups of `SIMD_LANES` pairs run them in batch order:
+    /// `SIMD_LANES` x the sum of each group's longest walks (as `MarchCounters::simd_samples`).
+    pub simd_trips: u64,
+    /// The same for the corner runs the composites and the splats apply.
+    pub simd_applied: u64,
+}
+
+impl FeatureCounters {
+    /// One paragraph: per-ray means and the SIMD groups' overhead.
+    pub fn summary(&self) -> String {
+        let rays = 2 * self.pairs.max(1);
+        let per_ray = |x: u64| x as f64 / rays as f64;
+        let trips = self.band_walk + self.composite + self.splat;
+        let applied = self.composite_applied + self.splat_applied;
+        format!(
+            "contrastive step of {} pairs ({} with a gradient): per ray {:.1} trips of the band \
+             march, {:.1} of the composite ({:.1} weighted samples, {:.1} corner runs applied, \
+             {:.2} per weighted sample of 8 corners), {:.1} of the splat ({:.1} corner runs); \
+             in SIMD groups of {} pairs the walks take {:.2}x their trips and {:.2}x their \
+             corner runs",
+            self.pairs,
+            self.splat_pairs,
+            per_ray(self.band_walk),
+            per_ray(self.composite),
+            per_ray(self.weighted),
+            per_ray(self.composite_applied),
+            self.composite_applied as f64 / self.weighted.max(1) as f64,
+            per_ray(self.splat),
+            per_ray(self.splat_applied),
+            SIMD_LANES,
+            self.simd_trips as f64 / trips.max(1) as f64,
+            self.simd_applied as f64 / applied.max(1) as f64,
+        )
+    }
+}
+
+/// The twin's walks of `pairs`, counted (the same bands, runs and order as the kernel).
+pub fn feature_counters(
+    density: &[f32],
+    f: &FeatureField,
+    p: &FeatureParams,
+    occupancy: &[u32],
+    pairs: &[FeaturePair],
+) -> FeatureCounters {
+    use rayon::prelude::*;
+    let work: Vec<PairWork> = pairs
+        .par_iter()
+        .map(|pair| pair_cpu(density, f, p, occupancy, pair).2)
+        .collect();
+    let mut c = FeatureCounters {
+        pairs: pairs.len() as u64,
+        ..Default::default()
+    };
+    for w in &work {
+        c.splat_pairs += (w.splat[0].trips > 0) as u64;
+        for ray in 0..2 {
+            c.band_walk += w.band_walk[ray];
+            c.composite += w.composite[ray].trips;
+            c.splat += w.splat[ray].trips;
+            c.weighted += w.composite[ray].weighted;
+            c.composite_applied += w.composite[ray].applied;
+            c.splat_applied += w.splat[ray].applied;
+        }
+    }
+    // each of the six walks runs as long as its group's longest
+    let lanes = SIMD_LANES as u64;
+    for g in work.chunks(SIMD_LANES) {
+        let longest = |of: &dyn Fn(&PairWork) -> u64| g.iter().map(of).max().unwrap_or(0);
+        for ray in 0..2 {
+            let trips = longest(&|w| w.band_walk[ray])
+                + longest(&|w| w.composite[ray].trips)
+                + longest(&|w| w.splat[ray].trips);
+            c.simd_trips += lanes * trips;
+            let applied =
+                longest(&|w| w.composite[ray].applied) + longest(&|w| w.splat[ray].applied);
+            c.simd_applied += lanes * applied;
+        }
+    }
+    c
 }

@@ -3,6 +3,7 @@
 
 pub mod active_cells;
 pub mod adam;
+pub mod corner_runs;
 pub mod feature_step;
 pub mod geometry_step;
 pub mod lattice;
