@@ -101,15 +101,22 @@ fn geometry_adam_matches_cpu_twin_with_freeze_and_clears_its_gradient() {
 
 #[test]
 fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
+    let ctx = common::gpu();
+    // 24 parameters per block run four at a time (VEC4_CHANNELS), 18 one at a time
+    for block in [24, 18] {
+        sparse_block_adam_case(&ctx, block);
+    }
+}
+
+fn sparse_block_adam_case(ctx: &ingrid::gpu::GpuContext, block: usize) {
     use ingrid::field::kernels::adam::{
         AdamBlocks, AdamBlocksParams, TouchedList, adam_blocks_cpu,
     };
     use ingrid::gpu::constants::TOUCHED_FROZEN;
     use ingrid::gpu::split::{SplitBuffer, SplitLayout};
-    let ctx = common::gpu();
-    let adam = AdamBlocks::new(&ctx).unwrap();
+    let adam = AdamBlocks::new(ctx, block).unwrap();
     let mut rng = Rng::new(12);
-    let (blocks, block) = (3000, 24);
+    let blocks = 3000;
     let n = blocks * block;
     let start = random_vec(&mut rng, n, -1.0, 1.0);
     let (mut dense, mut sparse) = (start.clone(), start.clone());
@@ -118,11 +125,11 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
     // The GPU side runs split across two bindings, one pass per binding, as a big grid would.
     let layout = SplitLayout::new("adam test", n, block, 1700 * block as u64 * 4).unwrap();
     assert_eq!(layout.used, 2);
-    let values = SplitBuffer::upload(&ctx, "values", layout, &start).unwrap();
+    let values = SplitBuffer::upload(ctx, "values", layout, &start).unwrap();
     let [grads_buf, m1, m2] =
-        ["grads", "m1", "m2"].map(|l| SplitBuffer::zeroed(&ctx, l, layout).unwrap());
-    let touched_buf = buffers::zeroed(&ctx, "touched", blocks as u64 * 4).unwrap();
-    let list = TouchedList::new(&ctx, blocks).unwrap();
+        ["grads", "m1", "m2"].map(|l| SplitBuffer::zeroed(ctx, l, layout).unwrap());
+    let touched_buf = buffers::zeroed(ctx, "touched", blocks as u64 * 4).unwrap();
+    let list = TouchedList::new(ctx, blocks).unwrap();
     let settings = AdamSettings::default();
     // Finetuning freezes some blocks: they receive gradient but are never listed or changed.
     let frozen: Vec<bool> = (0..blocks).map(|_| rng.chance(0.05)).collect();
@@ -172,10 +179,10 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
             adam_blocks_cpu(&p, v, gc, a, b, &mut flags);
             ctx.queue
                 .write_buffer(&grads_buf.chunks[c], 0, bytemuck::cast_slice(&grads[r]));
-            let params = buffers::uniform(&ctx, "p", &p);
+            let params = buffers::uniform(ctx, "p", &p);
             let chunk = [&values, &grads_buf, &m1, &m2].map(|b| &b.chunks[c]);
             let group = adam.bind(
-                &ctx,
+                ctx,
                 [
                     &params,
                     chunk[0],
@@ -203,9 +210,9 @@ fn sparse_block_adam_equals_masked_adam_and_its_twin_over_split_bindings() {
         abs: 1e-6,
         rel: 1e-5,
     };
-    compare("values", &values.read_back(&ctx).unwrap(), &sparse, tol).unwrap();
-    compare("m2", &m2.read_back(&ctx).unwrap(), &sm2, tol).unwrap();
-    let left: Vec<f32> = grads_buf.read_back(&ctx).unwrap();
+    compare("values", &values.read_back(ctx).unwrap(), &sparse, tol).unwrap();
+    compare("m2", &m2.read_back(ctx).unwrap(), &sm2, tol).unwrap();
+    let left: Vec<f32> = grads_buf.read_back(ctx).unwrap();
     assert!(
         left.iter()
             .enumerate()

@@ -9,7 +9,8 @@ use super::occupancy::OccupancyParams;
 use crate::field::grid::GridParams;
 use crate::field::{FieldError, GeometryField};
 use crate::gpu::GpuContext;
-use crate::gpu::kernel::Kernel;
+use crate::gpu::kernel::{Kernel, Variant};
+use crate::gpu::shaders::VEC4_CHANNELS;
 
 /// Optimiser hyperparameters for one parameter range. Both kernels are DVGO's masked Adam: a
 /// parameter whose gradient is exactly zero this step keeps its value and its moments.
@@ -283,12 +284,24 @@ impl TouchedList {
 /// The sparse GPU optimiser step.
 pub struct AdamBlocks {
     kernel: Kernel,
+    /// Parameters per block, as the kernel was built for.
+    pub block: usize,
 }
 
 impl AdamBlocks {
-    pub fn new(ctx: &GpuContext) -> Result<Self, FieldError> {
+    /// The kernel for blocks of `block` parameters: four at a time when `block` is a multiple
+    /// of 4 (each split binding then holds whole `vec4`s, since it holds whole blocks).
+    pub fn new(ctx: &GpuContext, block: usize) -> Result<Self, FieldError> {
+        let variant = Variant {
+            defines: match block % 4 {
+                0 => vec![VEC4_CHANNELS],
+                _ => Vec::new(),
+            },
+            constants: Vec::new(),
+        };
         Ok(Self {
-            kernel: Kernel::new(ctx, "adam_blocks")?,
+            kernel: Kernel::variant(ctx, "adam_blocks", ctx.float_atomics, &variant)?,
+            block,
         })
     }
 

@@ -134,7 +134,7 @@ impl FeatureFitter {
             &features,
             &grads,
         );
-        let adam = AdamBlocks::new(ctx)?;
+        let adam = AdamBlocks::new(ctx, LEVELS as usize * settings.dim)?;
         let adam_params: Vec<wgpu::Buffer> = (0..layout.used)
             .map(|_| {
                 let p = AdamBlocksParams::new(&AdamSettings::default(), 1, 0, 0, 0);
@@ -246,7 +246,7 @@ impl FeatureFitter {
         );
         // Sparse Adam over the voxels the step listed, binding by binding; it also resets
         // their gradients and flags, so the gradient buffers need no clearing.
-        let block = LEVELS as usize * self.dim;
+        let block = self.adam.block;
         let adam = AdamSettings {
             lr: s.lr * lr_scale,
             ..AdamSettings::default()
