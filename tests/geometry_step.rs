@@ -50,7 +50,18 @@ fn finite_difference_check(weights: GeometryWeights, seed: u64) {
     for i in (1..order.len()).rev() {
         order.swap(i, rng.below(i as u32 + 1) as usize);
     }
-    for &i in order.iter().filter(|&&i| grads[i].abs() > 1e-2).take(80) {
+    // entries with a clear gradient, and some whose gradient is small: a contribution added to
+    // the wrong voxel or channel shows there
+    let clear = order.iter().filter(|&&i| grads[i].abs() > 1e-2).take(80);
+    let small = order
+        .iter()
+        .filter(|&&i| grads[i] != 0.0 && grads[i].abs() <= 1e-2)
+        .take(20);
+    assert!(
+        small.clone().count() >= 10,
+        "{weights:?}: few small gradients"
+    );
+    for &i in clear.chain(small) {
         let keep = field.values[i];
         field.values[i] = keep + eps;
         let up = total_loss(&geometry_step_cpu(&field, &p, &occupancy, &rays).0);
