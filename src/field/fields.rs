@@ -33,7 +33,7 @@ impl GeometryField {
     }
 
     /// Floats between one voxel's density and the next in the training kernels' layout.
-    pub const DEVICE_STRIDE: usize = 4;
+    pub const DEVICE_STRIDE: usize = Self::CHANNELS;
 
     /// Element of channel `ch` of voxel `v` in the training kernels' layout (`device_values`);
     /// twin of `geometry_element` in shaders/shared/grid.wgsl.

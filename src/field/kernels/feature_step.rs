@@ -233,6 +233,8 @@ struct PairWork {
     /// Loop trips of the density marches that find the bands of rays a and b.
     band_walk: [u64; 2],
     composite: [WalkWork; 2],
+    /// Whether the pair has a gradient, so that both rays are splatted.
+    splatted: bool,
     /// The splats' walks: zero for a pair without gradient.
     splat: [WalkWork; 2],
 }
@@ -256,6 +258,7 @@ fn pair_cpu(
     let mut work = PairWork {
         band_walk: [trips_a, trips_b],
         composite: [work_a, work_b],
+        splatted: false,
         splat: Default::default(),
     };
     let dist = fa
@@ -273,6 +276,7 @@ fn pair_cpu(
     };
     let mut splat = Vec::new();
     if scale != 0.0 && dist != 0.0 {
+        work.splatted = true;
         let ga: Vec<f32> = fa.iter().zip(&fb).map(|(a, b)| scale * (a - b)).collect();
         let gb: Vec<f32> = ga.iter().map(|g| -g).collect();
         for (ray, (band, grad)) in [(&band_a, &ga), (&band_b, &gb)].into_iter().enumerate() {
@@ -586,7 +590,7 @@ pub fn feature_counters(
         ..Default::default()
     };
     for w in &work {
-        c.splat_pairs += (w.splat[0].trips > 0) as u64;
+        c.splat_pairs += w.splatted as u64;
         for ray in 0..2 {
             c.band_walk += w.band_walk[ray];
             c.composite += w.composite[ray].trips;
