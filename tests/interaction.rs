@@ -175,12 +175,23 @@ fn a_tiny_fit_learns_the_mug() {
         .collect();
     assert_eq!(
         methods,
-        ["coarse", "mid", "fine", "leaves", "perfect_grouping"]
+        [
+            "coarse",
+            "mid",
+            "fine",
+            "leaves",
+            "perfect_grouping",
+            "perfect_grouping_all"
+        ]
     );
     // the bound groups the points by the objects the views see: one mug, masks not scored
     let bound = &eval["methods"][4];
     assert_eq!(bound["instances"], 1);
     assert!(bound["mask_recall"].is_null() && bound["precision"].as_f64().unwrap() > 0.3);
+    // its twin keeps the unverified points with the mug, so its masks are scored
+    let all = &eval["methods"][5];
+    assert_eq!(all["instances"], 1);
+    assert!(all["mask_recall"].is_number() && all["precision"].as_f64().unwrap() > 0.3);
 
     // `visibility` and `plan` on the trained run (64 x 64 views, 1 cm voxels)
     // with --json, each command's result is one JSON document on stdout: the artifact it wrote
@@ -461,7 +472,8 @@ fn a_tiny_fit_learns_the_mug() {
             "mid",
             "fine",
             "leaves",
-            "perfect_grouping"
+            "perfect_grouping",
+            "perfect_grouping_all"
         ]
     );
     // every component says whether the interaction resolved it or INGRID guessed passively

@@ -5,7 +5,9 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use super::{box_scores, ground_truth_labels, instance_box, mask_recall, perfect_grouping};
+use super::{
+    box_scores, ground_truth_labels, instance_box, mask_recall, nearest_labels, perfect_grouping,
+};
 use crate::cluster::LevelClusters;
 use crate::data::{DataError, Dataset};
 use crate::field::points::SurfacePoints;
@@ -13,6 +15,9 @@ use crate::tree::Tree;
 
 /// The method name of the perfect-grouping bound in Table II.
 pub const PERFECT_GROUPING: &str = "perfect_grouping";
+
+/// The method name of the perfect grouping of every point (`perfect::nearest_labels`).
+pub const PERFECT_GROUPING_ALL: &str = "perfect_grouping_all";
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MethodScores {
@@ -81,13 +86,24 @@ pub fn score_instances(
     ))
 }
 
-/// The perfect grouping of `points` by `data`'s training views, when they have instance and
-/// depth images.
+/// The two perfect groupings of `points` by `data`'s training views, named as Table II names
+/// them (of the verified points; of every point), when the views have instance and depth
+/// images.
 pub fn perfect_grouping_of(
     data: &Dataset,
     points: &SurfacePoints,
-) -> Result<Option<Vec<Vec<u32>>>, DataError> {
-    Ok(ground_truth_labels(data, points)?.map(|labels| perfect_grouping(&labels)))
+) -> Result<Vec<(String, Vec<Vec<u32>>)>, DataError> {
+    Ok(ground_truth_labels(data, points)?
+        .map(|labels| {
+            vec![
+                (PERFECT_GROUPING.into(), perfect_grouping(&labels)),
+                (
+                    PERFECT_GROUPING_ALL.into(),
+                    perfect_grouping(&nearest_labels(points, &labels)),
+                ),
+            ]
+        })
+        .unwrap_or_default())
 }
 
 /// Scores the instances of each level alone and the tree's leaves, and the perfect grouping.
@@ -111,9 +127,7 @@ pub fn evaluate_tree(
         "leaves".into(),
         tree.leaves().map(|n| n.points.clone()).collect(),
     ));
-    if let Some(groups) = perfect_grouping_of(data, points)? {
-        sets.push((PERFECT_GROUPING.into(), groups));
-    }
+    sets.extend(perfect_grouping_of(data, points)?);
     let mut methods = Vec::new();
     let mut pairs = 0;
     for (method, instances) in sets {
@@ -129,7 +143,10 @@ pub fn evaluate_tree(
                    seen surface points (visibility >= 0.5, when the run has visibility) and \
                    reaches down to what it rests on (other points under it, or the table); \
                    perfect_grouping: the run's points grouped by the ground-truth object the \
-                   training views see at them, the bound of any grouping."
+                   training views see at them, the bound of any grouping; perfect_grouping_all: \
+                   every point, an unverified one (fog, unseen surface) with the object of the \
+                   nearest verified point within 3 cm: a right grouping that drops nothing (a \
+                   reference, not a bound: leaving fog out as noise can score above it)."
             .into(),
         mask_iou_threshold: super::MASK_IOU_THRESHOLD,
         mask_pairs: pairs,

@@ -3,7 +3,17 @@
 //! point's depth agrees with the ground-truth depth), and the points of each object form one
 //! instance. Its box scores are the most any grouping of these points can reach, so a low
 //! Table II row is a grouping error only as far as it falls below this row.
+//!
+//! The bound drops every point no view verifies, fog over a surface included, so it also
+//! removes the points' geometry errors. Its twin keeps every point (`nearest_labels`: an
+//! unverified point goes to the object of the nearest verified one, as fog goes with the
+//! face it floats over): the boxes of a right grouping that drops nothing. The gap between
+//! the two is what the unverified points cost; a grouping that leaves fog out (HDBSCAN's
+//! noise) can score above the twin, so it is a reference, not a bound.
 
+use glam::IVec3;
+
+use crate::cluster::spatial::{CellMap, cell_of};
 use crate::data::{DataError, Dataset, Split};
 use crate::field::points::SurfacePoints;
 
@@ -58,6 +68,50 @@ pub fn ground_truth_labels(
     ))
 }
 
+/// An unverified point (label 0) within this many metres of a verified one takes its label.
+pub const NEAREST_LABEL_REACH_M: f32 = 0.03;
+
+/// `labels` with each unlabelled point given the label of the nearest labelled point within
+/// `NEAREST_LABEL_REACH_M` (ties to the lower index); points with none in reach stay 0.
+pub fn nearest_labels(points: &SurfacePoints, labels: &[u16]) -> Vec<u16> {
+    let cell = NEAREST_LABEL_REACH_M;
+    let mut grid: CellMap<Vec<u32>> = CellMap::default();
+    for (i, (&p, &l)) in points.positions.iter().zip(labels).enumerate() {
+        if l != 0 {
+            grid.entry(cell_of(p, cell)).or_default().push(i as u32);
+        }
+    }
+    let reach2 = NEAREST_LABEL_REACH_M * NEAREST_LABEL_REACH_M;
+    points
+        .positions
+        .iter()
+        .zip(labels)
+        .map(|(&p, &l)| {
+            if l != 0 {
+                return l;
+            }
+            let c = cell_of(p, cell);
+            let mut best: Option<(f32, u32)> = None;
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let Some(near) = grid.get(&(c + IVec3::new(dx, dy, dz))) else {
+                            continue;
+                        };
+                        for &j in near {
+                            let d2 = points.positions[j as usize].distance_squared(p);
+                            if d2 <= reach2 && best.is_none_or(|b| (d2, j) < b) {
+                                best = Some((d2, j));
+                            }
+                        }
+                    }
+                }
+            }
+            best.map_or(0, |(_, j)| labels[j as usize])
+        })
+        .collect()
+}
+
 /// One instance per ground-truth object: the points labelled with it.
 pub fn perfect_grouping(labels: &[u16]) -> Vec<Vec<u32>> {
     let objects = labels.iter().copied().max().unwrap_or(0) as usize;
@@ -81,5 +135,26 @@ mod tests {
         let groups = perfect_grouping(&[2, 0, 1, 2, 0, 1, 3]);
         assert_eq!(groups, vec![vec![2, 5], vec![0, 3], vec![6]]);
         assert!(perfect_grouping(&[0, 0]).is_empty());
+    }
+
+    #[test]
+    fn unlabelled_points_take_the_nearest_label_in_reach() {
+        use glam::Vec3;
+        let points = SurfacePoints::bare(
+            vec![
+                Vec3::ZERO,                 // labelled 1
+                Vec3::new(0.05, 0.0, 0.0),  // labelled 2
+                Vec3::new(0.02, 0.0, 0.0),  // nearer 1 (0.02) than 2 (0.03)
+                Vec3::new(0.034, 0.0, 0.0), // nearer 2 (0.016)
+                Vec3::new(0.0, 0.0, 0.2),   // nothing in reach
+                Vec3::new(0.0, 0.029, 0.0), // in reach of 1 across a cell boundary
+            ],
+            0.005,
+        );
+        assert_eq!(
+            nearest_labels(&points, &[1, 2, 0, 0, 0, 0]),
+            vec![1, 2, 1, 2, 0, 1]
+        );
+        assert_eq!(nearest_labels(&points, &[0; 6]), vec![0; 6]);
     }
 }

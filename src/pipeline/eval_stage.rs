@@ -15,8 +15,7 @@ use super::{RunState, StageError, UpdateSettings, update};
 use crate::artifact;
 use crate::data::{Dataset, Split};
 use crate::eval::{
-    GeometryScores, MethodScores, PERFECT_GROUPING, Spread, perfect_grouping_of, score_geometry,
-    score_instances,
+    GeometryScores, MethodScores, Spread, perfect_grouping_of, score_geometry, score_instances,
 };
 use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::finetune::Method;
@@ -224,9 +223,7 @@ fn passive_sets(state: &RunState, before: &Dataset) -> Result<InstanceSets, Stag
         ));
     }
     sets.push(("leaves".into(), members(&|n| n.is_leaf())));
-    if let Some(groups) = perfect_grouping_of(before, &state.points)? {
-        sets.push((PERFECT_GROUPING.into(), groups));
-    }
+    sets.extend(perfect_grouping_of(before, &state.points)?);
     Ok(sets)
 }
 
@@ -428,7 +425,7 @@ fn evaluate_run(
             ("depth_l1_m", "mean |rendered - true planar depth| over ground-truth object pixels"),
             ("mask_iou", "IoU of rendered opacity > 0.5 with the ground-truth object pixels, over all eval views"),
             ("seconds", "the whole update: loading the new views, identification, cut and paste, new-view visibility and finetuning (scratch: its training)"),
-            ("table2", "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0; every trial in table2_trials, their mean, lowest and highest in table2_spread) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support"),
+            ("table2", "on the dataset before the interaction; precision / recall: mean best 3D-box IoU per predicted / ground-truth box; *_one_to_one: Hungarian; mask_recall: fraction of (view, object) pairs with an instance mask IoU > 0.75; ingrid = per connected component, the instances identified from the first number of views (trial 0; every trial in table2_trials, their mean, lowest and highest in table2_spread) where the interaction resolved it (`components[].resolved`), else the topmost mid-level nodes of its subtree (a passive guess, no ground truth); identified = the identified instances alone; coarse / mid / fine = the tree's nodes of that level; leaves = the tree's leaves; perfect_grouping = the run's points grouped by the ground-truth object the training views see at them (the bound of any grouping); perfect_grouping_all = every point, an unverified one with the object of the nearest verified point within 3 cm (a right grouping that drops nothing: a reference, not a bound, since leaving fog out as noise can score above it); boxes span an instance's seen points (visibility >= 0.5) and reach down to its support"),
         ]
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .into(),
