@@ -86,13 +86,16 @@ pub fn score_instances(
     ))
 }
 
+/// Named instance sets of Table II: (method, each instance's point indices).
+pub type InstanceSets = Vec<(String, Vec<Vec<u32>>)>;
+
 /// The two perfect groupings of `points` by `data`'s training views, named as Table II names
 /// them (of the verified points; of every point), when the views have instance and depth
 /// images.
 pub fn perfect_grouping_of(
     data: &Dataset,
     points: &SurfacePoints,
-) -> Result<Vec<(String, Vec<Vec<u32>>)>, DataError> {
+) -> Result<InstanceSets, DataError> {
     Ok(ground_truth_labels(data, points)?
         .map(|labels| {
             vec![
@@ -119,7 +122,7 @@ pub fn evaluate_tree(
         .iter()
         .map(|o| (Vec3::from(o.bbox_min), Vec3::from(o.bbox_max)))
         .collect();
-    let mut sets: Vec<(String, Vec<Vec<u32>>)> = levels
+    let mut sets: InstanceSets = levels
         .iter()
         .map(|l| (l.level.to_string(), l.members()))
         .collect();

@@ -20,8 +20,8 @@ pub use geometry::{
 pub use instance_box::{MIN_SEEN_POINTS, instance_box};
 pub use masks::{MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, mask_recall, splat_points};
 pub use methods::{
-    MethodScores, PERFECT_GROUPING, PERFECT_GROUPING_ALL, TreeEval, evaluate_tree, figure,
-    perfect_grouping_of, score_instances,
+    InstanceSets, MethodScores, PERFECT_GROUPING, PERFECT_GROUPING_ALL, TreeEval, evaluate_tree,
+    figure, perfect_grouping_of, score_instances,
 };
 pub use perfect::{
     DEPTH_TOLERANCE_VOXELS, NEAREST_LABEL_REACH_M, ground_truth_labels, nearest_labels,

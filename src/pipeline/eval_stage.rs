@@ -15,7 +15,8 @@ use super::{RunState, StageError, UpdateSettings, update};
 use crate::artifact;
 use crate::data::{Dataset, Split};
 use crate::eval::{
-    GeometryScores, MethodScores, Spread, perfect_grouping_of, score_geometry, score_instances,
+    GeometryScores, InstanceSets, MethodScores, Spread, perfect_grouping_of, score_geometry,
+    score_instances,
 };
 use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::finetune::Method;
@@ -175,9 +176,6 @@ pub(super) fn before_dataset(
     }
     Ok(data)
 }
-
-/// Named instance sets of Table II: (method, each instance's point indices).
-type InstanceSets = Vec<(String, Vec<Vec<u32>>)>;
 
 /// Table II's instance sets that one identification gives: INGRID's (the identified
 /// instances where an interaction resolved the component, a passive guess elsewhere:
