@@ -27,6 +27,16 @@ use later_stages::{
 use read_back::every_artifact_reads_back_typed;
 use refusals::{a_tree_without_nodes_plans_nothing, bad_plans_and_stale_executions_are_refused};
 
+/// The rows of `tree_eval.json`, and of Table II after INGRID's two.
+const PASSIVE_METHODS: [&str; 6] = [
+    "coarse",
+    "mid",
+    "fine",
+    "leaves",
+    "perfect_grouping",
+    "perfect_grouping_all",
+];
+
 #[test]
 fn a_tiny_fit_learns_the_mug() {
     let ctx = common::gpu();
@@ -173,17 +183,7 @@ fn a_tiny_fit_learns_the_mug() {
         .iter()
         .map(|m| m["method"].as_str().unwrap())
         .collect();
-    assert_eq!(
-        methods,
-        [
-            "coarse",
-            "mid",
-            "fine",
-            "leaves",
-            "perfect_grouping",
-            "perfect_grouping_all"
-        ]
-    );
+    assert_eq!(methods, PASSIVE_METHODS);
     // the bound groups the points by the objects the views see: one mug, masks not scored
     let bound = &eval["methods"][4];
     assert_eq!(bound["instances"], 1);
@@ -463,19 +463,8 @@ fn a_tiny_fit_learns_the_mug() {
         .iter()
         .map(|r| r["method"].as_str().unwrap())
         .collect();
-    assert_eq!(
-        table2,
-        [
-            "ingrid",
-            "identified",
-            "coarse",
-            "mid",
-            "fine",
-            "leaves",
-            "perfect_grouping",
-            "perfect_grouping_all"
-        ]
-    );
+    assert_eq!(table2[..2], ["ingrid", "identified"]);
+    assert_eq!(table2[2..], PASSIVE_METHODS);
     // every component says whether the interaction resolved it or INGRID guessed passively
     let components = eval["components"].as_array().unwrap();
     assert!(!components.is_empty());
