@@ -1,6 +1,7 @@
 //! Table II for a tree: the instances of each level alone (passive baselines) and the tree's
 //! leaves, scored by box precision / recall and mask recall against the dataset's objects,
-//! beside the perfect grouping of the same points (`perfect.rs`), the bound of any grouping.
+//! beside the perfect grouping of the same points (`perfect.rs`), the bound of any grouping, and
+//! its twin over every point.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -26,7 +27,7 @@ pub struct MethodScores {
     /// `None` where it cannot be computed (no instance; no ground-truth object for recall).
     pub precision: Option<f32>,
     pub recall: Option<f32>,
-    /// `None` for the perfect grouping: it holds only the points some training view labels, so
+    /// `None` for `perfect_grouping` (not `perfect_grouping_all`): it holds only the points some training view labels, so
     /// the other points hide its masks in the splat.
     pub mask_recall: Option<f32>,
     pub precision_one_to_one: Option<f32>,
@@ -109,7 +110,7 @@ pub fn perfect_grouping_of(
         .unwrap_or_default())
 }
 
-/// Scores the instances of each level alone and the tree's leaves, and the perfect grouping.
+/// Scores the instances of each level alone and the tree's leaves, and the two perfect groupings.
 pub fn evaluate_tree(
     data: &Dataset,
     points: &SurfacePoints,

@@ -203,7 +203,7 @@ fn identified_sets(
 }
 
 /// Table II's instance sets that need no interaction: each level's nodes, the leaves and the
-/// perfect grouping of the points.
+/// two perfect groupings of the points.
 fn passive_sets(state: &RunState, before: &Dataset) -> Result<InstanceSets, StageError> {
     let tree = &state.tree;
     let members = |pick: &dyn Fn(&crate::tree::Node) -> bool| -> Vec<Vec<u32>> {
