@@ -40,6 +40,53 @@ pub fn cell_of(p: Vec3, cell: f32) -> IVec3 {
     (p / cell).round().as_ivec3()
 }
 
+/// Points filed by lattice cells of the search reach, for nearest-point queries within it.
+pub struct NearestPoints<'a> {
+    positions: &'a [Vec3],
+    reach: f32,
+    cells: CellMap<Vec<u32>>,
+}
+
+impl<'a> NearestPoints<'a> {
+    /// The points of `positions` for which `keep` holds, searched within `reach` metres.
+    pub fn new(positions: &'a [Vec3], reach: f32, keep: impl Fn(usize) -> bool) -> Self {
+        let mut cells: CellMap<Vec<u32>> = CellMap::default();
+        for (i, &p) in positions.iter().enumerate() {
+            if keep(i) {
+                cells.entry(cell_of(p, reach)).or_default().push(i as u32);
+            }
+        }
+        Self {
+            positions,
+            reach,
+            cells,
+        }
+    }
+
+    /// The index of the kept point nearest to `p` within the reach (ties to the lower index).
+    pub fn nearest(&self, p: Vec3) -> Option<u32> {
+        let c = cell_of(p, self.reach);
+        let reach2 = self.reach * self.reach;
+        let mut best: Option<(f32, u32)> = None;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let Some(near) = self.cells.get(&(c + IVec3::new(dx, dy, dz))) else {
+                        continue;
+                    };
+                    for &j in near {
+                        let d2 = self.positions[j as usize].distance_squared(p);
+                        if d2 <= reach2 && best.is_none_or(|b| (d2, j) < b) {
+                            best = Some((d2, j));
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|(_, j)| j)
+    }
+}
+
 /// Each point's features (all levels) averaged over the points within `radius` voxels per axis
 /// (itself included), every vector scaled to unit length first when `unit_length`: a
 /// per-voxel feature field scatters around the value its rendered rays were trained to, and

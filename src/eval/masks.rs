@@ -1,14 +1,29 @@
-//! Mask recall (paper Fig. 7): each instance's surface points are splatted into the eval views
-//! with a depth test against all surface points (a pixel shows the nearest point; splats are
-//! squares of 1.5 voxel footprints), and a ground-truth object counts as detected in a view
-//! when some instance's mask has IoU > 0.75 with its instance-image mask. Recall is over
-//! (view, object) pairs where the object covers at least `MIN_GT_PIXELS` pixels.
+//! Mask recall (paper Fig. 7): the field is rendered from each eval view, each pixel shows the
+//! first surface point along its ray from where the ray reaches opacity 0.5 (`shown_points`),
+//! and an instance's mask is the pixels showing its points. A ground-truth object counts as
+//! detected in a view when some instance's mask has IoU > 0.75 with its instance-image mask.
+//! Recall is over (view, object) pairs where the object covers at least `MIN_GT_PIXELS` pixels.
+//!
+//! The masks come from the field, not from splatting the points (`splat_points`, before
+//! 2026-12-22): the points are one shell of voxels, and where a sharp fit leaves it a voxel
+//! thin, splats of 1.5 voxels left gaps through which the points behind showed. With the same
+//! instances, INGRID's mask recall on noisy stacked_cups fitted for 6,000 steps was 0.667
+//! splatted and is 0.909 rendered.
 
+use glam::Vec3;
 use serde::Serialize;
 
+use super::GeometryEvalError;
 use crate::base::camera::Camera;
-use crate::data::{DataError, Dataset, Split};
+use crate::cluster::spatial::NearestPoints;
+use crate::data::{Dataset, Frame, Split};
+use crate::field::grid::DenseGrid;
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::points::SurfacePoints;
+use crate::field::ray::GpuRay;
+use crate::field::train::training_rays::frame_rays;
+use crate::field::{FieldError, GeometryField};
+use crate::gpu::GpuContext;
 
 pub const MASK_IOU_THRESHOLD: f32 = 0.75;
 /// Objects smaller than this in a view (about 0.1% of a 256 x 256 image) are not counted.
@@ -25,7 +40,9 @@ pub struct MaskRecall {
     pub mean_best_iou: Option<f32>,
 }
 
-/// Index of the nearest surface point per pixel (u32::MAX where none).
+/// The points splatted into `camera`'s image as squares of 1.5 voxel footprints, each pixel
+/// the index of the nearest (u32::MAX where none): a picture of the point cloud (the
+/// inspector). Mask recall renders the field instead (`rendered_mask_views`).
 pub fn splat_points(camera: &Camera, points: &SurfacePoints) -> Vec<u32> {
     let k = camera.intrinsics;
     let (w, h) = (k.w as usize, k.h as usize);
@@ -52,6 +69,84 @@ pub fn splat_points(camera: &Camera, points: &SurfacePoints) -> Vec<u32> {
         }
     }
     front
+}
+
+/// A pixel shows the first surface point along its ray within this many voxels of it...
+pub const SHOWN_POINT_RADIUS_VOXELS: f32 = 1.0;
+/// ...searched from this many voxels in front of where the ray reaches opacity 0.5...
+pub const SHOWN_POINT_FRONT_VOXELS: f32 = 2.0;
+/// ...to this many behind it: the points sit on the alpha-0.9 shell (`points::POINTS_ALPHA`),
+/// behind the fog a fit leaves over its surfaces, which reaches 4-6 voxels on a noisy
+/// 1,000-step fit of single_mug.
+pub const SHOWN_POINT_BEHIND_VOXELS: f32 = 8.0;
+
+/// One eval view of mask recall: its instance image and the surface point each pixel shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MaskView {
+    pub truth: Vec<u16>,
+    /// The point a pixel shows (u32::MAX: none).
+    pub front: Vec<u32>,
+}
+
+/// For each pixel's surface hit and ray direction (`None` where its ray never reaches opacity
+/// 0.5), the first point along the ray, in half-voxel steps from `SHOWN_POINT_FRONT_VOXELS`
+/// in front of the hit to `SHOWN_POINT_BEHIND_VOXELS` behind it, that lies within
+/// `SHOWN_POINT_RADIUS_VOXELS` of the step (u32::MAX where none).
+pub fn shown_points(points: &SurfacePoints, hits: &[Option<(Vec3, Vec3)>]) -> Vec<u32> {
+    use rayon::prelude::*;
+    let v = points.voxel_size;
+    let index = NearestPoints::new(&points.positions, SHOWN_POINT_RADIUS_VOXELS * v, |_| true);
+    let steps = (2.0 * (SHOWN_POINT_FRONT_VOXELS + SHOWN_POINT_BEHIND_VOXELS)) as u32 + 1;
+    let along = |k: u32| v * (0.5 * k as f32 - SHOWN_POINT_FRONT_VOXELS);
+    hits.par_iter()
+        .map(|h| {
+            h.and_then(|(p, d)| (0..steps).find_map(|k| index.nearest(p + d * along(k))))
+                .unwrap_or(u32::MAX)
+        })
+        .collect()
+}
+
+/// The surface point each pixel of `frame` shows when the field whose raw density grid is
+/// `density` is rendered (the GPU ray marcher): `shown_points` of the rays' surface hits.
+pub fn rendered_front(
+    ctx: &GpuContext,
+    marcher: &RayMarcher,
+    density: &DenseGrid,
+    march: &MarchSettings,
+    frame: &Frame,
+    points: &SurfacePoints,
+) -> Result<Vec<u32>, FieldError> {
+    let pixels = frame_rays(frame);
+    let rays: Vec<GpuRay> = pixels.iter().map(|(o, d, _)| GpuRay::new(*o, *d)).collect();
+    let marched = marcher.march(ctx, density, None, &rays, march)?;
+    let hits: Vec<Option<(Vec3, Vec3)>> = marched
+        .results
+        .iter()
+        .zip(&pixels)
+        .map(|(r, (o, d, _))| (r.median_depth > 0.0).then(|| (*o + r.median_depth * *d, *d)))
+        .collect();
+    Ok(shown_points(points, &hits))
+}
+
+/// The eval views of `data` that have instance images, each with `rendered_front` of `field`.
+pub fn rendered_mask_views(
+    ctx: &GpuContext,
+    marcher: &RayMarcher,
+    data: &Dataset,
+    field: &GeometryField,
+    march: &MarchSettings,
+    points: &SurfacePoints,
+) -> Result<Vec<MaskView>, GeometryEvalError> {
+    let density = field.density_grid();
+    let mut views = Vec::new();
+    for frame in data.frames_in(Split::Eval) {
+        let Some(truth) = data.load_instance(frame)? else {
+            continue;
+        };
+        let front = rendered_front(ctx, marcher, &density, march, frame, points)?;
+        views.push(MaskView { truth, front });
+    }
+    Ok(views)
 }
 
 /// For each ground-truth object of a view covering at least `MIN_GT_PIXELS` pixels (ids 1..
@@ -90,14 +185,10 @@ pub fn best_mask_ious(
         .collect()
 }
 
-/// Mask recall of `instances` (each a list of point indices) over the dataset's eval frames
-/// that have instance images.
-pub fn mask_recall(
-    data: &Dataset,
-    points: &SurfacePoints,
-    instances: &[Vec<u32>],
-) -> Result<MaskRecall, DataError> {
-    let mut owners: Vec<Vec<u32>> = vec![Vec::new(); points.positions.len()];
+/// Mask recall of `instances` (each a list of indices into the `point_count` points) over
+/// `views` (`rendered_mask_views`).
+pub fn mask_recall(views: &[MaskView], point_count: usize, instances: &[Vec<u32>]) -> MaskRecall {
+    let mut owners: Vec<Vec<u32>> = vec![Vec::new(); point_count];
     for (k, members) in instances.iter().enumerate() {
         for &i in members {
             owners[i as usize].push(k as u32);
@@ -105,12 +196,8 @@ pub fn mask_recall(
     }
     let mut out = MaskRecall::default();
     let mut iou_sum = 0.0f32;
-    for frame in data.frames_in(Split::Eval) {
-        let Some(truth) = data.load_instance(frame)? else {
-            continue;
-        };
-        let front = splat_points(&frame.camera, points);
-        for best in best_mask_ious(&front, &truth, &owners, instances.len()) {
+    for view in views {
+        for best in best_mask_ious(&view.front, &view.truth, &owners, instances.len()) {
             out.total += 1;
             out.detected += (best > MASK_IOU_THRESHOLD) as usize;
             iou_sum += best;
@@ -120,12 +207,65 @@ pub fn mask_recall(
         out.recall = Some(out.detected as f32 / out.total as f32);
         out.mean_best_iou = Some(iou_sum / out.total as f32);
     }
-    Ok(out)
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pixel_shows_the_first_point_along_its_ray_behind_its_hit() {
+        let v = 0.005;
+        let down = Vec3::new(0.0, 0.0, -1.0);
+        let points = SurfacePoints::bare(
+            vec![
+                Vec3::ZERO,                    // 0: the surface under the first hit
+                Vec3::new(0.0, 0.0, -0.02),    // 1: 4 voxels further down
+                Vec3::new(0.1, 0.0, 0.0),      // 2: 1.5 voxels off the third ray
+                Vec3::new(0.1075, 0.0, -0.03), // 3: on the third ray, 6 voxels behind its hit
+                Vec3::new(0.2, 0.0, -0.045),   // 4: 9 voxels behind the fourth hit
+                Vec3::new(0.3, 0.0, 0.0045),   // 5: just in front of the fifth hit
+            ],
+            v,
+        );
+        let hits = [
+            Some((Vec3::new(0.0, 0.0, 0.01), down)), // fog 2 voxels above point 0
+            None,                                    // never reaches opacity 0.5
+            Some((Vec3::new(0.1075, 0.0, 0.0), down)),
+            Some((Vec3::new(0.2, 0.0, 0.0), down)),
+            Some((Vec3::new(0.3, 0.0, 0.0), down)),
+        ];
+        // 0 before 1 (nearer the camera); 3, not 2 (off the ray); 4 past the search; 5 in front
+        assert_eq!(
+            shown_points(&points, &hits),
+            vec![0, u32::MAX, 3, u32::MAX, 5]
+        );
+    }
+
+    #[test]
+    fn mask_recall_counts_the_pairs_above_the_threshold() {
+        // 16 x 16: object 1 the left half (128 px); point 0 shows on the left half in the first
+        // view (IoU 1) and everywhere in the second (IoU 128 / 256)
+        let truth: Vec<u16> = (0..256).map(|j| u16::from(j % 16 < 8)).collect();
+        let left = truth.iter().map(|&t| if t == 1 { 0 } else { u32::MAX });
+        let views = [
+            MaskView {
+                truth: truth.clone(),
+                front: left.collect(),
+            },
+            MaskView {
+                truth,
+                front: vec![0; 256],
+            },
+        ];
+        let m = mask_recall(&views, 2, &[vec![0], vec![1]]);
+        assert_eq!((m.detected, m.total, m.recall), (1, 2, Some(0.5)));
+        assert!((m.mean_best_iou.unwrap() - 0.75).abs() < 1e-6);
+        // nothing counted: no figure, not 0
+        let none = mask_recall(&[], 2, &[vec![0]]);
+        assert_eq!((none.recall, none.mean_best_iou), (None, None));
+    }
 
     #[test]
     fn mask_ious_of_a_hand_built_view() {

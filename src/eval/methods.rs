@@ -7,7 +7,8 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::{
-    box_scores, ground_truth_labels, instance_box, mask_recall, nearest_labels, perfect_grouping,
+    MaskView, box_scores, ground_truth_labels, instance_box, mask_recall, nearest_labels,
+    perfect_grouping,
 };
 use crate::cluster::LevelClusters;
 use crate::data::{DataError, Dataset};
@@ -27,8 +28,8 @@ pub struct MethodScores {
     /// `None` where it cannot be computed (no instance; no ground-truth object for recall).
     pub precision: Option<f32>,
     pub recall: Option<f32>,
-    /// `None` for `perfect_grouping` (not `perfect_grouping_all`): it holds only the points some training view labels, so
-    /// the other points hide its masks in the splat.
+    /// `None` for `perfect_grouping` (not `perfect_grouping_all`): it holds only the points
+    /// some training view labels, and pixels that show the others are in none of its masks.
     pub mask_recall: Option<f32>,
     pub precision_one_to_one: Option<f32>,
     pub recall_one_to_one: Option<f32>,
@@ -50,16 +51,18 @@ pub fn figure(x: Option<f32>) -> String {
     x.map_or_else(|| "n/a".into(), |v| format!("{v:.3}"))
 }
 
-/// Box precision / recall and mask recall of `instances` (point index lists) against the
-/// dataset's objects, and the number of (view, object) pairs the mask recall counted. Boxes
-/// are `instance_box`es: of the seen points (`seen`, when known), down to their support.
+/// Box precision / recall of `instances` (point index lists) against the dataset's objects
+/// and their mask recall over `views` (`rendered_mask_views`), with the number of (view,
+/// object) pairs the mask recall counted. Boxes are `instance_box`es: of the seen points
+/// (`seen`, when known), down to their support.
 pub fn score_instances(
     data: &Dataset,
     points: &SurfacePoints,
     seen: Option<&[bool]>,
+    views: &[MaskView],
     method: &str,
     instances: &[Vec<u32>],
-) -> Result<(MethodScores, usize), DataError> {
+) -> (MethodScores, usize) {
     let gt: Vec<(Vec3, Vec3)> = data
         .gt_objects
         .iter()
@@ -70,9 +73,9 @@ pub fn score_instances(
         .map(|m| instance_box(points, seen, m).unwrap_or((Vec3::ZERO, Vec3::ZERO)))
         .collect();
     let b = box_scores(&boxes, &gt);
-    let m = mask_recall(data, points, instances)?;
+    let m = mask_recall(views, points.positions.len(), instances);
     let masks = method != PERFECT_GROUPING;
-    Ok((
+    (
         MethodScores {
             method: method.to_string(),
             instances: instances.len(),
@@ -84,7 +87,7 @@ pub fn score_instances(
             mask_mean_best_iou: m.mean_best_iou.filter(|_| masks),
         },
         m.total,
-    ))
+    )
 }
 
 /// Named instance sets of Table II: (method, each instance's point indices).
@@ -110,11 +113,13 @@ pub fn perfect_grouping_of(
         .unwrap_or_default())
 }
 
-/// Scores the instances of each level alone and the tree's leaves, and the two perfect groupings.
+/// Scores the instances of each level alone and the tree's leaves, and the two perfect
+/// groupings; masks over `views` (`rendered_mask_views`).
 pub fn evaluate_tree(
     data: &Dataset,
     points: &SurfacePoints,
     seen: Option<&[bool]>,
+    views: &[MaskView],
     levels: &[LevelClusters],
     tree: &Tree,
 ) -> Result<TreeEval, DataError> {
@@ -135,7 +140,7 @@ pub fn evaluate_tree(
     let mut methods = Vec::new();
     let mut pairs = 0;
     for (method, instances) in sets {
-        let (scores, counted) = score_instances(data, points, seen, &method, &instances)?;
+        let (scores, counted) = score_instances(data, points, seen, views, &method, &instances);
         pairs = counted;
         methods.push(scores);
     }

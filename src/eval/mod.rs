@@ -18,7 +18,11 @@ pub use geometry::{
     score_geometry,
 };
 pub use instance_box::{MIN_SEEN_POINTS, instance_box};
-pub use masks::{MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, mask_recall, splat_points};
+pub use masks::{
+    MASK_IOU_THRESHOLD, MIN_GT_PIXELS, MaskRecall, MaskView, SHOWN_POINT_BEHIND_VOXELS,
+    SHOWN_POINT_FRONT_VOXELS, SHOWN_POINT_RADIUS_VOXELS, mask_recall, rendered_front,
+    rendered_mask_views, shown_points, splat_points,
+};
 pub use methods::{
     InstanceSets, MethodScores, PERFECT_GROUPING, PERFECT_GROUPING_ALL, TreeEval, evaluate_tree,
     figure, perfect_grouping_of, score_instances,

@@ -11,9 +11,7 @@
 //! the two is what the unverified points cost; a grouping that leaves fog out (HDBSCAN's
 //! noise) can score above the twin, so it is a reference, not a bound.
 
-use glam::IVec3;
-
-use crate::cluster::spatial::{CellMap, cell_of};
+use crate::cluster::spatial::NearestPoints;
 use crate::data::{DataError, Dataset, Split};
 use crate::field::points::SurfacePoints;
 
@@ -74,40 +72,14 @@ pub const NEAREST_LABEL_REACH_M: f32 = 0.03;
 /// `labels` with each unlabelled point given the label of the nearest labelled point within
 /// `NEAREST_LABEL_REACH_M` (ties to the lower index); points with none in reach stay 0.
 pub fn nearest_labels(points: &SurfacePoints, labels: &[u16]) -> Vec<u16> {
-    let cell = NEAREST_LABEL_REACH_M;
-    let mut grid: CellMap<Vec<u32>> = CellMap::default();
-    for (i, (&p, &l)) in points.positions.iter().zip(labels).enumerate() {
-        if l != 0 {
-            grid.entry(cell_of(p, cell)).or_default().push(i as u32);
-        }
-    }
-    let reach2 = NEAREST_LABEL_REACH_M * NEAREST_LABEL_REACH_M;
+    let labelled = NearestPoints::new(&points.positions, NEAREST_LABEL_REACH_M, |i| labels[i] != 0);
     points
         .positions
         .iter()
         .zip(labels)
-        .map(|(&p, &l)| {
-            if l != 0 {
-                return l;
-            }
-            let c = cell_of(p, cell);
-            let mut best: Option<(f32, u32)> = None;
-            for dz in -1..=1 {
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        let Some(near) = grid.get(&(c + IVec3::new(dx, dy, dz))) else {
-                            continue;
-                        };
-                        for &j in near {
-                            let d2 = points.positions[j as usize].distance_squared(p);
-                            if d2 <= reach2 && best.is_none_or(|b| (d2, j) < b) {
-                                best = Some((d2, j));
-                            }
-                        }
-                    }
-                }
-            }
-            best.map_or(0, |(_, j)| labels[j as usize])
+        .map(|(&p, &l)| match l {
+            0 => labelled.nearest(p).map_or(0, |j| labels[j as usize]),
+            l => l,
         })
         .collect()
 }

@@ -15,8 +15,8 @@ use super::{RunState, StageError, UpdateSettings, update};
 use crate::artifact;
 use crate::data::{Dataset, Split};
 use crate::eval::{
-    GeometryScores, InstanceSets, MethodScores, Spread, perfect_grouping_of, score_geometry,
-    score_instances,
+    GeometryScores, InstanceSets, MaskView, MethodScores, Spread, perfect_grouping_of,
+    rendered_mask_views, score_geometry, score_instances,
 };
 use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::finetune::Method;
@@ -234,10 +234,12 @@ struct Table2 {
     spread: Vec<Table2Spread>,
 }
 
-/// One trial's identification from `trials` (trial, its new frames, the identification).
+/// One trial's identification from `trials` (trial, its new frames, the identification);
+/// masks over `views` of the dataset before (`rendered_mask_views`).
 fn table2(
     state: &RunState,
     before: &Dataset,
+    views: &[MaskView],
     trials: &[(usize, Vec<usize>, Identification)],
 ) -> Result<Table2, StageError> {
     let seen = state
@@ -247,7 +249,7 @@ fn table2(
         sets.into_iter()
             .map(|(name, instances)| {
                 let (scores, _) =
-                    score_instances(before, &state.points, Some(&seen), &name, &instances)?;
+                    score_instances(before, &state.points, Some(&seen), views, &name, &instances);
                 Ok(Table2Row::of(scores))
             })
             .collect()
@@ -399,7 +401,17 @@ fn evaluate_run(
         }
     }
     let t2 = match before {
-        Some(b) => table2(state, b, &table2_ids)?,
+        Some(b) => {
+            let views = rendered_mask_views(
+                ctx,
+                &marcher,
+                b,
+                &state.field.geometry,
+                &march,
+                &state.points,
+            )?;
+            table2(state, b, &views, &table2_ids)?
+        }
         None => Table2 {
             rows: Vec::new(),
             components: Vec::new(),

@@ -198,7 +198,7 @@ pub fn interact(
     // after the visibility: Table II's boxes use only the surface the views saw
     on(Event::Started(Stage::Tree));
     let tree = run_tree_stage(run, &s.tree, true).map_err(within(Stage::Tree))?;
-    let tree_eval = write_tree_eval(run, &before, &tree).map_err(within(Stage::Tree))?;
+    let tree_eval = write_tree_eval(ctx, run, &before, &tree).map_err(within(Stage::Tree))?;
     on(Event::Tree(&tree, &tree_eval));
 
     on(Event::Started(Stage::Plan));

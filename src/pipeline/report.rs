@@ -210,7 +210,9 @@ pub fn write_report(
                 colour[p as usize] = Some(palette(i));
             }
         }
-        let front = crate::eval::splat_points(&frame.camera, &state.points);
+        let density = state.field.geometry.density_grid();
+        let front =
+            crate::eval::rendered_front(ctx, &marcher, &density, &march, &frame, &state.points)?;
         let img: Vec<[u8; 3]> = front
             .iter()
             .map(|&p| match p {

@@ -9,8 +9,10 @@ use super::{Maker, Remedy, Rewrite, StageError};
 use crate::artifact;
 use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
-use crate::eval::{TreeEval, evaluate_tree};
+use crate::eval::{TreeEval, evaluate_tree, rendered_mask_views};
+use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
 use crate::field::points::{POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points};
+use crate::gpu::GpuContext;
 use crate::tree::{Clustering, Tree, TreeSettings, build_tree, write_tree};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -114,8 +116,10 @@ pub(super) fn read_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), 
 }
 
 /// Scores the stage's instance sets against `data` and writes RUN/tree_eval.json; boxes use
-/// only the seen points when RUN/visibility.safetensors exists (on the same grid).
+/// only the seen points when RUN/visibility.safetensors exists (on the same grid), masks are
+/// the points that RUN/field.safetensors shows in `data`'s eval views (`rendered_mask_views`).
 pub fn write_tree_eval(
+    ctx: &GpuContext,
     run: &Path,
     data: &Dataset,
     stage: &TreeStage,
@@ -129,10 +133,18 @@ pub fn write_tree_eval(
     } else {
         None
     };
+    let field = run.field()?;
+    let march = MarchSettings {
+        shift: field.shift,
+        ..MarchSettings::for_voxel(field.geometry.grid.voxel_size)
+    };
+    let marcher = RayMarcher::new(ctx)?;
+    let views = rendered_mask_views(ctx, &marcher, data, &field.geometry, &march, &stage.points)?;
     let eval = evaluate_tree(
         data,
         &stage.points,
         seen.as_deref(),
+        &views,
         &stage.levels,
         &stage.tree,
     )?;

@@ -29,8 +29,12 @@ pub fn tree_command(
     if !json {
         print_tree(run, &stage);
     }
+    // the scores render the field's masks: a GPU context only when they are asked for
     let eval = data
-        .map(|data| ingrid::pipeline::write_tree_eval(run, &data, &stage))
+        .map(|data| -> Result<TreeEval> {
+            let ctx = GpuContext::new_installing_driver()?;
+            Ok(ingrid::pipeline::write_tree_eval(&ctx, run, &data, &stage)?)
+        })
         .transpose()?;
     let result = serde_json::json!({
         "tree": stage.tree,
