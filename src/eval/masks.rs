@@ -224,7 +224,7 @@ mod tests {
                 Vec3::new(0.0, 0.0, -0.02),    // 1: 4 voxels further down
                 Vec3::new(0.1, 0.0, 0.0),      // 2: 1.5 voxels off the third ray
                 Vec3::new(0.1075, 0.0, -0.03), // 3: on the third ray, 6 voxels behind its hit
-                Vec3::new(0.2, 0.0, -0.045),   // 4: 9 voxels behind the fourth hit
+                Vec3::new(0.2, 0.0, -0.0475),  // 4: 9.5 voxels behind the fourth hit
                 Vec3::new(0.3, 0.0, 0.0045),   // 5: just in front of the fifth hit
             ],
             v,
