@@ -155,7 +155,10 @@ pub fn evaluate_tree(
                    training views see at them, the bound of any grouping; perfect_grouping_all: \
                    every point, an unverified one (fog, unseen surface) with the object of the \
                    nearest verified point within 3 cm: a right grouping that drops nothing (a \
-                   reference, not a bound: leaving fog out as noise can score above it)."
+                   reference, not a bound: leaving fog out as noise can score above it). Masks: \
+                   the pixels of the run's rendered field that show an instance's points (the \
+                   first point along each ray, within 1 voxel, from 2 voxels in front of where \
+                   the ray reaches opacity 0.5 to 8 behind)."
             .into(),
         mask_iou_threshold: super::MASK_IOU_THRESHOLD,
         mask_pairs: pairs,
