@@ -301,6 +301,16 @@ pub struct FieldFile {
     pub shift: f32,
 }
 
+impl FieldFile {
+    /// How the field is marched: DVGO's defaults for its grid, with the shift it was fitted with.
+    pub fn march(&self) -> super::kernels::raymarch::MarchSettings {
+        super::kernels::raymarch::MarchSettings {
+            shift: self.shift,
+            ..super::kernels::raymarch::MarchSettings::for_voxel(self.geometry.grid.voxel_size)
+        }
+    }
+}
+
 /// Reads a file written by `save_field`.
 pub fn load_field(path: &Path) -> Result<FieldFile, FieldFileError> {
     let file = SafeTensors::read(path)?;

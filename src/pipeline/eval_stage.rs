@@ -18,7 +18,7 @@ use crate::eval::{
     GeometryScores, InstanceSets, MaskView, MethodScores, Spread, perfect_grouping_of,
     rendered_mask_views, score_geometry, score_instances,
 };
-use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::RayMarcher;
 use crate::finetune::Method;
 use crate::gpu::GpuContext;
 use crate::identify::{ComponentAnswer, answer};
@@ -350,10 +350,7 @@ fn evaluate_run(
 ) -> Result<EvalReport, StageError> {
     let start = std::time::Instant::now();
     let marcher = RayMarcher::new(ctx)?;
-    let march = MarchSettings {
-        shift: state.field.shift,
-        ..MarchSettings::for_voxel(state.field.geometry.grid.voxel_size)
-    };
+    let march = state.field.march();
     let stale = score_geometry(ctx, &marcher, after, &state.field.geometry, &march)?;
     let train = after.frames_in(Split::Train).count();
     let mut table1 = Vec::new();

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::StageError;
 use crate::data::{Dataset, DatasetWriter, Split};
-use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::RayMarcher;
 use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
 
@@ -38,10 +38,7 @@ pub fn run_render_field_stage(
         )));
     }
     let marcher = RayMarcher::new(ctx)?;
-    let march = MarchSettings {
-        shift: file.shift,
-        ..MarchSettings::for_voxel(file.geometry.grid.voxel_size)
-    };
+    let march = file.march();
     let writer = DatasetWriter::create(out, overwrite)?;
     let renders = frames
         .iter()

@@ -12,7 +12,7 @@ use crate::artifact;
 use crate::base::palette;
 use crate::data::{Dataset, DatasetWriter, Split};
 use crate::field::GeometryField;
-use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::RayMarcher;
 use crate::field::render_field::{Palette, render_field};
 use crate::gpu::GpuContext;
 use crate::visibility::render_visibility;
@@ -187,10 +187,7 @@ pub fn write_report(
     let run = &state.run;
     let writer = DatasetWriter::replace_own(&run.join("report"))?;
     let marcher = RayMarcher::new(ctx)?;
-    let march = MarchSettings {
-        shift: state.field.shift,
-        ..MarchSettings::for_voxel(state.field.geometry.grid.voxel_size)
-    };
+    let march = state.field.march();
     let pick = |d: &Dataset| {
         d.frames_in(Split::Eval)
             .nth(4)

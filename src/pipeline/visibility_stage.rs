@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::{Rewrite, StageError};
 use crate::artifact;
 use crate::data::{Dataset, DatasetWriter, Split};
-use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::RayMarcher;
 use crate::field::points::DEFAULT_ALPHA;
 use crate::gpu::GpuContext;
 use crate::visibility::{
@@ -78,10 +78,7 @@ pub fn run_visibility_stage(
     let low = field.low_count(LOW_VISIBILITY);
 
     let marcher = RayMarcher::new(ctx)?;
-    let march = MarchSettings {
-        shift: file.shift,
-        ..MarchSettings::for_voxel(file.geometry.grid.voxel_size)
-    };
+    let march = file.march();
     let writer = DatasetWriter::replace_own(&run.join("visibility"))?;
     let mut names = Vec::new();
     for &i in &frames {

@@ -10,7 +10,7 @@ use ingrid::artifact;
 use ingrid::base::camera::Camera;
 use ingrid::data::{Dataset, Frame, Split};
 use ingrid::field::io::FieldFile;
-use ingrid::field::kernels::raymarch::{MarchSettings, RayMarcher};
+use ingrid::field::kernels::raymarch::RayMarcher;
 use ingrid::field::render_field::render_frame;
 use ingrid::field::train::fit::{FitSettings, StepLosses};
 use ingrid::field::train::training_rays::TrainingRays;
@@ -105,10 +105,7 @@ fn frame_of(camera: Camera) -> Frame {
 }
 
 fn render(ctx: &GpuContext, marcher: &RayMarcher, r: &RenderRequest) -> Result<Vec<u8>, String> {
-    let march = MarchSettings {
-        shift: r.field.shift,
-        ..MarchSettings::for_voxel(r.field.geometry.grid.voxel_size)
-    };
+    let march = r.field.march();
     let frame = frame_of(r.camera);
     let pixels = if r.layer == Layer::Visibility {
         let vis = r
