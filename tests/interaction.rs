@@ -192,6 +192,24 @@ fn a_tiny_fit_learns_the_mug() {
     let all = &eval["methods"][5];
     assert_eq!(all["instances"], 1);
     assert!(all["mask_recall"].is_number() && all["precision"].as_f64().unwrap() > 0.3);
+    // a run of points alone has no field to render the masks with: boxes scored, masks null
+    let points_only = tmp.path().join("points_only");
+    std::fs::create_dir(&points_only).unwrap();
+    let points_file = |run: &Path| run.join("points.safetensors");
+    std::fs::copy(points_file(&trained), points_file(&points_only)).unwrap();
+    common::ingrid_ok(&[
+        "tree",
+        "--run",
+        points_only.to_str().unwrap(),
+        "--data",
+        data_dir.to_str().unwrap(),
+    ]);
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(points_only.join("tree_eval.json")).unwrap())
+            .unwrap();
+    let all = &eval["methods"][5];
+    assert!(all["mask_recall"].is_null() && all["precision"].as_f64().unwrap() > 0.3);
+    assert_eq!(eval["mask_pairs"], 0);
 
     // `visibility` and `plan` on the trained run (64 x 64 views, 1 cm voxels)
     // with --json, each command's result is one JSON document on stdout: the artifact it wrote

@@ -10,7 +10,7 @@ use crate::artifact;
 use crate::cluster::{ClusterSettings, LevelClusters, cluster_points};
 use crate::data::Dataset;
 use crate::eval::{TreeEval, evaluate_tree, rendered_mask_views};
-use crate::field::kernels::raymarch::{MarchSettings, RayMarcher};
+use crate::field::kernels::raymarch::RayMarcher;
 use crate::field::points::{POINTS_ALPHA, SurfacePoints, read_safetensors, surface_points};
 use crate::gpu::GpuContext;
 use crate::tree::{Clustering, Tree, TreeSettings, build_tree, write_tree};
@@ -117,7 +117,8 @@ pub(super) fn read_points_and_tree(run: &Path) -> Result<(SurfacePoints, Tree), 
 
 /// Scores the stage's instance sets against `data` and writes RUN/tree_eval.json; boxes use
 /// only the seen points when RUN/visibility.safetensors exists (on the same grid), masks are
-/// the points that RUN/field.safetensors shows in `data`'s eval views (`rendered_mask_views`).
+/// the points that RUN/field.safetensors shows in `data`'s eval views (`rendered_mask_views`;
+/// without the field, the mask figures are null).
 pub fn write_tree_eval(
     ctx: &GpuContext,
     run: &Path,
@@ -133,13 +134,15 @@ pub fn write_tree_eval(
     } else {
         None
     };
-    let field = run.field()?;
-    let march = MarchSettings {
-        shift: field.shift,
-        ..MarchSettings::for_voxel(field.geometry.grid.voxel_size)
+    // a run of points alone has no field to render the masks with: its mask figures are null
+    let views = if run.has(artifact::FIELD) {
+        let field = run.field()?;
+        let marcher = RayMarcher::new(ctx)?;
+        let march = field.march();
+        rendered_mask_views(ctx, &marcher, data, &field.geometry, &march, &stage.points)?
+    } else {
+        Vec::new()
     };
-    let marcher = RayMarcher::new(ctx)?;
-    let views = rendered_mask_views(ctx, &marcher, data, &field.geometry, &march, &stage.points)?;
     let eval = evaluate_tree(
         data,
         &stage.points,
