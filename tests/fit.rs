@@ -352,3 +352,76 @@ fn carving_empties_air_and_keeps_objects() {
     assert!(rays.carve(&high, 0.2).iter().all(|&e| !e));
     assert!(rays.hull(&high, 0.2).iter().all(|&h| !h));
 }
+
+/// Coarse to fine: the coarse field resampled onto the fine grid renders as the coarse field
+/// did (the hand-over keeps what the coarse stage learnt), and a fit with a coarse stage ends
+/// on its own grid, with one history whose steps run on across the hand-over; a fraction that
+/// would leave no fine step is refused before anything runs.
+#[test]
+fn a_coarse_stage_hands_its_field_to_the_fine_grid() {
+    let ctx = common::gpu();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = Dataset::open(&tiny_dataset(tmp.path(), "single_mug", 8, 1)).unwrap();
+    let rays = TrainingRays::from_dataset(&data).unwrap();
+    let settings = FitSettings {
+        iters: 160,
+        coarse_fraction: 0.5,
+        ..tiny_settings()
+    };
+    let coarse_settings = settings.coarse_stage();
+    assert_eq!(coarse_settings.voxel, 2.0 * settings.voxel);
+    assert_eq!(coarse_settings.features.dim, 0);
+    // a coarse field that is solid over the mug's box and empty elsewhere
+    let coarse_grid = ingrid::field::GridParams::covering(
+        data.workspace_min,
+        data.workspace_max,
+        coarse_settings.voxel,
+    );
+    let mut coarse = GeometryField::new(coarse_grid, -8.0);
+    let mug = &data.gt_objects[0];
+    let [nx, ny, _] = coarse_grid.dims;
+    for v in 0..coarse_grid.voxel_count() {
+        let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
+        let p = coarse_grid.min() + glam::UVec3::new(x, y, z).as_vec3() * coarse_grid.voxel_size;
+        let inside = p.cmpge(glam::Vec3::from(mug.bbox_min)).all()
+            && p.cmple(glam::Vec3::from(mug.bbox_max)).all();
+        if inside {
+            coarse.values[v] = 3.0;
+        }
+    }
+    let fine_grid =
+        ingrid::field::GridParams::covering(data.workspace_min, data.workspace_max, settings.voxel);
+    let fine = coarse.resampled(fine_grid, settings.march().shift);
+    let figures = |field: &GeometryField, march| {
+        let e = ingrid::eval::fit_figures(&ctx, &data, field, &march).unwrap();
+        (e.mask_iou.unwrap(), e.depth_l1_m.unwrap())
+    };
+    let (iou_coarse, depth_coarse) = figures(&coarse, coarse_settings.march());
+    let (iou_fine, depth_fine) = figures(&fine, settings.march());
+    // the box is in view (it is larger than the mug, whose silhouette the IoU is taken with)
+    assert!(iou_coarse > 0.2, "the box is seen: IoU {iou_coarse}");
+    // the same silhouette to a pixel or two, the same depth to a millimetre (interpolating
+    // the density per metre instead of the raw density fattened the box: IoU 0.29 -> 0.41)
+    assert!(
+        (iou_fine - iou_coarse).abs() < 0.01 && (depth_fine - depth_coarse).abs() < 0.001,
+        "resampled: IoU {iou_coarse} -> {iou_fine}, depth {depth_coarse} -> {depth_fine} m"
+    );
+
+    let (field, features, report) =
+        fit::fit(&ctx, &data, &rays, settings, 10, &mut |_, _, _| {}).unwrap();
+    assert_eq!(field.grid, fine_grid, "the fit ends on the fine grid");
+    assert_eq!(features.unwrap().grid, fine_grid);
+    let steps: Vec<u32> = report.history.iter().map(|l| l.step).collect();
+    assert_eq!(steps, (1..=16).map(|k| 10 * k).collect::<Vec<_>>());
+    assert_eq!(report.grid_dims, fine_grid.dims);
+
+    let all_coarse = FitSettings {
+        coarse_fraction: 1.0,
+        ..settings
+    };
+    let err = fit::fit(&ctx, &data, &rays, all_coarse, 10, &mut |_, _, _| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("coarse_fraction"), "{err}");
+}

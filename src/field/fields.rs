@@ -80,6 +80,44 @@ impl GeometryField {
             .collect()
     }
 
+    /// This field resampled onto `grid` (coarse to fine): each voxel of `grid` gets the
+    /// trilinear raw density and raw normal of this field at its centre, as a ray samples it
+    /// (on a grid that halves the voxel, trilinear over the fine voxels then gives back the
+    /// coarse field exactly). Density is per voxel length (an alpha over one voxel), so it is
+    /// rescaled by the ratio of voxel sizes through softplus with the fit's `shift`: a ray
+    /// crosses the same opacity per metre at either size.
+    pub fn resampled(&self, grid: GridParams, shift: f32) -> GeometryField {
+        use rayon::prelude::*;
+        let (from, to) = (self.grid.voxel_count(), grid.voxel_count());
+        let scale = grid.voxel_size / self.grid.voxel_size;
+        let [nx, ny, _] = grid.dims;
+        let mut values = vec![0.0; to * Self::CHANNELS];
+        let samples: Vec<[f32; 4]> = (0..to)
+            .into_par_iter()
+            .map(|v| {
+                let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
+                let p = grid.min() + glam::UVec3::new(x, y, z).as_vec3() * grid.voxel_size;
+                let (index, weight) = self.grid.trilinear_corners(p);
+                let mut out = [0.0; 4];
+                for (&c, &w) in index.iter().zip(&weight) {
+                    out[0] += w * self.values[c];
+                    for (ch, o) in out.iter_mut().enumerate().skip(1) {
+                        *o += w * self.values[Self::element(from, c, ch)];
+                    }
+                }
+                let sigma = super::ray::softplus(out[0] + shift) * scale;
+                out[0] = super::ray::softplus_inverse(sigma) - shift;
+                out
+            })
+            .collect();
+        for (v, s) in samples.iter().enumerate() {
+            for (ch, &value) in s.iter().enumerate() {
+                values[Self::element(to, v, ch)] = value;
+            }
+        }
+        GeometryField { grid, values }
+    }
+
     /// The raw density as a one-channel grid, as the ray marcher takes it.
     pub fn density_grid(&self) -> DenseGrid {
         DenseGrid {
@@ -125,5 +163,77 @@ impl FeatureField {
             channels: self.dim,
             data,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::ray::{softplus, softplus_inverse};
+    use glam::Vec3;
+
+    #[test]
+    fn softplus_inverse_undoes_softplus_down_to_carved_densities() {
+        for x in [-12.6f32, -8.0, -1.0, 0.0, 0.5, 3.0, 19.0, 25.0] {
+            let back = softplus_inverse(softplus(x));
+            // softplus itself keeps ~1e-7 / e^x of its value below -8 (ln of 1 + tiny)
+            let tolerance = if x < -8.0 {
+                0.1
+            } else {
+                1e-3 * x.abs().max(1.0)
+            };
+            assert!((back - x).abs() < tolerance, "{x} -> {back}");
+        }
+        // below about -17 softplus rounds to 0 in f32 (as in WGSL): the inverse stays finite
+        // and at least as empty
+        let back = softplus_inverse(softplus(-30.0));
+        assert!(back.is_finite() && back <= -15.0, "{back}");
+    }
+
+    /// Resampled onto a grid of half the voxel size, the density per metre is the coarse
+    /// field's at shared centres and that of its trilinear raw density between them; normals
+    /// are interpolated.
+    #[test]
+    fn resampling_keeps_the_density_per_metre_and_interpolates_normals() {
+        let coarse_grid = GridParams::covering(Vec3::ZERO, Vec3::splat(0.08), 0.02);
+        let fine_grid = GridParams::covering(Vec3::ZERO, Vec3::splat(0.08), 0.01);
+        let shift = -4.6;
+        let n = coarse_grid.voxel_count();
+        let mut coarse = GeometryField::new(coarse_grid, 0.0);
+        let mut rng = Rng::new(3);
+        for x in coarse.values.iter_mut() {
+            *x = rng.range(-10.0, 6.0);
+        }
+        let fine = coarse.resampled(fine_grid, shift);
+        let m = fine_grid.voxel_count();
+        let per_metre =
+            |f: &GeometryField, v: usize| softplus(f.values[v] + shift) / f.grid.voxel_size;
+        let normal = |f: &GeometryField, voxels: usize, v: usize| {
+            f.values[GeometryField::element(voxels, v, 2)]
+        };
+        // softplus of a very negative raw value keeps few digits in f32 (as in WGSL), so the
+        // tolerance has an absolute part: 1e-3 per metre, an alpha of 1e-5 over a voxel
+        let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()) + 1e-3;
+        for (x, y, z) in [(0, 0, 0), (1, 2, 3), (4, 4, 4), (2, 0, 3)] {
+            let (c, f) = (
+                coarse_grid.index(x, y, z),
+                fine_grid.index(2 * x, 2 * y, 2 * z),
+            );
+            let (a, b) = (per_metre(&coarse, c), per_metre(&fine, f));
+            assert!(close(a, b), "shared centre ({x},{y},{z}): {a} vs {b}");
+            assert!(close(normal(&coarse, n, c), normal(&fine, m, f)));
+        }
+        // halfway between two coarse centres along x
+        let (c0, c1) = (coarse_grid.index(1, 2, 3), coarse_grid.index(2, 2, 3));
+        let f = fine_grid.index(3, 4, 6);
+        let raw = 0.5 * (coarse.values[c0] + coarse.values[c1]);
+        let mean = softplus(raw + shift) / coarse_grid.voxel_size;
+        assert!(
+            close(mean, per_metre(&fine, f)),
+            "{mean} vs {}",
+            per_metre(&fine, f)
+        );
+        let mean = 0.5 * (normal(&coarse, n, c0) + normal(&coarse, n, c1));
+        assert!(close(mean, normal(&fine, m, f)));
     }
 }

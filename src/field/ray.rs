@@ -42,3 +42,14 @@ pub fn clip_to_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> (f32, f32) {
 pub fn softplus(x: f32) -> f32 {
     if x > 20.0 { x } else { (1.0 + x.exp()).ln() }
 }
+
+/// The raw value whose softplus is `y` (> 0): ln(e^y - 1), in a form that keeps its digits for
+/// the tiny densities of carved space. `y` is clamped to the smallest positive normal float.
+pub fn softplus_inverse(y: f32) -> f32 {
+    let y = y.max(f32::MIN_POSITIVE);
+    if y > 20.0 {
+        y
+    } else {
+        y + (-(-y).exp_m1()).ln()
+    }
+}

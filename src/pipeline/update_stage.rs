@@ -17,7 +17,7 @@ use crate::field::GeometryField;
 use crate::field::grid::GridParams;
 use crate::field::io::{FieldFile, save_field};
 use crate::field::points::{DEFAULT_ALPHA, SurfacePoints};
-use crate::field::train::fit::{FitSettings, Fitter};
+use crate::field::train::fit::FitSettings;
 use crate::field::train::training_rays::TrainingRays;
 use crate::finetune::paste::{cut_and_paste, instance_voxels};
 use crate::finetune::{
@@ -389,11 +389,9 @@ pub fn update(
         fit.iters = s.finetune.scratch_iters;
         fit.features.dim = 0;
         let t = Instant::now();
-        let mut fitter = Fitter::for_dataset(ctx, &sub, &rays, fit)?;
-        for _ in 0..fit.iters {
-            fitter.step(&rays, None);
-        }
-        let geometry = fitter.field()?;
+        // the run's own fit (coarse to fine where it was), with no progress to show
+        let (geometry, _, _) =
+            crate::field::train::fit::fit(ctx, &sub, &rays, fit, u32::MAX, &mut |_, _, _| {})?;
         times.finetune_s = t.elapsed().as_secs_f64();
         times.total_s = start.elapsed().as_secs_f64();
         return Ok(UpdateResult {

@@ -34,8 +34,8 @@ pub struct DemoArgs {
     /// early once every component is resolved by interaction.
     #[arg(long, default_value_t = 2)]
     pub steps: usize,
-    /// Training steps of the first fit (the full default is `fit`'s 6000).
-    #[arg(long, default_value_t = 1000)]
+    /// Training steps of the first fit (default: `fit`'s own, 2000 with a quarter coarse).
+    #[arg(long, default_value_t = FitSettings::default().iters)]
     pub fit_iters: u32,
     /// Trials per number of views in the evaluation.
     #[arg(long, default_value_t = 1)]

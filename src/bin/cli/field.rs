@@ -145,7 +145,7 @@ pub struct FitArgs {
     /// (points, tree, visibility, actions, execution, update, eval).
     #[arg(long)]
     pub overwrite: bool,
-    /// Training steps [default: 6000].
+    /// Training steps [default: 2000, the first quarter on a grid twice as coarse].
     #[arg(long)]
     pub iters: Option<u32>,
     /// Voxel size, metres [default: 0.005].

@@ -85,7 +85,7 @@ impl Inspector {
             colour: PointColour::Node,
             selected: None,
             leaf: 0,
-            fit_iters: 1000,
+            fit_iters: FitSettings::default().iters,
             fit_overwrite: false,
             fit_status: None,
             status: String::new(),

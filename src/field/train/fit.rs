@@ -208,6 +208,9 @@ pub struct Fitter<'a> {
     batch: Vec<TrainRay>,
     rng: Rng,
     step: u32,
+    /// The step this fitter's own state (Adam's moments, occupancy) started from: 0, or the
+    /// coarse stage's length when it continues a coarse to fine fit.
+    stage_start: u32,
 }
 
 impl<'a> Fitter<'a> {
@@ -323,6 +326,7 @@ impl<'a> Fitter<'a> {
             batch: Vec::with_capacity(n),
             rng: Rng::new(settings.seed),
             step: 0,
+            stage_start: 0,
         })
     }
 
@@ -338,14 +342,45 @@ impl<'a> Fitter<'a> {
         let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
         settings.check()?;
         check_size(ctx, workspace, &settings)?;
-        let mut init = GeometryField::new(grid, INITIAL_DENSITY);
-        if settings.carve_fraction > 0.0 {
-            let carved = rays.carve(&grid, settings.carve_fraction);
-            for (v, _) in carved.iter().enumerate().filter(|(_, empty)| **empty) {
-                init.values[v] = CARVED_DENSITY;
-            }
-        }
-        Self::new(ctx, workspace, settings, Some(&init))
+        let init = GeometryField::new(grid, INITIAL_DENSITY);
+        Self::new(
+            ctx,
+            workspace,
+            settings,
+            Some(&carved(init, rays, &settings)),
+        )
+    }
+
+    /// The fine stage of a coarse to fine fit: starts from the coarse stage's field,
+    /// resampled onto this fit's grid and carved at its resolution, at step `coarse.step`.
+    fn after_coarse(
+        ctx: &'a GpuContext,
+        data: &Dataset,
+        rays: &TrainingRays,
+        settings: FitSettings,
+        coarse: &Fitter,
+    ) -> Result<Self, FitError> {
+        let workspace = (data.workspace_min, data.workspace_max);
+        let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+        let init = coarse.field()?.resampled(grid, settings.march().shift);
+        let mut fine = Self::new(
+            ctx,
+            workspace,
+            settings,
+            Some(&carved(init, rays, &settings)),
+        )?;
+        fine.continue_from(coarse.step);
+        Ok(fine)
+    }
+
+    /// Goes on from step `step` of a fit whose first `step` steps ran elsewhere (a coarse
+    /// stage): the schedules (lr decay, consistency, features) continue from there, while
+    /// Adam's bias correction and the occupancy rebuilds restart with this fitter's state, and
+    /// its batches are drawn from a stream of their own.
+    pub fn continue_from(&mut self, step: u32) {
+        self.step = step;
+        self.stage_start = step;
+        self.rng = Rng::new(self.settings.seed ^ 0x5eed_f1e1d);
     }
 
     pub fn grid(&self) -> GridParams {
@@ -417,11 +452,11 @@ impl<'a> Fitter<'a> {
             self.occ,
             &lr(s.lr_density),
             &lr(s.lr_normal),
-            self.step,
+            self.step - self.stage_start,
         );
         q.write_buffer(&self.adam_params, 0, bytemuck::bytes_of(&adam));
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        if (self.step - 1).is_multiple_of(OCCUPANCY_EVERY) {
+        if (self.step - 1 - self.stage_start).is_multiple_of(OCCUPANCY_EVERY) {
             let cells = self.occ.cell_count() as u32;
             self.occupancy_builder
                 .encode(&mut encoder, &self.occupancy_group, cells);
@@ -499,6 +534,18 @@ impl<'a> Fitter<'a> {
     }
 }
 
+/// `field` with the voxels that carving empties (`settings.carve_fraction`, none at 0) set to
+/// `CARVED_DENSITY`, or lower where they are already.
+fn carved(mut field: GeometryField, rays: &TrainingRays, settings: &FitSettings) -> GeometryField {
+    if settings.carve_fraction > 0.0 {
+        let carved = rays.carve(&field.grid, settings.carve_fraction);
+        for (v, _) in carved.iter().enumerate().filter(|(_, empty)| **empty) {
+            field.values[v] = field.values[v].min(CARVED_DENSITY);
+        }
+    }
+    field
+}
+
 /// Trains for `settings.iters` steps; `progress(step, losses, steps_per_second)` every `log_every`.
 pub fn fit(
     ctx: &GpuContext,
@@ -508,18 +555,32 @@ pub fn fit(
     log_every: u32,
     progress: &mut dyn FnMut(u32, &StepLosses, f64),
 ) -> Result<(GeometryField, Option<FeatureField>, FitReport), FitError> {
-    let mut fitter = Fitter::for_dataset(ctx, data, rays, settings)?;
     let start = Instant::now();
     let mut history = Vec::new();
     let mut last = StepLosses::default();
-    for i in 1..=settings.iters {
-        fitter.step(rays, None);
-        if i % log_every.max(1) == 0 || i == settings.iters {
-            last = fitter.last_losses()?;
-            history.push(last);
-            progress(i, &last, i as f64 / start.elapsed().as_secs_f64());
+    let mut train = |fitter: &mut Fitter, steps: std::ops::RangeInclusive<u32>| {
+        for i in steps {
+            fitter.step(rays, None);
+            if i % log_every.max(1) == 0 || i == settings.iters {
+                last = fitter.last_losses()?;
+                history.push(last);
+                progress(i, &last, i as f64 / start.elapsed().as_secs_f64());
+            }
         }
-    }
+        Ok::<_, FitError>(())
+    };
+    let mut fitter = match settings.coarse_steps() {
+        0 => Fitter::for_dataset(ctx, data, rays, settings)?,
+        n => {
+            // the fine grid is checked before the coarse stage spends its steps
+            settings.check()?;
+            check_size(ctx, (data.workspace_min, data.workspace_max), &settings)?;
+            let mut coarse = Fitter::for_dataset(ctx, data, rays, settings.coarse_stage())?;
+            train(&mut coarse, 1..=n)?;
+            Fitter::after_coarse(ctx, data, rays, settings, &coarse)?
+        }
+    };
+    train(&mut fitter, settings.coarse_steps() + 1..=settings.iters)?;
     let field = fitter.field()?; // waits for the last step
     let seconds = start.elapsed().as_secs_f64();
     let features = fitter.features()?;

@@ -8,6 +8,9 @@ use super::fit::FitError;
 use crate::field::kernels::geometry_step::GeometryWeights;
 use crate::field::kernels::raymarch::MarchSettings;
 
+/// How much coarser the grid of a coarse to fine fit's first stage is (`coarse_steps`).
+pub const COARSE_FACTOR: f32 = 2.0;
+
 /// Everything a fit is configured by; defaults are the predecessors' (see method notes).
 #[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
 #[serde(default)] // fit.json from older versions lacks newer keys
@@ -44,6 +47,13 @@ pub struct FitSettings {
     /// Space carving before training: voxels that at least this fraction of the views that
     /// see them see as background start empty (0 turns carving off).
     pub carve_fraction: f32,
+    /// Coarse to fine (DVGO grows its grid alike): the first `coarse_fraction` of the steps
+    /// fit a grid of `COARSE_FACTOR` times the voxel size, without feature fields, and the
+    /// coarse field, resampled, starts the rest of the fit at `voxel`. 0 fits at `voxel`
+    /// throughout. The default, 2,000 steps with a quarter coarse, matches 6,000 fine steps
+    /// (BENCHMARKS.md, 2026-12-25). A fit.json without the key was fitted fine throughout: 0.
+    #[serde(default)]
+    pub coarse_fraction: f32,
     /// The three contrastive feature fields.
     pub features: FeatureSettings,
     /// Largest storage binding to use (default: the device's); grids above it are split.
@@ -53,7 +63,7 @@ pub struct FitSettings {
 impl Default for FitSettings {
     fn default() -> Self {
         Self {
-            iters: 6000,
+            iters: 2000,
             voxel: 0.005,
             rays_per_step: 8192,
             labelled_fraction: 0.0,
@@ -72,6 +82,7 @@ impl Default for FitSettings {
             lr_normal: 0.1,
             lr_decay_steps: 20_000,
             carve_fraction: 0.2,
+            coarse_fraction: 0.25,
             features: FeatureSettings::default(),
             max_binding_bytes: None,
         }
@@ -115,6 +126,25 @@ impl FitSettings {
         Ok(crate::settings::with_overrides(self, overrides)?)
     }
 
+    /// The settings of a coarse to fine fit's first stage: `COARSE_FACTOR` times the voxel
+    /// size, no feature fields (they start on the fine grid), every schedule unchanged.
+    pub fn coarse_stage(&self) -> Self {
+        FitSettings {
+            voxel: self.voxel * COARSE_FACTOR,
+            coarse_fraction: 0.0,
+            features: FeatureSettings {
+                dim: 0,
+                ..self.features
+            },
+            ..*self
+        }
+    }
+
+    /// The steps of the coarse stage (`coarse_fraction` of `iters`).
+    pub fn coarse_steps(&self) -> u32 {
+        (self.coarse_fraction * self.iters as f32) as u32
+    }
+
     pub fn march(&self) -> MarchSettings {
         MarchSettings {
             step: self.voxel / self.samples_per_voxel,
@@ -153,6 +183,12 @@ impl FitSettings {
         if let Some((name, v)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(FitError::Settings(format!(
                 "{name} must be a positive finite number, got {v}"
+            )));
+        }
+        if !(0.0..1.0).contains(&self.coarse_fraction) {
+            return Err(FitError::Settings(format!(
+                "coarse_fraction must lie in [0, 1), got {}: the fit ends on the fine grid",
+                self.coarse_fraction
             )));
         }
         if self.alpha_init >= 1.0 {
