@@ -379,10 +379,8 @@ fn a_coarse_stage_hands_its_field_to_the_fine_grid() {
     );
     let mut coarse = GeometryField::new(coarse_grid, -8.0);
     let mug = &data.gt_objects[0];
-    let [nx, ny, _] = coarse_grid.dims;
     for v in 0..coarse_grid.voxel_count() {
-        let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-        let p = coarse_grid.min() + glam::UVec3::new(x, y, z).as_vec3() * coarse_grid.voxel_size;
+        let p = coarse_grid.centre(v);
         let inside = p.cmpge(glam::Vec3::from(mug.bbox_min)).all()
             && p.cmple(glam::Vec3::from(mug.bbox_max)).all();
         if inside {

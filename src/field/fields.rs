@@ -90,14 +90,11 @@ impl GeometryField {
         use rayon::prelude::*;
         let (from, to) = (self.grid.voxel_count(), grid.voxel_count());
         let scale = grid.voxel_size / self.grid.voxel_size;
-        let [nx, ny, _] = grid.dims;
         let mut values = vec![0.0; to * Self::CHANNELS];
         let samples: Vec<[f32; 4]> = (0..to)
             .into_par_iter()
             .map(|v| {
-                let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-                let p = grid.min() + glam::UVec3::new(x, y, z).as_vec3() * grid.voxel_size;
-                let (index, weight) = self.grid.trilinear_corners(p);
+                let (index, weight) = self.grid.trilinear_corners(grid.centre(v));
                 let mut out = [0.0; 4];
                 for (&c, &w) in index.iter().zip(&weight) {
                     out[0] += w * self.values[c];

@@ -78,6 +78,13 @@ impl GridParams {
         self.min() + (UVec3::from(self.dims) - UVec3::ONE).as_vec3() * self.voxel_size
     }
 
+    /// The centre of voxel `v` (x fastest, then y, then z; `index`'s order), metres.
+    pub fn centre(&self, v: usize) -> Vec3 {
+        let [nx, ny, _] = self.dims;
+        let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
+        self.min() + UVec3::new(x, y, z).as_vec3() * self.voxel_size
+    }
+
     /// The voxel whose centre is nearest to `p` (floor(x + 0.5) per axis, clamped to the
     /// grid). Twin of `nearest_voxel` in shaders/shared/grid.wgsl.
     pub fn nearest_index(&self, p: Vec3) -> usize {

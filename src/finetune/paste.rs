@@ -6,7 +6,7 @@
 
 use std::collections::VecDeque;
 
-use glam::{Mat3, Mat4, UVec3, Vec3};
+use glam::{Mat3, Mat4, Vec3};
 
 use crate::field::FeatureField;
 use crate::field::GeometryField;
@@ -138,11 +138,6 @@ pub fn cut_and_paste(
             vacated += 1;
         }
     }
-    let centre = |v: usize| {
-        let [nx, ny, _] = grid.dims;
-        let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-        grid.min() + UVec3::new(x, y, z).as_vec3() * grid.voxel_size
-    };
     let mut pasted = 0;
     for (i, inst) in instances.iter().enumerate().filter(|(i, _)| moved[*i]) {
         let old_from_new: Mat4 = inst.new_from_old.inverse();
@@ -150,7 +145,7 @@ pub fn cut_and_paste(
         // the target box: the instance's voxels' box moved by its motion
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         for v in (0..v_count).filter(|&v| owner_before[v] == i as u32) {
-            let p = inst.new_from_old.transform_point3(centre(v));
+            let p = inst.new_from_old.transform_point3(grid.centre(v));
             lo = lo.min(p);
             hi = hi.max(p);
         }
@@ -159,7 +154,7 @@ pub fn cut_and_paste(
         }
         let pad = grid.voxel_size;
         for (v, slot) in owner.iter_mut().enumerate() {
-            let p = centre(v);
+            let p = grid.centre(v);
             if p.cmplt(lo - pad).any() || p.cmpgt(hi + pad).any() {
                 continue;
             }

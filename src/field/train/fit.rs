@@ -343,12 +343,7 @@ impl<'a> Fitter<'a> {
         settings.check()?;
         check_size(ctx, workspace, &settings)?;
         let init = GeometryField::new(grid, INITIAL_DENSITY);
-        Self::new(
-            ctx,
-            workspace,
-            settings,
-            Some(&carved(init, rays, &settings)),
-        )
+        Self::carved_from(ctx, data, rays, settings, init)
     }
 
     /// The fine stage of a coarse to fine fit: starts from the coarse stage's field,
@@ -360,17 +355,31 @@ impl<'a> Fitter<'a> {
         settings: FitSettings,
         coarse: &Fitter,
     ) -> Result<Self, FitError> {
-        let workspace = (data.workspace_min, data.workspace_max);
-        let grid = GridParams::covering(workspace.0, workspace.1, settings.voxel);
+        let grid = GridParams::covering(data.workspace_min, data.workspace_max, settings.voxel);
         let init = coarse.field()?.resampled(grid, settings.march().shift);
-        let mut fine = Self::new(
-            ctx,
-            workspace,
-            settings,
-            Some(&carved(init, rays, &settings)),
-        )?;
+        let mut fine = Self::carved_from(ctx, data, rays, settings, init)?;
         fine.continue_from(coarse.step);
         Ok(fine)
+    }
+
+    /// A fitter over the dataset's workspace starting from `init` (on its grid), with the
+    /// voxels that carving empties (`settings.carve_fraction`, none at 0) set to
+    /// `CARVED_DENSITY`, or lower where they are already.
+    fn carved_from(
+        ctx: &'a GpuContext,
+        data: &Dataset,
+        rays: &TrainingRays,
+        settings: FitSettings,
+        mut init: GeometryField,
+    ) -> Result<Self, FitError> {
+        if settings.carve_fraction > 0.0 {
+            let carved = rays.carve(&init.grid, settings.carve_fraction);
+            for (v, _) in carved.iter().enumerate().filter(|(_, empty)| **empty) {
+                init.values[v] = init.values[v].min(CARVED_DENSITY);
+            }
+        }
+        let workspace = (data.workspace_min, data.workspace_max);
+        Self::new(ctx, workspace, settings, Some(&init))
     }
 
     /// Goes on from step `step` of a fit whose first `step` steps ran elsewhere (a coarse
@@ -534,18 +543,6 @@ impl<'a> Fitter<'a> {
     }
 }
 
-/// `field` with the voxels that carving empties (`settings.carve_fraction`, none at 0) set to
-/// `CARVED_DENSITY`, or lower where they are already.
-fn carved(mut field: GeometryField, rays: &TrainingRays, settings: &FitSettings) -> GeometryField {
-    if settings.carve_fraction > 0.0 {
-        let carved = rays.carve(&field.grid, settings.carve_fraction);
-        for (v, _) in carved.iter().enumerate().filter(|(_, empty)| **empty) {
-            field.values[v] = field.values[v].min(CARVED_DENSITY);
-        }
-    }
-    field
-}
-
 /// Trains for `settings.iters` steps; `progress(step, losses, steps_per_second)` every `log_every`.
 pub fn fit(
     ctx: &GpuContext,
@@ -569,7 +566,8 @@ pub fn fit(
         }
         Ok::<_, FitError>(())
     };
-    let mut fitter = match settings.coarse_steps() {
+    let coarse_steps = settings.coarse_steps();
+    let mut fitter = match coarse_steps {
         0 => Fitter::for_dataset(ctx, data, rays, settings)?,
         n => {
             // the fine grid is checked before the coarse stage spends its steps
@@ -580,7 +578,7 @@ pub fn fit(
             Fitter::after_coarse(ctx, data, rays, settings, &coarse)?
         }
     };
-    train(&mut fitter, settings.coarse_steps() + 1..=settings.iters)?;
+    train(&mut fitter, coarse_steps + 1..=settings.iters)?;
     let field = fitter.field()?; // waits for the last step
     let seconds = start.elapsed().as_secs_f64();
     let features = fitter.features()?;

@@ -250,12 +250,10 @@ impl TrainingRays {
                 Some((c.world_from_camera.inverse(), c.intrinsics, first))
             })
             .collect();
-        let [nx, ny, _] = grid.dims;
         (0..grid.voxel_count())
             .into_par_iter()
             .map(|v| {
-                let (x, y, z) = (v as u32 % nx, (v as u32 / nx) % ny, v as u32 / (nx * ny));
-                let p = grid.min() + Vec3::new(x as f32, y as f32, z as f32) * grid.voxel_size;
+                let p = grid.centre(v);
                 let (mut seen, mut background) = (0u32, 0u32);
                 for (camera_from_world, k, first) in &views {
                     let q = camera_from_world.transform_point3(p);
